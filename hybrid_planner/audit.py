@@ -1,0 +1,142 @@
+"""Independent constraint audit: recomputes every constraint from the nodes alone.
+
+It never trusts a solver and shares no kernel with the optimisers: lengths and clearances come
+from shapely's geometry, turn angles from arccos of normalised dot products. Each constraint
+instance gets its value, limit, slack ("margin", positive when satisfied) and pass/fail.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import shapely
+
+from .scenario import Scenario
+
+#: Every check passes within this tolerance (km, or radians for turn angles): SPEC §3.
+TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class Check:
+    constraint: str
+    """min_segment_length, max_turn_angle, max_track_length, min_track_length, bounds,
+    clearance, corner_fit, fillet_clearance."""
+    item: str
+    """Which instance: 'segment 3', 'node 7', 'segment 4 / Radar 2', 'track'."""
+    value: float
+    limit: float
+    margin: float
+    """Slack: positive when satisfied, in the constraint's unit (km or degrees)."""
+    passed: bool
+
+
+@dataclass(frozen=True)
+class Audit:
+    checks: tuple[Check, ...]
+    min_segment_length: float
+    max_turn_angle_deg: float
+    track_length: float
+    min_clearance: float
+    """Smallest segment-to-disc-boundary distance over all threats (negative inside a disc)."""
+    flight_ok: bool
+    """The paper's g(gamma) = 0: every flight constraint holds (clearance aside)."""
+    passed: bool
+    """Every flight constraint and the clearance margin hold, within TOLERANCE."""
+    blind_crossings: tuple[str, ...]
+    """Segment/threat pairs that cross a disc while the paper's 3-point rule sees no threat."""
+
+    def summary(self) -> dict:
+        """The result.json audit block (SPEC §3)."""
+        return {"min_segment_length": self.min_segment_length,
+                "max_turn_angle_deg": self.max_turn_angle_deg,
+                "track_length": self.track_length, "min_clearance": self.min_clearance,
+                "passed": self.passed}
+
+    def failures(self) -> list[Check]:
+        return [c for c in self.checks if not c.passed]
+
+    def to_dict(self) -> dict:
+        out = self.summary()
+        out.update(flight_ok=self.flight_ok, blind_crossings=list(self.blind_crossings),
+                   checks=[asdict(c) for c in self.checks])
+        return out
+
+
+def _turn_angles_deg(nodes: np.ndarray) -> np.ndarray:
+    d = np.diff(nodes, axis=0)
+    u, v = d[:-1], d[1:]
+    nu = np.linalg.norm(u, axis=1)
+    nv = np.linalg.norm(v, axis=1)
+    cos = np.einsum("ij,ij->i", u, v) / np.maximum(nu * nv, 1e-300)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERANCE) -> Audit:
+    nodes = np.asarray(nodes, float)
+    c = scenario.constraints
+    checks: list[Check] = []
+
+    def add(constraint: str, item: str, value: float, limit: float, margin: float,
+            tol: float) -> None:
+        checks.append(Check(constraint, item, float(value), float(limit), float(margin),
+                            bool(margin >= -tol)))
+
+    segs = shapely.linestrings(np.stack([nodes[:-1], nodes[1:]], axis=1))
+    lengths = shapely.length(segs)
+    for i, length in enumerate(lengths, start=1):
+        add("min_segment_length", f"segment {i}", length, c.min_segment_length,
+            length - c.min_segment_length, tolerance)
+    turns = _turn_angles_deg(nodes)
+    tol_deg = math.degrees(tolerance)
+    for i, turn in enumerate(turns, start=1):
+        add("max_turn_angle", f"node {i}", turn, c.max_turn_angle_deg,
+            c.max_turn_angle_deg - turn, tol_deg)
+    total = float(shapely.length(shapely.linestrings(nodes)))
+    add("max_track_length", "track", total, c.max_track_length, c.max_track_length - total,
+        tolerance)
+    if c.min_track_length > 0:
+        add("min_track_length", "track", total, c.min_track_length, total - c.min_track_length,
+            tolerance)
+    (x0, y0), (x1, y1) = scenario.bounds
+    box = shapely.box(x0, y0, x1, y1)
+    pts = shapely.points(nodes)
+    for i, (p, xy) in enumerate(zip(pts, nodes)):
+        outside = float(shapely.distance(p, box))  # 0 for points inside or on the boundary
+        add("bounds", f"node {i}", 0.0 if outside == 0 else outside, 0.0, -outside, tolerance)
+    flight_ok = all(ch.passed for ch in checks)
+
+    min_clearance = math.inf
+    blind: list[str] = []
+    if scenario.threats:
+        centres = shapely.points([t.center for t in scenario.threats])
+        dist = shapely.distance(segs[:, None], centres[None, :])  # (n, m)
+        radii = np.array([t.radius for t in scenario.threats])
+        clearance = dist - radii
+        min_clearance = float(clearance.min())
+        for j, t in enumerate(scenario.threats):
+            i = int(np.argmin(clearance[:, j]))
+            add("clearance", f"segment {i + 1} / {t.name}", clearance[i, j],
+                c.clearance_margin, clearance[i, j] - c.clearance_margin, tolerance)
+        blind = _blind_crossings(scenario, nodes, segs, clearance)
+    checks.sort(key=lambda ch: (ch.passed, ch.margin))
+    passed = all(ch.passed for ch in checks)
+    return Audit(checks=tuple(checks), min_segment_length=float(lengths.min()),
+                 max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
+                 track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,
+                 passed=passed, blind_crossings=tuple(blind))
+
+
+def _blind_crossings(scenario: Scenario, nodes: np.ndarray, segs: np.ndarray,
+                     clearance: np.ndarray) -> list[str]:
+    """Pairs whose segment enters the disc although no 3-point sample (eq. 4) lies inside."""
+    out = []
+    for i, j in zip(*np.nonzero(clearance < 0)):
+        t = scenario.threats[j]
+        p, q = nodes[i], nodes[i + 1]
+        samples = [p + f * (q - p) for f in (0.2, 0.5, 0.8)]
+        if all(math.dist(s, t.center) > t.radius for s in samples):
+            out.append(f"segment {i + 1} / {t.name}")
+    return out

@@ -1,0 +1,191 @@
+"""Command line: parse, call the API, print. Bad input is one line on stderr and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import InputError
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hybrid-planner", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    plan = sub.add_parser("plan", help="plan a track and write result.json and the report")
+    plan.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper scenario)")
+    plan.add_argument("--out", default="out/plan", help="output folder (default: out/plan)")
+    plan.add_argument("--seed", type=_seed, default=1)
+    plan.add_argument("--algorithm", choices=("gpso", "pso", "ga"), default=None)
+    plan.add_argument("--update", choices=("printed", "standard"), default=None,
+                      help="eq. 7 as printed (default) or x + v")
+    plan.add_argument("--candidates", type=_positive_int, default=None)
+    plan.add_argument("--no-graph-seed", action="store_true",
+                      help="refine swarm candidates only")
+
+    compare = sub.add_parser("compare", help="Gradient PSO vs PSO vs GA (paper Table 2, Fig. 4)")
+    compare.add_argument("scenario", nargs="?")
+    compare.add_argument("--runs", type=_positive_int, default=50)
+    compare.add_argument("--seed", type=_seed, default=1, help="first seed")
+    compare.add_argument("--out", default="out/compare")
+    compare.add_argument("--algorithms", default="gpso,pso,ga",
+                         help="comma list; peers: cmaes, de")
+    compare.add_argument("--update", choices=("printed", "standard"), default=None)
+    compare.add_argument("--jobs", type=_positive_int, default=1)
+
+    batch = sub.add_parser("batch", help="scenarios x algorithms x seeds, resumable")
+    batch.add_argument("scenarios", nargs="+")
+    batch.add_argument("--runs", type=_positive_int, default=10)
+    batch.add_argument("--seed", type=_seed, default=1, help="base seed")
+    batch.add_argument("--algorithms", default="gpso,pso,ga")
+    batch.add_argument("--jobs", type=_positive_int, default=None,
+                       help="worker processes (default: the number of cores)")
+    batch.add_argument("--scheduler", default=None,
+                       help="Dask scheduler address, or 'local' for a Dask LocalCluster")
+    batch.add_argument("--timeout", type=float, default=300.0, help="seconds per run")
+    batch.add_argument("--out", default="out/batch")
+    batch.add_argument("--reports", action="store_true", help="write a report per run")
+
+    audit = sub.add_parser("audit", help="audit a track against a scenario (exit 1 on failure)")
+    audit.add_argument("track", help="result.json, or nodes as CSV (x,y) or GeoJSON")
+    audit.add_argument("--scenario", default=None,
+                       help="scenario TOML (default: the paper scenario, or the one named "
+                            "in result.json when it is the paper)")
+    audit.add_argument("--stage", default="refined", help="stage of a result.json")
+    audit.add_argument("--out", default=None, help="write audit.json and audit.md here")
+
+    export = sub.add_parser("export", help="write a track for mission software")
+    export.add_argument("result", help="result.json")
+    export.add_argument("--format", required=True, choices=("geojson", "kml", "qgc", "wpl"))
+    export.add_argument("--out", required=True, help="output file")
+    export.add_argument("--stage", default="refined")
+    export.add_argument("--scenario", default=None, help="scenario TOML (default: paper)")
+    export.add_argument("--origin", default=None, help="LAT,LON,ALT of the local (0, 0)")
+    export.add_argument("--altitude", type=float, default=100.0,
+                        help="flight altitude, m above home (default 100)")
+    export.add_argument("--fillet", action="store_true",
+                        help="add the turn-radius fillets as intermediate points")
+
+    gen = sub.add_parser("generate", help="write a seeded suite of random feasible scenarios")
+    gen.add_argument("--count", type=_positive_int, default=20)
+    gen.add_argument("--seed", type=_seed, default=1)
+    gen.add_argument("--out", default="scenarios/generated")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"hybrid-planner: error: {exc.line()}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hybrid-planner: interrupted", file=sys.stderr)
+        return 130
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .pipeline import PlanSettings, plan
+    from .report.plan_report import write_plan_report
+    from .scenario import load_scenario
+    from .search import settings_for
+
+    scenario = load_scenario(args.scenario)
+    overrides = {"update": args.update} if args.update else {}
+    settings = PlanSettings(algorithm=args.algorithm,
+                            search=settings_for(scenario, **overrides),
+                            candidates=args.candidates, graph_seed=not args.no_graph_seed)
+    result = plan(scenario, args.seed, settings)
+    write_plan_report(result, args.out)
+    final = result.final
+    gap = f"{result.gap:.3%}" if result.gap is not None else "n/a"
+    print(f"{scenario.name}: refined J = {final.cost:,.1f}  status {final.status.value}  "
+          f"audit {'passed' if final.audit.passed else 'FAILED'}  certified gap {gap}  "
+          f"({result.seconds:.2f} s)")
+    print(f"wrote {Path(args.out) / 'report.html'}, report.md, result.json")
+    return 0
+
+
+def _cmd_audit(args: argparse.Namespace) -> int:
+    from .audit import audit_track
+    from .io import write_json, write_text
+    from .scenario import load_scenario
+    from .trackio import read_track
+
+    nodes, scenario_hint = read_track(args.track, args.stage)
+    scenario = load_scenario(args.scenario or scenario_hint)
+    import numpy as np
+
+    if not (np.allclose(nodes[0], scenario.start, atol=1e-6)
+            and np.allclose(nodes[-1], scenario.goal, atol=1e-6)):
+        print(f"note: the track runs {nodes[0].tolist()} -> {nodes[-1].tolist()}, the scenario "
+              f"{list(scenario.start)} -> {list(scenario.goal)}", file=sys.stderr)
+    audit = audit_track(scenario, nodes)
+    lines = [f"{'constraint':<20} {'instance':<28} {'value':>12} {'limit':>10} {'margin':>12}  pass"]
+    for c in audit.checks:
+        lines.append(f"{c.constraint:<20} {c.item:<28} {c.value:>12.6g} {c.limit:>10.6g} "
+                     f"{c.margin:>12.6g}  {'yes' if c.passed else 'NO'}")
+    verdict = "PASSED" if audit.passed else f"FAILED ({len(audit.failures())} failures)"
+    lines.append(f"audit {verdict}: min segment {audit.min_segment_length:.3f} km, max turn "
+                 f"{audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} km, "
+                 f"min clearance {audit.min_clearance:.4f} km")
+    print("\n".join(lines))
+    if args.out:
+        write_json(Path(args.out) / "audit.json", audit.to_dict())
+        md = ["| constraint | instance | value | limit | margin | pass |", "|---|---|---|---|---|---|"]
+        md += [f"| {c.constraint} | {c.item} | {c.value:.6g} | {c.limit:.6g} | {c.margin:.6g} | "
+               f"{'yes' if c.passed else '**no**'} |" for c in audit.checks]
+        write_text(Path(args.out) / "audit.md", f"# Audit: {verdict}\n\n" + "\n".join(md) + "\n")
+    return 0 if audit.passed else 1
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import run_compare
+
+    return run_compare(args)
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from .batch import run_batch_cli
+
+    return run_batch_cli(args)
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .export import run_export_cli
+
+    return run_export_cli(args)
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from .generate import write_suite
+
+    paths = write_suite(args.out, args.count, args.seed)
+    print(f"wrote {len(paths)} scenarios to {args.out}")
+    return 0
+
+
+_COMMANDS = {"plan": _cmd_plan, "audit": _cmd_audit, "compare": _cmd_compare,
+             "batch": _cmd_batch, "export": _cmd_export, "generate": _cmd_generate}

@@ -1,0 +1,245 @@
+"""The paper's cost model (SPEC §1): J (eqs 2-4), the penalised fitness F, the exact exposure.
+
+Pure functions over arrays: a population of tracks (pop, n+1, 2) in, (pop,) out. The search
+loops call `CostModel.fitness` thousands of times, so it does each array operation once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import chord_params
+from .scenario import Scenario
+
+#: The paper's threat index is sampled at these fractions of each segment (eq. 4).
+SAMPLE_FRACTIONS = np.array([0.2, 0.5, 0.8])
+#: Distances below this fraction of R_j are clamped, so the index stays finite (SPEC §1).
+CLAMP_FRACTION = 1e-3
+#: Default penalty weight M of F = J + M V.
+PENALTY = 1e6
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Every term of the cost of a population of tracks; arrays have leading shape (pop,)."""
+
+    cost: np.ndarray
+    """J = sum_i w1 l_i^2 + w2 f_TA,i."""
+    length_cost: np.ndarray
+    """sum_i w1 l_i^2."""
+    threat_cost: np.ndarray
+    """sum_i w2 f_TA,i."""
+    violation: np.ndarray
+    """V, the normalised sum of constraint excesses (0 iff g(gamma) = 0)."""
+    fitness: np.ndarray
+    """F = J + M V."""
+    lengths: np.ndarray
+    """(pop, n) segment lengths."""
+    turns: np.ndarray
+    """(pop, n-1) turn angles, radians."""
+    track_length: np.ndarray
+    """(pop,) sum of l_i."""
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return self.violation <= 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class CostModel:
+    """The scenario's numbers as arrays, and the cost kernels over them."""
+
+    centers: np.ndarray
+    radii: np.ndarray
+    strengths: np.ndarray
+    w_length: float
+    w_threat: float
+    min_segment: float
+    max_turn: float
+    max_length: float
+    min_length: float
+    lower: np.ndarray
+    upper: np.ndarray
+    penalty: float = PENALTY
+
+    @classmethod
+    def from_scenario(cls, s: Scenario, penalty: float = PENALTY) -> CostModel:
+        m = len(s.threats)
+        return cls(
+            centers=np.array([t.center for t in s.threats], float).reshape(m, 2),
+            radii=np.array([t.radius for t in s.threats], float),
+            strengths=np.array([t.strength for t in s.threats], float),
+            w_length=s.cost.w_length, w_threat=s.cost.w_threat,
+            min_segment=s.constraints.min_segment_length,
+            max_turn=s.constraints.max_turn_angle,
+            max_length=s.constraints.max_track_length,
+            min_length=s.constraints.min_track_length,
+            lower=np.array(s.bounds[0], float), upper=np.array(s.bounds[1], float),
+            penalty=penalty,
+        )
+
+    # --- kernels ----------------------------------------------------------------------------
+
+    def threat_index(self, points: np.ndarray) -> np.ndarray:
+        """f_j(x) of eq. 3 for points (..., 2) -> (..., m)."""
+        dx = points[..., None, 0] - self.centers[:, 0]
+        dy = points[..., None, 1] - self.centers[:, 1]
+        d2 = dx * dx + dy * dy
+        clamp2 = (CLAMP_FRACTION * self.radii) ** 2
+        inside = d2 <= self.radii ** 2
+        return np.where(inside, self.strengths / np.maximum(d2, clamp2) ** 2, 0.0)
+
+    def segment_threat(self, nodes: np.ndarray) -> np.ndarray:
+        """f_TA,i of eq. 4 for tracks (..., n+1, 2) -> (..., n), unweighted."""
+        nodes = np.asarray(nodes, float)
+        flat = nodes.reshape(-1, nodes.shape[-2], 2)
+        x, y = flat[..., 0], flat[..., 1]
+        return self._segment_threat(x[:, :-1], y[:, :-1], np.diff(x), np.diff(y)).reshape(
+            *nodes.shape[:-2], -1)
+
+    def _segment_threat(self, x0: np.ndarray, y0: np.ndarray, dx: np.ndarray,
+                        dy: np.ndarray) -> np.ndarray:
+        """f_TA,i from (pop, n) component arrays of segment starts and directions.
+
+        Sparse on purpose: a bounding-box test picks the few (segment, threat) pairs that can
+        meet, and only those get chords and sampled indices: this is the hot path of every
+        search, and coordinates are kept as separate x/y arrays because numpy is slow on
+        trailing axes of length 2.
+        """
+        out = np.zeros(x0.size)
+        if len(self.radii) == 0:
+            return out.reshape(x0.shape)
+        x1, y1 = x0 + dx, y0 + dy
+        c, r = self.centers, self.radii
+        near = np.minimum(x0, x1)[..., None] <= c[:, 0] + r
+        near &= np.maximum(x0, x1)[..., None] >= c[:, 0] - r
+        near &= np.minimum(y0, y1)[..., None] <= c[:, 1] + r
+        near &= np.maximum(y0, y1)[..., None] >= c[:, 1] - r
+        seg, j = np.nonzero(near.reshape(-1, len(r)))
+        if len(seg):
+            ax, ay = x0.ravel()[seg], y0.ravel()[seg]
+            ddx, ddy = dx.ravel()[seg], dy.ravel()[seg]
+            cx, cy, rj = c[j, 0], c[j, 1], r[j]
+            fx, fy = ax - cx, ay - cy
+            a = np.maximum(ddx * ddx + ddy * ddy, 1e-300)
+            b = fx * ddx + fy * ddy
+            root = np.sqrt(np.maximum(b * b - a * (fx * fx + fy * fy - rj * rj), 0.0))
+            chord = np.maximum(np.minimum((root - b) / a, 1.0) - np.maximum((-b - root) / a, 0.0),
+                               0.0) * np.sqrt(a)
+            hit = chord > 0
+            if hit.any():
+                seg, j, chord = seg[hit], j[hit], chord[hit]
+                fx, fy, ddx, ddy, rj = fx[hit], fy[hit], ddx[hit], ddy[hit], rj[hit]
+                r2, clamp2 = rj * rj, (CLAMP_FRACTION * rj) ** 2
+                index = np.zeros_like(chord)
+                for t in SAMPLE_FRACTIONS:
+                    d2 = (fx + t * ddx) ** 2 + (fy + t * ddy) ** 2
+                    index += np.where(d2 <= r2, 1.0 / np.maximum(d2, clamp2) ** 2, 0.0)
+                out += np.bincount(seg, weights=chord * index * self.strengths[j],
+                                   minlength=len(out))
+        return out.reshape(x0.shape) / 3.0
+
+    def evaluate(self, nodes: np.ndarray) -> Evaluation:
+        """All terms for tracks (pop, n+1, 2) (a single track (n+1, 2) is treated as pop 1)."""
+        nodes = np.asarray(nodes, float)
+        if nodes.ndim == 2:
+            nodes = nodes[None]
+        x, y = nodes[..., 0], nodes[..., 1]
+        dx, dy = np.diff(x), np.diff(y)
+        l2 = dx * dx + dy * dy
+        lengths = np.sqrt(l2)
+        length_cost = self.w_length * l2.sum(axis=-1)
+        threat_cost = self.w_threat * self._segment_threat(x[:, :-1], y[:, :-1], dx, dy).sum(axis=-1)
+        cross = dx[:, :-1] * dy[:, 1:] - dy[:, :-1] * dx[:, 1:]
+        dot = dx[:, :-1] * dx[:, 1:] + dy[:, :-1] * dy[:, 1:]
+        turns = np.abs(np.arctan2(cross, dot))
+        total = lengths.sum(axis=-1)
+        v = np.maximum(0.0, self.min_segment - lengths).sum(axis=-1) / max(self.min_segment, 1e-9)
+        v += np.maximum(0.0, turns - self.max_turn).sum(axis=-1) / self.max_turn
+        v += np.maximum(0.0, total - self.max_length) / self.max_length
+        if self.min_length > 0:
+            v += np.maximum(0.0, self.min_length - total) / self.min_length
+        span = self.upper - self.lower
+        v += (np.maximum(0.0, self.lower - nodes) / span).sum(axis=(-1, -2))
+        v += (np.maximum(0.0, nodes - self.upper) / span).sum(axis=(-1, -2))
+        cost = length_cost + threat_cost
+        return Evaluation(cost=cost, length_cost=length_cost, threat_cost=threat_cost,
+                          violation=v, fitness=cost + self.penalty * v, lengths=lengths,
+                          turns=turns, track_length=total)
+
+    def fitness(self, nodes: np.ndarray) -> np.ndarray:
+        """F = J + M V for tracks (pop, n+1, 2) -> (pop,)."""
+        return self.evaluate(nodes).fitness
+
+    def cost(self, nodes: np.ndarray) -> np.ndarray:
+        """The paper's J for tracks (pop, n+1, 2) -> (pop,)."""
+        return self.evaluate(nodes).cost
+
+    def exact_exposure(self, nodes: np.ndarray) -> np.ndarray:
+        """E = sum_i sum_j integral over segment i inside disc j of K_j / max(d, 1e-3 R_j)^4 ds.
+
+        Closed form, per (segment, threat) pair, for tracks (..., n+1, 2) -> (...,).
+        """
+        nodes = np.asarray(nodes, float)
+        return exposure_per_pair(nodes, self.centers, self.radii, self.strengths).sum(axis=(-1, -2))
+
+
+# --- exact exposure ----------------------------------------------------------------------------
+
+
+def _tail_integral(t: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """H(t) = integral_t^inf ds / (h^2 + s^2)^2 for t >= 0, h >= 0, stable when h -> 0.
+
+    H(t) = g(h/t) / t^3 with g(u) = (atan u - u/(1+u^2)) / (2 u^3); g has the series
+    sum_k (-1)^(k+1) k/(2k+1) u^(2k-2), used where u is small to avoid cancellation.
+    """
+    t = np.asarray(t, float)
+    h = np.asarray(h, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = h / t
+        direct = (np.arctan(u) - u / (1 + u * u)) / (2 * u ** 3)
+        u2 = u * u
+        series = np.zeros_like(u2)
+        for k in range(8, 0, -1):
+            series = series * u2 + (-1) ** (k + 1) * k / (2 * k + 1)
+        g = np.where(u < 0.1, series, direct)
+        out = g / t ** 3
+        at_zero = np.pi / (4 * h ** 3)
+    return np.where(t > 0, out, at_zero)
+
+
+def _one_sided(p: np.ndarray, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """integral_p^q ds / (h^2+s^2)^2 for 0 <= p <= q (0 where q <= p)."""
+    valid = q > p
+    p = np.where(valid, p, 1.0)
+    q = np.where(valid, q, 2.0)
+    return np.where(valid, _tail_integral(p, h) - _tail_integral(q, h), 0.0)
+
+
+def exposure_per_pair(nodes: np.ndarray, centers: np.ndarray, radii: np.ndarray,
+                      strengths: np.ndarray) -> np.ndarray:
+    """Exact exposure of each segment to each threat, (..., n, m)."""
+    p0, d = nodes[..., :-1, :], np.diff(nodes, axis=-2)
+    if len(radii) == 0:
+        return np.zeros(p0.shape[:-1] + (0,))
+    seg_len = np.maximum(np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2), 1e-300)[..., None]
+    t_in, t_out = chord_params(p0, d, centers, radii)
+    # Arc-length coordinate s along the segment's line, 0 at the foot of the perpendicular.
+    fx = centers[:, 0] - p0[..., None, 0]
+    fy = centers[:, 1] - p0[..., None, 1]
+    ux, uy = d[..., None, 0] / seg_len, d[..., None, 1] / seg_len
+    foot = fx * ux + fy * uy
+    h = np.abs(fx * uy - fy * ux)
+    sa = t_in * seg_len - foot
+    sb = t_out * seg_len - foot
+    inside = sb > sa
+    sb = np.where(inside, sb, sa)
+    eps = CLAMP_FRACTION * radii
+    w = np.sqrt(np.maximum(eps * eps - h * h, 0.0))
+    # Clamped core |s| < w has the constant integrand 1/eps^4.
+    core = np.maximum(np.minimum(sb, w) - np.maximum(sa, -w), 0.0) / eps ** 4
+    right = _one_sided(np.maximum(sa, w), sb, h)
+    left = _one_sided(np.maximum(-sb, w), -sa, h)
+    return np.where(inside, strengths * (core + right + left), 0.0)

@@ -1,0 +1,262 @@
+"""plan(): the one place that knows the stage order and the fallbacks.
+
+coarse search -> k candidates of distinct homotopy classes -> convex stage -> NLP stage, each
+candidate audited independently; the best candidate that passes wins. A stage that fails
+carries the best earlier passing track, with status FALLBACK and the reason.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .audit import Audit, audit_track
+from .cost import CostModel
+from .geometry import winding_numbers
+from .scenario import Scenario
+from .search import SearchResult, SearchSettings, run_search, settings_for
+from .status import Status
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    algorithm: str | None = None
+    """Coarse search (default: the scenario's planner.algorithm)."""
+    search: SearchSettings | None = None
+    """Search settings (default: from the scenario's [planner])."""
+    candidates: int | None = None
+    """Coarse candidates of distinct homotopy classes to refine (default: the scenario's)."""
+    convex: object | None = None
+    """ConvexSettings (None: defaults)."""
+    nlp: object | None = None
+    """NlpSettings (None: defaults)."""
+    refine: bool = True
+    """False: stop after the coarse stage (batch studies of the search alone)."""
+    graph_seed: bool = True
+    """Also refine the lower bound's shortest path (resampled to n segments) when its
+    homotopy class is not among the swarm's candidates (beyond the paper)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Stage:
+    name: str
+    nodes: np.ndarray
+    cost: float
+    """The paper's J of the nodes."""
+    length_cost: float
+    threat_cost: float
+    exposure: float
+    """Exact exposure integral (beyond the paper)."""
+    feasible: bool
+    """g(gamma) = 0: every flight constraint holds (clearance aside)."""
+    seconds: float
+    status: Status
+    message: str
+    iterations: int
+    """Solver iterations (SCP iterations, Ipopt iterations) or search generations."""
+    evaluations: int
+    audit: Audit
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "nodes": self.nodes.tolist(), "cost": self.cost,
+                "length_cost": self.length_cost, "threat_cost": self.threat_cost,
+                "exposure": self.exposure, "feasible": self.feasible, "seconds": self.seconds,
+                "status": self.status.value, "message": self.message,
+                "iterations": self.iterations, "evaluations": self.evaluations,
+                "audit": {**self.audit.summary(), "flight_ok": self.audit.flight_ok,
+                          "blind_crossings": list(self.audit.blind_crossings),
+                          "failures": [c.__dict__ for c in self.audit.failures()]}}
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    signature: tuple[int, ...]
+    """Winding number of the track around each threat centre: its homotopy class."""
+    source: str
+    """'swarm' (the search's final memory) or 'graph' (the lower bound's shortest path)."""
+    coarse: Stage
+    convex: Stage | None = None
+    refined: Stage | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    scenario: Scenario
+    seed: int
+    stages: tuple[Stage, ...]
+    lower_bound: object
+    """refine.bound.LowerBound, or None when refinement is off."""
+    search: SearchResult
+    candidates: tuple[Candidate, ...]
+    winner: int
+    settings: PlanSettings
+    seconds: float
+    notes: tuple[str, ...] = field(default=())
+
+    def stage(self, name: str) -> Stage:
+        return next(s for s in self.stages if s.name == name)
+
+    @property
+    def final(self) -> Stage:
+        return self.stages[-1]
+
+    @property
+    def gap(self) -> float | None:
+        """Certified relative optimality gap of the final track: (J - LB) / LB."""
+        if self.lower_bound is None or not self.final.audit.passed:
+            return None
+        return (self.final.cost - self.lower_bound.cost) / self.lower_bound.cost
+
+
+def _stage(name: str, scenario: Scenario, model: CostModel, nodes: np.ndarray, seconds: float,
+           status: Status, message: str = "", iterations: int = 0, evaluations: int = 0) -> Stage:
+    ev = model.evaluate(nodes)
+    return Stage(name=name, nodes=np.asarray(nodes, float), cost=float(ev.cost[0]),
+                 length_cost=float(ev.length_cost[0]), threat_cost=float(ev.threat_cost[0]),
+                 exposure=float(model.exact_exposure(nodes)), feasible=bool(ev.feasible[0]),
+                 seconds=seconds, status=status, message=message, iterations=iterations,
+                 evaluations=evaluations, audit=audit_track(scenario, nodes))
+
+
+def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
+                    ) -> list[tuple[tuple[int, ...], np.ndarray]]:
+    """The best track of each of the k best homotopy classes in the search's final memory."""
+    xs = np.vstack([search.x[None], search.population])
+    fit = np.concatenate([[search.fitness], search.population_fitness])
+    tracks = encoding.decode(xs)
+    signatures = winding_numbers(tracks, model.centers) if len(model.radii) else np.zeros((len(xs), 0), int)
+    out, seen = [], set()
+    for i in np.argsort(fit, kind="stable"):
+        sig = tuple(int(v) for v in signatures[i])
+        if sig in seen:
+            continue
+        seen.add(sig)
+        out.append((sig, tracks[i]))
+        if len(out) == k:
+            break
+    return out
+
+
+def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSettings()) -> PlanResult:
+    """Plan a track: coarse search, then convex and NLP refinement of several candidates."""
+    from .track import make_encoding
+
+    t0 = time.perf_counter()
+    model = CostModel.from_scenario(scenario)
+    search_settings = settings.search or settings_for(scenario)
+    settings = replace(settings, search=search_settings,
+                       candidates=settings.candidates or scenario.planner.candidates)
+    search = run_search(scenario, settings.algorithm, seed, search_settings)
+    coarse = _stage("coarse", scenario, model, search.nodes, search.seconds, Status.OPTIMAL,
+                    f"{search.algorithm}: {search.generations} generations",
+                    search.generations, search.evaluations)
+    if not settings.refine:
+        return PlanResult(scenario, seed, (coarse,), None, search, (), 0, settings,
+                          time.perf_counter() - t0)
+
+    from .refine.bound import lower_bound
+    from .refine.common import RefineProblem
+    from .refine.convex import ConvexSettings, refine_convex
+    from .refine.nlp import NlpSettings, refine_nlp
+
+    t_bound = time.perf_counter()
+    bound = lower_bound(scenario)
+    bound_seconds = time.perf_counter() - t_bound
+    problem = RefineProblem.from_scenario(scenario)
+    k = settings.candidates
+    encoding = make_encoding(scenario)
+    seeds = [("swarm", sig, nodes) for sig, nodes in pick_candidates(search, encoding, model, k)]
+    if settings.graph_seed and np.isfinite(bound.length):
+        nodes = resample(bound.path, scenario.planner.segments)
+        sig = tuple(int(v) for v in winding_numbers(nodes, model.centers)) if len(model.radii) else ()
+        if sig not in {s[1] for s in seeds}:
+            seeds.append(("graph", sig, nodes))
+    candidates: list[Candidate] = []
+    for source, sig, nodes in seeds:
+        c_stage = _stage("coarse", scenario, model, nodes, 0.0, Status.OPTIMAL)
+        cv = refine_convex(problem, nodes, settings.convex or ConvexSettings())
+        cv_stage = _stage("convex", scenario, model, cv.nodes, cv.seconds, cv.status,
+                          cv.message, cv.iterations)
+        start = cv.nodes if cv_stage.audit.passed or not c_stage.audit.passed else nodes
+        nl = refine_nlp(problem, start, settings.nlp or NlpSettings())
+        nl_stage = _stage("refined", scenario, model, nl.nodes, nl.seconds, nl.status,
+                          nl.message, nl.iterations)
+        candidates.append(Candidate(sig, source, c_stage, cv_stage, nl_stage))
+
+    def rank(st: Stage | None) -> tuple[int, float]:
+        if st is None:
+            return (2, np.inf)
+        ok = st.audit.passed and (st.name != "refined" or st.status.has_solution)
+        return (0 if ok else 1, st.cost)
+
+    winner = min(range(len(candidates)),
+                 key=lambda i: min(rank(candidates[i].refined), rank(candidates[i].convex)))
+    win = candidates[winner]
+    notes = []
+    convex_total = sum(c.convex.seconds for c in candidates)
+    nlp_total = sum(c.refined.seconds for c in candidates)
+    convex = _with(win.convex, seconds=convex_total)
+    refined = _with(win.refined, seconds=nlp_total)
+    if rank(refined)[0] != 0:
+        best_earlier = min((convex, coarse), key=rank)
+        reason = (f"NLP stage {refined.status.value}"
+                  + ("" if refined.status.has_solution else f" ({refined.message})")
+                  + ("; its track fails the audit" if not refined.audit.passed else ""))
+        if rank(best_earlier)[0] == 0:
+            refined = _with(best_earlier, name="refined", status=Status.FALLBACK,
+                            message=f"{reason}: carries the {best_earlier.name} track",
+                            seconds=nlp_total)
+            notes.append(f"Refinement fell back to the {best_earlier.name} stage: {reason}.")
+        else:
+            notes.append(f"No stage passes the audit: {reason}.")
+    notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
+    return PlanResult(scenario, seed, (coarse, convex, refined), bound, search,
+                      tuple(candidates), winner, settings, time.perf_counter() - t0, tuple(notes))
+
+
+def resample(path: np.ndarray, segments: int) -> np.ndarray:
+    """n+1 points at equal arc length along a polyline."""
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    t = np.linspace(0.0, s[-1], segments + 1)
+    return np.column_stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])])
+
+
+def _with(stage: Stage, **changes: object) -> Stage:
+    data = dict(stage.__dict__)
+    data.update(changes)
+    return Stage(**data)
+
+
+def result_json(result: PlanResult) -> dict:
+    """The result.json document (SPEC §3, plus extra keys)."""
+    from . import __version__
+
+    lb = result.lower_bound
+    s = result.search
+    return {
+        "scenario": result.scenario.name, "seed": result.seed,
+        "stages": [st.to_json() for st in result.stages],
+        "lower_bound": lb.cost if lb is not None else None,
+        "lower_bound_length": lb.length if lb is not None else None,
+        "gap": result.gap,
+        "status": result.final.status.value, "passed": result.final.audit.passed,
+        "seconds": result.seconds,
+        "search": {"algorithm": s.algorithm, "evaluations": s.evaluations,
+                   "generations": s.generations,
+                   "convergence_generation": s.convergence_generation,
+                   "history": s.history.tolist()},
+        "candidates": [{"signature": list(c.signature), "source": c.source,
+                        "coarse_cost": c.coarse.cost,
+                        "convex_cost": c.convex.cost if c.convex else None,
+                        "refined_cost": c.refined.cost if c.refined else None,
+                        "refined_status": c.refined.status.value if c.refined else None,
+                        "passed": c.refined.audit.passed if c.refined else None}
+                       for c in result.candidates],
+        "winner": result.winner,
+        "notes": list(result.notes),
+        "scenario_hash": result.scenario.content_hash(),
+        "version": __version__,
+    }

@@ -1,0 +1,168 @@
+"""Convex stage: sequential convex programming with cvxpy + Clarabel (SPEC §2).
+
+Each subproblem is an inner (conservative) convex approximation of the flight and clearance
+constraints around the current track, so an iterate that needs no slack satisfies the real
+constraints:
+- clearance: one separating line per nearby (segment, threat) pair with both segment ends on
+  its free side (exact for the whole segment, linear);
+- l_min: d_i . u_i >= l_min with d_i the current unit direction (|u| >= d.u);
+- turn limit: both segments at node i within theta_max/2 of a reference direction r_i (a
+  second-order cone each), so their angle is at most theta_max;
+- sum |u_i| <= L_max as second-order cones; a box trust region; elastic slacks with an exact
+  penalty so that an infeasible coarse track still gives a solvable subproblem.
+The objective w1 sum l_i^2 is exact (a clear track has no threat cost). The problem is built
+once per shape (segments, slots) with cvxpy Parameters (DPP) and re-solved.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cvxpy as cp
+import numpy as np
+
+from ..status import Status, from_cvxpy
+from .common import RefineProblem, StageResult, slot_count
+
+#: Exact-penalty weight on slacks (unit coordinates; the objective is O(1)).
+PENALTY = 100.0
+DEBUG = False
+
+
+@dataclass(frozen=True)
+class ConvexSettings:
+    max_iterations: int = 15
+    """SCP iterations at most."""
+    trust_radius: float = 0.05
+    """Initial trust region half-width, in units of |T - S|."""
+    max_trust_radius: float = 0.4
+    min_trust_radius: float = 1e-6
+    tolerance: float = 1e-5
+    """Stop when the relative decrease of the objective falls below this."""
+
+
+class _Subproblem:
+    """The parametrised convex subproblem for n segments and k threat slots per segment."""
+
+    def __init__(self, n: int, k: int) -> None:
+        self.n, self.k = n, k
+        P = cp.Variable((n - 1, 2), name="nodes")
+        self.goal = cp.Parameter(2)
+        self.lo, self.hi = cp.Parameter(2), cp.Parameter(2)
+        self.center = cp.Parameter((n - 1, 2))
+        self.rho = cp.Parameter(nonneg=True)
+        self.normals = cp.Parameter((n * k, 2))
+        self.offsets = cp.Parameter(n * k)
+        self.dirs = cp.Parameter((n, 2))
+        self.lmin = cp.Parameter()
+        self.refs = cp.Parameter((n - 1, 2))
+        self.cos_half = cp.Parameter(nonneg=True)
+        self.lmax = cp.Parameter(nonneg=True)
+        self.ltotal_min = cp.Parameter()
+        # T enters as a variable pinned by an equality: keeping Z parameter-free keeps the
+        # products parameter x Z below DPP, so re-solves skip canonicalisation.
+        G = cp.Variable((1, 2), name="goal")
+        Z = cp.vstack([np.zeros((1, 2)), P, G])
+        U = Z[1:] - Z[:-1]
+        # Rows of the pair constraints: segment i's start and end node, repeated per slot.
+        pick0 = np.zeros((n * k, n + 1))
+        pick1 = np.zeros((n * k, n + 1))
+        for i in range(n):
+            pick0[i * k:(i + 1) * k, i] = 1.0
+            pick1[i * k:(i + 1) * k, i + 1] = 1.0
+        s_clear = cp.Variable(n * k, nonneg=True)
+        s_len = cp.Variable(n, nonneg=True)
+        s_turn = cp.Variable(n - 1, nonneg=True)
+        s_total = cp.Variable(2, nonneg=True)
+        norms = cp.norm(U, 2, axis=1)
+        cons = [
+            G == cp.reshape(self.goal, (1, 2), order="C"),
+            cp.sum(cp.multiply(self.normals, pick0 @ Z), axis=1) >= self.offsets - s_clear,
+            cp.sum(cp.multiply(self.normals, pick1 @ Z), axis=1) >= self.offsets - s_clear,
+            cp.sum(cp.multiply(self.dirs, U), axis=1) >= self.lmin - s_len,
+            self.cos_half * cp.norm(U[:-1], 2, axis=1)
+            <= cp.sum(cp.multiply(self.refs, U[:-1]), axis=1) + s_turn,
+            self.cos_half * cp.norm(U[1:], 2, axis=1)
+            <= cp.sum(cp.multiply(self.refs, U[1:]), axis=1) + s_turn,
+            cp.sum(norms) <= self.lmax + s_total[0],
+            cp.sum(cp.multiply(self.dirs, U)) >= self.ltotal_min - s_total[1],
+            P >= np.ones((n - 1, 1)) @ cp.reshape(self.lo, (1, 2), order="C"),
+            P <= np.ones((n - 1, 1)) @ cp.reshape(self.hi, (1, 2), order="C"),
+            cp.abs(P - self.center) <= self.rho,
+        ]
+        slack = cp.sum(s_clear) + cp.sum(s_len) + cp.sum(s_turn) + cp.sum(s_total)
+        self.objective = n * cp.sum_squares(U)
+        self.problem = cp.Problem(cp.Minimize(self.objective + PENALTY * slack), cons)
+        self.P, self.slack = P, slack
+
+
+@lru_cache(maxsize=16)
+def _subproblem(n: int, k: int) -> _Subproblem:
+    return _Subproblem(n, k)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+
+def refine_convex(problem: RefineProblem, nodes: np.ndarray,
+                  settings: ConvexSettings = ConvexSettings()) -> StageResult:
+    t0 = time.perf_counter()
+    n = len(nodes) - 1
+    scale = problem.scale
+    z = problem.to_unit(nodes)
+    rho = settings.trust_radius
+    status, message, it = Status.ACCEPTABLE, "iteration cap", 0
+    best_obj = math.inf
+    for it in range(1, settings.max_iterations + 1):
+        track = problem.from_unit(z)
+        reach = rho * math.sqrt(2) * scale * 1.01
+        slots = problem.near_pairs(track, reach)
+        k = slot_count(slots)
+        sub = _subproblem(n, k)
+        normals, centers, radii = problem.separating_lines(track, slots, k)
+        centers_u = problem.to_unit(centers.reshape(-1, 2))
+        sub.normals.value = normals.reshape(-1, 2)
+        sub.offsets.value = (normals.reshape(-1, 2) * centers_u).sum(axis=1) + radii.ravel() / scale
+        u = np.diff(z, axis=0)
+        dirs = _unit(u)
+        sub.dirs.value = dirs
+        sub.refs.value = _unit(dirs[:-1] + dirs[1:])
+        sub.cos_half.value = math.cos(problem.max_turn / 2)
+        sub.lmin.value = problem.min_segment / scale
+        sub.lmax.value = problem.max_length / scale
+        sub.ltotal_min.value = problem.min_length / scale if problem.min_length > 0 else -10.0 * n
+        sub.goal.value = problem.to_unit(problem.goal)
+        sub.lo.value = problem.to_unit(problem.lower)
+        sub.hi.value = problem.to_unit(problem.upper)
+        sub.center.value = z[1:-1]
+        sub.rho.value = rho
+        try:
+            sub.problem.solve(solver=cp.CLARABEL)
+            st = from_cvxpy(sub.problem.status)
+        except cp.error.SolverError as exc:
+            st, message = Status.FAILED, f"Clarabel: {exc}"
+        if not st.has_solution:
+            rho /= 4
+            if rho < settings.min_trust_radius:
+                status, message = st, f"subproblem {st.value} at iteration {it}"
+                break
+            continue
+        new_inner = sub.P.value
+        obj = float(sub.problem.value)
+        step = np.abs(new_inner - z[1:-1]).max()
+        z = np.vstack([z[:1], new_inner, z[-1:]])
+        improved = best_obj - obj
+        best_obj = min(best_obj, obj)
+        slack = float(sub.slack.value)
+        if DEBUG: print(it, obj, slack, rho, step)
+        if step >= 0.9 * rho:
+            rho = min(2 * rho, settings.max_trust_radius)
+        if slack < 1e-9 and 0 <= improved < settings.tolerance * abs(obj):
+            status, message = Status.OPTIMAL, f"converged in {it} iterations"
+            break
+    return StageResult(nodes=problem.track_from_unit(z), status=status, iterations=it,
+                       seconds=time.perf_counter() - t0, message=message)

@@ -1,0 +1,137 @@
+"""NLP stage: the exact nonconvex refinement problem in CasADi, solved by Ipopt (SPEC §2).
+
+Variables: the interior nodes and, per (segment, threat slot), a separating normal a with
+|a|^2 <= 1. A segment clears a disc (c, rho) iff some such a has a.(x - c) >= rho at both ends,
+so clearance is exact for every point of every segment. Turn limit in the smooth form
+u.v >= cos(theta_max)|u||v|, l_i^2 >= l_min^2, sum l_i <= L_max, box bounds. All scenario data
+are parameters, so one solver serves every problem of the same shape (segments, slots).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..status import Status, from_ipopt
+from .common import RefineProblem, StageResult, slot_count
+
+
+@dataclass(frozen=True)
+class NlpSettings:
+    max_iter: int = 300
+    """Ipopt iteration cap."""
+    tol: float = 1e-9
+    """Ipopt's overall tolerance (unit coordinates)."""
+    constr_viol_tol: float = 1e-10
+    reach: float = 0.15
+    """Pairs within this fraction of |T - S| of the warm start get a slot."""
+    rounds: int = 3
+    """Re-solves with more slots when an unmodelled pair ends up violated."""
+
+
+class _Solver:
+    """nlpsol for n segments and k slots per segment, with its constraint bounds."""
+
+    def __init__(self, n: int, k: int, settings: NlpSettings) -> None:
+        self.n, self.k = n, k
+        nz = 2 * (n - 1) + 2 * n * k
+        x = ca.SX.sym("x", nz)
+        # parameters: goal(2), centers(n*k*2), radii(n*k), cos theta, lmin^2, lmax, ltot_min
+        npar = 2 + 3 * n * k + 4
+        p = ca.SX.sym("p", npar)
+        goal = p[0:2]
+        cen = ca.reshape(p[2:2 + 2 * n * k], 2, n * k)
+        rad = p[2 + 2 * n * k:2 + 3 * n * k]
+        cos_t, lmin2, lmax, ltot_min = (p[2 + 3 * n * k + i] for i in range(4))
+        inner = ca.reshape(x[:2 * (n - 1)], 2, n - 1)
+        normals = ca.reshape(x[2 * (n - 1):], 2, n * k)
+        Z = ca.horzcat(ca.DM.zeros(2, 1), inner, goal)
+        U = Z[:, 1:] - Z[:, :-1]
+        l2 = ca.sum1(U * U)
+        length = ca.sqrt(l2)
+        # Objective scaled to O(1): n sum |u|^2 in unit coordinates.
+        f = n * ca.sum2(l2)
+        g_clear0, g_clear1, g_norm = [], [], []
+        for i in range(n):
+            for s in range(k):
+                col = i * k + s
+                a = normals[:, col]
+                c = cen[:, col]
+                g_clear0.append(ca.dot(a, Z[:, i] - c) - rad[col])
+                g_clear1.append(ca.dot(a, Z[:, i + 1] - c) - rad[col])
+                g_norm.append(ca.dot(a, a))
+        dots = ca.sum1(U[:, :-1] * U[:, 1:])
+        g_turn = dots - cos_t * length[:-1] * length[1:]
+        total = ca.sum2(length)
+        g = ca.vertcat(ca.vertcat(*g_clear0), ca.vertcat(*g_clear1), ca.vertcat(*g_norm),
+                       g_turn.T, (l2 - lmin2).T, total - lmax, total - ltot_min)
+        self.nz, self.npar = nz, npar
+        inf = ca.inf
+        nk = n * k
+        self.lbg = np.concatenate([np.zeros(2 * nk), np.full(nk, -inf), np.zeros(n - 1),
+                                   np.zeros(n), [-inf], [0.0]])
+        self.ubg = np.concatenate([np.full(2 * nk, inf), np.ones(nk), np.full(n - 1, inf),
+                                   np.full(n, inf), [0.0], [inf]])
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
+                "ipopt.constr_viol_tol": settings.constr_viol_tol,
+                "ipopt.mu_strategy": "adaptive", "error_on_fail": False}
+        self.solver = ca.nlpsol("refine", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
+
+
+@lru_cache(maxsize=16)
+def _solver(n: int, k: int, settings: NlpSettings) -> _Solver:
+    return _Solver(n, k, settings)
+
+
+def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
+               settings: NlpSettings = NlpSettings()) -> StageResult:
+    t0 = time.perf_counter()
+    n = len(nodes) - 1
+    scale = problem.scale
+    track = np.asarray(nodes, float)
+    slots = problem.near_pairs(track, settings.reach * scale)
+    status, message, iterations = Status.FAILED, "", 0
+    result = track
+    for round_ in range(settings.rounds):
+        k = slot_count(slots)
+        sol = _solver(n, k, settings)
+        normals, centers, radii = problem.separating_lines(track, slots, k)
+        par = np.concatenate([
+            problem.to_unit(problem.goal),
+            problem.to_unit(centers.reshape(-1, 2)).ravel(),  # column-major 2 x nk
+            radii.ravel() / scale,
+            [math.cos(problem.max_turn), (problem.min_segment / scale) ** 2,
+             problem.max_length / scale,
+             problem.min_length / scale if problem.min_length > 0 else -1.0],
+        ])
+        z = problem.to_unit(track)
+        x0 = np.concatenate([z[1:-1].ravel(), normals.reshape(-1, 2).ravel()])
+        lo_u, hi_u = problem.to_unit(problem.lower), problem.to_unit(problem.upper)
+        lbx = np.concatenate([np.tile(lo_u, n - 1), np.full(2 * n * k, -1.0)])
+        ubx = np.concatenate([np.tile(hi_u, n - 1), np.full(2 * n * k, 1.0)])
+        out = sol.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=sol.lbg, ubg=sol.ubg)
+        stats = sol.solver.stats()
+        status = from_ipopt(stats.get("return_status", ""))
+        message = stats.get("return_status", "")
+        iterations += int(stats.get("iter_count", 0))
+        inner = np.array(out["x"]).ravel()[:2 * (n - 1)].reshape(n - 1, 2)
+        result = problem.track_from_unit(np.vstack([z[:1], inner, z[-1:]]))
+        if not status.has_solution:
+            break
+        # A pair without a slot may have been crossed: give it one and solve again.
+        missing = [[j for j in np.nonzero(row < 0)[0] if j not in slots[i]]
+                   for i, row in enumerate(problem.clearances(result))]
+        if not any(missing):
+            break
+        slots = [sorted(set(s) | set(m)) for s, m in zip(slots, missing)]
+        track = result
+        if round_ == settings.rounds - 1:
+            status, message = Status.FAILED, "unmodelled threat pairs still crossed"
+    return StageResult(nodes=result, status=status, iterations=iterations,
+                       seconds=time.perf_counter() - t0, message=message)

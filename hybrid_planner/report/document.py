@@ -1,0 +1,124 @@
+"""A tiny document model rendered to Markdown and to self-contained HTML.
+
+Reports are built once as a list of blocks, so the Markdown and HTML versions say the same.
+"""
+
+from __future__ import annotations
+
+import html
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Heading:
+    text: str
+    level: int = 2
+
+
+@dataclass
+class Para:
+    text: str
+    tone: str = ""
+    """'' / 'ok' / 'bad': HTML colours the paragraph."""
+
+
+@dataclass
+class Table:
+    header: list[str]
+    rows: list[list[str]]
+    bad_rows: set[int] = field(default_factory=set)
+    """Row indices shown as failures."""
+
+
+@dataclass
+class Figure:
+    name: str
+    """File name stem (the SVG is written as NAME.svg beside report.md)."""
+    svg: str
+    caption: str
+
+
+@dataclass
+class Document:
+    title: str
+    blocks: list = field(default_factory=list)
+
+    def add(self, *blocks) -> None:
+        self.blocks.extend(blocks)
+
+    def figures(self) -> list[Figure]:
+        return [b for b in self.blocks if isinstance(b, Figure)]
+
+    def markdown(self) -> str:
+        out = [f"# {self.title}", ""]
+        for b in self.blocks:
+            if isinstance(b, Heading):
+                out += ["#" * b.level + " " + b.text, ""]
+            elif isinstance(b, Para):
+                out += [b.text, ""]
+            elif isinstance(b, Table):
+                out.append("| " + " | ".join(b.header) + " |")
+                out.append("|" + "|".join("---" for _ in b.header) + "|")
+                out += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |"
+                        for row in b.rows]
+                out.append("")
+            elif isinstance(b, Figure):
+                out += [f"![{b.caption}]({b.name}.svg)", "", f"*{b.caption}*", ""]
+        return "\n".join(out)
+
+    def html(self) -> str:
+        esc = html.escape
+        body = [f"<h1>{esc(self.title)}</h1>"]
+        for b in self.blocks:
+            if isinstance(b, Heading):
+                body.append(f"<h{b.level}>{esc(b.text)}</h{b.level}>")
+            elif isinstance(b, Para):
+                cls = f' class="{b.tone}"' if b.tone else ""
+                body.append(f"<p{cls}>{_inline(b.text)}</p>")
+            elif isinstance(b, Table):
+                rows = ["<tr>" + "".join(f"<th>{esc(h)}</th>" for h in b.header) + "</tr>"]
+                for i, row in enumerate(b.rows):
+                    cls = ' class="bad"' if i in b.bad_rows else ""
+                    rows.append(f"<tr{cls}>" + "".join(f"<td>{_inline(c)}</td>" for c in row)
+                                + "</tr>")
+                body.append("<table>" + "".join(rows) + "</table>")
+            elif isinstance(b, Figure):
+                body.append(f'<figure id="{esc(b.name)}">{b.svg}<figcaption>{esc(b.caption)}'
+                            "</figcaption></figure>")
+        return _PAGE.format(title=esc(self.title), body="\n".join(body))
+
+
+def _inline(text: str) -> str:
+    """Markdown **bold** and `code` to HTML (the only inline marks reports use)."""
+    out = html.escape(text)
+    parts = out.split("**")
+    out = "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
+    parts = out.split("`")
+    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{title}</title>
+<style>
+body {{ font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 1.5em auto;
+       max-width: 70em; padding: 0 1em; color: #222; line-height: 1.4; }}
+h1 {{ font-size: 1.5em; margin-bottom: .3em; }}
+h2 {{ font-size: 1.2em; border-bottom: 1px solid #ddd; margin-top: 1.6em; }}
+table {{ border-collapse: collapse; margin: .5em 0; font-size: .9em; }}
+th, td {{ border: 1px solid #ccc; padding: .2em .6em; text-align: right; }}
+th {{ background: #f3f3f3; }}
+td:first-child, th:first-child {{ text-align: left; }}
+tr.bad td {{ background: #fde8e8; }}
+p.ok {{ background: #e8f6e8; padding: .4em .8em; border-left: 4px solid #2a2; }}
+p.bad {{ background: #fde8e8; padding: .4em .8em; border-left: 4px solid #c22; }}
+figure {{ display: inline-block; margin: .5em; vertical-align: top; }}
+figure svg {{ max-width: 100%; height: auto; }}
+figcaption {{ font-size: .85em; color: #555; }}
+code {{ background: #f5f5f5; padding: 0 .2em; }}
+</style></head>
+<body>
+{body}
+</body></html>
+"""

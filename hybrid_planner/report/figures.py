@@ -1,0 +1,171 @@
+"""Report figures with matplotlib's object API on the Agg canvas (no pyplot global state).
+
+Each function returns SVG text; the report writes it beside report.md and inlines it in
+report.html, so every figure is rendered once.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+from matplotlib import rc_context
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+STAGE_STYLE = {
+    "coarse": {"color": "#9e9e9e", "ls": "--", "lw": 1.3},
+    "convex": {"color": "#1f77b4", "ls": "-.", "lw": 1.3},
+    "refined": {"color": "#d62728", "ls": "-", "lw": 2.0},
+}
+ALGO_COLOR = {"gpso": "#d62728", "pso": "#1f77b4", "ga": "#2ca02c", "cmaes": "#9467bd",
+              "de": "#ff7f0e"}
+
+
+def _svg(fig: Figure) -> str:
+    FigureCanvasAgg(fig)
+    buf = io.StringIO()
+    # Text as text (not glyph paths) keeps the figures small; no metadata block.
+    with rc_context({"svg.fonttype": "none", "svg.hashsalt": "hybrid_planner"}):
+        fig.savefig(buf, format="svg", bbox_inches="tight",
+                    metadata={"Date": None, "Creator": None, "Format": None, "Type": None})
+    text = buf.getvalue()
+    return text[text.index("<svg"):]  # drop the XML prolog so it can be inlined
+
+
+def _figure(width: float = 6.4, height: float = 3.2) -> tuple[Figure, object]:
+    fig = Figure(figsize=(width, height), dpi=100)
+    ax = fig.add_subplot()
+    ax.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def track_map(scenario, stages, lower_bound_path=None) -> str:
+    fig = Figure(figsize=(6.4, 6.4), dpi=100)
+    ax = fig.add_subplot()
+    margin = scenario.constraints.clearance_margin
+    for t in scenario.threats:
+        ax.add_patch(Circle(t.center, t.radius, fc="#fdd" if t.kind == "radar" else "#fec",
+                            ec="#b55", lw=0.8))
+        if margin > 0:
+            ax.add_patch(Circle(t.center, t.radius + margin, fill=False, ec="#b55", lw=0.5,
+                                ls=":"))
+        ax.annotate(t.name, t.center, ha="center", va="center", fontsize=7, color="#733")
+    if lower_bound_path is not None:
+        ax.plot(*np.asarray(lower_bound_path).T, color="#2ca02c", lw=0.8, alpha=0.7,
+                label="shortest path (bound)")
+    for st in stages:
+        style = STAGE_STYLE.get(st.name, {})
+        ax.plot(*st.nodes.T, marker="o", ms=2.5, label=f"{st.name} J={st.cost:,.0f}", **style)
+    refined = stages[-1]
+    # Mark the closest approach of the final track to each threat.
+    for t in scenario.threats:
+        c = np.array(t.center)
+        p0, d = refined.nodes[:-1], np.diff(refined.nodes, axis=0)
+        tt = np.clip(((c - p0) * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0, 1)
+        q = p0 + tt[:, None] * d
+        i = int(np.argmin(np.linalg.norm(q - c, axis=1)))
+        ax.plot([c[0], q[i, 0]], [c[1], q[i, 1]], color="#555", lw=0.5, alpha=0.6)
+    ax.plot(*scenario.start, "k^", ms=8, label="S")
+    ax.plot(*scenario.goal, "k*", ms=10, label="T")
+    (x0, y0), (x1, y1) = scenario.bounds
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east, km")
+    ax.set_ylabel("y north, km")
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title(f"{scenario.name}: tracks by stage", fontsize=10)
+    return _svg(fig)
+
+
+def turn_angles(scenario, stages) -> str:
+    fig, ax = _figure()
+    for st in stages:
+        d = np.diff(st.nodes, axis=0)
+        u, v = d[:-1], d[1:]
+        ang = np.degrees(np.arctan2(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]),
+                                    (u * v).sum(1)))
+        ax.plot(np.arange(1, len(ang) + 1), ang, marker="o", ms=3, label=st.name,
+                **STAGE_STYLE.get(st.name, {}))
+    ax.axhline(scenario.constraints.max_turn_angle_deg, color="k", lw=1, label="limit")
+    ax.set_xlabel("node")
+    ax.set_ylabel("turn angle, deg")
+    ax.legend(fontsize=7)
+    return _svg(fig)
+
+
+def segment_lengths(scenario, stages) -> str:
+    fig, ax = _figure()
+    for st in stages:
+        ax.plot(np.arange(1, len(st.nodes)), np.linalg.norm(np.diff(st.nodes, axis=0), axis=1),
+                marker="o", ms=3, label=st.name, **STAGE_STYLE.get(st.name, {}))
+    ax.axhline(scenario.constraints.min_segment_length, color="k", lw=1, label="l_min")
+    ax.set_xlabel("segment")
+    ax.set_ylabel("length, km")
+    ax.legend(fontsize=7)
+    return _svg(fig)
+
+
+def clearance(scenario, stages) -> str:
+    fig, ax = _figure()
+    names = [t.name for t in scenario.threats]
+    x = np.arange(len(names))
+    width = 0.8 / max(len(stages), 1)
+    for k, st in enumerate(stages):
+        per = {}
+        for c in st.audit.checks:
+            if c.constraint == "clearance":
+                per[c.item.split(" / ", 1)[1]] = c.value
+        vals = [per.get(n, math.nan) for n in names]
+        ax.bar(x + (k - (len(stages) - 1) / 2) * width, vals, width,
+               color=STAGE_STYLE.get(st.name, {}).get("color"), label=st.name)
+    ax.axhline(scenario.constraints.clearance_margin, color="k", lw=1, label="margin")
+    ax.axhline(0, color="#b55", lw=0.6)
+    ax.set_xticks(x, names, rotation=30, ha="right", fontsize=7)
+    ax.set_ylabel("min clearance to disc, km")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.legend(fontsize=7)
+    return _svg(fig)
+
+
+def convergence(history: np.ndarray, mean_history: np.ndarray | None = None,
+                label: str = "best") -> str:
+    fig, ax = _figure()
+    gens = np.arange(1, len(history) + 1)
+    ax.plot(gens, history, color="#d62728", label=label)
+    if mean_history is not None and len(mean_history) == len(history):
+        ax.plot(gens, mean_history, color="#999", lw=0.8, label="population mean")
+    ax.set_yscale("log")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness F")
+    ax.legend(fontsize=7)
+    return _svg(fig)
+
+
+def convergence_bands(histories: dict[str, list[np.ndarray]]) -> str:
+    """Fig. 4 of the paper anew: median best-so-far per generation with the IQR band."""
+    fig, ax = _figure(6.4, 3.6)
+    for name, runs in histories.items():
+        length = min(len(h) for h in runs)
+        arr = np.array([h[:length] for h in runs])
+        gens = np.arange(1, length + 1)
+        q1, med, q3 = np.percentile(arr, [25, 50, 75], axis=0)
+        color = ALGO_COLOR.get(name)
+        ax.plot(gens, med, color=color, label=f"{name} median")
+        ax.fill_between(gens, q1, q3, color=color, alpha=0.2)
+    ax.set_yscale("log")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("best fitness F so far")
+    ax.legend(fontsize=7)
+    return _svg(fig)
+
+
+def boxplot(values: dict[str, list[float]], ylabel: str) -> str:
+    fig, ax = _figure(6.4, 3.4)
+    names = list(values)
+    ax.boxplot([values[n] for n in names], tick_labels=names)
+    ax.set_ylabel(ylabel)
+    return _svg(fig)

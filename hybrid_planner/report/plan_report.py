@@ -1,0 +1,140 @@
+"""The plan report: headline, map, stage comparison, audit per stage, figures, settings."""
+
+from __future__ import annotations
+
+import json
+import platform
+from dataclasses import asdict
+from importlib import metadata
+from pathlib import Path
+
+from ..io import write_json, write_text
+from . import figures
+from .document import Document, Figure, Heading, Para, Table
+
+PACKAGES = ("hybrid_planner", "numpy", "scipy", "shapely", "cvxpy", "clarabel", "casadi",
+            "matplotlib")
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _f(x: float | None, digits: int = 1) -> str:
+    if x is None:
+        return "–"
+    return f"{x:,.{digits}f}"
+
+
+def build(result) -> Document:
+    sc = result.scenario
+    final = result.final
+    doc = Document(f"hybrid_planner report: {sc.name} (seed {result.seed})")
+    best = min((s for s in result.stages if s.audit.passed), key=lambda s: s.cost, default=None)
+    gap = result.gap
+    verdict = ("**Flyable**: the final track passes every constraint of the audit."
+               if final.audit.passed else
+               "**Not flyable**: the final track fails the audit (see the failures below).")
+    doc.add(Para(verdict, "ok" if final.audit.passed else "bad"))
+    lb = result.lower_bound
+    doc.add(Table(["scenario", "seed", "final status", "refined J", "lower bound", "certified gap",
+                   "best passing stage", "total time"],
+                  [[sc.name, str(result.seed), final.status.value, _f(final.cost),
+                    _f(lb.cost) if lb else "–", f"{gap:.3%}" if gap is not None else "–",
+                    f"{best.name} (J {best.cost:,.1f})" if best else "none",
+                    f"{result.seconds:.2f} s"]]))
+    for note in result.notes:
+        doc.add(Para(note))
+    doc.add(Heading("Stage comparison"))
+    rows, bad = [], set()
+    for i, s in enumerate(result.stages):
+        a = s.audit
+        rows.append([s.name, _f(s.cost), _f(s.length_cost), _f(s.threat_cost), _f(s.exposure),
+                     _f(a.track_length), _f(a.min_segment_length), _f(a.max_turn_angle_deg, 2),
+                     _f(a.min_clearance, 4), "yes" if s.feasible else "no",
+                     "yes" if a.passed else "**no**", f"{s.seconds:.3f}",
+                     str(s.evaluations or s.iterations), s.status.value])
+        if not a.passed:
+            bad.add(i)
+    doc.add(Table(["stage", "J", "length part", "threat part (eq. 4)", "exact exposure",
+                   "track length", "min segment", "max turn °", "min clearance", "g(γ)=0",
+                   "audit passed", "seconds", "evals / iters", "status"], rows, bad))
+    doc.add(Para("J is the paper's cost (eqs 2–4); the threat part samples each segment at "
+                 "three points, the exact exposure integrates K/d⁴ along it. `g(γ)=0` is the "
+                 "paper's flight-constraint test; *audit passed* adds the clearance margin, "
+                 "everything checked to 1e-6 from the nodes alone."))
+    doc.add(Figure("map", figures.track_map(sc, result.stages,
+                                            lb.path if lb is not None else None),
+                   "Threat discs (dotted: clearance margin), the track of each stage, closest "
+                   "approaches of the final track (grey lines) and the bound's shortest path."))
+    if result.candidates:
+        doc.add(Heading("Candidates refined"))
+        doc.add(Table(["#", "source", "homotopy class", "coarse J", "convex J", "refined J",
+                       "refined status", "passed"],
+                      [[str(i) + (" (winner)" if i == result.winner else ""), c.source,
+                        " ".join(str(v) for v in c.signature), _f(c.coarse.cost),
+                        _f(c.convex.cost) if c.convex else "–",
+                        _f(c.refined.cost) if c.refined else "–",
+                        c.refined.status.value if c.refined else "–",
+                        "yes" if c.refined and c.refined.audit.passed else "no"]
+                       for i, c in enumerate(result.candidates)]))
+    doc.add(Heading("Constraint audit"))
+    for s in result.stages:
+        a = s.audit
+        fails = a.failures()
+        doc.add(Heading(f"{s.name}: {'passed' if a.passed else f'{len(fails)} failure(s)'}", 3))
+        if a.blind_crossings:
+            doc.add(Para("Crossings the paper's 3-point rule does not see: "
+                         + ", ".join(a.blind_crossings) + ".", "bad"))
+        doc.add(Table(["constraint", "instance", "value", "limit", "margin", "pass"],
+                      [[c.constraint, c.item, f"{c.value:.6g}", f"{c.limit:.6g}",
+                        f"{c.margin:.6g}", "yes" if c.passed else "**no**"]
+                       for c in a.checks], set(range(len(fails)))))
+    doc.add(Heading("Figures"))
+    doc.add(Figure("turns", figures.turn_angles(sc, result.stages),
+                   "Turn angle per node against the limit."),
+            Figure("segments", figures.segment_lengths(sc, result.stages),
+                   "Segment lengths against l_min."),
+            Figure("clearance", figures.clearance(sc, result.stages),
+                   "Smallest clearance to each threat disc per stage (symlog)."),
+            Figure("convergence", figures.convergence(result.search.history,
+                                                      result.search.mean_history,
+                                                      f"{result.search.algorithm} best"),
+                   "Coarse search convergence: best fitness F per generation."))
+    doc.add(Heading("Settings and versions"))
+    s = result.search
+    doc.add(Para(f"Search: {s.algorithm}, {s.evaluations} evaluations, {s.generations} "
+                 f"generations, converged (within 0.1% of its final best) at generation "
+                 f"{s.convergence_generation}; rerun with `hybrid-planner plan "
+                 f"{sc.source or 'paper'} --seed {result.seed}`."))
+    settings = result.settings
+    doc.add(Table(["setting", "value"],
+                  [[k, str(v)] for k, v in (asdict(settings.search) if settings.search
+                                            else {}).items()]
+                  + [["candidates", str(settings.candidates or sc.planner.candidates)],
+                     ["graph seed", str(settings.graph_seed)]]))
+    doc.add(Table(["package", "version"], [[k, v] for k, v in versions().items()]))
+    doc.add(Para("Scenario echo: `" + json.dumps(sc.to_dict(), default=list) + "`"))
+    return doc
+
+
+def write_plan_report(result, out_dir: str | Path) -> list[Path]:
+    """Write result.json, report.md, report.html and the figures into out_dir."""
+    from ..pipeline import result_json
+
+    out = Path(out_dir)
+    doc = build(result)
+    paths = []
+    for fig in doc.figures():
+        write_text(out / f"{fig.name}.svg", fig.svg)
+        paths.append(out / f"{fig.name}.svg")
+    write_text(out / "report.md", doc.markdown())
+    write_text(out / "report.html", doc.html())
+    write_json(out / "result.json", result_json(result))
+    return paths + [out / "report.md", out / "report.html", out / "result.json"]

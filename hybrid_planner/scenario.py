@@ -1,0 +1,374 @@
+"""Scenario files (TOML) loaded into frozen, validated objects.
+
+Validation is strict: unknown keys, wrong types, non-finite numbers and out-of-range values are
+errors, and the geometric checks (start inside a threat, an unreachable length budget, ...) run
+here, before any optimisation, so a bad file never costs a search.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+
+PAPER_SCENARIO = "paper"
+#: Coarse search algorithms a scenario may name (hybrid_planner.search.ALGORITHMS holds them).
+ALGORITHM_NAMES = ("gpso", "pso", "ga")
+
+
+@dataclass(frozen=True)
+class Threat:
+    name: str
+    """Display name, e.g. "Radar 1"."""
+    kind: str
+    """Free text: radar, artillery, ..."""
+    center: tuple[float, float]
+    """Centre c_j in km."""
+    radius: float
+    """Effective radius R_j in km."""
+    strength: float
+    """K_j of the threat index K_j / d^4."""
+
+
+@dataclass(frozen=True)
+class Constraints:
+    min_segment_length: float = 20.0
+    """l_min, km."""
+    max_turn_angle_deg: float = 60.0
+    """theta_max, degrees, in (0, 180)."""
+    max_track_length: float = 1800.0
+    """L_max, km."""
+    min_track_length: float = 0.0
+    """L_min, km (0: none)."""
+    clearance_margin: float = 1.0
+    """Every point of every segment stays at least R_j + margin from c_j."""
+
+    @property
+    def max_turn_angle(self) -> float:
+        """theta_max in radians."""
+        return math.radians(self.max_turn_angle_deg)
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    w_length: float = 1.0
+    """omega_1, weight of sum l_i^2."""
+    w_threat: float = 1.0
+    """omega_2, weight of the threat cost."""
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    segments: int = 20
+    """n, the number of track segments."""
+    algorithm: str = "gpso"
+    """Coarse search algorithm (a key of hybrid_planner.search.ALGORITHMS)."""
+    swarm: int = 200
+    """Population size."""
+    iterations: int = 250
+    """Generations; the evaluation budget is swarm x iterations."""
+    encoding: str = "lateral"
+    """'lateral' (offsets across S->T) or 'free' (2-D nodes)."""
+    candidates: int = 3
+    """How many coarse candidates of distinct homotopy classes are refined."""
+
+
+@dataclass(frozen=True)
+class Geo:
+    origin: tuple[float, float, float]
+    """Latitude, longitude (deg) and altitude (m) of the local (0, 0); x east, y north, km."""
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    min_turn_radius: float = 0.0
+    """Smallest turn radius the vehicle can fly, km (0: corners are points)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+    threats: tuple[Threat, ...]
+    constraints: Constraints = field(default_factory=Constraints)
+    cost: CostWeights = field(default_factory=CostWeights)
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+    description: str = ""
+    geo: Geo | None = None
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    source: str = ""
+    """Where it was read from (for messages); not part of the content hash."""
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data.pop("source")
+        return data
+
+    def content_hash(self) -> str:
+        """Stable hash of everything that changes a plan (used as a batch key)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, default=list)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# --- reading -----------------------------------------------------------------------------------
+
+
+class _Reader:
+    """Typed access to one TOML table that remembers where it is, for error messages."""
+
+    def __init__(self, source: str, table: dict[str, Any], prefix: str = "") -> None:
+        self.source, self.table, self.prefix = source, table, prefix
+        self.used: set[str] = set()
+
+    def path(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def fail(self, key: str, reason: str) -> InputError:
+        return InputError(self.source, self.path(key), reason)
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.table:
+            if default is ...:
+                raise self.fail(key, "is required")
+            return default
+        return self.table[key]
+
+    def number(self, key: str, default: Any = ..., *, lo: float | None = None,
+               hi: float | None = None, lo_open: bool = False, hi_open: bool = False) -> float:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"must be a number, got {type(value).__name__}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(key, f"must be finite, got {value}")
+        if lo is not None and (value < lo or (lo_open and value == lo)):
+            raise self.fail(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {value:g}")
+        if hi is not None and (value > hi or (hi_open and value == hi)):
+            raise self.fail(key, f"must be {'<' if hi_open else '<='} {hi:g}, got {value:g}")
+        return value
+
+    def integer(self, key: str, default: Any = ..., *, lo: int | None = None) -> int:
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"must be an integer, got {type(value).__name__}")
+        if lo is not None and value < lo:
+            raise self.fail(key, f"must be >= {lo}, got {value}")
+        return value
+
+    def text(self, key: str, default: Any = ..., *, choices: tuple[str, ...] = ()) -> str:
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.fail(key, f"must be a string, got {type(value).__name__}")
+        if choices and value not in choices:
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def vector(self, key: str, size: int, default: Any = ...) -> tuple[float, ...]:
+        value = self.raw(key, default)
+        if not isinstance(value, list) or len(value) != size:
+            raise self.fail(key, f"must be a list of {size} numbers")
+        out = []
+        for i, item in enumerate(value):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise self.fail(f"{key}[{i}]", f"must be a number, got {type(item).__name__}")
+            if not math.isfinite(item):
+                raise self.fail(f"{key}[{i}]", f"must be finite, got {item}")
+            out.append(float(item))
+        return tuple(out)
+
+    def table_of(self, key: str) -> _Reader | None:
+        value = self.raw(key, None)
+        if value is None:
+            return None
+        if not isinstance(value, dict):
+            raise self.fail(key, "must be a table")
+        return _Reader(self.source, value, self.path(key))
+
+    def close(self) -> None:
+        """Unknown keys are errors, not warnings: a typo must not silently fall back to a default."""
+        for key in self.table:
+            if key not in self.used:
+                raise self.fail(key, "unknown key")
+
+
+def _point(r: _Reader, key: str) -> tuple[float, float]:
+    x, y = r.vector(key, 2)
+    return (x, y)
+
+
+def _threats(r: _Reader) -> tuple[Threat, ...]:
+    items = r.raw("threats", [])
+    if not isinstance(items, list):
+        raise r.fail("threats", "must be an array of tables ([[threats]])")
+    threats = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise r.fail(f"threats[{i}]", "must be a table")
+        t = _Reader(r.source, item, f"threats[{i}]")
+        threats.append(Threat(
+            name=t.text("name", f"Threat {i + 1}"),
+            kind=t.text("kind", "threat"),
+            center=_point(t, "center"),
+            radius=t.number("radius", lo=0.0, lo_open=True),
+            strength=t.number("strength", 1.0e9, lo=0.0),
+        ))
+        t.close()
+    return tuple(threats)
+
+
+def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build and validate a Scenario from a parsed TOML document."""
+    r = _Reader(source, data)
+    name = r.text("name")
+    description = r.text("description", "")
+    start = _point(r, "start")
+    goal = _point(r, "goal")
+    b = r.raw("bounds")
+    if not isinstance(b, list) or len(b) != 2:
+        raise r.fail("bounds", "must be [[xmin, ymin], [xmax, ymax]]")
+    lo = _Reader(source, {"0": b[0], "1": b[1]}, "bounds")
+    bounds = (_point(lo, "0"), _point(lo, "1"))
+    if not (bounds[0][0] < bounds[1][0] and bounds[0][1] < bounds[1][1]):
+        raise r.fail("bounds", "the minimum corner must be below and left of the maximum corner")
+    threats = _threats(r)
+
+    constraints = Constraints()
+    if (c := r.table_of("constraints")) is not None:
+        constraints = Constraints(
+            min_segment_length=c.number("min_segment_length", Constraints.min_segment_length, lo=0.0),
+            max_turn_angle_deg=c.number("max_turn_angle_deg", Constraints.max_turn_angle_deg,
+                                        lo=0.0, hi=180.0, lo_open=True, hi_open=True),
+            max_track_length=c.number("max_track_length", Constraints.max_track_length,
+                                      lo=0.0, lo_open=True),
+            min_track_length=c.number("min_track_length", 0.0, lo=0.0),
+            clearance_margin=c.number("clearance_margin", Constraints.clearance_margin, lo=0.0),
+        )
+        c.close()
+    cost = CostWeights()
+    if (w := r.table_of("cost")) is not None:
+        cost = CostWeights(w_length=w.number("w_length", 1.0, lo=0.0),
+                           w_threat=w.number("w_threat", 1.0, lo=0.0))
+        w.close()
+        if cost.w_length == 0.0 and cost.w_threat == 0.0:
+            raise InputError(source, "cost", "w_length and w_threat cannot both be 0")
+    planner = PlannerSettings()
+    if (p := r.table_of("planner")) is not None:
+        planner = PlannerSettings(
+            segments=p.integer("segments", 20, lo=2),
+            algorithm=p.text("algorithm", "gpso", choices=ALGORITHM_NAMES),
+            swarm=p.integer("swarm", 200, lo=4),
+            iterations=p.integer("iterations", 250, lo=2),
+            encoding=p.text("encoding", "lateral", choices=("lateral", "free")),
+            candidates=p.integer("candidates", 3, lo=1),
+        )
+        p.close()
+    geo = None
+    if (g := r.table_of("geo")) is not None:
+        lat, lon, alt = g.vector("origin", 3)
+        if not -90.0 <= lat <= 90.0:
+            raise g.fail("origin[0]", f"latitude must be in [-90, 90], got {lat:g}")
+        if not -180.0 <= lon <= 180.0:
+            raise g.fail("origin[1]", f"longitude must be in [-180, 180], got {lon:g}")
+        geo = Geo(origin=(lat, lon, alt))
+        g.close()
+    vehicle = Vehicle()
+    if (v := r.table_of("vehicle")) is not None:
+        vehicle = Vehicle(min_turn_radius=v.number("min_turn_radius", 0.0, lo=0.0))
+        v.close()
+    r.close()
+
+    scenario = Scenario(name=name, description=description, start=start, goal=goal,
+                        bounds=bounds, threats=threats, constraints=constraints, cost=cost,
+                        planner=planner, geo=geo, vehicle=vehicle, source=source)
+    check_geometry(scenario)
+    return scenario
+
+
+def check_geometry(s: Scenario) -> None:
+    """Reject scenarios that no track can satisfy, before any search is spent on them."""
+    src = s.source
+    (x0, y0), (x1, y1) = s.bounds
+    for key, (px, py) in (("start", s.start), ("goal", s.goal)):
+        if not (x0 <= px <= x1 and y0 <= py <= y1):
+            raise InputError(src, key, f"({px:g}, {py:g}) lies outside the bounds")
+        for i, t in enumerate(s.threats):
+            d = math.dist((px, py), t.center)
+            if d < t.radius + s.constraints.clearance_margin:
+                raise InputError(src, key, f"lies inside threats[{i}] ({t.name}) with its "
+                                 f"clearance margin: distance {d:g} < {t.radius + s.constraints.clearance_margin:g}")
+    direct = math.dist(s.start, s.goal)
+    if direct == 0.0:
+        raise InputError(src, "goal", "equals start")
+    c = s.constraints
+    if c.max_track_length < direct:
+        raise InputError(src, "constraints.max_track_length",
+                         f"{c.max_track_length:g} is below the straight-line distance {direct:g}")
+    n = s.planner.segments
+    if n * c.min_segment_length > c.max_track_length:
+        raise InputError(src, "constraints.min_segment_length",
+                         f"segments x min_segment_length = {n * c.min_segment_length:g} exceeds "
+                         f"max_track_length {c.max_track_length:g}")
+    if c.min_track_length > c.max_track_length:
+        raise InputError(src, "constraints.min_track_length",
+                         f"{c.min_track_length:g} exceeds max_track_length {c.max_track_length:g}")
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Read a scenario file; with no path, the embedded paper scenario."""
+    if path is None or str(path) == PAPER_SCENARIO:
+        text = resources.files("hybrid_planner").joinpath("data/paper.toml").read_text()
+        return parse_scenario(tomllib.loads(text), "paper.toml")
+    p = Path(path)
+    source = str(p)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(source, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(source, "", f"cannot be read ({exc.__class__.__name__})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(source, "", f"is not valid TOML: {exc}") from None
+    return parse_scenario(data, source)
+
+
+def scenario_to_toml(s: Scenario) -> str:
+    """Write a scenario back in the file format (used by `generate`)."""
+    def vec(v: Any) -> str:
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+    lines = [f"name = {json.dumps(s.name)}", f"description = {json.dumps(s.description)}",
+             f"start = {vec(s.start)}", f"goal = {vec(s.goal)}",
+             f"bounds = [{vec(s.bounds[0])}, {vec(s.bounds[1])}]", ""]
+    for t in s.threats:
+        lines += ["[[threats]]", f"name = {json.dumps(t.name)}", f"kind = {json.dumps(t.kind)}",
+                  f"center = {vec(t.center)}", f"radius = {float(t.radius)!r}",
+                  f"strength = {float(t.strength)!r}", ""]
+    c = s.constraints
+    lines += ["[constraints]", f"min_segment_length = {c.min_segment_length!r}",
+              f"max_turn_angle_deg = {c.max_turn_angle_deg!r}",
+              f"max_track_length = {c.max_track_length!r}"]
+    if c.min_track_length:
+        lines.append(f"min_track_length = {c.min_track_length!r}")
+    lines += [f"clearance_margin = {c.clearance_margin!r}", "",
+              "[cost]", f"w_length = {s.cost.w_length!r}", f"w_threat = {s.cost.w_threat!r}", "",
+              "[planner]", f"segments = {s.planner.segments}", ""]
+    if s.geo is not None:
+        lines += ["[geo]", f"origin = {vec(s.geo.origin)}", ""]
+    if s.vehicle.min_turn_radius:
+        lines += ["[vehicle]", f"min_turn_radius = {s.vehicle.min_turn_radius!r}", ""]
+    return "\n".join(lines)

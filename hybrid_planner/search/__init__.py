@@ -1,0 +1,48 @@
+"""Coarse global searches behind one front door, `run_search`.
+
+Every algorithm is an `Optimizer`: (problem, settings, rng) -> SearchResult, registered in
+ALGORITHMS. Peers (CMA-ES, differential evolution) live in `peers` and are registered there
+only when their optional packages import.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..scenario import Scenario
+from .common import Optimizer, Problem, SearchResult, SearchSettings, convergence_generation
+from .ga import ga
+from .swarm import gpso, pso
+
+ALGORITHMS: dict[str, Optimizer] = {"gpso": gpso, "pso": pso, "ga": ga}
+
+
+def optimizer(name: str) -> Optimizer:
+    if name in ALGORITHMS:
+        return ALGORITHMS[name]
+    from . import peers  # optional extras: imported only when asked for
+
+    if name in peers.PEERS:
+        return peers.PEERS[name]
+    known = ", ".join([*ALGORITHMS, *peers.PEERS])
+    raise KeyError(f"unknown algorithm {name!r} (known: {known})")
+
+
+def settings_for(scenario: Scenario, **overrides: object) -> SearchSettings:
+    p = scenario.planner
+    return SearchSettings(swarm=p.swarm, iterations=p.iterations).replace(**overrides)
+
+
+def run_search(scenario: Scenario, algorithm: str | None = None, seed: int = 1,
+               settings: SearchSettings | None = None, encoding: str | None = None) -> SearchResult:
+    """Run one coarse search on a scenario; the seed fixes every random draw."""
+    from ..track import make_encoding
+
+    name = algorithm or scenario.planner.algorithm
+    problem = Problem(scenario, make_encoding(scenario, encoding))
+    rng = np.random.default_rng(seed)
+    return optimizer(name)(problem, settings or settings_for(scenario), rng)
+
+
+__all__ = ["ALGORITHMS", "Optimizer", "Problem", "SearchResult", "SearchSettings",
+           "convergence_generation", "optimizer", "run_search", "settings_for"]

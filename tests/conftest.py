@@ -1,0 +1,28 @@
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper.toml"
+
+
+@pytest.fixture(scope="session")
+def paper():
+    from hybrid_planner.scenario import load_scenario
+
+    return load_scenario(PAPER)
+
+
+def small_scenario_text(**over) -> str:
+    """A minimal valid scenario (one threat between S and T) for edits in tests."""
+    base = {
+        "threat": '[[threats]]\nname = "A"\nkind = "radar"\ncenter = [50.0, 0.0]\nradius = 10.0\nstrength = 1.0e9\n',
+        "constraints": "[constraints]\nmin_segment_length = 2.0\nmax_turn_angle_deg = 60.0\nmax_track_length = 200.0\nclearance_margin = 1.0\n",
+        "planner": "[planner]\nsegments = 10\nswarm = 30\niterations = 30\n",
+        "head": 'name = "small"\nstart = [0.0, 0.0]\ngoal = [100.0, 0.0]\nbounds = [[-10.0, -60.0], [110.0, 60.0]]\n',
+    }
+    base.update(over)
+    return base["head"] + "\n" + base["threat"] + "\n" + base["constraints"] + "\n" + base["planner"]

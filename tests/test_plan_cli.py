@@ -1,0 +1,83 @@
+"""End to end: `plan` on the paper scenario writes result.json (SPEC §3) and the reports."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hybrid_planner.audit import audit_track
+from hybrid_planner.cost import CostModel
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan")
+    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", "--out", str(out),
+                           "--seed", "3"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads((out / "result.json").read_text())
+
+
+def test_result_json_contract(planned, paper):
+    out, data = planned
+    assert data["scenario"] == "paper" and data["seed"] == 3
+    assert [s["name"] for s in data["stages"]] == ["coarse", "convex", "refined"]
+    model = CostModel.from_scenario(paper)
+    for st in data["stages"]:
+        nodes = np.array(st["nodes"])
+        assert nodes.shape == (paper.planner.segments + 1, 2)
+        assert tuple(nodes[0]) == paper.start and tuple(nodes[-1]) == paper.goal
+        # The cost written is the paper's J of the nodes written, recomputed here.
+        assert st["cost"] == pytest.approx(model.cost(nodes)[0], rel=1e-12)
+        audit = audit_track(paper, nodes)
+        assert st["audit"]["passed"] == audit.passed
+        assert st["audit"]["min_clearance"] == pytest.approx(audit.min_clearance)
+        assert st["feasible"] == audit.flight_ok
+        assert st["seconds"] >= 0
+        for key in ("min_segment_length", "max_turn_angle_deg", "track_length"):
+            assert key in st["audit"]
+    refined = data["stages"][-1]
+    assert refined["audit"]["passed"]
+    assert data["lower_bound"] <= refined["cost"]
+    assert 0 <= data["gap"] < 0.01
+
+
+def test_reports_written(planned):
+    out, _ = planned
+    for name in ("report.md", "report.html", "map.svg", "turns.svg", "segments.svg",
+                 "clearance.svg", "convergence.svg"):
+        assert (out / name).stat().st_size > 0, name
+    html = (out / "report.html").read_text()
+    assert html.count("<svg") >= 5
+    # Self-contained: nothing is fetched (namespace URIs inside SVG are not fetches).
+    for ref in ("<script", 'src="http', "href=\"http", "@import", "url(http", "<link"):
+        assert ref not in html, ref
+    md = (out / "report.md").read_text()
+    assert "Stage comparison" in md and "Constraint audit" in md and "map.svg" in md
+
+
+def test_audit_command_exit_status(planned, tmp_path):
+    out, data = planned
+    ok = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json")],
+                        capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert "audit PASSED" in ok.stdout
+    # A track straight through the threats fails: exit 1, and the audit files are written.
+    csv = tmp_path / "straight.csv"
+    csv.write_text("x,y\n" + "\n".join(f"{x},{x}" for x in np.linspace(5, 1023, 21)) + "\n")
+    bad = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(csv), "--out",
+                          str(tmp_path / "a")], capture_output=True, text=True)
+    assert bad.returncode == 1
+    assert "FAILED" in bad.stdout
+    assert json.loads((tmp_path / "a" / "audit.json").read_text())["passed"] is False
+
+
+def test_audit_bad_track_file(tmp_path):
+    csv = tmp_path / "t.csv"
+    csv.write_text("x,y\n1,2\nthree,4\n")
+    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(csv)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "row 2" in proc.stderr

@@ -1,0 +1,101 @@
+"""Scenario files: the paper scenario loads; every class of bad input is one clear error."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hybrid_planner.errors import InputError
+from hybrid_planner.scenario import load_scenario, parse_scenario, scenario_to_toml
+
+from conftest import PAPER, ROOT, small_scenario_text
+
+import tomllib
+
+
+def test_paper_scenario_matches_spec(paper):
+    assert paper.start == (5.0, 5.0) and paper.goal == (1023.0, 1023.0)
+    assert len(paper.threats) == 8
+    assert paper.threats[1].name == "Artillery 1" and paper.threats[1].center == (310.0, 565.0)
+    assert [t.radius for t in paper.threats] == [75, 60, 107, 105, 40, 66, 100, 62]
+    assert paper.constraints.max_turn_angle_deg == 60.0
+    assert paper.planner.segments == 20
+
+
+def test_embedded_default_is_the_scenarios_file():
+    packaged = ROOT / "hybrid_planner" / "data" / "paper.toml"
+    assert packaged.read_text() == PAPER.read_text()
+    assert load_scenario(None).to_dict() == load_scenario(PAPER).to_dict()
+
+
+def test_round_trip_through_toml(paper):
+    again = parse_scenario(tomllib.loads(scenario_to_toml(paper)), "x")
+    assert again.to_dict() == paper.to_dict()
+    assert again.content_hash() == paper.content_hash()
+
+
+def _error(text: str) -> InputError:
+    with pytest.raises(InputError) as info:
+        parse_scenario(tomllib.loads(text), "bad.toml")
+    return info.value
+
+
+BAD = [
+    # (edit, expected field, words in the reason)
+    ({"head": small_scenario_text()[:0] + 'name = "s"\nstart = [0.0, 0.0]\ngoal = [100.0, 0.0]\nbounds = [[-10.0, -60.0], [110.0, 60.0]]\ncolour = "red"\n'},
+     "colour", "unknown key"),
+    ({"threat": '[[threats]]\ncenter = [50.0, 0.0]\nradius = -1.0\n'}, "threats[0].radius", "> 0"),
+    ({"threat": '[[threats]]\ncenter = [50.0, 0.0]\nradius = "big"\n'}, "threats[0].radius", "number"),
+    ({"threat": '[[threats]]\ncenter = [50.0, nan]\nradius = 5.0\n'}, "threats[0].center[1]", "finite"),
+    ({"threat": '[[threats]]\ncenter = [50.0, 0.0]\nradius = inf\n'}, "threats[0].radius", "finite"),
+    ({"threat": '[[threats]]\ncenter = [50.0, 0.0]\nradius = 5.0\nspeed = 3\n'}, "threats[0].speed", "unknown key"),
+    ({"planner": "[planner]\nsegments = 1\n"}, "planner.segments", ">= 2"),
+    ({"planner": "[planner]\nsegments = 2.5\n"}, "planner.segments", "integer"),
+    ({"constraints": "[constraints]\nmax_turn_angle_deg = 180.0\n"}, "constraints.max_turn_angle_deg", "< 180"),
+    ({"constraints": "[constraints]\nmax_turn_angle_deg = 0.0\n"}, "constraints.max_turn_angle_deg", "> 0"),
+    ({"threat": '[[threats]]\ncenter = [0.5, 0.0]\nradius = 5.0\n'}, "start", "inside threats[0]"),
+    ({"threat": '[[threats]]\ncenter = [100.0, 0.5]\nradius = 0.8\n'}, "goal", "inside threats[0]"),
+    ({"head": 'name = "s"\nstart = [0.0, 0.0]\ngoal = [500.0, 0.0]\nbounds = [[-10.0, -60.0], [110.0, 60.0]]\n'}, "goal", "outside the bounds"),
+    ({"head": 'name = "s"\nstart = [5.0, 0.0]\ngoal = [5.0, 0.0]\nbounds = [[-10.0, -60.0], [110.0, 60.0]]\n'}, "goal", "equals start"),
+    ({"constraints": "[constraints]\nmax_track_length = 90.0\n"}, "constraints.max_track_length", "straight-line"),
+    ({"constraints": "[constraints]\nmin_segment_length = 30.0\nmax_track_length = 200.0\n"}, "constraints.min_segment_length", "exceeds"),
+    ({"head": 'name = "s"\nstart = [0.0, 0.0]\ngoal = [100.0, 0.0]\nbounds = [[110.0, 60.0], [-10.0, -60.0]]\n'}, "bounds", "minimum corner"),
+    ({"planner": '[planner]\nalgorithm = "sa"\n'}, "planner.algorithm", "one of"),
+]
+
+
+@pytest.mark.parametrize("edit,field,words", BAD)
+def test_bad_input_names_field_and_reason(edit, field, words):
+    err = _error(small_scenario_text(**edit))
+    assert err.source == "bad.toml"
+    assert err.field == field
+    assert words in err.reason
+
+
+def test_missing_required_field():
+    err = _error('name = "s"\nstart = [0.0, 0.0]\nbounds = [[0.0, 0.0], [1.0, 1.0]]\n')
+    assert err.field == "goal" and "required" in err.reason
+
+
+def test_not_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "x.toml"
+    bad.write_text("name = [unclosed\n")
+    with pytest.raises(InputError, match="not valid TOML"):
+        load_scenario(bad)
+    with pytest.raises(InputError, match="no such file"):
+        load_scenario(tmp_path / "missing.toml")
+
+
+def test_cli_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(small_scenario_text(threat='[[threats]]\ncenter = [50.0, 0.0]\nradius = -3.0\n'))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(bad), "--out", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert str(bad) in lines[0] and "threats[0].radius" in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
