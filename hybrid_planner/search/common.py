@@ -51,8 +51,13 @@ class SearchSettings:
     """GA per-gene mutation probability (default 1/dimension)."""
     elite: int = 2
     """GA individuals carried over unchanged."""
+    init: str = "smooth"
+    """Random initial generations: 'uniform' in the box, or 'smooth' (random low-frequency
+    offset curves: random tracks that do not zigzag; every algorithm uses the same)."""
 
     def __post_init__(self) -> None:
+        if self.init not in ("uniform", "smooth"):
+            raise ValueError(f"init must be 'uniform' or 'smooth', got {self.init!r}")
         if self.update not in ("printed", "standard"):
             raise ValueError(f"update must be 'printed' or 'standard', got {self.update!r}")
         if self.swarm < 4 or self.iterations < 2:
@@ -90,8 +95,25 @@ class Problem:
     def clip(self, x: np.ndarray) -> np.ndarray:
         return np.clip(x, self.lower, self.upper)
 
-    def random(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        return rng.uniform(self.lower, self.upper, size=(count, self.dimension))
+    def random(self, rng: np.random.Generator, count: int, kind: str = "uniform") -> np.ndarray:
+        """Random decision vectors inside the box.
+
+        'smooth' draws each coordinate sequence as sum_k a_k sin(k pi t), k = 1..3, with
+        a_k uniform in +-half-range/k around the box centre: random tracks whose turns are
+        moderate, so a random generation is not almost all infeasible zigzags.
+        """
+        if kind == "uniform":
+            return rng.uniform(self.lower, self.upper, size=(count, self.dimension))
+        mid, half = (self.lower + self.upper) / 2, (self.upper - self.lower) / 2
+        half = np.where(np.isfinite(half), half, 1.0)
+        per_node = self.encoding.segments - 1
+        comps = self.dimension // per_node
+        t = np.arange(1, per_node + 1) / (per_node + 1)
+        modes = np.arange(1, 4)
+        amp = rng.uniform(-1, 1, size=(count, comps, len(modes))) / modes
+        curve = np.einsum("pck,kn->pnc", amp, np.sin(np.pi * np.outer(modes, t)))
+        x = mid + curve.reshape(count, -1) * half
+        return self.clip(x)
 
 
 @dataclass(frozen=True, eq=False)

@@ -46,7 +46,7 @@ def ga(problem: Problem, settings: SearchSettings, rng: np.random.Generator) -> 
     rate = s.mutation_rate if s.mutation_rate is not None else 1.0 / problem.dimension
     n_children = s.swarm - s.elite
     n_children += n_children % 2
-    pop = problem.random(rng, s.swarm)
+    pop = problem.random(rng, s.swarm, s.init)
     f = problem.fitness(pop)
     history = [float(f.min())]
     mean_history = [float(f.mean())]

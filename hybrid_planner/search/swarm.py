@@ -52,7 +52,7 @@ def run_swarm(problem: Problem, settings: SearchSettings, rng: np.random.Generat
     k_max = s.iterations
 
     def new_generation() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        x = problem.random(rng, s.swarm)
+        x = problem.random(rng, s.swarm, s.init)
         v = rng.uniform(-vmax, vmax, size=x.shape)
         return x, v, problem.fitness(x)
 
