@@ -199,6 +199,10 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     nlp_total = sum(c.refined.seconds for c in candidates)
     convex = _with(win.convex, seconds=convex_total)
     refined = _with(win.refined, seconds=nlp_total)
+    if rank(refined)[0] == 0 and rank(convex)[0] == 0 and convex.cost < refined.cost:
+        # Ipopt converged to a worse local optimum than its start: keep the start.
+        refined = _with(convex, name="refined", status=refined.status, seconds=nlp_total,
+                        message="NLP did not improve on the convex track: kept it")
     if rank(refined)[0] != 0:
         best_earlier = min((convex, coarse), key=rank)
         reason = (f"NLP stage {refined.status.value}"

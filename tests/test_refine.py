@@ -1,0 +1,134 @@
+"""Refinement: the audit as certificate, monotone stages, analytic optimum, the lower bound."""
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from hybrid_planner.audit import audit_track
+from hybrid_planner.cost import CostModel
+from hybrid_planner.generate import certify, generate, random_scenario
+from hybrid_planner.pipeline import PlanSettings, plan, resample
+from hybrid_planner.refine.bound import lower_bound, shortest_path
+from hybrid_planner.refine.common import RefineProblem
+from hybrid_planner.refine.convex import refine_convex
+from hybrid_planner.refine.nlp import NlpSettings, refine_nlp
+from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat
+from hybrid_planner.search import SearchSettings
+from hybrid_planner.status import Status
+
+FAST = SearchSettings(swarm=60, iterations=60)
+
+
+def one_disc(n=40, a=100.0, r=30.0, margin=1.0):
+    return Scenario(name="disc", start=(-a, 0.0), goal=(a, 0.0),
+                    bounds=((-2 * a, -2 * a), (2 * a, 2 * a)),
+                    threats=(Threat("D", "radar", (0.0, 0.0), r, 1e9),),
+                    constraints=Constraints(min_segment_length=1.0, max_turn_angle_deg=60.0,
+                                            max_track_length=4 * a, clearance_margin=margin),
+                    planner=PlannerSettings(segments=n))
+
+
+def hugging_length(a, rho):
+    phi = math.acos(rho / a)
+    return 2 * math.sqrt(a * a - rho * rho) + rho * (math.pi - 2 * phi)
+
+
+def test_lower_bound_one_disc_is_tangent_arc_tangent():
+    s = one_disc()
+    lb = lower_bound(s)
+    # The bound shrinks the inflated radius by 1e-6 so tracks passing within tolerance count.
+    assert lb.length == pytest.approx(hugging_length(100.0, 31.0 - 1e-6), rel=1e-12)
+    assert lb.cost == pytest.approx(lb.length ** 2 / 40)
+    # The polyline drawn is the same path (arcs sampled: a little shorter, inscribed).
+    assert shapely.LineString(lb.path).length == pytest.approx(lb.length, rel=1e-3)
+
+
+def test_lower_bound_two_overlapping_discs_goes_around_both():
+    # Two overlapping discs on the axis: the path cannot slip through their waist. By hand:
+    # tangent from 85 km off each centre, a short arc to the bottom, the 30 km common tangent.
+    L, path = shortest_path([-100, 0], [100, 0], np.array([[-15.0, 0.0], [15.0, 0.0]]), np.array([20.0, 20.0]))
+    tangent = math.sqrt(85 ** 2 - 20 ** 2)
+    arc = 20 * (math.pi / 2 - math.acos(20 / 85))
+    assert L == pytest.approx(2 * (tangent + arc) + 30, rel=1e-12)
+    for c in ([-15.0, 0.0], [15.0, 0.0]):
+        assert np.linalg.norm(path - c, axis=1).min() >= 20 - 1e-9
+
+
+def test_refined_one_disc_approaches_the_analytic_optimum():
+    s = one_disc(n=40)
+    r = plan(s, seed=1, settings=PlanSettings(search=FAST))
+    fin = r.final
+    assert fin.audit.passed
+    L_star = hugging_length(100.0, 31.0)
+    # A 40-segment polygon around the arc is a little longer than the smooth optimum.
+    assert L_star - 1e-6 <= fin.audit.track_length <= L_star * 1.002
+    assert r.lower_bound.cost <= fin.cost <= r.lower_bound.cost * 1.005
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_paper_plan_is_certified(paper, seed):
+    r = plan(paper, seed, PlanSettings(search=FAST))
+    fin = r.final
+    assert fin.audit.passed, fin.audit.failures()
+    assert fin.status.has_solution
+    assert r.lower_bound.cost <= fin.cost
+    assert r.gap < 0.01
+    conv = r.stage("convex")
+    if conv.audit.passed:
+        assert fin.cost <= conv.cost + 1e-9
+
+
+def test_convex_never_worse_than_a_passing_input_and_nlp_never_worse_than_convex():
+    for s in generate(3, seed=21, certified=False):
+        track = certify(s)
+        if track is None:
+            continue
+        problem = RefineProblem.from_scenario(s)
+        model = CostModel.from_scenario(s)
+        # A passing but poor start: the certificate pushed sideways where that stays clear.
+        cv = refine_convex(problem, track)
+        assert audit_track(s, cv.nodes).passed
+        assert model.cost(cv.nodes)[0] <= model.cost(track)[0] * (1 + 1e-9)
+        nl = refine_nlp(problem, cv.nodes)
+        if nl.status.has_solution:
+            assert audit_track(s, nl.nodes).passed
+            assert model.cost(nl.nodes)[0] <= model.cost(cv.nodes)[0] * (1 + 1e-7)
+
+
+def test_convex_stage_repairs_an_infeasible_start(paper):
+    # Straight through the threats, with a node pattern that breaks nothing else.
+    nodes = np.linspace(paper.start, paper.goal, paper.planner.segments + 1)
+    assert not audit_track(paper, nodes).passed
+    cv = refine_convex(RefineProblem.from_scenario(paper), nodes)
+    assert audit_track(paper, cv.nodes).passed
+
+
+def test_ipopt_failure_falls_back_and_says_so(paper):
+    r = plan(paper, 1, PlanSettings(search=FAST, nlp=NlpSettings(max_iter=1)))
+    fin = r.final
+    assert fin.status in (Status.FALLBACK, Status.ACCEPTABLE, Status.OPTIMAL)
+    if fin.status is Status.FALLBACK:
+        assert "carries the" in fin.message and any("fell back" in n for n in r.notes)
+        assert fin.audit.passed
+        assert np.array_equal(fin.nodes, r.stage("convex").nodes)
+    # With one Ipopt iteration every candidate's NLP stops on its cap.
+    assert all(c.refined.status is Status.ITERATION_LIMIT for c in r.candidates)
+    assert fin.status is Status.FALLBACK
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 100_000))
+def test_lower_bound_never_above_a_passing_track(seed):
+    rng = np.random.default_rng(seed)
+    s = random_scenario(rng, "prop")
+    track = certify(s)
+    if track is None:
+        return
+    assert audit_track(s, track).passed
+    lb = lower_bound(s)
+    J = CostModel.from_scenario(s).cost(track)[0]
+    assert lb.cost <= J * (1 + 1e-12)
+    assert lb.length <= audit_track(s, track).track_length + 1e-6
