@@ -169,3 +169,12 @@ def boxplot(values: dict[str, list[float]], ylabel: str) -> str:
     ax.boxplot([values[n] for n in names], tick_labels=names)
     ax.set_ylabel(ylabel)
     return _svg(fig)
+
+
+def bars(values: dict[str, list[float]], ylabel: str) -> str:
+    fig, ax = _figure(6.4, 3.0)
+    names = list(values)
+    ax.bar(names, [values[n][0] for n in names], color=[ALGO_COLOR.get(n, "#777") for n in names])
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, 1.05)
+    return _svg(fig)
