@@ -45,6 +45,8 @@ class Audit:
     """The paper's g(gamma) = 0: every flight constraint holds (clearance aside)."""
     passed: bool
     """Every flight constraint and the clearance margin hold, within TOLERANCE."""
+    flyable: bool
+    """passed, and (with a vehicle turn radius) every corner fits and its fillet clears."""
     blind_crossings: tuple[str, ...]
     """Segment/threat pairs that cross a disc while the paper's 3-point rule sees no threat."""
 
@@ -60,7 +62,7 @@ class Audit:
 
     def to_dict(self) -> dict:
         out = self.summary()
-        out.update(flight_ok=self.flight_ok, blind_crossings=list(self.blind_crossings),
+        out.update(flight_ok=self.flight_ok, flyable=self.flyable, blind_crossings=list(self.blind_crossings),
                    checks=[asdict(c) for c in self.checks])
         return out
 
@@ -121,12 +123,37 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
             add("clearance", f"segment {i + 1} / {t.name}", clearance[i, j],
                 c.clearance_margin, clearance[i, j] - c.clearance_margin, tolerance)
         blind = _blind_crossings(scenario, nodes, segs, clearance)
-    checks.sort(key=lambda ch: (ch.passed, ch.margin))
     passed = all(ch.passed for ch in checks)
+    if scenario.vehicle.min_turn_radius > 0:
+        _corner_checks(scenario, nodes, lengths, add, tolerance)
+    flyable = all(ch.passed for ch in checks)
+    checks.sort(key=lambda ch: (ch.passed, ch.margin))
     return Audit(checks=tuple(checks), min_segment_length=float(lengths.min()),
                  max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
                  track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,
-                 passed=passed, blind_crossings=tuple(blind))
+                 passed=passed, flyable=flyable, blind_crossings=tuple(blind))
+
+
+def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, add,
+                   tolerance: float) -> None:
+    """Turn-radius checks: cuts fit in each segment, and each fillet clears every threat."""
+    from .corners import arc_distance, fillets
+
+    r = scenario.vehicle.min_turn_radius
+    fs = fillets(nodes, r)
+    cuts = np.zeros(len(nodes))
+    for f in fs:
+        cuts[f.node] = f.cut
+    for i, length in enumerate(lengths, start=1):
+        need = cuts[i - 1] + cuts[i]
+        add("corner_fit", f"segment {i}", need, length, length - need, tolerance)
+    margin = scenario.constraints.clearance_margin
+    for f in fs:
+        if f.center is None or not scenario.threats:
+            continue
+        gaps = [(arc_distance(f, np.array(t.center)) - t.radius, t) for t in scenario.threats]
+        gap, t = min(gaps, key=lambda g: g[0])
+        add("fillet_clearance", f"node {f.node} / {t.name}", gap, margin, gap - margin, tolerance)
 
 
 def _blind_crossings(scenario: Scenario, nodes: np.ndarray, segs: np.ndarray,

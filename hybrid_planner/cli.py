@@ -70,8 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     audit = sub.add_parser("audit", help="audit a track against a scenario (exit 1 on failure)")
     audit.add_argument("track", help="result.json, or nodes as CSV (x,y) or GeoJSON")
     audit.add_argument("--scenario", default=None,
-                       help="scenario TOML (default: the paper scenario, or the one named "
-                            "in result.json when it is the paper)")
+                       help="scenario TOML (default: the one a result.json was planned on; "
+                            "the paper scenario for CSV/GeoJSON)")
     audit.add_argument("--stage", default="refined", help="stage of a result.json")
     audit.add_argument("--out", default=None, help="write audit.json and audit.md here")
 
@@ -131,11 +131,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _cmd_audit(args: argparse.Namespace) -> int:
     from .audit import audit_track
     from .io import write_json, write_text
-    from .scenario import load_scenario
+    from .scenario import load_scenario, scenario_from_result
     from .trackio import read_track
 
-    nodes, scenario_hint = read_track(args.track, args.stage)
-    scenario = load_scenario(args.scenario or scenario_hint)
+    nodes, result = read_track(args.track, args.stage)
+    if args.scenario or result is None:
+        scenario = load_scenario(args.scenario)
+    else:
+        scenario = scenario_from_result(result, args.track)
     import numpy as np
 
     if not (np.allclose(nodes[0], scenario.start, atol=1e-6)
@@ -147,7 +150,8 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     for c in audit.checks:
         lines.append(f"{c.constraint:<20} {c.item:<28} {c.value:>12.6g} {c.limit:>10.6g} "
                      f"{c.margin:>12.6g}  {'yes' if c.passed else 'NO'}")
-    verdict = "PASSED" if audit.passed else f"FAILED ({len(audit.failures())} failures)"
+    ok = audit.flyable  # with a vehicle turn radius, the corner checks count too
+    verdict = "PASSED" if ok else f"FAILED ({len(audit.failures())} failures)"
     lines.append(f"audit {verdict}: min segment {audit.min_segment_length:.3f} km, max turn "
                  f"{audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} km, "
                  f"min clearance {audit.min_clearance:.4f} km")
@@ -158,7 +162,7 @@ def _cmd_audit(args: argparse.Namespace) -> int:
         md += [f"| {c.constraint} | {c.item} | {c.value:.6g} | {c.limit:.6g} | {c.margin:.6g} | "
                f"{'yes' if c.passed else '**no**'} |" for c in audit.checks]
         write_text(Path(args.out) / "audit.md", f"# Audit: {verdict}\n\n" + "\n".join(md) + "\n")
-    return 0 if audit.passed else 1
+    return 0 if ok else 1
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:

@@ -262,5 +262,6 @@ def result_json(result: PlanResult) -> dict:
         "winner": result.winner,
         "notes": list(result.notes),
         "scenario_hash": result.scenario.content_hash(),
+        "scenario_definition": result.scenario.to_dict(),
         "version": __version__,
     }

@@ -346,6 +346,17 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     return parse_scenario(data, source)
 
 
+def scenario_from_result(data: dict[str, Any], source: str) -> Scenario:
+    """The scenario a result.json was planned on (it carries its definition)."""
+    definition = data.get("scenario_definition")
+    if isinstance(definition, dict):
+        clean = {k: v for k, v in definition.items() if v is not None}
+        return parse_scenario(json.loads(json.dumps(clean)), f"{source} (scenario_definition)")
+    if data.get("scenario") == PAPER_SCENARIO:
+        return load_scenario(None)
+    raise InputError(source, "scenario_definition", "is missing: pass --scenario FILE")
+
+
 def scenario_to_toml(s: Scenario) -> str:
     """Write a scenario back in the file format (used by `generate`)."""
     def vec(v: Any) -> str:

@@ -48,8 +48,8 @@ def stage_nodes(data: dict, source: str, stage: str) -> np.ndarray:
     raise InputError(source, "stages", f"has no stage {stage!r} (has {', '.join(map(str, names))})")
 
 
-def read_track(path: str | Path, stage: str = "refined") -> tuple[np.ndarray, str | None]:
-    """Nodes (km) and, for a result.json of the paper scenario, the scenario to use."""
+def read_track(path: str | Path, stage: str = "refined") -> tuple[np.ndarray, dict | None]:
+    """Nodes (km) and, for a result.json, the document (it names its scenario)."""
     source = str(path)
     p = Path(path)
     suffix = p.suffix.lower()
@@ -69,8 +69,7 @@ def read_track(path: str | Path, stage: str = "refined") -> tuple[np.ndarray, st
     data = read_result(path)
     if data.get("type") in ("FeatureCollection", "Feature", "LineString"):
         return _geojson_nodes(data, source), None
-    hint = "paper" if data.get("scenario") == "paper" else None
-    return stage_nodes(data, source, stage), hint
+    return stage_nodes(data, source, stage), data
 
 
 def _is_number(text: str) -> bool:

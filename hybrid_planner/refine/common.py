@@ -47,6 +47,8 @@ class RefineProblem:
     max_length: float
     min_length: float
     w_length: float
+    turn_radius: float = 0.0
+    """Vehicle turn radius, km (0: corners are points); the NLP then fits the fillets."""
 
     @classmethod
     def from_scenario(cls, s: Scenario) -> RefineProblem:
@@ -63,6 +65,7 @@ class RefineProblem:
             max_length=c.max_track_length - INFLATE_KM,
             min_length=c.min_track_length + INFLATE_KM if c.min_track_length > 0 else 0.0,
             w_length=s.cost.w_length,
+            turn_radius=s.vehicle.min_turn_radius + (INFLATE_KM if s.vehicle.min_turn_radius else 0.0),
         )
 
     def to_unit(self, x: np.ndarray) -> np.ndarray:

@@ -37,17 +37,18 @@ class NlpSettings:
 class _Solver:
     """nlpsol for n segments and k slots per segment, with its constraint bounds."""
 
-    def __init__(self, n: int, k: int, settings: NlpSettings) -> None:
+    def __init__(self, n: int, k: int, settings: NlpSettings, corners: bool) -> None:
         self.n, self.k = n, k
         nz = 2 * (n - 1) + 2 * n * k
         x = ca.SX.sym("x", nz)
-        # parameters: goal(2), centers(n*k*2), radii(n*k), cos theta, lmin^2, lmax, ltot_min
-        npar = 2 + 3 * n * k + 4
+        # parameters: goal(2), centers(n*k*2), radii(n*k), cos theta, lmin^2, lmax, ltot_min,
+        # turn radius
+        npar = 2 + 3 * n * k + 5
         p = ca.SX.sym("p", npar)
         goal = p[0:2]
         cen = ca.reshape(p[2:2 + 2 * n * k], 2, n * k)
         rad = p[2 + 2 * n * k:2 + 3 * n * k]
-        cos_t, lmin2, lmax, ltot_min = (p[2 + 3 * n * k + i] for i in range(4))
+        cos_t, lmin2, lmax, ltot_min, radius = (p[2 + 3 * n * k + i] for i in range(5))
         inner = ca.reshape(x[:2 * (n - 1)], 2, n - 1)
         normals = ca.reshape(x[2 * (n - 1):], 2, n * k)
         Z = ca.horzcat(ca.DM.zeros(2, 1), inner, goal)
@@ -70,13 +71,24 @@ class _Solver:
         total = ca.sum2(length)
         g = ca.vertcat(ca.vertcat(*g_clear0), ca.vertcat(*g_clear1), ca.vertcat(*g_norm),
                        g_turn.T, (l2 - lmin2).T, total - lmax, total - ltot_min)
+        n_corner = 0
+        if corners:
+            # Fillet cuts r tan(theta/2) = r |u x v| / (|u||v| + u.v) at both ends fit in l_i.
+            # |u x v| is smoothed as if every turn were at least 1e-3 rad: conservative, and
+            # Ipopt keeps a bounded curvature at straight-through nodes.
+            cross = U[0, :-1] * U[1, 1:] - U[1, :-1] * U[0, 1:]
+            floor = 1e-3 * length[:-1] * length[1:]
+            half_tan = ca.sqrt(cross * cross + floor * floor) / (length[:-1] * length[1:] + dots)
+            cut = ca.horzcat(0, radius * half_tan, 0)
+            g = ca.vertcat(g, (length - cut[:-1] - cut[1:]).T)
+            n_corner = n
         self.nz, self.npar = nz, npar
         inf = ca.inf
         nk = n * k
         self.lbg = np.concatenate([np.zeros(2 * nk), np.full(nk, -inf), np.zeros(n - 1),
-                                   np.zeros(n), [-inf], [0.0]])
+                                   np.zeros(n), [-inf], [0.0], np.zeros(n_corner)])
         self.ubg = np.concatenate([np.full(2 * nk, inf), np.ones(nk), np.full(n - 1, inf),
-                                   np.full(n, inf), [0.0], [inf]])
+                                   np.full(n, inf), [0.0], [inf], np.full(n_corner, inf)])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
                 "ipopt.constr_viol_tol": settings.constr_viol_tol,
@@ -85,8 +97,8 @@ class _Solver:
 
 
 @lru_cache(maxsize=16)
-def _solver(n: int, k: int, settings: NlpSettings) -> _Solver:
-    return _Solver(n, k, settings)
+def _solver(n: int, k: int, settings: NlpSettings, corners: bool) -> _Solver:
+    return _Solver(n, k, settings, corners)
 
 
 def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
@@ -100,7 +112,7 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     result = track
     for round_ in range(settings.rounds):
         k = slot_count(slots)
-        sol = _solver(n, k, settings)
+        sol = _solver(n, k, settings, problem.turn_radius > 0)
         normals, centers, radii = problem.separating_lines(track, slots, k)
         par = np.concatenate([
             problem.to_unit(problem.goal),
@@ -108,7 +120,8 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
             radii.ravel() / scale,
             [math.cos(problem.max_turn), (problem.min_segment / scale) ** 2,
              problem.max_length / scale,
-             problem.min_length / scale if problem.min_length > 0 else -1.0],
+             problem.min_length / scale if problem.min_length > 0 else -1.0,
+             problem.turn_radius / scale],
         ])
         z = problem.to_unit(track)
         x0 = np.concatenate([z[1:-1].ravel(), normals.reshape(-1, 2).ravel()])
