@@ -7,6 +7,7 @@ loops call `CostModel.fitness` thousands of times, so it does each array operati
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -80,6 +81,12 @@ class CostModel:
             penalty=penalty,
         )
 
+    @cached_property
+    def _boxes(self) -> np.ndarray:
+        """(4, m, 1): x max, x min, y max, y min of each disc's bounding box."""
+        c, r = self.centers, self.radii
+        return np.stack([c[:, 0] + r, c[:, 0] - r, c[:, 1] + r, c[:, 1] - r])[..., None]
+
     # --- kernels ----------------------------------------------------------------------------
 
     def threat_index(self, points: np.ndarray) -> np.ndarray:
@@ -112,12 +119,16 @@ class CostModel:
         if len(self.radii) == 0:
             return out.reshape(x0.shape)
         x1, y1 = x0 + dx, y0 + dy
+        # Flat (m, pop*n) layout: contiguous rows compare far faster than a trailing m axis.
+        lo_x, hi_x = np.minimum(x0, x1).ravel(), np.maximum(x0, x1).ravel()
+        lo_y, hi_y = np.minimum(y0, y1).ravel(), np.maximum(y0, y1).ravel()
+        box = self._boxes
+        near = lo_x <= box[0]
+        near &= hi_x >= box[1]
+        near &= lo_y <= box[2]
+        near &= hi_y >= box[3]
+        j, seg = np.nonzero(near)
         c, r = self.centers, self.radii
-        near = np.minimum(x0, x1)[..., None] <= c[:, 0] + r
-        near &= np.maximum(x0, x1)[..., None] >= c[:, 0] - r
-        near &= np.minimum(y0, y1)[..., None] <= c[:, 1] + r
-        near &= np.maximum(y0, y1)[..., None] >= c[:, 1] - r
-        seg, j = np.nonzero(near.reshape(-1, len(r)))
         if len(seg):
             ax, ay = x0.ravel()[seg], y0.ravel()[seg]
             ddx, ddy = dx.ravel()[seg], dy.ravel()[seg]
@@ -161,9 +172,12 @@ class CostModel:
         v += np.maximum(0.0, total - self.max_length) / self.max_length
         if self.min_length > 0:
             v += np.maximum(0.0, self.min_length - total) / self.min_length
-        span = self.upper - self.lower
-        v += (np.maximum(0.0, self.lower - nodes) / span).sum(axis=(-1, -2))
-        v += (np.maximum(0.0, nodes - self.upper) / span).sum(axis=(-1, -2))
+        inside = (x.min() >= self.lower[0] and y.min() >= self.lower[1]
+                  and x.max() <= self.upper[0] and y.max() <= self.upper[1])
+        if not inside:  # the encodings keep nodes inside: this is rarely needed
+            span = self.upper - self.lower
+            v += (np.maximum(0.0, self.lower - nodes) / span).sum(axis=(-1, -2))
+            v += (np.maximum(0.0, nodes - self.upper) / span).sum(axis=(-1, -2))
         cost = length_cost + threat_cost
         return Evaluation(cost=cost, length_cost=length_cost, threat_cost=threat_cost,
                           violation=v, fitness=cost + self.penalty * v, lengths=lengths,

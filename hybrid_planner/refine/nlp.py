@@ -94,11 +94,41 @@ class _Solver:
                 "ipopt.constr_viol_tol": settings.constr_viol_tol,
                 "ipopt.mu_strategy": "adaptive", "error_on_fail": False}
         self.solver = ca.nlpsol("refine", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
+        # The same problem as plain functions, for peers (benchmarks run SLSQP on it).
+        self.functions = {"f": ca.Function("f", [x, p], [f]),
+                          "grad_f": ca.Function("grad_f", [x, p], [ca.gradient(f, x)]),
+                          "g": ca.Function("g", [x, p], [g]),
+                          "jac_g": ca.Function("jac_g", [x, p], [ca.jacobian(g, x)])}
 
 
 @lru_cache(maxsize=16)
 def _solver(n: int, k: int, settings: NlpSettings, corners: bool) -> _Solver:
     return _Solver(n, k, settings, corners)
+
+
+def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
+             settings: NlpSettings) -> tuple[_Solver, dict]:
+    """The cached solver for this shape and its numeric data (x0, p, lbx, ubx)."""
+    n = len(track) - 1
+    scale = problem.scale
+    k = slot_count(slots)
+    sol = _solver(n, k, settings, problem.turn_radius > 0)
+    normals, centers, radii = problem.separating_lines(track, slots, k)
+    par = np.concatenate([
+        problem.to_unit(problem.goal),
+        problem.to_unit(centers.reshape(-1, 2)).ravel(),  # column-major 2 x nk
+        radii.ravel() / scale,
+        [math.cos(problem.max_turn), (problem.min_segment / scale) ** 2,
+         problem.max_length / scale,
+         problem.min_length / scale if problem.min_length > 0 else -1.0,
+         problem.turn_radius / scale],
+    ])
+    z = problem.to_unit(track)
+    x0 = np.concatenate([z[1:-1].ravel(), normals.reshape(-1, 2).ravel()])
+    lo_u, hi_u = problem.to_unit(problem.lower), problem.to_unit(problem.upper)
+    lbx = np.concatenate([np.tile(lo_u, n - 1), np.full(2 * n * k, -1.0)])
+    ubx = np.concatenate([np.tile(hi_u, n - 1), np.full(2 * n * k, 1.0)])
+    return sol, {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx}
 
 
 def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
@@ -111,24 +141,9 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     status, message, iterations = Status.FAILED, "", 0
     result = track
     for round_ in range(settings.rounds):
-        k = slot_count(slots)
-        sol = _solver(n, k, settings, problem.turn_radius > 0)
-        normals, centers, radii = problem.separating_lines(track, slots, k)
-        par = np.concatenate([
-            problem.to_unit(problem.goal),
-            problem.to_unit(centers.reshape(-1, 2)).ravel(),  # column-major 2 x nk
-            radii.ravel() / scale,
-            [math.cos(problem.max_turn), (problem.min_segment / scale) ** 2,
-             problem.max_length / scale,
-             problem.min_length / scale if problem.min_length > 0 else -1.0,
-             problem.turn_radius / scale],
-        ])
+        sol, data = instance(problem, track, slots, settings)
         z = problem.to_unit(track)
-        x0 = np.concatenate([z[1:-1].ravel(), normals.reshape(-1, 2).ravel()])
-        lo_u, hi_u = problem.to_unit(problem.lower), problem.to_unit(problem.upper)
-        lbx = np.concatenate([np.tile(lo_u, n - 1), np.full(2 * n * k, -1.0)])
-        ubx = np.concatenate([np.tile(hi_u, n - 1), np.full(2 * n * k, 1.0)])
-        out = sol.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=sol.lbg, ubg=sol.ubg)
+        out = sol.solver(**data, lbg=sol.lbg, ubg=sol.ubg)
         stats = sol.solver.stats()
         status = from_ipopt(stats.get("return_status", ""))
         message = stats.get("return_status", "")

@@ -14,6 +14,7 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+from matplotlib.ticker import NullLocator
 
 STAGE_STYLE = {
     "coarse": {"color": "#9e9e9e", "ls": "--", "lw": 1.3},
@@ -29,21 +30,30 @@ def _svg(fig: Figure) -> str:
     buf = io.StringIO()
     # Text as text (not glyph paths) keeps the figures small; no metadata block.
     with rc_context({"svg.fonttype": "none", "svg.hashsalt": "hybrid_planner"}):
-        fig.savefig(buf, format="svg", bbox_inches="tight",
+        # Fixed margins (set per figure) instead of bbox_inches="tight", which draws twice.
+        fig.savefig(buf, format="svg",
                     metadata={"Date": None, "Creator": None, "Format": None, "Type": None})
     text = buf.getvalue()
     return text[text.index("<svg"):]  # drop the XML prolog so it can be inlined
 
 
-def _figure(width: float = 6.4, height: float = 3.2) -> tuple[Figure, object]:
+def _figure(width: float = 6.4, height: float = 3.2, bottom: float = 0.15) -> tuple[Figure, object]:
     fig = Figure(figsize=(width, height), dpi=100)
+    fig.subplots_adjust(left=0.12, right=0.98, top=0.95, bottom=bottom)
     ax = fig.add_subplot()
     ax.grid(True, alpha=0.3)
     return fig, ax
 
 
+def _log_y(ax) -> None:
+    # Minor ticks on a log axis cost more to lay out than the whole rest of the figure.
+    ax.set_yscale("log")
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
 def track_map(scenario, stages, lower_bound_path=None) -> str:
     fig = Figure(figsize=(6.4, 6.4), dpi=100)
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.95, bottom=0.08)
     ax = fig.add_subplot()
     margin = scenario.constraints.clearance_margin
     for t in scenario.threats:
@@ -110,7 +120,7 @@ def segment_lengths(scenario, stages) -> str:
 
 
 def clearance(scenario, stages) -> str:
-    fig, ax = _figure()
+    fig, ax = _figure(bottom=0.28)
     names = [t.name for t in scenario.threats]
     x = np.arange(len(names))
     width = 0.8 / max(len(stages), 1)
@@ -127,6 +137,7 @@ def clearance(scenario, stages) -> str:
     ax.set_xticks(x, names, rotation=30, ha="right", fontsize=7)
     ax.set_ylabel("min clearance to disc, km")
     ax.set_yscale("symlog", linthresh=1.0)
+    ax.yaxis.set_minor_locator(NullLocator())
     ax.legend(fontsize=7)
     return _svg(fig)
 
@@ -138,7 +149,7 @@ def convergence(history: np.ndarray, mean_history: np.ndarray | None = None,
     ax.plot(gens, history, color="#d62728", label=label)
     if mean_history is not None and len(mean_history) == len(history):
         ax.plot(gens, mean_history, color="#999", lw=0.8, label="population mean")
-    ax.set_yscale("log")
+    _log_y(ax)
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness F")
     ax.legend(fontsize=7)
@@ -156,7 +167,7 @@ def convergence_bands(histories: dict[str, list[np.ndarray]]) -> str:
         color = ALGO_COLOR.get(name)
         ax.plot(gens, med, color=color, label=f"{name} median")
         ax.fill_between(gens, q1, q3, color=color, alpha=0.2)
-    ax.set_yscale("log")
+    _log_y(ax)
     ax.set_xlabel("generation")
     ax.set_ylabel("best fitness F so far")
     ax.legend(fontsize=7)
