@@ -19,6 +19,10 @@ from .scenario import Scenario
 TOLERANCE = 1e-6
 
 
+ORDER = ("clearance", "max_turn_angle", "min_segment_length", "max_track_length",
+         "min_track_length", "bounds", "corner_fit", "fillet_clearance")
+
+
 @dataclass(frozen=True)
 class Check:
     constraint: str
@@ -104,10 +108,11 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
             tolerance)
     (x0, y0), (x1, y1) = scenario.bounds
     box = shapely.box(x0, y0, x1, y1)
-    pts = shapely.points(nodes)
-    for i, (p, xy) in enumerate(zip(pts, nodes)):
-        outside = float(shapely.distance(p, box))  # 0 for points inside or on the boundary
-        add("bounds", f"node {i}", 0.0 if outside == 0 else outside, 0.0, -outside, tolerance)
+    for i, p in enumerate(shapely.points(nodes)):
+        # Signed distance to the box boundary: positive inside, negative outside.
+        inside = float(shapely.distance(p, box.exterior))
+        signed = inside if shapely.covers(box, p) else -inside
+        add("bounds", f"node {i}", signed, 0.0, signed, tolerance)
     flight_ok = all(ch.passed for ch in checks)
 
     min_clearance = math.inf
@@ -127,7 +132,8 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     if scenario.vehicle.min_turn_radius > 0:
         _corner_checks(scenario, nodes, lengths, add, tolerance)
     flyable = all(ch.passed for ch in checks)
-    checks.sort(key=lambda ch: (ch.passed, ch.margin))
+    # Failures first, then by constraint, tightest first within each (units differ across).
+    checks.sort(key=lambda ch: (ch.passed, ORDER.index(ch.constraint), ch.margin))
     return Audit(checks=tuple(checks), min_segment_length=float(lengths.min()),
                  max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
                  track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,

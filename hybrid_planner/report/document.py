@@ -39,6 +39,14 @@ class Figure:
 
 
 @dataclass
+class Details:
+    """Collapsed in HTML (a <details> element), shown in full in Markdown."""
+
+    summary: str
+    block: Table
+
+
+@dataclass
 class Document:
     title: str
     blocks: list = field(default_factory=list)
@@ -56,6 +64,9 @@ class Document:
                 out += ["#" * b.level + " " + b.text, ""]
             elif isinstance(b, Para):
                 out += [b.text, ""]
+            elif isinstance(b, Details):
+                out += [f"*{b.summary}*", ""]
+                out += Document("", [b.block]).markdown().splitlines()[2:]
             elif isinstance(b, Table):
                 out.append("| " + " | ".join(b.header) + " |")
                 out.append("|" + "|".join("---" for _ in b.header) + "|")
@@ -82,6 +93,10 @@ class Document:
                     rows.append(f"<tr{cls}>" + "".join(f"<td>{_inline(c)}</td>" for c in row)
                                 + "</tr>")
                 body.append("<table>" + "".join(rows) + "</table>")
+            elif isinstance(b, Details):
+                inner = Document("", [b.block]).html()
+                table = inner[inner.index("<table>"):inner.index("</table>") + len("</table>")]
+                body.append(f"<details><summary>{esc(b.summary)}</summary>{table}</details>")
             elif isinstance(b, Figure):
                 body.append(f'<figure id="{esc(b.name)}">{b.svg}<figcaption>{esc(b.caption)}'
                             "</figcaption></figure>")
@@ -116,6 +131,7 @@ p.bad {{ background: #fde8e8; padding: .4em .8em; border-left: 4px solid #c22; }
 figure {{ display: inline-block; margin: .5em; vertical-align: top; }}
 figure svg {{ max-width: 100%; height: auto; }}
 figcaption {{ font-size: .85em; color: #555; }}
+details {{ margin: .4em 0; }} summary {{ cursor: pointer; color: #345; }}
 code {{ background: #f5f5f5; padding: 0 .2em; }}
 </style></head>
 <body>

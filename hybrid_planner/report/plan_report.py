@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..io import write_json, write_text
 from . import figures
-from .document import Document, Figure, Heading, Para, Table
+from .document import Details, Document, Figure, Heading, Para, Table
 
 PACKAGES = ("hybrid_planner", "numpy", "scipy", "shapely", "cvxpy", "clarabel", "casadi",
             "matplotlib")
@@ -67,7 +67,7 @@ def build(result) -> Document:
                    "audit passed", "seconds", "evals / iters", "status"], rows, bad))
     doc.add(Para("J is the paper's cost (eqs 2–4); the threat part samples each segment at "
                  "three points, the exact exposure integrates K/d⁴ along it. `g(γ)=0` is the "
-                 "paper's flight-constraint test; *audit passed* adds the clearance margin, "
+                 "paper's flight-constraint test; 'audit passed' adds the clearance margin, "
                  "everything checked to 1e-6 from the nodes alone."))
     doc.add(Figure("map", figures.track_map(sc, result.stages,
                                             lb.path if lb is not None else None),
@@ -92,10 +92,22 @@ def build(result) -> Document:
         if a.blind_crossings:
             doc.add(Para("Crossings the paper's 3-point rule does not see: "
                          + ", ".join(a.blind_crossings) + ".", "bad"))
-        doc.add(Table(["constraint", "instance", "value", "limit", "margin", "pass"],
-                      [[c.constraint, c.item, f"{c.value:.6g}", f"{c.limit:.6g}",
-                        f"{c.margin:.6g}", "yes" if c.passed else "**no**"]
-                       for c in a.checks], set(range(len(fails)))))
+        header = ["constraint", "instance", "value", "limit", "margin", "pass"]
+
+        def rows(checks):
+            return [[c.constraint, c.item, f"{c.value:.6g}", f"{c.limit:.6g}", f"{c.margin:.6g}",
+                     "yes" if c.passed else "**no**"] for c in checks]
+
+        if fails:
+            doc.add(Table(header, rows(fails), set(range(len(fails)))))
+        passing = [c for c in a.checks if c.passed]
+        tightest = {}
+        for c in passing:
+            tightest.setdefault(c.constraint, c)
+        doc.add(Para("Tightest passing instance of each constraint: " + "; ".join(
+            f"{k} {c.item} (margin {c.margin:.4g})" for k, c in tightest.items()) + "."))
+        doc.add(Details(f"All {len(passing)} passing checks of the {s.name} stage",
+                        Table(header, rows(passing))))
     doc.add(Heading("Figures"))
     doc.add(Figure("turns", figures.turn_angles(sc, result.stages),
                    "Turn angle per node against the limit."),
