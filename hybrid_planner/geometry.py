@@ -52,13 +52,8 @@ def chord_lengths(p0: np.ndarray, d: np.ndarray, centers: np.ndarray,
 
 def segment_point_distance(p0: np.ndarray, d: np.ndarray, centers: np.ndarray) -> np.ndarray:
     """Distance from each centre to each segment (closest point of the segment), (..., m)."""
-    fx = centers[:, 0] - p0[..., None, 0]
-    fy = centers[:, 1] - p0[..., None, 1]
-    dx, dy = d[..., None, 0], d[..., None, 1]
-    a = np.maximum(dx * dx + dy * dy, _TINY)
-    t = np.clip((fx * dx + fy * dy) / a, 0.0, 1.0)
-    ex, ey = fx - t * dx, fy - t * dy
-    return np.sqrt(ex * ex + ey * ey)
+    q = closest_points(p0, d, centers)
+    return np.hypot(q[..., 0] - centers[:, 0], q[..., 1] - centers[:, 1])
 
 
 def closest_points(p0: np.ndarray, d: np.ndarray, centers: np.ndarray) -> np.ndarray:

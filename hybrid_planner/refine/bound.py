@@ -27,27 +27,38 @@ class LowerBound:
     """The shortest path as a polyline (arcs sampled), for figures."""
 
 
-def _tangent_angles_point(p: np.ndarray, c: np.ndarray, r: float) -> list[float]:
-    d = math.dist(p, c)
-    if d <= r:
-        return []
-    base = math.atan2(p[1] - c[1], p[0] - c[0])
-    off = math.acos(r / d)
-    return [base + off, base - off]
-
-
-def _bitangents(ci: np.ndarray, ri: float, cj: np.ndarray, rj: float) -> list[tuple[float, float]]:
-    """Angles (on circle i, on circle j) of the tangent points of the four common tangents."""
-    d = math.dist(ci, cj)
-    phi = math.atan2(cj[1] - ci[1], cj[0] - ci[0])
-    out = []
-    if d > abs(ri - rj):
-        t = math.acos((ri - rj) / d)
-        out += [(phi + t, phi + t), (phi - t, phi - t)]
-    if d > ri + rj:
-        t = math.acos((ri + rj) / d)
-        out += [(phi + t, phi + t + math.pi), (phi - t, phi - t + math.pi)]
-    return out
+def _tangent_nodes(start: np.ndarray, goal: np.ndarray, centers: np.ndarray, radii: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate tangent segments, vectorised: returns for every segment its two ends as
+    (circle index or -1 for S/T, angle on that circle or S=0/T=1 marker)."""
+    two_pi = 2 * math.pi
+    ca, aa, cb, ab = [], [], [], []
+    for which, p in ((0, start), (1, goal)):
+        dv = p - centers
+        dist = np.hypot(dv[:, 0], dv[:, 1])
+        ok = np.nonzero(dist > radii)[0]
+        base = np.arctan2(dv[ok, 1], dv[ok, 0])
+        off = np.arccos(radii[ok] / dist[ok])
+        for sign in (1, -1):
+            ca.append(np.full(len(ok), -1))
+            aa.append(np.full(len(ok), float(which)))
+            cb.append(ok)
+            ab.append((base + sign * off) % two_pi)
+    I, J = np.triu_indices(len(radii), 1)
+    dv = centers[J] - centers[I]
+    d = np.hypot(dv[:, 0], dv[:, 1])
+    phi = np.arctan2(dv[:, 1], dv[:, 0])
+    ri, rj = radii[I], radii[J]
+    ext = d > np.abs(ri - rj)
+    t = np.arccos(np.clip((ri - rj)[ext] / d[ext], -1, 1))
+    inn = d > ri + rj
+    t2 = np.arccos(np.clip((ri + rj)[inn] / d[inn], -1, 1))
+    for sign in (1, -1):
+        ca.append(I[ext]); aa.append((phi[ext] + sign * t) % two_pi)
+        cb.append(J[ext]); ab.append((phi[ext] + sign * t) % two_pi)
+        ca.append(I[inn]); aa.append((phi[inn] + sign * t2) % two_pi)
+        cb.append(J[inn]); ab.append((phi[inn] + sign * t2 + math.pi) % two_pi)
+    return (np.concatenate(ca), np.concatenate(aa), np.concatenate(cb), np.concatenate(ab))
 
 
 def shortest_path(start, goal, centers: np.ndarray, radii: np.ndarray,
@@ -60,62 +71,58 @@ def shortest_path(start, goal, centers: np.ndarray, radii: np.ndarray,
     centers = np.asarray(centers, float).reshape(-1, 2)
     radii = np.asarray(radii, float)
     m = len(radii)
-    points = [start, goal]
-    on_circle: list[list[tuple[float, int]]] = [[] for _ in range(m)]
-    cand: list[tuple[int, int]] = []
-
-    def add(p: np.ndarray, circle: int | None, angle: float) -> int:
-        points.append(p)
-        k = len(points) - 1
-        if circle is not None:
-            on_circle[circle].append((angle % (2 * math.pi), k))
-        return k
-
-    def on(i: int, angle: float) -> np.ndarray:
-        return centers[i] + radii[i] * np.array([math.cos(angle), math.sin(angle)])
-
-    cand.append((0, 1))
-    for i in range(m):
-        for which in (0, 1):
-            for ang in _tangent_angles_point(points[which], centers[i], radii[i]):
-                cand.append((which, add(on(i, ang), i, ang)))
-        for j in range(i + 1, m):
-            for ai, aj in _bitangents(centers[i], radii[i], centers[j], radii[j]):
-                cand.append((add(on(i, ai), i, ai), add(on(j, aj), j, aj)))
-    pts = np.array(points)
-    cand_arr = np.array(cand)
-    p0 = pts[cand_arr[:, 0]]
-    d = pts[cand_arr[:, 1]] - p0
-    scale = max(1.0, float(np.abs(pts).max()))
-    ok = np.ones(len(cand_arr), bool)
+    # Nodes: 0 = S, 1 = T, then both ends of every tangent segment that touch a circle.
+    ca, aa, cb, ab = _tangent_nodes(start, goal, centers, radii) if m else (np.zeros(0, int),) * 4
+    e = len(ca)
+    node_circle = np.concatenate([[-1, -1], ca, cb])
+    node_angle = np.concatenate([[0.0, 0.0], aa, ab])
+    on = node_circle >= 0
+    pts = np.zeros((len(node_circle), 2))
+    pts[0], pts[1] = start, goal
+    c_idx = node_circle[on]
+    pts[on] = centers[c_idx] + radii[c_idx, None] * np.column_stack(
+        [np.cos(node_angle[on]), np.sin(node_angle[on])])
+    a_node = np.where(ca < 0, aa.astype(int) if e else ca, 2 + np.arange(e))
+    b_node = 2 + e + np.arange(e)
+    seg_a = np.concatenate([[0], a_node]).astype(int)
+    seg_b = np.concatenate([[1], b_node]).astype(int)
+    p0 = pts[seg_a]
+    d = pts[seg_b] - p0
+    ok = np.ones(len(seg_a), bool)
     if m:
+        scale = max(1.0, float(np.abs(pts).max()))
         dist = segment_point_distance(p0, d, centers)  # (E, m)
         ok = (dist >= radii - 1e-9 * scale).all(axis=1)
-    rows, cols, weights = [], [], []
-    for (a, b), good, dd in zip(cand_arr, ok, d):
-        if good:
-            w = float(np.hypot(*dd))
-            rows += [a, b]
-            cols += [b, a]
-            weights += [w, w]
+    w = np.hypot(d[ok, 0], d[ok, 1])
+    rows = [seg_a[ok], seg_b[ok]]
+    cols = [seg_b[ok], seg_a[ok]]
+    weights = [w, w]
     arcs: dict[tuple[int, int], tuple[int, float, float]] = {}
     for i in range(m):
-        nodes = sorted(on_circle[i])
+        nodes = np.nonzero(node_circle == i)[0]
         if len(nodes) < 2:
             continue
+        order = nodes[np.argsort(node_angle[nodes], kind="stable")]
+        a0 = node_angle[order]
+        a1 = np.concatenate([a0[1:], [a0[0] + 2 * math.pi]])
+        k0, k1 = order, np.concatenate([order[1:], order[:1]])
+        good = a1 - a0 > 0
         blocked = _blocked_intervals(i, centers, radii)
-        for (a0, k0), (a1, k1) in zip(nodes, nodes[1:] + [(nodes[0][0] + 2 * math.pi, nodes[0][1])]):
-            if a1 - a0 <= 0 or _arc_blocked(a0, a1, blocked):
-                continue
-            w = radii[i] * (a1 - a0)
-            rows += [k0, k1]
-            cols += [k1, k0]
-            weights += [w, w]
-            arcs[(k0, k1)] = arcs[(k1, k0)] = (i, a0, a1)
+        if blocked:
+            lo, hi = np.array(blocked).T
+            good &= ~((lo[None, :] < a1[:, None]) & (hi[None, :] > a0[:, None])).any(axis=1)
+        k0, k1, a0, a1 = k0[good], k1[good], a0[good], a1[good]
+        wa = radii[i] * (a1 - a0)
+        rows += [k0, k1]
+        cols += [k1, k0]
+        weights += [wa, wa]
+        for x, y, u, v in zip(k0.tolist(), k1.tolist(), a0.tolist(), a1.tolist()):
+            arcs[(x, y)] = arcs[(y, x)] = (i, u, v)
     # Zero-length edges are dropped by sparse matrices: nudge them so they stay edges.
-    weights = [max(w, 1e-12) for w in weights]
-    n_pts = len(points)
-    graph = coo_matrix((weights, (rows, cols)), shape=(n_pts, n_pts)).tocsr()
+    weights = np.maximum(np.concatenate(weights), 1e-12)
+    n_pts = len(pts)
+    graph = coo_matrix((weights, (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(n_pts, n_pts)).tocsr()
     dist_all, pred = dijkstra(graph, indices=0, return_predecessors=True, min_only=False)
     length = float(dist_all[1])
     if not math.isfinite(length):
@@ -130,9 +137,9 @@ def shortest_path(start, goal, centers: np.ndarray, radii: np.ndarray,
             i, a0, a1 = arcs[(a, b)]
             steps = max(2, int(math.ceil((a1 - a0) / arc_step)))
             angles = np.linspace(a0, a1, steps + 1)
-            if math.isclose(points[a][0], on(i, a1)[0]) and math.isclose(points[a][1], on(i, a1)[1]):
-                angles = angles[::-1]
-            poly += [on(i, t) for t in angles[1:]]
+            if abs((node_angle[a] - a1 + math.pi) % (2 * math.pi) - math.pi) < 1e-12:
+                angles = angles[::-1]  # walking the arc from its far end
+            poly += [centers[i] + radii[i] * np.array([math.cos(t), math.sin(t)]) for t in angles[1:]]
         else:
             poly.append(pts[b])
     return length, np.array(poly)

@@ -28,8 +28,9 @@ class NlpSettings:
     tol: float = 1e-9
     """Ipopt's overall tolerance (unit coordinates)."""
     constr_viol_tol: float = 1e-10
-    reach: float = 0.15
-    """Pairs within this fraction of |T - S| of the warm start get a slot."""
+    reach: float = 0.05
+    """Pairs within this fraction of |T - S| of the warm start get a slot (the warm start is
+    close to the optimum; a pair it misses and the solution crosses gets a slot and a re-solve)."""
     rounds: int = 3
     """Re-solves with more slots when an unmodelled pair ends up violated."""
 
@@ -57,19 +58,16 @@ class _Solver:
         length = ca.sqrt(l2)
         # Objective scaled to O(1): n sum |u|^2 in unit coordinates.
         f = n * ca.sum2(l2)
-        g_clear0, g_clear1, g_norm = [], [], []
-        for i in range(n):
-            for s in range(k):
-                col = i * k + s
-                a = normals[:, col]
-                c = cen[:, col]
-                g_clear0.append(ca.dot(a, Z[:, i] - c) - rad[col])
-                g_clear1.append(ca.dot(a, Z[:, i + 1] - c) - rad[col])
-                g_norm.append(ca.dot(a, a))
+        # Slot s of segment i is column i*k + s: its segment's start node is column i of Z.
+        start_col = np.repeat(np.arange(n), k)
+        Z0, Z1 = Z[:, list(start_col)], Z[:, list(start_col + 1)]
+        g_clear0 = (ca.sum1(normals * (Z0 - cen)) - rad.T).T
+        g_clear1 = (ca.sum1(normals * (Z1 - cen)) - rad.T).T
+        g_norm = ca.sum1(normals * normals).T
         dots = ca.sum1(U[:, :-1] * U[:, 1:])
         g_turn = dots - cos_t * length[:-1] * length[1:]
         total = ca.sum2(length)
-        g = ca.vertcat(ca.vertcat(*g_clear0), ca.vertcat(*g_clear1), ca.vertcat(*g_norm),
+        g = ca.vertcat(g_clear0, g_clear1, g_norm,
                        g_turn.T, (l2 - lmin2).T, total - lmax, total - ltot_min)
         n_corner = 0
         if corners:
