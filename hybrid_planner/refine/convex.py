@@ -29,7 +29,8 @@ from .common import RefineProblem, StageResult, slot_count
 
 #: Exact-penalty weight on slacks (unit coordinates; the objective is O(1)).
 PENALTY = 100.0
-DEBUG = False
+#: At most this many threat slots per segment (the trust region shrinks to keep it so).
+MAX_SLOTS = 8
 
 
 @dataclass(frozen=True)
@@ -117,11 +118,23 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
     rho = settings.trust_radius
     status, message, it = Status.ACCEPTABLE, "iteration cap", 0
     best_obj = math.inf
+    k = 1
     for it in range(1, settings.max_iterations + 1):
         track = problem.from_unit(z)
+        # Nodes move at most rho (inf-norm), segment points at most rho sqrt 2: every pair
+        # closer than that gets a slot. Past MAX_SLOTS per segment the trust region shrinks
+        # instead, so that the pairs left out stay out of reach (and the shapes stay small).
         reach = rho * math.sqrt(2) * scale * 1.01
+        if len(problem.clear_radii) > MAX_SLOTS:
+            clear = np.sort(problem.clearances(track), axis=1)[:, MAX_SLOTS]
+            limit = float(clear.min())
+            # (A segment inside more than MAX_SLOTS discs keeps its reach and gets more slots.)
+            if 0 < limit < reach:
+                reach = limit * 0.999
+                rho = reach / (math.sqrt(2) * scale * 1.01)
         slots = problem.near_pairs(track, reach)
-        k = slot_count(slots)
+        # Slots only grow within a run: each new shape costs a cvxpy canonicalisation.
+        k = max(k, slot_count(slots))
         sub = _subproblem(n, k)
         normals, centers, radii = problem.separating_lines(track, slots, k)
         centers_u = problem.to_unit(centers.reshape(-1, 2))
@@ -158,7 +171,6 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
         improved = best_obj - obj
         best_obj = min(best_obj, obj)
         slack = float(sub.slack.value)
-        if DEBUG: print(it, obj, slack, rho, step)
         if step >= 0.9 * rho:
             rho = min(2 * rho, settings.max_trust_radius)
         if slack < 1e-9 and 0 <= improved < settings.tolerance * abs(obj):
