@@ -28,7 +28,7 @@ def timed(tasks, jobs, scheduler=None):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", type=int, default=16)
+    ap.add_argument("--runs", type=int, default=40)
     args = ap.parse_args()
     print(f"machine: {machine()}")
     paper = load_scenario()

@@ -26,8 +26,15 @@ _positive_int = _int_at_least(1)
 _seed = _int_at_least(0)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (the sub-command's --help has the rest)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hybrid-planner", description=__doc__)
+    p = _Parser(prog="hybrid-planner", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
     plan = sub.add_parser("plan", help="plan a track and write result.json and the report")

@@ -99,3 +99,18 @@ def test_cli_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
     assert str(bad) in lines[0] and "threats[0].radius" in lines[0]
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["plan", "--seed", "-3"], "--seed"),
+    (["export", "x.json", "--format", "pdf", "--out", "y"], "--format"),
+    (["batch", "missing.toml"], "missing.toml"),
+    (["compare", "--runs", "0"], "--runs"),
+])
+def test_cli_usage_errors_are_one_line(tmp_path, argv, words):
+    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", *argv], capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and words in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written
