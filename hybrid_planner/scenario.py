@@ -76,8 +76,9 @@ class PlannerSettings:
     """Generations; the evaluation budget is swarm x iterations."""
     encoding: str = "lateral"
     """'lateral' (offsets across S->T) or 'free' (2-D nodes)."""
-    candidates: int = 3
-    """How many coarse candidates of distinct homotopy classes are refined."""
+    candidates: int = 2
+    """How many coarse candidates of distinct homotopy classes are refined (besides the
+    graph seed); 2 by measurement (benchmarks/bench_candidates.py)."""
 
 
 @dataclass(frozen=True)
@@ -272,7 +273,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
             swarm=p.integer("swarm", 200, lo=4),
             iterations=p.integer("iterations", 250, lo=2),
             encoding=p.text("encoding", "lateral", choices=("lateral", "free")),
-            candidates=p.integer("candidates", 3, lo=1),
+            candidates=p.integer("candidates", 2, lo=1),
         )
         p.close()
     geo = None
