@@ -306,8 +306,22 @@ def write_summaries(store: Store, out: Path, reports: bool = False) -> None:
 
     doc = Document(f"Batch summary: {len(rows)} runs")
     wins = _winners(summary)
-    doc.add(Para("Best refined mean J per scenario: " + "; ".join(
-        f"{s}: **{a}**" for s, a in wins.items()) + "." if wins else "No finished runs."))
+    if wins:
+        ties = sum(v.startswith("refined tie") for v in wins.values())
+        coarse: dict[str, int] = {}
+        for v in wins.values():
+            name = v.split("coarse ")[1]
+            coarse[name] = coarse.get(name, 0) + 1
+        doc.add(Para(f"**Which algorithm wins where.** After refinement the algorithms tie (refined "
+                     f"mean J within 0.01%) on {ties} of {len(wins)} scenarios; the best coarse mean "
+                     f"J (the search alone): " + ", ".join(f"{a} on {n}" for a, n in
+                                                           sorted(coarse.items(), key=lambda x: -x[1]))
+                     + " scenarios."))
+        doc.add(Table(["scenario", "best refined mean J", "best coarse mean J"],
+                      [[k, v.split(", ")[0].removeprefix("refined "), v.split("coarse ")[1]]
+                       for k, v in wins.items()]))
+    else:
+        doc.add(Para("No finished runs."))
     doc.add(Table(["scenario", "algorithm", "runs", "failed", "coarse feasible", "refined passed",
                    "coarse J mean", "coarse J median", "coarse J std", "coarse J best",
                    "refined J mean", "refined J median", "refined J std", "refined J best",
@@ -347,16 +361,20 @@ def write_summaries(store: Store, out: Path, reports: bool = False) -> None:
 
 
 def _winners(summary: list[dict]) -> dict[str, str]:
-    best: dict[str, tuple[float, str]] = {}
+    """Per scenario: who has the best refined mean J (a tie when all are within 0.01%), and
+    who has the best coarse mean J (the search alone)."""
+    by: dict[str, list[dict]] = {}
     for s in summary:
-        if s["refined_mean"] is None:
-            continue
-        cur = best.get(s["scenario"])
-        # Ties (the refinement often lands every algorithm on one optimum) go to the coarse J.
-        score = (round(s["refined_mean"], 6), s["coarse_mean"] or 0.0)
-        if cur is None or score < cur[0]:
-            best[s["scenario"]] = (score, s["algorithm"])
-    return {k: v[1] for k, v in best.items()}
+        if s["refined_mean"] is not None:
+            by.setdefault(s["scenario"], []).append(s)
+    out = {}
+    for scen, rows in by.items():
+        ref = min(rows, key=lambda r: r["refined_mean"])
+        spread = max(r["refined_mean"] for r in rows) / ref["refined_mean"] - 1
+        coarse = min(rows, key=lambda r: r["coarse_mean"] if r["coarse_mean"] is not None else np.inf)
+        refined = "tie" if spread < 1e-4 and len(rows) > 1 else ref["algorithm"]
+        out[scen] = f"refined {refined}, coarse {coarse['algorithm']}"
+    return out
 
 
 # --- CLI -------------------------------------------------------------------------------------
