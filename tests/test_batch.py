@@ -103,3 +103,23 @@ def test_run_task_row_has_compare_fields(small):
               "refined_passed", "refined_status", "lower_bound", "record"):
         assert row[k] is not None, k
     assert row["lower_bound"] <= row["refined_cost"]
+
+
+def test_generate_and_batch_reports(tmp_path):
+    gen = subprocess.run([sys.executable, "-m", "hybrid_planner", "generate", "--count", "2", "--seed", "9",
+                          "--out", str(tmp_path / "g")], capture_output=True, text=True)
+    assert gen.returncode == 0, gen.stderr
+    files = sorted((tmp_path / "g").glob("*.toml"))
+    assert len(files) == 2
+    for f in files:
+        s = load_scenario(f)  # valid, and the generator certified a flyable track
+        assert 6 <= len(s.threats) <= 14
+    out = tmp_path / "b"
+    b = subprocess.run([sys.executable, "-m", "hybrid_planner", "batch", str(files[0]), "--runs", "1",
+                        "--algorithms", "gpso", "--jobs", "1", "--reports", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert b.returncode == 0, b.stderr
+    index = (out / "index.html").read_text()
+    run_dirs = [d for d in out.iterdir() if d.is_dir()]
+    assert len(run_dirs) == 1 and (run_dirs[0] / "report.html").exists()
+    assert f'<a href="{run_dirs[0].name}/report.html">' in index

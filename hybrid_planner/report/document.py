@@ -6,6 +6,7 @@ Reports are built once as a list of blocks, so the Markdown and HTML versions sa
 from __future__ import annotations
 
 import html
+import re
 from dataclasses import dataclass, field
 
 
@@ -103,9 +104,12 @@ class Document:
         return _PAGE.format(title=esc(self.title), body="\n".join(body))
 
 
+_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+
+
 def _inline(text: str) -> str:
-    """Markdown **bold** and `code` to HTML (the only inline marks reports use)."""
-    out = html.escape(text)
+    """Markdown **bold**, `code` and [text](relative link) to HTML (the marks reports use)."""
+    out = _LINK.sub(lambda m: f'<a href="{m.group(2)}">{m.group(1)}</a>', html.escape(text))
     parts = out.split("**")
     out = "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
     parts = out.split("`")
