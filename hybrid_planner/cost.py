@@ -157,7 +157,11 @@ class CostModel:
         nodes = np.asarray(nodes, float)
         if nodes.ndim == 2:
             nodes = nodes[None]
-        x, y = nodes[..., 0], nodes[..., 1]
+        return self.evaluate_xy(np.ascontiguousarray(nodes[..., 0]),
+                                np.ascontiguousarray(nodes[..., 1]))
+
+    def evaluate_xy(self, x: np.ndarray, y: np.ndarray) -> Evaluation:
+        """All terms from node coordinates as two (pop, n+1) arrays (the searches' fast path)."""
         dx, dy = np.diff(x), np.diff(y)
         l2 = dx * dx + dy * dy
         lengths = np.sqrt(l2)
@@ -176,8 +180,10 @@ class CostModel:
                   and x.max() <= self.upper[0] and y.max() <= self.upper[1])
         if not inside:  # the encodings keep nodes inside: this is rarely needed
             span = self.upper - self.lower
-            v += (np.maximum(0.0, self.lower - nodes) / span).sum(axis=(-1, -2))
-            v += (np.maximum(0.0, nodes - self.upper) / span).sum(axis=(-1, -2))
+            for c, lo, sp, hi in ((x, self.lower[0], span[0], self.upper[0]),
+                                  (y, self.lower[1], span[1], self.upper[1])):
+                v += (np.maximum(0.0, lo - c) / sp).sum(axis=-1)
+                v += (np.maximum(0.0, c - hi) / sp).sum(axis=-1)
         cost = length_cost + threat_cost
         return Evaluation(cost=cost, length_cost=length_cost, threat_cost=threat_cost,
                           violation=v, fitness=cost + self.penalty * v, lengths=lengths,

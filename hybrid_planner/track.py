@@ -62,6 +62,20 @@ class LateralEncoding:
         ends = np.broadcast_to(self.start, (pop, 1, 2)), np.broadcast_to(self.goal, (pop, 1, 2))
         return np.concatenate([ends[0], inner, ends[1]], axis=1)
 
+    def decode_xy(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pop, n-1) offsets -> node x and y as two contiguous (pop, n+1) arrays."""
+        x = np.atleast_2d(x)
+        pop = x.shape[0]
+        xs = np.empty((pop, self.segments + 1))
+        ys = np.empty((pop, self.segments + 1))
+        xs[:, 0], ys[:, 0] = self.start
+        xs[:, -1], ys[:, -1] = self.goal
+        np.multiply(x, self.normal[0], out=xs[:, 1:-1])
+        xs[:, 1:-1] += self.base[:, 0]
+        np.multiply(x, self.normal[1], out=ys[:, 1:-1])
+        ys[:, 1:-1] += self.base[:, 1]
+        return xs, ys
+
     def encode(self, nodes: np.ndarray) -> np.ndarray:
         """Tracks -> offsets (the projection onto the normals; exact for decoded tracks)."""
         return (np.asarray(nodes)[..., 1:-1, :] - self.base) @ self.normal
@@ -94,6 +108,10 @@ class FreeEncoding:
         inner = x.reshape(pop, self.segments - 1, 2)
         return np.concatenate([np.broadcast_to(self.start, (pop, 1, 2)), inner,
                                np.broadcast_to(self.goal, (pop, 1, 2))], axis=1)
+
+    def decode_xy(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nodes = self.decode(x)
+        return np.ascontiguousarray(nodes[..., 0]), np.ascontiguousarray(nodes[..., 1])
 
     def encode(self, nodes: np.ndarray) -> np.ndarray:
         nodes = np.asarray(nodes)

@@ -143,3 +143,13 @@ def test_exact_exposure_against_quadrature(offset):
                                   for dx in (-R, -1e-2, 0.0, 1e-2, R)]})
         ref = sum(quad(f, p, q, limit=400, epsabs=0, epsrel=1e-11)[0] for p, q in zip(pts, pts[1:])) * L
         assert m.exact_exposure(nodes) == pytest.approx(ref, rel=1e-6)
+
+
+def test_bounds_violation_term():
+    s = make([], n=2)  # bounds [-1000, 1000]^2, span 2000
+    nodes = np.array([[0.0, 0.0], [50.0, 1300.0], [100.0, 0.0]])
+    ev = CostModel.from_scenario(s).evaluate(nodes)
+    turn = turn_angles(nodes)[0]
+    expected = 300.0 / 2000.0 + max(0.0, turn - math.pi / 3) / (math.pi / 3) + \
+        max(0.0, np.linalg.norm(np.diff(nodes, axis=0), axis=1).sum() - 1000.0) / 1000.0
+    assert ev.violation[0] == pytest.approx(expected)

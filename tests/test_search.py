@@ -149,3 +149,18 @@ def test_free_encoding_keeps_nodes_in_bounds(paper):
     assert r.x.shape == (2 * (paper.planner.segments - 1),)
     (x0, y0), (x1, y1) = paper.bounds
     assert np.all((r.nodes >= [x0, y0]) & (r.nodes <= [x1, y1]))
+
+
+@pytest.mark.parametrize("encoding", ["lateral", "free"])
+def test_fast_decode_matches_decode(paper, encoding):
+    from hybrid_planner.cost import CostModel
+    from hybrid_planner.track import make_encoding
+
+    enc = make_encoding(paper, encoding)
+    x = np.random.default_rng(0).uniform(enc.lower, enc.upper, (17, enc.dimension))
+    nodes = enc.decode(x)
+    xs, ys = enc.decode_xy(x)
+    assert np.array_equal(xs, nodes[..., 0]) and np.array_equal(ys, nodes[..., 1])
+    model = CostModel.from_scenario(paper)
+    assert np.array_equal(model.evaluate_xy(xs, ys).fitness, model.fitness(nodes))
+    assert np.allclose(enc.encode(nodes), x)

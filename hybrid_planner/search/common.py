@@ -90,7 +90,7 @@ class Problem:
     def fitness(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
         self.evaluations += x.shape[0]
-        return self.model.fitness(self.encoding.decode(x))
+        return self.model.evaluate_xy(*self.encoding.decode_xy(x)).fitness
 
     def clip(self, x: np.ndarray) -> np.ndarray:
         return np.clip(x, self.lower, self.upper)
