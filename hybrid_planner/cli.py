@@ -78,6 +78,8 @@ def _parser() -> argparse.ArgumentParser:
                             "the paper scenario for CSV/GeoJSON)")
     audit.add_argument("--stage", default="refined", help="stage of a result.json")
     audit.add_argument("--out", default=None, help="write audit.json and audit.md here")
+    audit.add_argument("--turn-radius", type=float, default=None,
+                       help="check the corners for this vehicle turn radius, km")
 
     export = sub.add_parser("export", help="write a track for mission software")
     export.add_argument("result", help="result.json")
@@ -143,6 +145,15 @@ def _cmd_audit(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     else:
         scenario = scenario_from_result(result, args.track)
+    if args.turn_radius is not None:
+        import dataclasses
+        import math
+
+        from .scenario import Vehicle
+
+        if not (math.isfinite(args.turn_radius) and args.turn_radius >= 0):
+            raise InputError("--turn-radius", "", f"must be a finite number >= 0, got {args.turn_radius}")
+        scenario = dataclasses.replace(scenario, vehicle=Vehicle(min_turn_radius=args.turn_radius))
     import numpy as np
 
     if not (np.allclose(nodes[0], scenario.start, atol=1e-6)
@@ -156,6 +167,9 @@ def _cmd_audit(args: argparse.Namespace) -> int:
                      f"{c.margin:>12.6g}  {'yes' if c.passed else 'NO'}")
     ok = audit.flyable  # with a vehicle turn radius, the corner checks count too
     verdict = "PASSED" if ok else f"FAILED ({len(audit.failures())} failures)"
+    if scenario.vehicle.min_turn_radius > 0:
+        lines.append(f"corners at turn radius {scenario.vehicle.min_turn_radius:g} km: "
+                     f"{'flyable' if audit.flyable else 'NOT flyable'}")
     lines.append(f"audit {verdict}: min segment {audit.min_segment_length:.3f} km, max turn "
                  f"{audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} km, "
                  f"min clearance {audit.min_clearance:.4f} km")

@@ -162,3 +162,14 @@ def test_audit_corner_checks():
     assert all(c.passed for c in fit) and fit[0].value == pytest.approx(10.0)
     s_big = Scenario(**{**s.__dict__, "vehicle": Vehicle(min_turn_radius=60.0), "threats": ()})
     assert not audit_track(s_big, nodes).flyable  # cuts of 60 km do not fit 50 km segments
+
+
+def test_audit_turn_radius_option(exported):
+    out, _ = exported
+    ok = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json"),
+                         "--turn-radius", "20"], capture_output=True, text=True)
+    assert ok.returncode == 0 and "flyable" in ok.stdout
+    # At 400 km the fillets cut far into the corners: some fail, exit status 1.
+    bad = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json"),
+                          "--turn-radius", "400"], capture_output=True, text=True)
+    assert bad.returncode == 1 and "NOT flyable" in bad.stdout

@@ -42,6 +42,13 @@ def build(result) -> Document:
                if final.audit.passed else
                "**Not flyable**: the final track fails the audit (see the failures below).")
     doc.add(Para(verdict, "ok" if final.audit.passed else "bad"))
+    r = sc.vehicle.min_turn_radius
+    if r > 0:
+        doc.add(Para(f"Corners at the vehicle's turn radius {r:g} km: " + (
+            "every fillet fits its segments and clears every threat by the margin."
+            if final.audit.flyable else
+            "**not all flyable** (see corner_fit / fillet_clearance below)."),
+            "ok" if final.audit.flyable else "bad"))
     lb = result.lower_bound
     doc.add(Table(["scenario", "seed", "final status", "refined J", "lower bound", "certified gap",
                    "best passing stage", "total time"],
