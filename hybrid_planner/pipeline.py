@@ -179,7 +179,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
         cv = refine_convex(problem, nodes, settings.convex or ConvexSettings())
         cv_stage = _stage("convex", scenario, model, cv.nodes, cv.seconds, cv.status,
                           cv.message, cv.iterations)
-        start = cv.nodes if cv_stage.audit.passed or not c_stage.audit.passed else nodes
+        start = cv.nodes if cv_stage.audit.flyable or not c_stage.audit.flyable else nodes
         nl = refine_nlp(problem, start, settings.nlp or NlpSettings())
         nl_stage = _stage("refined", scenario, model, nl.nodes, nl.seconds, nl.status,
                           nl.message, nl.iterations)
@@ -188,7 +188,8 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     def rank(st: Stage | None) -> tuple[int, float]:
         if st is None:
             return (2, np.inf)
-        ok = st.audit.passed and (st.name != "refined" or st.status.has_solution)
+        # flyable = passed, plus the corner checks when the vehicle has a turn radius.
+        ok = st.audit.flyable and (st.name != "refined" or st.status.has_solution)
         return (0 if ok else 1, st.cost)
 
     winner = min(range(len(candidates)),
@@ -207,7 +208,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
         best_earlier = min((convex, coarse), key=rank)
         reason = (f"NLP stage {refined.status.value}"
                   + ("" if refined.status.has_solution else f" ({refined.message})")
-                  + ("; its track fails the audit" if not refined.audit.passed else ""))
+                  + ("; its track fails the audit" if not refined.audit.flyable else ""))
         if rank(best_earlier)[0] == 0:
             refined = _with(best_earlier, name="refined", status=Status.FALLBACK,
                             message=f"{reason}: carries the {best_earlier.name} track",

@@ -132,3 +132,17 @@ def test_lower_bound_never_above_a_passing_track(seed):
     J = CostModel.from_scenario(s).cost(track)[0]
     assert lb.cost <= J * (1 + 1e-12)
     assert lb.length <= audit_track(s, track).track_length + 1e-6
+
+
+def test_refinement_makes_corners_flyable_for_a_large_turn_radius(paper):
+    import dataclasses
+
+    from hybrid_planner.scenario import Vehicle
+
+    wide = dataclasses.replace(paper, vehicle=Vehicle(min_turn_radius=400.0))
+    # Without the turn radius, the optimum's fillets at 400 km would cut into the threats.
+    plain = plan(paper, 1, PlanSettings(search=FAST))
+    assert not audit_track(wide, plain.final.nodes).flyable
+    r = plan(wide, 1, PlanSettings(search=FAST))
+    assert r.final.audit.passed and r.final.audit.flyable
+    assert r.final.cost >= plain.final.cost - 1e-6  # the extra constraint costs, never gains

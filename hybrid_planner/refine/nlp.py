@@ -79,7 +79,23 @@ class _Solver:
             half_tan = ca.sqrt(cross * cross + floor * floor) / (length[:-1] * length[1:] + dots)
             cut = ca.horzcat(0, radius * half_tan, 0)
             g = ca.vertcat(g, (length - cut[:-1] - cut[1:]).T)
-            n_corner = n
+            # The fillet at node v lies in the triangle (entry_v, P_v, exit_v). Putting exit_v
+            # on the free side of segment v-1's separating lines and entry_v on the free side
+            # of segment v's makes that triangle, hence the arc, clear every slotted threat.
+            unit = U / ca.repmat(length, 2, 1)
+            entry = Z[:, 1:-1] - unit[:, :-1] * ca.repmat(cut[1:-1], 2, 1)
+            exit_ = Z[:, 1:-1] + unit[:, 1:] * ca.repmat(cut[1:-1], 2, 1)
+            # Slots of segment i (columns i*k..i*k+k-1): exit of node i+1, entry of node i.
+            seg = np.repeat(np.arange(n), k)
+            has_end = seg < n - 1
+            has_start = seg > 0
+            cols_end, cols_start = np.nonzero(has_end)[0], np.nonzero(has_start)[0]
+            g_exit = ca.sum1(normals[:, list(cols_end)] * (exit_[:, list(seg[cols_end])]
+                                                         - cen[:, list(cols_end)])) - rad[list(cols_end)].T
+            g_entry = ca.sum1(normals[:, list(cols_start)] * (entry[:, list(seg[cols_start] - 1)]
+                                                              - cen[:, list(cols_start)])) - rad[list(cols_start)].T
+            g = ca.vertcat(g, g_exit.T, g_entry.T)
+            n_corner = n + len(cols_end) + len(cols_start)
         self.nz, self.npar = nz, npar
         inf = ca.inf
         nk = n * k
