@@ -91,32 +91,30 @@ def track_map(scenario, stages, lower_bound_path=None) -> str:
     return _svg(fig)
 
 
-def turn_angles(scenario, stages) -> str:
+def _audit_series(stages, constraint: str, limit: float, limit_label: str, xlabel: str,
+                  ylabel: str) -> str:
+    """One line per stage of an audited per-instance value ('node 3', 'segment 4', ...)."""
     fig, ax = _figure()
     for st in stages:
-        d = np.diff(st.nodes, axis=0)
-        u, v = d[:-1], d[1:]
-        ang = np.degrees(np.arctan2(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]),
-                                    (u * v).sum(1)))
-        ax.plot(np.arange(1, len(ang) + 1), ang, marker="o", ms=3, label=st.name,
-                **STAGE_STYLE.get(st.name, {}))
-    ax.axhline(scenario.constraints.max_turn_angle_deg, color="k", lw=1, label="limit")
-    ax.set_xlabel("node")
-    ax.set_ylabel("turn angle, deg")
+        pts = sorted((int(c.item.split()[-1]), c.value) for c in st.audit.checks
+                     if c.constraint == constraint)
+        if pts:
+            ax.plot(*zip(*pts), marker="o", ms=3, label=st.name, **STAGE_STYLE.get(st.name, {}))
+    ax.axhline(limit, color="k", lw=1, label=limit_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=7)
     return _svg(fig)
+
+
+def turn_angles(scenario, stages) -> str:
+    return _audit_series(stages, "max_turn_angle", scenario.constraints.max_turn_angle_deg,
+                         "limit", "node", "turn angle, deg")
 
 
 def segment_lengths(scenario, stages) -> str:
-    fig, ax = _figure()
-    for st in stages:
-        ax.plot(np.arange(1, len(st.nodes)), np.linalg.norm(np.diff(st.nodes, axis=0), axis=1),
-                marker="o", ms=3, label=st.name, **STAGE_STYLE.get(st.name, {}))
-    ax.axhline(scenario.constraints.min_segment_length, color="k", lw=1, label="l_min")
-    ax.set_xlabel("segment")
-    ax.set_ylabel("length, km")
-    ax.legend(fontsize=7)
-    return _svg(fig)
+    return _audit_series(stages, "min_segment_length", scenario.constraints.min_segment_length,
+                         "l_min", "segment", "length, km")
 
 
 def clearance(scenario, stages) -> str:
@@ -142,16 +140,24 @@ def clearance(scenario, stages) -> str:
     return _svg(fig)
 
 
-def convergence(history: np.ndarray, mean_history: np.ndarray | None = None,
+def convergence(history: np.ndarray, convergence_generation: int | None = None,
                 label: str = "best") -> str:
+    """Best F so far as its excess over the final best (log): the approach stays visible even
+    when the final best is 99% of the first feasible value."""
     fig, ax = _figure()
+    history = np.asarray(history, float)
+    final = history[-1]
+    excess = (history - final) / abs(final)
     gens = np.arange(1, len(history) + 1)
-    ax.plot(gens, history, color="#d62728", label=label)
-    if mean_history is not None and len(mean_history) == len(history):
-        ax.plot(gens, mean_history, color="#999", lw=0.8, label="population mean")
+    floor = 1e-7
+    ax.plot(gens, np.maximum(excess, floor), color="#d62728", label=label)
+    if convergence_generation:
+        ax.axvline(convergence_generation, color="#555", lw=0.8, ls="--",
+                   label=f"within 0.1% from generation {convergence_generation}")
+    ax.axhline(1e-3, color="#999", lw=0.6)
     _log_y(ax)
     ax.set_xlabel("generation")
-    ax.set_ylabel("fitness F")
+    ax.set_ylabel("(best F − final best) / final best")
     ax.legend(fontsize=7)
     return _svg(fig)
 

@@ -123,15 +123,16 @@ def build(result) -> Document:
             Figure("clearance", figures.clearance(sc, result.stages),
                    "Smallest clearance to each threat disc per stage (symlog)."),
             Figure("convergence", figures.convergence(result.search.history,
-                                                      result.search.mean_history,
-                                                      f"{result.search.algorithm} best"),
-                   "Coarse search convergence: best fitness F per generation."))
+                                                      result.search.convergence_generation,
+                                                      f"{result.search.algorithm} best so far"),
+                   "Coarse search convergence: best fitness F so far, relative to the final best "
+                   "(floored at 1e-7)."))
     doc.add(Heading("Settings and versions"))
     s = result.search
     doc.add(Para(f"Search: {s.algorithm}, {s.evaluations} evaluations, {s.generations} "
                  f"generations, converged (within 0.1% of its final best) at generation "
                  f"{s.convergence_generation}; rerun with `hybrid-planner plan "
-                 f"{sc.source or 'paper'} --seed {result.seed}`."))
+                 f"{'' if sc.source in ('', 'paper.toml') else sc.source + ' '}--seed {result.seed}`."))
     settings = result.settings
     doc.add(Table(["setting", "value"],
                   [[k, str(v)] for k, v in (asdict(settings.search) if settings.search
