@@ -123,3 +123,22 @@ def test_generate_and_batch_reports(tmp_path):
     run_dirs = [d for d in out.iterdir() if d.is_dir()]
     assert len(run_dirs) == 1 and (run_dirs[0] / "report.html").exists()
     assert f'<a href="{run_dirs[0].name}/report.html">' in index
+
+
+def test_batch_cli_on_a_dask_scheduler_address(small, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        out = tmp_path / "d"
+        proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "batch", str(small), "--runs", "2",
+                               "--algorithms", "gpso,ga", "--scheduler", cluster.scheduler_address,
+                               "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = _rows(out / STORE)
+    assert len(rows) == 4 and all(r[1] == "ok" for r in rows)
+    # Same seeds on the process pool give the same costs.
+    out2 = tmp_path / "p"
+    subprocess.run([sys.executable, "-m", "hybrid_planner", "batch", str(small), "--runs", "2",
+                    "--algorithms", "gpso,ga", "--jobs", "2", "--out", str(out2)], check=True,
+                   capture_output=True)
+    assert sorted(rows) == sorted(_rows(out2 / STORE))
