@@ -198,8 +198,10 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     notes = []
     convex_total = sum(c.convex.seconds for c in candidates)
     nlp_total = sum(c.refined.seconds for c in candidates)
-    convex = _with(win.convex, seconds=convex_total)
-    refined = _with(win.refined, seconds=nlp_total)
+    # The winning candidate need not be the search's best track: say which one it is.
+    origin = f"candidate {winner} ({win.source})"
+    convex = _with(win.convex, seconds=convex_total, message=f"{origin}: {win.convex.message}")
+    refined = _with(win.refined, seconds=nlp_total, message=f"{origin}: {win.refined.message}")
     if rank(refined)[0] == 0 and rank(convex)[0] == 0 and convex.cost < refined.cost:
         # Ipopt converged to a worse local optimum than its start: keep the start.
         refined = _with(convex, name="refined", status=refined.status, seconds=nlp_total,

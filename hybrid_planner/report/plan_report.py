@@ -72,6 +72,8 @@ def build(result) -> Document:
     doc.add(Table(["stage", "J", "length part", "threat part (eq. 4)", "exact exposure",
                    "track length", "min segment", "max turn °", "min clearance", "g(γ)=0",
                    "audit passed", "seconds", "evals / iters", "status"], rows, bad))
+    doc.add(Para("Refined from: " + "; ".join(f"{s.name} — {s.message}" for s in result.stages[1:])
+                 + ". Seconds of the convex and refined stages add up all candidates."))
     doc.add(Para("J is the paper's cost (eqs 2–4); the threat part samples each segment at "
                  "three points, the exact exposure integrates K/d⁴ along it. `g(γ)=0` is the "
                  "paper's flight-constraint test; 'audit passed' adds the clearance margin, "
