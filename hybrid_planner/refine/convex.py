@@ -118,6 +118,7 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
     rho = settings.trust_radius
     status, message, it = Status.ACCEPTABLE, "iteration cap", 0
     best_obj = math.inf
+    slack = math.inf
     k = 1
     for it in range(1, settings.max_iterations + 1):
         track = problem.from_unit(z)
@@ -176,5 +177,8 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
         if slack < 1e-9 and 0 <= improved < settings.tolerance * abs(obj):
             status, message = Status.OPTIMAL, f"converged in {it} iterations"
             break
+    else:
+        if slack > 1e-9:  # the cap came with constraints still relaxed: not a usable answer
+            status, message = Status.ITERATION_LIMIT, f"slack {slack:.3g} left after {it} iterations"
     return StageResult(nodes=problem.track_from_unit(z), status=status, iterations=it,
                        seconds=time.perf_counter() - t0, message=message)
