@@ -127,7 +127,8 @@ class CostModel:
         near &= hi_x >= box[1]
         near &= lo_y <= box[2]
         near &= hi_y >= box[3]
-        j, seg = np.nonzero(near)
+        # flatnonzero + divmod is several times faster than 2-D nonzero.
+        j, seg = np.divmod(np.flatnonzero(near), near.shape[1])
         c, r = self.centers, self.radii
         if len(seg):
             ax, ay = x0.ravel()[seg], y0.ravel()[seg]
