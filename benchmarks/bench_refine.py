@@ -98,7 +98,7 @@ def main():
     rs, j, passed = paper_quality(s, seeds)
     best = j[passed].min()
     lb = rs[0].lower_bound.cost
-    print(f"\n## Paper scenario, {seeds} seeds (plan: GPSO printed, 3 swarm candidates + graph seed)")
+    print(f"\n## Paper scenario, {seeds} seeds (plan: GPSO printed, {s.planner.candidates} swarm candidates + graph seed)")
     print(f"audit passed: {passed.mean():.0%}; best known refined J = {best:,.2f} (min over all runs "
           f"and candidates); lower bound {lb:,.2f}; certified gap of the best {(best - lb) / lb:.4%}")
     print(f"within 0.1% of best known: {np.mean(j <= best * 1.001):.0%}; median J {np.median(j):,.2f}; "
