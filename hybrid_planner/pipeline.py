@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +20,11 @@ from .scenario import Scenario
 from .search import SearchResult, SearchSettings, run_search, settings_for
 from .status import Status
 
+if TYPE_CHECKING:  # the refinement backends load only when a plan refines
+    from .refine.bound import LowerBound
+    from .refine.convex import ConvexSettings
+    from .refine.nlp import NlpSettings
+
 
 @dataclass(frozen=True)
 class PlanSettings:
@@ -28,10 +34,10 @@ class PlanSettings:
     """Search settings (default: from the scenario's [planner])."""
     candidates: int | None = None
     """Coarse candidates of distinct homotopy classes to refine (default: the scenario's)."""
-    convex: object | None = None
-    """ConvexSettings (None: defaults)."""
-    nlp: object | None = None
-    """NlpSettings (None: defaults)."""
+    convex: ConvexSettings | None = None
+    """Convex stage settings (None: defaults)."""
+    nlp: NlpSettings | None = None
+    """NLP stage settings (None: defaults)."""
     refine: bool = True
     """False: stop after the coarse stage (batch studies of the search alone)."""
     graph_seed: bool = True
@@ -86,8 +92,8 @@ class PlanResult:
     scenario: Scenario
     seed: int
     stages: tuple[Stage, ...]
-    lower_bound: object
-    """refine.bound.LowerBound, or None when refinement is off."""
+    lower_bound: LowerBound | None
+    """None when refinement is off."""
     search: SearchResult
     candidates: tuple[Candidate, ...]
     winner: int

@@ -98,13 +98,16 @@ class Problem:
     def random(self, rng: np.random.Generator, count: int, kind: str = "uniform") -> np.ndarray:
         """Random decision vectors inside the box.
 
-        'smooth' draws each coordinate sequence as sum_k a_k sin(k pi t), k = 1..3, with
-        a_k uniform in +-half-range/k around the box centre: random tracks whose turns are
-        moderate, so a random generation is not almost all infeasible zigzags.
+        'smooth' adds to the straight S -> T track, in each coordinate, sum_k a_k sin(k pi t),
+        k = 1..3, with a_k uniform in +-half-range/k: random tracks whose turns are moderate,
+        so a random generation is not almost all infeasible zigzags.
         """
         if kind == "uniform":
             return rng.uniform(self.lower, self.upper, size=(count, self.dimension))
-        mid, half = (self.lower + self.upper) / 2, (self.upper - self.lower) / 2
+        from ..track import straight_track
+
+        mid = self.clip(self.encoding.encode(straight_track(self.scenario, self.encoding.segments)))
+        half = (self.upper - self.lower) / 2
         half = np.where(np.isfinite(half), half, 1.0)
         per_node = self.encoding.segments - 1
         comps = self.dimension // per_node
