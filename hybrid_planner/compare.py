@@ -136,7 +136,8 @@ def build_document(scenario: Scenario, records: list[dict], settings: SearchSett
     for r in records:
         histories.setdefault(r["algorithm"], []).append(np.array(r["history"]))
     doc.add(Figure("fig4", figures.convergence_bands(histories),
-                   "Fig. 4 anew: median best fitness per generation, inter-quartile band."))
+                   "Fig. 4 anew: median best fitness so far per generation with its inter-quartile "
+                   "band, as the excess over the best final value of all runs (floored at 1e-6)."))
     doc.add(Figure("best_cost", figures.boxplot(
         {a: [r["best_cost"] for r in records if r["algorithm"] == a] for a in summary}, "best J"),
         "Best J per run."))

@@ -39,7 +39,7 @@ def _svg(fig: Figure) -> str:
 
 def _figure(width: float = 6.4, height: float = 3.2, bottom: float = 0.15) -> tuple[Figure, object]:
     fig = Figure(figsize=(width, height), dpi=100)
-    fig.subplots_adjust(left=0.12, right=0.98, top=0.95, bottom=bottom)
+    fig.subplots_adjust(left=0.16, right=0.98, top=0.95, bottom=bottom)
     ax = fig.add_subplot()
     ax.grid(True, alpha=0.3)
     return fig, ax
@@ -163,19 +163,21 @@ def convergence(history: np.ndarray, convergence_generation: int | None = None,
 
 
 def convergence_bands(histories: dict[str, list[np.ndarray]]) -> str:
-    """Fig. 4 of the paper anew: median best-so-far per generation with the IQR band."""
+    """Fig. 4 of the paper anew: median best-so-far per generation with the IQR band, as the
+    excess over the best final value of all runs (log), so differences of 0.1% stay visible."""
     fig, ax = _figure(6.4, 3.6)
+    best = min(float(h[-1]) for runs in histories.values() for h in runs)
     for name, runs in histories.items():
         length = min(len(h) for h in runs)
-        arr = np.array([h[:length] for h in runs])
+        arr = (np.array([h[:length] for h in runs]) - best) / abs(best)
         gens = np.arange(1, length + 1)
-        q1, med, q3 = np.percentile(arr, [25, 50, 75], axis=0)
+        q1, med, q3 = np.maximum(np.percentile(arr, [25, 50, 75], axis=0), 1e-6)
         color = ALGO_COLOR.get(name)
         ax.plot(gens, med, color=color, label=f"{name} median")
         ax.fill_between(gens, q1, q3, color=color, alpha=0.2)
     _log_y(ax)
     ax.set_xlabel("generation")
-    ax.set_ylabel("best fitness F so far")
+    ax.set_ylabel("(best F − best of all runs) / best")
     ax.legend(fontsize=7)
     return _svg(fig)
 
