@@ -182,11 +182,11 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     candidates: list[Candidate] = []
     for source, sig, nodes in seeds:
         c_stage = _stage("coarse", scenario, model, nodes, 0.0, Status.OPTIMAL)
-        cv = refine_convex(problem, nodes, settings.convex or ConvexSettings())
+        cv = _guarded(refine_convex, problem, nodes, settings.convex or ConvexSettings())
         cv_stage = _stage("convex", scenario, model, cv.nodes, cv.seconds, cv.status,
                           cv.message, cv.iterations)
         start = cv.nodes if cv_stage.audit.flyable or not c_stage.audit.flyable else nodes
-        nl = refine_nlp(problem, start, settings.nlp or NlpSettings())
+        nl = _guarded(refine_nlp, problem, start, settings.nlp or NlpSettings())
         nl_stage = _stage("refined", scenario, model, nl.nodes, nl.seconds, nl.status,
                           nl.message, nl.iterations)
         candidates.append(Candidate(sig, source, c_stage, cv_stage, nl_stage))
@@ -227,6 +227,20 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     return PlanResult(scenario, seed, (coarse, convex, refined), bound, search,
                       tuple(candidates), winner, settings, time.perf_counter() - t0, tuple(notes))
+
+
+def _guarded(stage, problem, nodes: np.ndarray, settings):
+    """Run a refinement stage; a solver that raises becomes a FAILED stage carrying its input,
+    so the plan degrades to the best earlier stage instead of stopping."""
+    from .refine.common import StageResult
+
+    t0 = time.perf_counter()
+    try:
+        return stage(problem, nodes, settings)
+    except Exception as exc:  # noqa: BLE001 - any solver error is a failed stage, reported
+        return StageResult(nodes=np.asarray(nodes, float), status=Status.FAILED, iterations=0,
+                           seconds=time.perf_counter() - t0,
+                           message=f"{type(exc).__name__}: {exc}".splitlines()[0][:200])
 
 
 def resample(path: np.ndarray, segments: int) -> np.ndarray:

@@ -146,3 +146,17 @@ def test_refinement_makes_corners_flyable_for_a_large_turn_radius(paper):
     r = plan(wide, 1, PlanSettings(search=FAST))
     assert r.final.audit.passed and r.final.audit.flyable
     assert r.final.cost >= plain.final.cost - 1e-6  # the extra constraint costs, never gains
+
+
+def test_a_solver_that_raises_degrades_to_the_earlier_stage(paper, monkeypatch):
+    from hybrid_planner.refine import nlp
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(nlp, "refine_nlp", boom)
+    r = plan(paper, 1, PlanSettings(search=FAST))
+    assert r.final.status is Status.FALLBACK and r.final.audit.passed
+    assert all(c.refined.status is Status.FAILED and "solver exploded" in c.refined.message
+               for c in r.candidates)
+    assert any("fell back" in n for n in r.notes)
