@@ -58,6 +58,10 @@ def build(result) -> Document:
                     f"{result.seconds:.2f} s"]]))
     for note in result.notes:
         doc.add(Para(note))
+    doc.add(Figure("map", figures.track_map(sc, result.stages,
+                                            lb.path if lb is not None else None),
+                   "Threat discs (dotted: clearance margin), the track of each stage, closest "
+                   "approaches of the final track (grey lines) and the bound's shortest path."))
     doc.add(Heading("Stage comparison"))
     rows, bad = [], set()
     for i, s in enumerate(result.stages):
@@ -78,10 +82,6 @@ def build(result) -> Document:
                  "three points, the exact exposure integrates K/d⁴ along it. `g(γ)=0` is the "
                  "paper's flight-constraint test; 'audit passed' adds the clearance margin, "
                  "everything checked to 1e-6 from the nodes alone."))
-    doc.add(Figure("map", figures.track_map(sc, result.stages,
-                                            lb.path if lb is not None else None),
-                   "Threat discs (dotted: clearance margin), the track of each stage, closest "
-                   "approaches of the final track (grey lines) and the bound's shortest path."))
     if result.candidates:
         doc.add(Heading("Candidates refined"))
         doc.add(Table(["#", "source", "homotopy class", "coarse J", "convex J", "refined J",
