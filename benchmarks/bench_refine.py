@@ -12,13 +12,10 @@ import time
 import numpy as np
 
 from _common import machine, median_time
-from hybrid_planner.audit import audit_track
-from hybrid_planner.generate import generate
 from hybrid_planner.pipeline import PlanSettings, plan
 from hybrid_planner.refine.bound import lower_bound
 from hybrid_planner.refine.common import RefineProblem
-from hybrid_planner.refine.convex import refine_convex
-from hybrid_planner.refine.nlp import NlpSettings, instance, refine_nlp
+from hybrid_planner.refine.nlp import NlpSettings, instance
 from hybrid_planner.scenario import (Constraints, PlannerSettings, Scenario, Threat, load_scenario)
 
 
@@ -34,7 +31,7 @@ def slsqp_vs_ipopt(s, rs):
     from scipy.optimize import minimize
 
     problem = RefineProblem.from_scenario(s)
-    ratios, t_ip, t_sq, agree = [], [], [], []
+    t_ip, t_sq, agree = [], [], []
     for r in rs:
         start = r.candidates[r.winner].convex.nodes
         slots = problem.near_pairs(start, NlpSettings().reach * problem.scale)

@@ -10,7 +10,7 @@ from scipy.integrate import quad
 
 from hybrid_planner.cost import CostModel
 from hybrid_planner.geometry import chord_lengths, turn_angles
-from hybrid_planner.scenario import Constraints, CostWeights, PlannerSettings, Scenario, Threat
+from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat
 
 
 def make(threats, start=(0.0, 0.0), goal=(100.0, 0.0), n=4, **cons):

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from hybrid_planner.audit import audit_track
 from hybrid_planner.cost import CostModel
 from hybrid_planner.generate import certify, generate, random_scenario
-from hybrid_planner.pipeline import PlanSettings, plan, resample
+from hybrid_planner.pipeline import PlanSettings, plan
 from hybrid_planner.refine.bound import lower_bound, shortest_path
 from hybrid_planner.refine.common import RefineProblem
 from hybrid_planner.refine.convex import refine_convex

@@ -1,0 +1,131 @@
+"""Batch summaries: summary.csv, summary.md and index.html per scenario x algorithm."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+from .store import Store
+from .tasks import _run_folder
+
+def summarise(rows: Iterable[dict]) -> list[dict]:
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["algorithm"]), []).append(r)
+    out = []
+    for (scen, alg), rs in sorted(groups.items()):
+        ok = [r for r in rs if r["status"] == "ok"]
+        coarse = np.array([r["best_cost"] for r in ok], float)
+        refined = np.array([r["refined_cost"] for r in ok if r["refined_passed"]], float)
+        gaps = np.array([r["gap"] for r in ok if r["gap"] is not None], float)
+
+        def stat(a: np.ndarray, f) -> float | None:
+            return float(f(a)) if len(a) else None
+
+        out.append({
+            "scenario": scen, "algorithm": alg, "runs": len(rs), "failed": len(rs) - len(ok),
+            "coarse_feasible": float(np.mean([bool(r["feasible"]) for r in ok])) if ok else None,
+            "refined_passed": float(np.mean([bool(r["refined_passed"]) for r in ok])) if ok else None,
+            "coarse_mean": stat(coarse, np.mean), "coarse_median": stat(coarse, np.median),
+            "coarse_std": stat(coarse, np.std), "coarse_best": stat(coarse, np.min),
+            "refined_mean": stat(refined, np.mean), "refined_median": stat(refined, np.median),
+            "refined_std": stat(refined, np.std), "refined_best": stat(refined, np.min),
+            "gap_mean": stat(gaps, np.mean), "gap_max": stat(gaps, np.max),
+            "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
+        })
+    return out
+
+
+def write_summaries(store: Store, out: Path, reports: bool = False) -> None:
+    import csv
+    import io
+
+    from ..io import write_text
+    from ..report import figures
+    from ..report.document import Document, Figure, Heading, Para, Table
+
+    rows = store.rows()
+    summary = summarise(rows)
+    buf = io.StringIO()
+    if summary:
+        w = csv.DictWriter(buf, fieldnames=list(summary[0]))
+        w.writeheader()
+        w.writerows(summary)
+    write_text(out / "summary.csv", buf.getvalue())
+
+    def f(x, spec=",.1f"):
+        return "–" if x is None else format(x, spec)
+
+    doc = Document(f"Batch summary: {len(rows)} runs")
+    wins = _winners(summary)
+    if wins:
+        ties = sum(v.startswith("refined tie") for v in wins.values())
+        coarse: dict[str, int] = {}
+        for v in wins.values():
+            name = v.split("coarse ")[1]
+            coarse[name] = coarse.get(name, 0) + 1
+        doc.add(Para(f"**Which algorithm wins where.** After refinement the algorithms tie (refined "
+                     f"mean J within 0.01%) on {ties} of {len(wins)} scenarios; the best coarse mean "
+                     f"J (the search alone): " + ", ".join(f"{a} on {n}" for a, n in
+                                                           sorted(coarse.items(), key=lambda x: -x[1]))
+                     + " scenarios."))
+        doc.add(Table(["scenario", "best refined mean J", "best coarse mean J"],
+                      [[k, v.split(", ")[0].removeprefix("refined "), v.split("coarse ")[1]]
+                       for k, v in wins.items()]))
+    else:
+        doc.add(Para("No finished runs."))
+    doc.add(Table(["scenario", "algorithm", "runs", "failed", "coarse feasible", "refined passed",
+                   "coarse J mean", "coarse J median", "coarse J std", "coarse J best",
+                   "refined J mean", "refined J median", "refined J std", "refined J best",
+                   "gap mean", "gap max", "s/run"],
+                  [[s["scenario"], s["algorithm"], str(s["runs"]), str(s["failed"]),
+                    f(s["coarse_feasible"], ".0%"), f(s["refined_passed"], ".0%"),
+                    f(s["coarse_mean"]), f(s["coarse_median"]), f(s["coarse_std"]),
+                    f(s["coarse_best"]), f(s["refined_mean"]), f(s["refined_median"]),
+                    f(s["refined_std"]), f(s["refined_best"]), f(s["gap_mean"], ".3%"),
+                    f(s["gap_max"], ".3%"), f(s["seconds_mean"], ".2f")] for s in summary],
+                  {i for i, s in enumerate(summary) if s["failed"]}))
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        doc.add(Heading("Failed runs"))
+        doc.add(Table(["scenario", "algorithm", "seed", "status", "error"],
+                      [[r["scenario"], r["algorithm"], str(r["seed"]), r["status"],
+                        (r["error"] or "").splitlines()[0]] for r in failed]))
+    ok = [r for r in rows if r["status"] == "ok" and r["lower_bound"]]
+    if ok:
+        by_alg: dict[str, list[float]] = {}
+        for r in ok:
+            by_alg.setdefault(r["algorithm"], []).append(r["best_cost"] / r["lower_bound"])
+        doc.add(Figure("coarse_ratio", figures.boxplot(by_alg, "coarse J / lower bound"),
+                       "Coarse J relative to each scenario's lower bound, per algorithm."))
+        success = {a: [float(np.mean([bool(r["feasible"]) for r in ok if r["algorithm"] == a]))]
+                   for a in by_alg}
+        doc.add(Figure("coarse_feasible", figures.bars(success, "share of runs with g(γ)=0"),
+                       "Share of coarse tracks meeting the flight constraints, per algorithm."))
+    if reports:
+        doc.add(Heading("Per-run reports"))
+        doc.add(Table(["run", "report"], [[_run_folder(r), f"[report]({_run_folder(r)}/report.html)"]
+                                          for r in rows if r["status"] == "ok"]))
+    for fig in doc.figures():
+        write_text(out / f"{fig.name}.svg", fig.svg)
+    write_text(out / "summary.md", doc.markdown())
+    write_text(out / "index.html", doc.html())
+
+
+def _winners(summary: list[dict]) -> dict[str, str]:
+    """Per scenario: who has the best refined mean J (a tie when all are within 0.01%), and
+    who has the best coarse mean J (the search alone)."""
+    by: dict[str, list[dict]] = {}
+    for s in summary:
+        if s["refined_mean"] is not None:
+            by.setdefault(s["scenario"], []).append(s)
+    out = {}
+    for scen, rows in by.items():
+        ref = min(rows, key=lambda r: r["refined_mean"])
+        spread = max(r["refined_mean"] for r in rows) / ref["refined_mean"] - 1
+        coarse = min(rows, key=lambda r: r["coarse_mean"] if r["coarse_mean"] is not None else np.inf)
+        refined = "tie" if spread < 1e-4 and len(rows) > 1 else ref["algorithm"]
+        out[scen] = f"refined {refined}, coarse {coarse['algorithm']}"
+    return out

@@ -1,0 +1,113 @@
+"""One batch run: the task, its derived seed, and the worker function that never raises."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..scenario import Scenario
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class Task:
+    scenario: Scenario
+    algorithm: str
+    seed: int
+    settings: dict
+    """Plain settings (search overrides, candidates): part of the key."""
+    timeout: float
+    report_dir: str | None = None
+
+    @property
+    def settings_hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.settings, sort_keys=True).encode()).hexdigest()[:12]
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario.content_hash()}:{self.algorithm}:{self.seed}:{self.settings_hash}"
+
+
+def derive_seed(base: int, index: int) -> int:
+    """Independent, reproducible seed for run `index` of a study with base seed `base`."""
+    return int(np.random.SeedSequence([base, index]).generate_state(1)[0])
+
+
+class _Timeout(Exception):
+    pass
+
+
+def _alarm(signum, frame):  # pragma: no cover - runs in workers
+    raise _Timeout()
+
+
+def run_task(task: Task) -> dict:
+    """One whole pipeline run; never raises: failures become a row with their error."""
+    for var in THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    t0 = time.perf_counter()
+    row = {"key": task.key, "scenario": task.scenario.name,
+           "scenario_hash": task.scenario.content_hash(), "algorithm": task.algorithm,
+           "seed": task.seed, "settings_hash": task.settings_hash,
+           "settings": json.dumps(task.settings, sort_keys=True)}
+    # SIGALRM interrupts only the main thread: pool workers run tasks there; Dask workers run
+    # them in threads, where the timeout cannot be enforced and is not.
+    use_alarm = (task.timeout > 0 and hasattr(signal, "SIGALRM")
+                 and threading.current_thread() is threading.main_thread())
+    if use_alarm:
+        old = signal.signal(signal.SIGALRM, _alarm)
+        signal.setitimer(signal.ITIMER_REAL, task.timeout)
+    try:
+        from ..pipeline import PlanSettings, plan, result_json
+        from ..search import settings_for
+
+        search = settings_for(task.scenario, **task.settings.get("search", {}))
+        result = plan(task.scenario, task.seed,
+                      PlanSettings(algorithm=task.algorithm, search=search,
+                                   candidates=task.settings.get("candidates")))
+        if task.report_dir:
+            from ..report.plan_report import write_plan_report
+
+            write_plan_report(result, Path(task.report_dir) / _run_folder(row))
+        s, coarse, fin = result.search, result.stage("coarse"), result.final
+        row.update(
+            status="ok", error=None, best_cost=coarse.cost, feasible=coarse.feasible,
+            convergence_generation=s.convergence_generation, evaluations=s.evaluations,
+            search_seconds=s.seconds, refined_cost=fin.cost, refined_passed=fin.audit.passed,
+            refined_status=fin.status.value, lower_bound=result.lower_bound.cost,
+            gap=result.gap, record=json.dumps({
+                "nodes": coarse.nodes.tolist(), "history": s.history.tolist(),
+                "refined_nodes": fin.nodes.tolist(), "refined_audit": fin.audit.summary(),
+                "result": result_json(result) if task.report_dir else None}))
+    except _Timeout:
+        row.update(status="timeout", error=f"exceeded {task.timeout:g} s")
+    except Exception as exc:  # a failing run is a row with its error; the others go on
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}\n"
+                   + "".join(traceback.format_exc(limit=3)))
+    finally:
+        if use_alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old)
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _run_folder(row: dict) -> str:
+    return f"{row['scenario']}-{row['algorithm']}-{row['seed']}"
+
+
+def make_tasks(scenarios: list[Scenario], algorithms: list[str], runs: int, base_seed: int,
+               settings: dict, timeout: float, report_dir: str | None) -> list[Task]:
+    return [Task(s, a, derive_seed(base_seed, k), settings, timeout, report_dir)
+            for s in scenarios for a in algorithms for k in range(runs)]
