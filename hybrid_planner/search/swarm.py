@@ -93,9 +93,12 @@ def run_swarm(problem: Problem, settings: SearchSettings, rng: np.random.Generat
         w = schedule(s.inertia, k, k_max)
         c1 = schedule(s.c1, k, k_max)
         c2 = schedule(s.c2, k, k_max)
-        r1 = rng.random(x.shape)
-        r2 = rng.random(x.shape)
-        v = w * v + c1 * r1 * (pbest - x) + c2 * r2 * (gbest - x)
+        # One draw for both factors is the same stream as two; in-place updates keep the
+        # same arithmetic order, so results are bit-identical, with fewer temporaries.
+        r1, r2 = rng.random((2, *x.shape))
+        v *= w
+        v += c1 * r1 * (pbest - x)
+        v += c2 * r2 * (gbest - x)
         np.clip(v, -vmax, vmax, out=v)
         x = problem.clip((gbest if s.update == "printed" else x) + v)
         f = problem.fitness(x)
