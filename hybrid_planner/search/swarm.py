@@ -99,7 +99,8 @@ def run_swarm(problem: Problem, settings: SearchSettings, rng: np.random.Generat
         v *= w
         v += c1 * r1 * (pbest - x)
         v += c2 * r2 * (gbest - x)
-        np.clip(v, -vmax, vmax, out=v)
+        np.maximum(v, -vmax, out=v)
+        np.minimum(v, vmax, out=v)
         x = problem.clip((gbest if s.update == "printed" else x) + v)
         f = problem.fitness(x)
         mean_history.append(float(f.mean()))
