@@ -142,3 +142,11 @@ def test_batch_cli_on_a_dask_scheduler_address(small, tmp_path):
                     "--algorithms", "gpso,ga", "--jobs", "2", "--out", str(out2)], check=True,
                    capture_output=True)
     assert sorted(rows) == sorted(_rows(out2 / STORE))
+
+
+def test_timeout_never_escapes_run_task(small):
+    # An alarm that fires at once (before or during the run) must still give a row.
+    s = load_scenario(small)
+    for k in range(20):
+        row = run_task(Task(s, "gpso", k, {}, 1e-6))
+        assert row["status"] == "timeout", row

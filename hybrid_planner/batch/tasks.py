@@ -65,31 +65,15 @@ def run_task(task: Task) -> dict:
     # them in threads, where the timeout cannot be enforced and is not.
     use_alarm = (task.timeout > 0 and hasattr(signal, "SIGALRM")
                  and threading.current_thread() is threading.main_thread())
-    if use_alarm:
-        old = signal.signal(signal.SIGALRM, _alarm)
-        signal.setitimer(signal.ITIMER_REAL, task.timeout)
+    old = signal.signal(signal.SIGALRM, _alarm) if use_alarm else None
     try:
-        from ..pipeline import PlanSettings, plan, result_json
-        from ..search import settings_for
-
-        search = settings_for(task.scenario, **task.settings.get("search", {}))
-        result = plan(task.scenario, task.seed,
-                      PlanSettings(algorithm=task.algorithm, search=search,
-                                   candidates=task.settings.get("candidates")))
-        if task.report_dir:
-            from ..report.plan_report import write_plan_report
-
-            write_plan_report(result, Path(task.report_dir) / _run_folder(row))
-        s, coarse, fin = result.search, result.stage("coarse"), result.final
-        row.update(
-            status="ok", error=None, best_cost=coarse.cost, feasible=coarse.feasible,
-            convergence_generation=s.convergence_generation, evaluations=s.evaluations,
-            search_seconds=s.seconds, refined_cost=fin.cost, refined_passed=fin.audit.passed,
-            refined_status=fin.status.value, lower_bound=result.lower_bound.cost,
-            gap=result.gap, record=json.dumps({
-                "nodes": coarse.nodes.tolist(), "history": s.history.tolist(),
-                "refined_nodes": fin.nodes.tolist(), "refined_audit": fin.audit.summary(),
-                "result": result_json(result) if task.report_dir else None}))
+        try:
+            if use_alarm:  # armed inside the try: an early alarm is still caught below
+                signal.setitimer(signal.ITIMER_REAL, task.timeout)
+            row.update(_plan_row(task, row))
+        finally:
+            if use_alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0)
     except _Timeout:
         row.update(status="timeout", error=f"exceeded {task.timeout:g} s")
     except Exception as exc:  # a failing run is a row with its error; the others go on
@@ -97,10 +81,34 @@ def run_task(task: Task) -> dict:
                    + "".join(traceback.format_exc(limit=3)))
     finally:
         if use_alarm:
-            signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, old)
     row["seconds"] = time.perf_counter() - t0
     return row
+
+
+def _plan_row(task: Task, row: dict) -> dict:
+    """The pipeline itself and the fields of a finished row."""
+    from ..pipeline import PlanSettings, plan, result_json
+    from ..search import settings_for
+
+    search = settings_for(task.scenario, **task.settings.get("search", {}))
+    result = plan(task.scenario, task.seed,
+                  PlanSettings(algorithm=task.algorithm, search=search,
+                               candidates=task.settings.get("candidates")))
+    if task.report_dir:
+        from ..report.plan_report import write_plan_report
+
+        write_plan_report(result, Path(task.report_dir) / _run_folder(row))
+    s, coarse, fin = result.search, result.stage("coarse"), result.final
+    return dict(
+        status="ok", error=None, best_cost=coarse.cost, feasible=coarse.feasible,
+        convergence_generation=s.convergence_generation, evaluations=s.evaluations,
+        search_seconds=s.seconds, refined_cost=fin.cost, refined_passed=fin.audit.passed,
+        refined_status=fin.status.value, lower_bound=result.lower_bound.cost,
+        gap=result.gap, record=json.dumps({
+            "nodes": coarse.nodes.tolist(), "history": s.history.tolist(),
+            "refined_nodes": fin.nodes.tolist(), "refined_audit": fin.audit.summary(),
+            "result": result_json(result) if task.report_dir else None}))
 
 
 def _run_folder(row: dict) -> str:
