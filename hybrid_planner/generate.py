@@ -70,8 +70,12 @@ def certify(s: Scenario) -> np.ndarray | None:
         return None
     problem = RefineProblem.from_scenario(s)
     nodes = resample(lb.path, s.planner.segments)
-    cv = refine_convex(problem, nodes)
-    for track in (refine_nlp(problem, cv.nodes).nodes, cv.nodes):
+    try:
+        cv = refine_convex(problem, nodes)
+        tracks = (refine_nlp(problem, cv.nodes).nodes, cv.nodes)
+    except Exception:  # noqa: BLE001 - a solver error only means: no certificate here
+        return None
+    for track in tracks:
         if audit_track(s, track).passed:
             return track
     return None

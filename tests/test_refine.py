@@ -119,7 +119,8 @@ def test_ipopt_failure_falls_back_and_says_so(paper):
     assert fin.status is Status.FALLBACK
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 100_000))
 def test_lower_bound_never_above_a_passing_track(seed):
     rng = np.random.default_rng(seed)
