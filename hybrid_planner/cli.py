@@ -131,7 +131,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
           f"audit {'passed' if final.audit.passed else 'FAILED'}  certified gap {gap}  "
           f"({result.seconds:.2f} s)")
     print(f"wrote {Path(args.out) / 'report.html'}, report.md, result.json")
-    return 0
+    # Scripts can tell: 1 when no stage gives a track that passes the audit (report written).
+    return 0 if final.audit.flyable else 1
 
 
 def _cmd_audit(args: argparse.Namespace) -> int:

@@ -81,3 +81,23 @@ def test_audit_bad_track_file(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "row 2" in proc.stderr
+
+
+def test_plan_without_a_flyable_track_says_so_and_exits_1(tmp_path):
+    # Two overlapping discs wall the box off from side to side: no track inside the bounds.
+    scen = tmp_path / "wall.toml"
+    scen.write_text('name = "wall"\nstart = [0.0, 50.0]\ngoal = [100.0, 50.0]\n'
+                    'bounds = [[0.0, 0.0], [100.0, 100.0]]\n'
+                    '[[threats]]\ncenter = [50.0, 20.0]\nradius = 30.0\n'
+                    '[[threats]]\ncenter = [50.0, 75.0]\nradius = 30.0\n'
+                    '[constraints]\nmin_segment_length = 2.0\nmax_track_length = 300.0\n'
+                    '[planner]\nsegments = 10\nswarm = 40\niterations = 40\n')
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(scen), "--out", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 1, proc.stderr
+    assert "audit FAILED" in proc.stdout
+    data = json.loads((out / "result.json").read_text())
+    assert data["passed"] is False and data["gap"] is None
+    assert any("No stage passes the audit" in n for n in data["notes"])
+    assert "Not flyable" in (out / "report.md").read_text()
