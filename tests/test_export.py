@@ -173,3 +173,11 @@ def test_audit_turn_radius_option(exported):
     bad = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json"),
                           "--turn-radius", "400"], capture_output=True, text=True)
     assert bad.returncode == 1 and "NOT flyable" in bad.stdout
+
+
+def test_audit_reads_the_exported_geojson(exported):
+    out, _ = exported
+    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "t.geojson")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "audit PASSED" in proc.stdout
