@@ -82,10 +82,12 @@ def test_paper_plan_is_certified(paper, seed):
 
 
 def test_convex_never_worse_than_a_passing_input_and_nlp_never_worse_than_convex():
+    checked = 0
     for s in generate(3, seed=21, certified=False):
         track = certify(s)
         if track is None:
             continue
+        checked += 1
         problem = RefineProblem.from_scenario(s)
         model = CostModel.from_scenario(s)
         # A passing but poor start: the certificate pushed sideways where that stays clear.
@@ -96,6 +98,7 @@ def test_convex_never_worse_than_a_passing_input_and_nlp_never_worse_than_convex
         if nl.status.has_solution:
             assert audit_track(s, nl.nodes).passed
             assert model.cost(nl.nodes)[0] <= model.cost(cv.nodes)[0] * (1 + 1e-7)
+    assert checked >= 2  # not vacuous: the generator's scenarios mostly have certificates
 
 
 def test_convex_stage_repairs_an_infeasible_start(paper):
