@@ -90,7 +90,7 @@ def test_convex_never_worse_than_a_passing_input_and_nlp_never_worse_than_convex
         checked += 1
         problem = RefineProblem.from_scenario(s)
         model = CostModel.from_scenario(s)
-        # A passing but poor start: the certificate pushed sideways where that stays clear.
+        # A passing start: the certificate track (refined from the resampled shortest path).
         cv = refine_convex(problem, track)
         assert audit_track(s, cv.nodes).passed
         assert model.cost(cv.nodes)[0] <= model.cost(track)[0] * (1 + 1e-9)
