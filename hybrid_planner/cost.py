@@ -89,23 +89,6 @@ class CostModel:
 
     # --- kernels ----------------------------------------------------------------------------
 
-    def threat_index(self, points: np.ndarray) -> np.ndarray:
-        """f_j(x) of eq. 3 for points (..., 2) -> (..., m)."""
-        dx = points[..., None, 0] - self.centers[:, 0]
-        dy = points[..., None, 1] - self.centers[:, 1]
-        d2 = dx * dx + dy * dy
-        clamp2 = (CLAMP_FRACTION * self.radii) ** 2
-        inside = d2 <= self.radii ** 2
-        return np.where(inside, self.strengths / np.maximum(d2, clamp2) ** 2, 0.0)
-
-    def segment_threat(self, nodes: np.ndarray) -> np.ndarray:
-        """f_TA,i of eq. 4 for tracks (..., n+1, 2) -> (..., n), unweighted."""
-        nodes = np.asarray(nodes, float)
-        flat = nodes.reshape(-1, nodes.shape[-2], 2)
-        x, y = flat[..., 0], flat[..., 1]
-        return self._segment_threat(x[:, :-1], y[:, :-1], np.diff(x), np.diff(y)).reshape(
-            *nodes.shape[:-2], -1)
-
     def _segment_threat(self, x0: np.ndarray, y0: np.ndarray, dx: np.ndarray,
                         dy: np.ndarray) -> np.ndarray:
         """f_TA,i from (pop, n) component arrays of segment starts and directions.

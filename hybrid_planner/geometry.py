@@ -11,17 +11,6 @@ import numpy as np
 _TINY = 1e-300
 
 
-def segments(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Start points and direction vectors of the segments of tracks (..., n+1, 2)."""
-    return nodes[..., :-1, :], np.diff(nodes, axis=-2)
-
-
-def segment_lengths(nodes: np.ndarray) -> np.ndarray:
-    """l_i for tracks (..., n+1, 2) -> (..., n)."""
-    d = np.diff(nodes, axis=-2)
-    return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
-
-
 def chord_params(p0: np.ndarray, d: np.ndarray, centers: np.ndarray,
                  radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Parameter interval [t_in, t_out] of segment p0 + t d (t in [0, 1]) inside each disc.

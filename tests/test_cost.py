@@ -46,17 +46,6 @@ def test_chords_against_shapely_on_random_segments():
     assert np.allclose(mine, ref, atol=2e-3 * r.max())
 
 
-def test_threat_index_at_known_distances():
-    s = make([Threat("A", "radar", (0.0, 0.0), 10.0, 1.0e4)])
-    m = CostModel.from_scenario(s)
-    pts = np.array([[5.0, 0.0], [0.0, 10.0], [10.1, 0.0], [0.0, 0.0]])
-    got = m.threat_index(pts)[:, 0]
-    assert got[0] == pytest.approx(1.0e4 / 5 ** 4)
-    assert got[1] == pytest.approx(1.0e4 / 10 ** 4)  # on the boundary: covered
-    assert got[2] == 0.0
-    assert got[3] == pytest.approx(1.0e4 / (1e-3 * 10) ** 4)  # clamped at 1e-3 R
-
-
 def test_straight_track_without_threats_costs_sum_of_squares():
     s = make([], n=4)
     nodes = np.array([[0.0, 0.0], [10.0, 0.0], [30.0, 0.0], [60.0, 0.0], [100.0, 0.0]])
@@ -65,16 +54,29 @@ def test_straight_track_without_threats_costs_sum_of_squares():
     assert ev.violation[0] == 0.0 and ev.fitness[0] == ev.cost[0]
 
 
-def test_segment_threat_by_hand():
-    # One segment of length 100 along the x axis through a disc centred at (50, 3), R = 10.
-    s = make([Threat("A", "radar", (50.0, 3.0), 10.0, 1.0e6)], n=1)
+@pytest.mark.parametrize("offset,index", [
+    (3.0, 1.0e6 / 3 ** 4),             # the middle sample at distance 3
+    (0.0, 1.0e6 / (1e-3 * 10) ** 4),   # through the centre: distance clamped at 1e-3 R
+])
+def test_segment_threat_by_hand(offset, index):
+    # One segment of length 100 along the x axis through a disc centred at (50, offset), R = 10.
+    s = make([Threat("A", "radar", (50.0, offset), 10.0, 1.0e6)], n=1)
     nodes = np.array([[0.0, 0.0], [100.0, 0.0]])
-    chord = 2 * math.sqrt(100 - 9)
-    # Samples at x = 20, 50, 80: only x = 50 is inside, at distance 3.
-    expected = chord * (1.0e6 / 3 ** 4) / 3
+    chord = 2 * math.sqrt(100 - offset ** 2)
+    # Samples at x = 20, 50, 80: only x = 50 is inside the disc.
+    expected = chord * index / 3
     got = CostModel.from_scenario(s).evaluate(nodes)
     assert got.threat_cost[0] == pytest.approx(expected)
     assert got.cost[0] == pytest.approx(100 ** 2 + expected)
+
+
+def test_samples_on_the_disc_boundary_count_and_outside_do_not():
+    # Disc R = 15 at (35, 0): the samples at x = 20 and 50 lie on its boundary (covered, eq. 3
+    # says "covered"), x = 80 outside. Shrink R by 1e-9 and both drop out: the cost is 0.
+    for radius, expected in ((15.0, 30.0 * 2 * (1.0e6 / 15 ** 4) / 3), (15.0 - 1e-9, 0.0)):
+        s = make([Threat("A", "radar", (35.0, 0.0), radius, 1.0e6)], n=1)
+        got = CostModel.from_scenario(s).evaluate(np.array([[0.0, 0.0], [100.0, 0.0]]))
+        assert got.threat_cost[0] == pytest.approx(expected, abs=1e-9)
 
 
 def test_violation_terms():
