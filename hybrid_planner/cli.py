@@ -203,6 +203,31 @@ def main(argv: list[str] | None = None) -> int:
         return 3
 
 
+#: Commands whose process may end without the interpreter's teardown (no threads, child
+#: processes or clusters of their own to wind down).
+QUICK_EXIT = frozenset({"plan", "audit", "export", "import", "replan", "generate", "compare"})
+
+
+def run() -> None:
+    """The console script: `main`, then, for most commands, a quick exit.
+
+    Tearing down an interpreter that has cvxpy, CasADi and matplotlib loaded takes 0.2 s, a
+    seventh of the `plan` command; by the time a command returns every file it wrote is closed
+    and renamed into place, so only the standard streams need flushing.
+    """
+    argv = sys.argv[1:]
+    code = main(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command not in QUICK_EXIT:
+        raise SystemExit(code)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (BrokenPipeError, ValueError):  # a reader that left (`| head`), a closed stream
+        pass  # the work is done and written; the exit status stays the command's
+    os._exit(code)
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     from .pipeline import PlanSettings, plan
     from .report.plan_report import write_plan_report

@@ -22,11 +22,13 @@ import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
-import cvxpy as cp
 import numpy as np
 
 from ..status import Status, from_cvxpy
 from .common import RefineProblem, StageResult, slot_count
+from .cvxpy_import import load_cvxpy
+
+cp = load_cvxpy()
 
 #: Exact-penalty weight on slacks (unit coordinates; the objective is O(1)).
 PENALTY = 100.0

@@ -14,7 +14,7 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
-from matplotlib.ticker import MaxNLocator, NullLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator
 
 STAGE_STYLE = {
     "coarse": {"color": "#9e9e9e", "ls": "--", "lw": 1.3},
@@ -47,10 +47,29 @@ def _figure(width: float = 9.6, height: float = 3.6, bottom: float = 0.15) -> tu
     return fig, ax
 
 
-def _log_y(ax) -> None:
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def tick_label(value: float, _pos=None) -> str:
+    """A log-axis tick as plain text ('0.01', '10⁻⁵', '3×10⁴'): matplotlib's default writes
+    mathtext, whose parser costs a fifth of the report's figures."""
+    if value == 0 or 1e-3 <= abs(value) < 1e4:
+        return f"{value:g}"
+    exponent = math.floor(math.log10(abs(value)))
+    mantissa = value / 10.0 ** exponent
+    power = "10" + str(exponent).translate(_SUPERSCRIPT)
+    return power if math.isclose(mantissa, 1) else f"{mantissa:.2g}×{power}"
+
+
+def _plain_ticks(ax) -> None:
     # Minor ticks on a log axis cost more to lay out than the whole rest of the figure.
-    ax.set_yscale("log")
     ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(tick_label))
+
+
+def _log_y(ax) -> None:
+    ax.set_yscale("log")
+    _plain_ticks(ax)
 
 
 def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | None = None) -> str:
@@ -262,7 +281,7 @@ def clearance(scenario, stages) -> str:
     linear = max(4 * margin, 4 * abs(worst), 0.1)
     ax.set_yscale("symlog", linthresh=linear, linscale=2.0)
     ax.set_ylim(bottom=min(-0.2 * linear, 1.3 * worst))
-    ax.yaxis.set_minor_locator(NullLocator())
+    _plain_ticks(ax)
     ax.legend(fontsize=9, ncol=4)
     return _svg(fig)
 
