@@ -53,6 +53,70 @@ def speed(s, repeat):
     return out
 
 
+def plain_loop_pso(problem, rng, swarm=200, iterations=250, w=0.7, c=1.5):
+    """The textbook PSO as a plain Python loop, one particle evaluated at a time: the
+    baseline that the vectorised swarm and the compiled kernel are measured against."""
+    lo, hi = problem.lower, problem.upper
+    x = [rng.uniform(lo, hi) for _ in range(swarm)]
+    v = [np.zeros_like(lo) for _ in range(swarm)]
+    f = [float(problem.fitness(xi)[0]) for xi in x]
+    pbest, pbest_f = list(x), list(f)
+    g = int(np.argmin(pbest_f))
+    for _ in range(iterations - 1):
+        for i in range(swarm):
+            r1, r2 = rng.random(len(lo)), rng.random(len(lo))
+            v[i] = w * v[i] + c * r1 * (pbest[i] - x[i]) + c * r2 * (pbest[g] - x[i])
+            x[i] = np.clip(x[i] + v[i], lo, hi)
+            fi = float(problem.fitness(x[i])[0])
+            if fi < pbest_f[i]:
+                pbest[i], pbest_f[i] = x[i], fi
+        g = int(np.argmin(pbest_f))
+    return pbest_f[g]
+
+
+def kernels(s, repeat):
+    """GPSO on the compiled and the numpy kernel, and the peers, in this process."""
+    from hybrid_planner import kernel
+
+    print("\n## Fitness kernels: one paper-size GPSO run (200 x 250 = 50,000 evaluations)")
+    print(f"kernel in use: {kernel.NAME}")
+    compiled = kernel.compiled
+    rows = {}
+    for name, impl in (("compiled", compiled), ("numpy", None)):
+        if name == "compiled" and compiled is None:
+            continue
+        kernel.compiled = impl
+        try:
+            rows[f"gpso, {name} kernel"] = median_time(lambda: run_search(s, "gpso", 1), repeat)
+            rows[f"pso, {name} kernel"] = median_time(lambda: run_search(s, "pso", 1), repeat)
+        finally:
+            kernel.compiled = compiled
+    rows["plain-loop PSO (one particle at a time, compiled kernel)"] = median_time(
+        lambda: plain_loop_pso(Problem(s), np.random.default_rng(1)), 1, warmup=0)
+    try:
+        import logging
+
+        import pyswarms as ps
+
+        logging.getLogger("pyswarms").setLevel(logging.ERROR)
+
+        def run():
+            problem = Problem(s)
+            opt = ps.single.GlobalBestPSO(n_particles=200, dimensions=problem.dimension,
+                                          options={"c1": 1.5, "c2": 1.5, "w": 0.7},
+                                          bounds=(problem.lower, problem.upper))
+            opt.optimize(problem.fitness, iters=250, verbose=False)
+
+        rows["pyswarms GlobalBestPSO (same fitness, compiled kernel)"] = median_time(run, repeat)
+    except ImportError:
+        print("(pyswarms not installed: pip install 'hybrid_planner[peers]')")
+    base = rows.get("gpso, compiled kernel", rows["gpso, numpy kernel"])
+    print("| run | median s | / gpso on the kernel in use |")
+    print("|---|---|---|")
+    for label, t in rows.items():
+        print(f"| {label} | {t:.3f} | {t / base:.2f} |")
+
+
 def pyswarms_ratio(s, ours):
     try:
         import pyswarms as ps
@@ -117,12 +181,16 @@ def best_known(s, seeds):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer runs")
+    ap.add_argument("--speed", action="store_true", help="speed sections only")
     args = ap.parse_args()
     s = load_scenario()
     print(f"machine: {machine()}")
     runs = 10 if args.quick else 50
+    kernels(s, 3 if args.quick else 7)
     ours = speed(s, 3 if args.quick else 7)
     pyswarms_ratio(s, ours)
+    if args.speed:
+        return
     t = time.perf_counter()
     bk = best_known(s, 1 if args.quick else 3)
     print(f"\nbest known J (paper's objective, 3-point rule): {bk:,.2f} "

@@ -12,6 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
+from . import kernel
 from .geometry import chord_params
 from .geometry.shapes import Pieces, length_inside, obstacle_pieces
 from .scenario import Scenario
@@ -212,6 +213,38 @@ class CostModel:
     def fitness(self, nodes: np.ndarray) -> np.ndarray:
         """F = J + M V for tracks (pop, n+1, 2) -> (pop,)."""
         return self.evaluate(nodes).fitness
+
+    @cached_property
+    def _kernel_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled kernel's discs (m, 4) and parameters (layout: P_* in _fastcost.c)."""
+        discs = np.ascontiguousarray(np.column_stack(
+            [self.centers, self.radii, self.strengths]).reshape(-1, 4), dtype=float)
+        h = (0.0, 0.0) if self.heading is None else tuple(self.heading)
+        params = np.array([self.w_length, self.w_threat, self.min_segment, self.max_turn,
+                           self.max_length, self.min_length, *self.lower, *self.upper,
+                           float(self.heading is not None), *h, CLAMP_FRACTION,
+                           REPEATED_NODE_KM, 0.0], float)
+        return discs, params
+
+    def fitness_xy(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """F from node coordinates as two (pop, n+1) arrays: the searches' hot path, on the
+        compiled kernel when there is one (`kernel.NAME`), else `evaluate_xy`."""
+        if kernel.compiled is None:
+            return self.evaluate_xy(x, y).fitness
+        x = np.ascontiguousarray(x, dtype=float)
+        y = np.ascontiguousarray(y, dtype=float)
+        discs, params = self._kernel_inputs
+        params = params.copy()
+        params[-1] = x.shape[1]
+        out = np.empty((x.shape[0], 2))
+        kernel.compiled.threat_cost_violation(x.shape[0], x, y, discs, SAMPLE_FRACTIONS,
+                                              params, out)
+        cost, v = out[:, 0], out[:, 1]
+        if len(self.zones):
+            dx, dy = np.diff(x), np.diff(y)
+            v = v + length_inside(x[:, :-1], y[:, :-1], dx, dy, self.zones,
+                                  self.margin).sum(axis=-1) / self.scale
+        return cost + self.penalty * v
 
     def cost(self, nodes: np.ndarray) -> np.ndarray:
         """The paper's J for tracks (pop, n+1, 2) -> (pop,)."""

@@ -395,7 +395,7 @@ def resample(path: np.ndarray, segments: int) -> np.ndarray:
 
 def result_json(result: PlanResult) -> dict:
     """The result.json document (SPEC §3, plus extra keys)."""
-    from . import __version__
+    from . import __version__, kernel
 
     lb = result.lower_bound
     s = result.search
@@ -407,7 +407,7 @@ def result_json(result: PlanResult) -> dict:
         "gap": result.gap,
         "status": result.final.status.value, "passed": result.final.audit.passed,
         "seconds": result.seconds,
-        "search": {"algorithm": s.algorithm, "evaluations": s.evaluations,
+        "search": {"algorithm": s.algorithm, "kernel": kernel.NAME, "evaluations": s.evaluations,
                    "generations": s.generations,
                    "convergence_generation": s.convergence_generation,
                    "history": s.history.tolist()},

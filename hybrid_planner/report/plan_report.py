@@ -18,7 +18,9 @@ PACKAGES = ("hybrid_planner", "numpy", "scipy", "shapely", "cvxpy", "clarabel", 
 
 
 def versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
+    from .. import kernel
+
+    out = {"python": platform.python_version(), "fitness kernel": kernel.NAME}
     for name in PACKAGES:
         try:
             out[name] = metadata.version(name)

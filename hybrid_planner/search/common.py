@@ -90,7 +90,7 @@ class Problem:
     def fitness(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
         self.evaluations += x.shape[0]
-        return self.model.evaluate_xy(*self.encoding.decode_xy(x)).fitness
+        return self.model.fitness_xy(*self.encoding.decode_xy(x))
 
     def clip(self, x: np.ndarray) -> np.ndarray:
         # maximum-then-minimum is np.clip's arithmetic at a third less call overhead.

@@ -1,0 +1,214 @@
+/* The search's fitness kernel in C: J and V of a population of tracks in one pass.
+ *
+ * The same model as CostModel.evaluate_xy (cost.py), which stays the reference: a test holds
+ * the two together on random populations. Fused per track so that no (pop, n, m) temporary is
+ * made; the GIL is released while it runs. Only the Python C API and the buffer protocol are
+ * used (no numpy headers), so it builds wherever CPython's headers and a C compiler are.
+ *
+ * threat_cost_violation(x, y, discs, samples, params, out)
+ *   x, y     float64 (pop, n+1) C-contiguous node coordinates
+ *   discs    float64 (m, 4): cx, cy, R, K
+ *   samples  float64 (s,): fractions of each segment where the threat index is sampled
+ *   params   float64 (16,): see the P_* indices below
+ *   out      float64 (pop, 2), written: J, V (zones excluded; cost.py adds them)
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+enum {
+    P_W_LENGTH, P_W_THREAT, P_MIN_SEGMENT, P_MAX_TURN, P_MAX_LENGTH, P_MIN_LENGTH,
+    P_LOWER_X, P_LOWER_Y, P_UPPER_X, P_UPPER_Y, P_HAS_HEADING, P_HEADING_X, P_HEADING_Y,
+    P_CLAMP_FRACTION, P_REPEATED, P_NODES, P_COUNT
+};
+
+static double segment_threat(double ax, double ay, double dx, double dy, const double *discs,
+                             Py_ssize_t m, const double *samples, Py_ssize_t s, double clamp)
+{
+    double bx = ax + dx, by = ay + dy;
+    double lo_x = ax < bx ? ax : bx, hi_x = ax < bx ? bx : ax;
+    double lo_y = ay < by ? ay : by, hi_y = ay < by ? by : ay;
+    double total = 0.0;
+    for (Py_ssize_t j = 0; j < m; j++) {
+        const double *d = discs + 4 * j;
+        double cx = d[0], cy = d[1], r = d[2];
+        if (!(lo_x <= cx + r && hi_x >= cx - r && lo_y <= cy + r && hi_y >= cy - r))
+            continue;
+        double fx = ax - cx, fy = ay - cy;
+        double a = dx * dx + dy * dy;
+        if (a < 1e-300) a = 1e-300;
+        double b = fx * dx + fy * dy;
+        double disc = b * b - a * (fx * fx + fy * fy - r * r);
+        double root = sqrt(disc > 0.0 ? disc : 0.0);
+        double t_out = (root - b) / a, t_in = (-b - root) / a;
+        if (t_out > 1.0) t_out = 1.0;
+        if (t_in < 0.0) t_in = 0.0;
+        double chord = (t_out - t_in) * sqrt(a);
+        if (!(chord > 0.0))
+            continue;
+        double r2 = r * r, clamp2 = (clamp * r) * (clamp * r), index = 0.0;
+        for (Py_ssize_t k = 0; k < s; k++) {
+            double t = samples[k];
+            double px = fx + t * dx, py = fy + t * dy;
+            double d2 = px * px + py * py;
+            if (d2 <= r2) {
+                double q = d2 > clamp2 ? d2 : clamp2;
+                index += 1.0 / (q * q);
+            }
+        }
+        total += chord * index * d[3];
+    }
+    return total;
+}
+
+static void one_track(const double *x, const double *y, Py_ssize_t nodes, const double *discs,
+                      Py_ssize_t m, const double *samples, Py_ssize_t s, const double *p,
+                      double *dirs, Py_ssize_t *next_valid, double *out)
+{
+    Py_ssize_t n = nodes - 1;
+    double length_cost = 0.0, threat = 0.0, total = 0.0, short_sum = 0.0, sharp_sum = 0.0;
+    double repeated2 = p[P_REPEATED] * p[P_REPEATED];
+    double cos_max = cos(p[P_MAX_TURN]);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double dx = x[i + 1] - x[i], dy = y[i + 1] - y[i];
+        double l2 = dx * dx + dy * dy, len = sqrt(l2);
+        dirs[2 * i] = dx;
+        dirs[2 * i + 1] = dy;
+        length_cost += l2;
+        total += len;
+        if (len < p[P_MIN_SEGMENT]) short_sum += p[P_MIN_SEGMENT] - len;
+        if (m > 0) threat += segment_threat(x[i], y[i], dx, dy, discs, m, samples, s,
+                                            p[P_CLAMP_FRACTION]);
+    }
+    /* Turn at node i (1..n-1): between the nearest segments with a direction on either side
+     * (a repeated node has none), as cost._turns. */
+    Py_ssize_t nv = n;
+    for (Py_ssize_t i = n - 1; i >= 0; i--) {
+        double dx = dirs[2 * i], dy = dirs[2 * i + 1];
+        if (dx * dx + dy * dy > repeated2) nv = i;
+        next_valid[i] = nv;
+    }
+    Py_ssize_t last = -1;
+    for (Py_ssize_t i = 1; i < n; i++) {
+        double pdx = dirs[2 * (i - 1)], pdy = dirs[2 * (i - 1) + 1];
+        if (pdx * pdx + pdy * pdy > repeated2) last = i - 1;
+        Py_ssize_t after = next_valid[i];
+        if (last < 0 || after >= n) continue;
+        double ux = dirs[2 * last], uy = dirs[2 * last + 1];
+        double vx = dirs[2 * after], vy = dirs[2 * after + 1];
+        double dot = ux * vx + uy * vy;
+        /* Most turns are well inside the limit: the cosine test (with room for rounding)
+         * skips their atan2, which costs as much as the rest of the node. */
+        if (dot >= (cos_max + 1e-9) * sqrt((ux * ux + uy * uy) * (vx * vx + vy * vy)))
+            continue;
+        double turn = fabs(atan2(ux * vy - uy * vx, dot));
+        if (turn > p[P_MAX_TURN]) sharp_sum += turn - p[P_MAX_TURN];
+    }
+    if (p[P_HAS_HEADING] != 0.0 && n > 0) {
+        double hx = p[P_HEADING_X], hy = p[P_HEADING_Y], dx = dirs[0], dy = dirs[1];
+        double turn = fabs(atan2(hx * dy - hy * dx, hx * dx + hy * dy));
+        if (turn > p[P_MAX_TURN]) sharp_sum += turn - p[P_MAX_TURN];
+    }
+    double min_segment = p[P_MIN_SEGMENT] > 1e-9 ? p[P_MIN_SEGMENT] : 1e-9;
+    double v = short_sum / min_segment + sharp_sum / p[P_MAX_TURN];
+    if (total > p[P_MAX_LENGTH]) v += (total - p[P_MAX_LENGTH]) / p[P_MAX_LENGTH];
+    if (p[P_MIN_LENGTH] > 0.0 && total < p[P_MIN_LENGTH])
+        v += (p[P_MIN_LENGTH] - total) / p[P_MIN_LENGTH];
+    double span_x = p[P_UPPER_X] - p[P_LOWER_X], span_y = p[P_UPPER_Y] - p[P_LOWER_Y];
+    for (Py_ssize_t i = 0; i < nodes; i++) {
+        if (x[i] < p[P_LOWER_X]) v += (p[P_LOWER_X] - x[i]) / span_x;
+        if (x[i] > p[P_UPPER_X]) v += (x[i] - p[P_UPPER_X]) / span_x;
+        if (y[i] < p[P_LOWER_Y]) v += (p[P_LOWER_Y] - y[i]) / span_y;
+        if (y[i] > p[P_UPPER_Y]) v += (y[i] - p[P_UPPER_Y]) / span_y;
+    }
+    out[0] = p[P_W_LENGTH] * length_cost + p[P_W_THREAT] * (threat / 3.0);
+    out[1] = v;
+}
+
+static int get_buffer(PyObject *obj, Py_buffer *view, int writable, const char *name,
+                      Py_ssize_t count)
+{
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT |
+                           (writable ? PyBUF_WRITABLE : 0)) < 0)
+        return -1;
+    if (view->itemsize != sizeof(double) || view->format == NULL || strcmp(view->format, "d") != 0
+        || (count >= 0 && view->len != count * (Py_ssize_t)sizeof(double))) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd contiguous float64 values", name, count);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *threat_cost_violation(PyObject *self, PyObject *args)
+{
+    PyObject *ox, *oy, *od, *os_, *op, *oo;
+    Py_ssize_t pop;
+    if (!PyArg_ParseTuple(args, "nOOOOOO", &pop, &ox, &oy, &od, &os_, &op, &oo))
+        return NULL;
+    Py_buffer bp, bx = {0}, by = {0}, bd = {0}, bs = {0}, bo = {0};
+    if (get_buffer(op, &bp, 0, "params", P_COUNT) < 0)
+        return NULL;
+    const double *p = bp.buf;
+    Py_ssize_t nodes = (Py_ssize_t)p[P_NODES];
+    PyObject *result = NULL;
+    double *dirs = NULL;
+    Py_ssize_t *next_valid = NULL;
+    if (pop < 0 || nodes < 2) {
+        PyErr_SetString(PyExc_ValueError, "need pop >= 0 and at least 2 nodes per track");
+        goto done_p;
+    }
+    if (get_buffer(ox, &bx, 0, "x", pop * nodes) < 0) goto done_p;
+    if (get_buffer(oy, &by, 0, "y", pop * nodes) < 0) goto done_x;
+    if (get_buffer(od, &bd, 0, "discs", -1) < 0) goto done_y;
+    if (get_buffer(os_, &bs, 0, "samples", -1) < 0) goto done_d;
+    if (get_buffer(oo, &bo, 1, "out", pop * 2) < 0) goto done_s;
+    if (bd.len % (4 * sizeof(double)) != 0) {
+        PyErr_SetString(PyExc_ValueError, "discs: expected rows of 4 float64 values");
+        goto done_o;
+    }
+    dirs = PyMem_RawMalloc(2 * nodes * sizeof(double));
+    next_valid = PyMem_RawMalloc(nodes * sizeof(Py_ssize_t));
+    if (dirs == NULL || next_valid == NULL) {
+        PyErr_NoMemory();
+        goto done_o;
+    }
+    {
+        const double *x = bx.buf, *y = by.buf, *discs = bd.buf, *samples = bs.buf;
+        double *out = bo.buf;
+        Py_ssize_t m = bd.len / (4 * (Py_ssize_t)sizeof(double));
+        Py_ssize_t s = bs.len / (Py_ssize_t)sizeof(double);
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t k = 0; k < pop; k++)
+            one_track(x + k * nodes, y + k * nodes, nodes, discs, m, samples, s, p, dirs,
+                      next_valid, out + 2 * k);
+        Py_END_ALLOW_THREADS
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done_o:
+    PyMem_RawFree(dirs);
+    PyMem_RawFree(next_valid);
+    PyBuffer_Release(&bo);
+done_s:
+    PyBuffer_Release(&bs);
+done_d:
+    PyBuffer_Release(&bd);
+done_y:
+    PyBuffer_Release(&by);
+done_x:
+    PyBuffer_Release(&bx);
+done_p:
+    PyBuffer_Release(&bp);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"threat_cost_violation", threat_cost_violation, METH_VARARGS,
+     "J and V (zones excluded) of a population of tracks; see _fastcost.c."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_fastcost", NULL, -1, methods};
+
+PyMODINIT_FUNC PyInit__fastcost(void) { return PyModule_Create(&module); }

@@ -1,0 +1,121 @@
+"""The compiled fitness kernel (_fastcost.c) against the numpy reference (CostModel.evaluate_xy)
+on random populations of random scenarios: repeated nodes, sharp turns, nodes off the box, an
+incoming heading, a minimum track length and zones included."""
+
+import dataclasses
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hybrid_planner import kernel
+from hybrid_planner.cost import SAMPLE_FRACTIONS, CostModel
+from hybrid_planner.generate import random_scenario
+from hybrid_planner.scenario import load_scenario
+from hybrid_planner.search import run_search
+
+fastcost = pytest.importorskip("hybrid_planner._fastcost")
+
+
+def test_the_compiled_kernel_is_built_and_in_use():
+    # An install without a C compiler falls back to numpy; this suite's machines have one.
+    if os.environ.get("HYBRID_PLANNER_KERNEL") == "numpy":
+        pytest.skip("numpy kernel forced by HYBRID_PLANNER_KERNEL")
+    assert kernel.NAME == "compiled" and kernel.compiled is fastcost
+
+
+def _population(rng, scenario, pop, n):
+    lo, hi = np.array(scenario.bounds[0], float), np.array(scenario.bounds[1], float)
+    span = hi - lo
+    nodes = rng.uniform(lo - 0.05 * span, hi + 0.05 * span, size=(pop, n + 1, 2))
+    nodes[:, 0], nodes[:, -1] = scenario.start, scenario.goal
+    # Tracks near the straight line (few violations) beside zigzags (many).
+    t = np.linspace(0, 1, n + 1)[:, None]
+    straight = np.asarray(scenario.start) + t * (np.asarray(scenario.goal) - scenario.start)
+    calm = rng.random(pop) < 0.5
+    nodes[calm] = straight + rng.normal(0, 0.02 * span.mean(), size=(calm.sum(), n + 1, 2))
+    nodes[calm, 0], nodes[calm, -1] = scenario.start, scenario.goal
+    # Repeated nodes, single and in runs.
+    for k in range(pop):
+        if rng.random() < 0.3:
+            i = int(rng.integers(1, n))
+            nodes[k, i:i + int(rng.integers(1, 3))] = nodes[k, i - 1]
+    return nodes
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), zones=st.booleans(), heading=st.booleans(),
+       min_length=st.booleans(), n=st.integers(3, 30))
+def test_compiled_kernel_equals_numpy_reference(seed, zones, heading, min_length, n):
+    rng = np.random.default_rng(seed)
+    scenario = random_scenario(rng, "k", zones=(1, 4) if zones else (0, 0))
+    if heading:
+        scenario = dataclasses.replace(scenario, heading=tuple(rng.normal(size=2)))
+    if min_length:
+        c = scenario.constraints
+        scenario = dataclasses.replace(scenario, constraints=dataclasses.replace(
+            c, min_track_length=float(np.hypot(*np.subtract(scenario.goal, scenario.start))) * 1.1))
+    model = CostModel.from_scenario(scenario)
+    nodes = _population(rng, scenario, 64, n)
+    x, y = np.ascontiguousarray(nodes[..., 0]), np.ascontiguousarray(nodes[..., 1])
+    reference = model.evaluate_xy(x, y)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(kernel, "compiled", fastcost)
+        fast = model.fitness_xy(x, y)
+    assert np.allclose(fast, reference.fitness, rtol=1e-12, atol=1e-9)
+    # F = J + M V: J alone is checked too, where V would hide it.
+    out = np.empty((len(x), 2))
+    discs, params = model._kernel_inputs
+    params = params.copy()
+    params[-1] = x.shape[1]
+    fastcost.threat_cost_violation(len(x), x, y, discs, SAMPLE_FRACTIONS, params, out)
+    assert np.allclose(out[:, 0], reference.cost, rtol=1e-12, atol=1e-12)
+    assert (out[:, 1] > 0).any()  # the violation terms were exercised
+
+
+def test_threat_index_by_hand():
+    # One segment straight through one disc's centre (R = 10, K = 1, no clamp reached):
+    # chord 20; samples at 0.2, 0.5, 0.8 of a 40 km segment from (-20, 0) lie at distances
+    # 12 (outside), 0 (clamped to 1e-3 R = 0.01) and 12 (outside): index 1 / 0.01^4.
+    scenario = load_scenario("paper")
+    model = CostModel.from_scenario(scenario)
+    discs = np.array([[0.0, 0.0, 10.0, 1.0]])
+    params = model._kernel_inputs[1].copy()
+    params[0], params[1], params[-1] = 0.0, 1.0, 2  # w_length 0, w_threat 1, 2 nodes
+    out = np.empty((1, 2))
+    fastcost.threat_cost_violation(1, np.array([-20.0, 20.0]), np.array([0.0, 0.0]), discs,
+                                   SAMPLE_FRACTIONS, params, out)
+    assert math.isclose(out[0, 0], 20.0 * (1 / 0.01 ** 4) / 3, rel_tol=1e-12)
+
+
+def test_bad_buffers_are_errors_not_crashes():
+    params = np.zeros(16)
+    params[-1] = 3
+    ok = np.zeros(6)
+    out = np.empty((2, 2))
+    with pytest.raises(ValueError, match="x: expected 6"):
+        fastcost.threat_cost_violation(2, np.zeros(5), ok, np.zeros((0, 4)), SAMPLE_FRACTIONS,
+                                       params, out)
+    with pytest.raises(ValueError, match="float64"):
+        fastcost.threat_cost_violation(2, ok.astype(np.float32), ok, np.zeros((0, 4)),
+                                       SAMPLE_FRACTIONS, params, out)
+    with pytest.raises(ValueError, match="rows of 4"):
+        fastcost.threat_cost_violation(2, ok, ok, np.zeros(3), SAMPLE_FRACTIONS, params, out)
+    with pytest.raises(ValueError, match="params"):
+        fastcost.threat_cost_violation(2, ok, ok, np.zeros((0, 4)), SAMPLE_FRACTIONS,
+                                       np.zeros(15), out)
+    with pytest.raises((ValueError, TypeError)):
+        fastcost.threat_cost_violation(2, ok, ok, np.zeros((0, 4)), SAMPLE_FRACTIONS, params,
+                                       np.empty((2, 2))[:, :1])  # not contiguous
+
+
+def test_search_on_either_kernel_lands_on_the_same_track(monkeypatch):
+    # Rounding differs (1e-16), so trajectories may part; the answer must not.
+    scenario = load_scenario("paper")
+    fast = run_search(scenario, "gpso", 1)
+    monkeypatch.setattr(kernel, "compiled", None)
+    slow = run_search(scenario, "gpso", 1)
+    assert math.isclose(fast.cost, slow.cost, rel_tol=1e-3)
