@@ -6,7 +6,11 @@ passes the audit, and its length against the shortest remaining path round every
 (the bound's L*, which ignores the heading: where the turn limit from the heading forces a
 detour the ratio says so). Also pop-ups off the track (the remainder is kept).
 
-    python benchmarks/bench_replan.py [--events N]
+    python benchmarks/bench_replan.py [--events N] [--lazy]
+
+Each scenario's Planner is prepared first (`Planner.prepare()`: every solver shape a re-plan
+can need is built, and the time that takes is printed); `--lazy` skips that, so shapes are
+built on first use and their build time lands on the events that need them.
 """
 
 import argparse
@@ -68,6 +72,7 @@ def summary(label, rows):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--events", type=int, default=60)
+    ap.add_argument("--lazy", action="store_true", help="no Planner.prepare()")
     args = ap.parse_args()
     print(machine())
     rng = np.random.default_rng(12)
@@ -76,6 +81,10 @@ def main():
                                          sorted(glob.glob("scenarios/generated/*.toml"))[:4]]
     for sc in scenarios:
         planner = Planner(sc)
+        if not args.lazy:
+            t = time.perf_counter()
+            planner.prepare()
+            print(f"{sc.name}: prepare() {time.perf_counter() - t:.2f} s, {planner.solvers}")
         res = planner.plan(seed=1)
         run(planner, res, events(planner, res, rng, 3))  # warm-up: solver shapes built
         count = args.events if sc.name == "paper" else max(10, args.events // 6)

@@ -190,7 +190,7 @@ def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
 
 
 def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSettings(),
-         initial_tracks=()) -> PlanResult:
+         initial_tracks=(), solvers=None) -> PlanResult:
     """Plan a track: coarse search, then convex and NLP refinement of several candidates.
 
     Parameters
@@ -204,6 +204,8 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     initial_tracks : sequence of (m+1, 2) arrays
         Warm starts from S to T, refined as candidates beside the search's (resampled to the
         scenario's segment count when they have another).
+    solvers : hybrid_planner.refine.solvers.SolverCache, optional
+        Where built solvers are kept (a Planner passes its own; default: shared by the process).
 
     Examples
     --------
@@ -248,7 +250,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     t_bound = time.perf_counter()
     bound = lower_bound(scenario)
     bound_seconds = time.perf_counter() - t_bound
-    problem = RefineProblem.from_scenario(scenario)
+    problem = RefineProblem.from_scenario(scenario, solvers)
     k = settings.candidates
     encoding = make_encoding(scenario)
     points = model.signature_points

@@ -36,6 +36,8 @@ from .status import Status
 
 #: A re-plan keeps at least this many segments (or the plan's, if fewer).
 MIN_SEGMENTS = 8
+#: Slots per segment the solvers are built for (slot_count rounds up to a power of two).
+SLOT_COUNTS = (1, 2, 4, 8)
 #: A quick re-plan certified this close to the bound (relative J) needs no second start.
 QUICK_GAP = 0.01
 
@@ -52,9 +54,9 @@ def _replan_nlp():
 class Planner:
     """Plans for one scenario; build once, plan and re-plan many times.
 
-    The convex and NLP problems are built once per problem shape and kept for the process
-    (cvxpy Parameters, CasADi/Ipopt solvers), so the second plan of a shape costs only the
-    solves.
+    The planner owns its built solvers (`solvers`: cvxpy subproblems and CasADi/Ipopt
+    solvers by shape), so the second plan or re-plan of a shape costs only the solves;
+    `prepare()` builds ahead every shape a plan and its re-plans can need.
 
     Examples
     --------
@@ -68,8 +70,31 @@ class Planner:
     """
 
     def __init__(self, scenario: Scenario, settings: PlanSettings = PlanSettings()) -> None:
+        from .refine.solvers import SolverCache
+
         self.scenario = scenario
         self.settings = settings
+        self.solvers = SolverCache(maxsize=256)  # one scenario's shapes: at most a few hundred
+
+    def prepare(self, replan: bool = True) -> Planner:
+        """Build ahead the solvers of every shape a plan (and, with ``replan``, a re-plan at
+        any node) can need: for the paper scenario 4 + 48 solvers in about 2 s, after which no
+        re-plan waits for a build. Returns the planner."""
+        from .refine.common import RefineProblem
+        from .refine.convex import subproblem_for
+        from .refine.nlp import NlpSettings, solver_for
+
+        problem = RefineProblem.from_scenario(self.scenario, self.solvers)
+        n = self.scenario.planner.segments
+        for k in SLOT_COUNTS:
+            subproblem_for(problem, n, k)
+            solver_for(problem, n, k, self.settings.nlp or NlpSettings())
+        if replan:
+            quick = self.settings.nlp or _replan_nlp()
+            for m in sorted({replan_segments(self.scenario, at) for at in range(1, n - 1)}):
+                for k in SLOT_COUNTS:
+                    solver_for(problem, m, k, quick)
+        return self
 
     def __repr__(self) -> str:
         return (f"Planner({self.scenario.name!r}: {len(self.scenario.threats)} threats, "
@@ -80,7 +105,7 @@ class Planner:
         """Plan a track. ``search="none"`` refines ``initial_tracks`` and the bound's shortest
         path only (no swarm): the track rather than a study of the search."""
         settings = replace(self.settings, global_search=search)
-        return plan(self.scenario, seed, settings, tuple(initial_tracks))
+        return plan(self.scenario, seed, settings, tuple(initial_tracks), self.solvers)
 
     def replan(self, result: PlanResult, at: int, add: Iterable[dict] = (),
                remove: Iterable[str] = ()) -> PlanResult:
@@ -130,15 +155,15 @@ class Planner:
                                                         "obstacle old and new: flown as it is.",),
                              flown)
             return res
-        res = _fast_replan(scenario, model, remainder, seed, self.settings)
+        res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers)
         if res is None:  # the quick path found no passing track: the full candidate pipeline
             settings = replace(self.settings, global_search="none", graph_seed=True, candidates=2)
-            res = plan(scenario, seed, settings, (remainder,))
+            res = plan(scenario, seed, settings, (remainder,), self.solvers)
             if not res.final.audit.flyable and res.lower_bound is not None \
                     and math.isfinite(res.lower_bound.length):
                 # Last resort, slower: the swarm too (its penalty knows the heading).
                 settings = replace(self.settings, global_search="swarm", graph_seed=True)
-                res = plan(scenario, seed, settings, (remainder,))
+                res = plan(scenario, seed, settings, (remainder,), self.solvers)
         if res.lower_bound is not None and not math.isfinite(res.lower_bound.length):
             return _infeasible(scenario, remainder, flown, "no way round the obstacles to the "
                                "goal from the UAV's position", seed, time.perf_counter() - t0)
@@ -146,7 +171,7 @@ class Planner:
 
 
 def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
-                 settings: PlanSettings) -> PlanResult | None:
+                 settings: PlanSettings, solvers=None) -> PlanResult | None:
     """NLP straight from the old remainder and from the bound's shortest path round the new
     obstacles (no convex stage, no swarm); the best that passes the audit, or None."""
     from .audit import audit_track
@@ -160,7 +185,7 @@ def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
     bound = lower_bound(scenario)
     if not math.isfinite(bound.length):
         return PlanResult(scenario, seed, (), bound, None, (), 0, settings, 0.0)  # type: ignore[arg-type]
-    problem = RefineProblem.from_scenario(scenario)
+    problem = RefineProblem.from_scenario(scenario, solvers)
     # The bound's shortest path round the new obstacles first: near the optimum and nearly
     # clear, Ipopt settles it in a few iterations, where the remainder crosses the pop-up.
     starts = [("graph", resample(bound.path, scenario.planner.segments)), ("remainder", remainder)]
@@ -216,12 +241,7 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
                 name=f"{base.name.split(' (re-plan at node')[0]} (re-plan at node {at})")
     data["constraints"]["max_track_length"] = budget
     data["constraints"]["min_track_length"] = max(0.0, c.min_track_length - flown_length)
-    # The n - K segments left, but never fewer than MIN_SEGMENTS (re-plans of re-plans would
-    # otherwise leave too few corners to get round anything), nor more than l_min allows.
-    segments = max(base.planner.segments - at, min(base.planner.segments, MIN_SEGMENTS))
-    while segments > 2 and segments * c.min_segment_length > budget:
-        segments -= 1
-    data["planner"]["segments"] = segments
+    data["planner"]["segments"] = replan_segments(base, at, budget)
     if not data["zones"]:
         data.pop("zones")
     direct = math.dist(old[at], base.goal)
@@ -243,6 +263,17 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         if exc.field == "constraints.min_segment_length":
             raise _NoAnswer(f"too little track left: {exc.reason}") from None
         raise _blame_addition(exc, kept) from None
+
+
+def replan_segments(base: Scenario, at: int, budget: float = math.inf) -> int:
+    """Segments of a re-plan at node `at`: the n - K left, but never fewer than MIN_SEGMENTS
+    (re-plans of re-plans would otherwise leave too few corners to get round anything), nor
+    more than l_min allows in the length budget left."""
+    n = base.planner.segments
+    segments = max(n - at, min(n, MIN_SEGMENTS))
+    while segments > 2 and segments * base.constraints.min_segment_length > budget:
+        segments -= 1
+    return segments
 
 
 def _blame_addition(exc: InputError, kept: dict[str, int]) -> InputError:

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import shapely
 import tomllib
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hybrid_planner.audit import audit_track
@@ -204,6 +204,9 @@ discs = st.lists(st.tuples(st.floats(20, 80), st.floats(-30, 30), st.floats(1, 1
 
 @settings(max_examples=80, deadline=None)
 @given(discs, st.lists(st.integers(0, 4), max_size=4), st.floats(0.2, 1.0))
+# Two discs that overlap by 0.1 km: the arc of one between two tangent points ran through the
+# other (its midpoint outside it), so the path slipped between them.
+@example(base=[(44.0, 0.0, 9.0), (51.0, 9.0, 9.5), (65.0, -6.5, 11.5)], copies=[], shrink=1.0)
 def test_bound_is_finite_and_valid_with_duplicate_and_nested_discs(base, copies, shrink):
     from hybrid_planner.refine.bound import shortest_path
 

@@ -154,3 +154,48 @@ def test_the_docstring_examples_run():
         result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
         assert result.failed == 0, module.__name__
     assert doctest.testmod(planner).attempted > 0
+
+
+def test_a_planner_owns_its_solvers():
+    from hybrid_planner.refine.solvers import SHARED
+
+    shared_before = (SHARED.builds, SHARED.hits)
+    planner = hp.Planner(hp.load_scenario())
+    res = planner.plan(seed=2, search="none")
+    assert res.final.audit.passed
+    assert planner.solvers.builds >= 2  # a convex subproblem and an Ipopt solver at least
+    assert (SHARED.builds, SHARED.hits) == shared_before  # nothing went through the shared one
+    other = hp.Planner(hp.load_scenario())
+    assert other.solvers is not planner.solvers and len(other.solvers) == 0
+    builds = planner.solvers.builds
+    planner.plan(seed=3, search="none")
+    assert planner.solvers.builds == builds and planner.solvers.hits > 0  # reused, not rebuilt
+
+
+def test_after_prepare_no_replan_builds_a_solver(flight):
+    _, res = flight
+    planner = hp.Planner(hp.load_scenario()).prepare()
+    n = len(res.final.nodes) - 1
+    built = planner.solvers.builds
+    assert built == 4 * 2 + 4 * len({max(n - k, 8) for k in range(1, n - 1)})
+    rng = np.random.default_rng(5)
+    for k in (1, 4, 9, 13, 17):
+        seg = int(rng.integers(k + 1, n - 1))
+        centre = res.final.nodes[seg] + 0.5 * (res.final.nodes[seg + 1] - res.final.nodes[seg])
+        new = planner.replan(res, at=k, add=[{"name": "p", "center": centre.tolist(),
+                                              "radius": 25.0, "strength": 1e9}])
+        assert new.final.audit.passed
+    assert planner.solvers.builds == built
+
+
+def test_solver_cache_keeps_the_most_recent_shapes():
+    from hybrid_planner.refine.solvers import SolverCache
+
+    cache = SolverCache(maxsize=2)
+    made = []
+    for key in ("a", "b", "a", "c", "a", "b"):
+        cache.get(key, lambda key=key: made.append(key) or key.upper())
+    # a, b built; a reused; c built (b dropped: a was used since); a reused; b rebuilt (c
+    # dropped).
+    assert made == ["a", "b", "c", "b"] and cache.hits == 2 and len(cache) == 2
+    assert "a" in cache and "b" in cache and "c" not in cache

@@ -167,6 +167,7 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
         ci, k0, k1, a0, a1 = (np.concatenate(x) for x in zip(*parts))
         mid = (a0 + a1) / 2
         good = free.points(centers[ci] + radii[ci, None] * np.column_stack([np.cos(mid), np.sin(mid)]))
+        good &= ~_arcs_in_other_circles(ci, a0, a1, centers, radii)
         ci, k0, k1, a0, a1 = ci[good], k0[good], k1[good], a0[good], a1[good]
         wa = radii[ci] * (a1 - a0)
         rows += [k0, k1]
@@ -203,6 +204,40 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
         if np.linalg.norm(q - out[-1]) > 0:
             out.append(q)
     return length, np.array(out)
+
+
+def _arcs_in_other_circles(ci: np.ndarray, a0: np.ndarray, a1: np.ndarray, centers: np.ndarray,
+                           radii: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+    """Arcs (circle ci from angle a0 to a1 >= a0) that pass strictly inside another circle.
+
+    A midpoint test misses an arc that dips into a neighbour which overlaps its circle only
+    near one end (two threats that overlap by 100 m leave no gap between them). The part of
+    circle i inside open circle j is the angular interval alpha_j -+ beta_j (law of cosines);
+    an arc is dropped only where it overlaps such an interval by more than eps, so a free arc
+    is never dropped.
+    """
+    blocked = np.zeros(len(ci), bool)
+    for i in np.unique(ci):
+        arcs = np.nonzero(ci == i)[0]
+        dv = centers - centers[i]
+        d = np.hypot(dv[:, 0], dv[:, 1])
+        ri, rj = radii[i], radii
+        others = np.arange(len(radii)) != i
+        if (others & (d + ri < rj - eps)).any():  # circle i lies inside another: all blocked
+            blocked[arcs] = True
+            continue
+        cut = np.nonzero(others & (d < ri + rj) & (d > np.abs(ri - rj)))[0]
+        if not len(cut):
+            continue
+        alpha = np.arctan2(dv[cut, 1], dv[cut, 0])
+        beta = np.arccos(np.clip((d[cut] ** 2 + ri ** 2 - rj[cut] ** 2) / (2 * d[cut] * ri), -1, 1))
+        span = (a1[arcs] - a0[arcs])[:, None]
+        shift = (alpha[None, :] - a0[arcs, None]) % (2 * math.pi)
+        hit = np.zeros((len(arcs), len(cut)), bool)
+        for centre in (shift, shift - 2 * math.pi):  # the interval may wrap past a0
+            hit |= (centre - beta < span - eps) & (centre + beta > eps)
+        blocked[arcs] = hit.any(axis=1)
+    return blocked
 
 
 class _Free:

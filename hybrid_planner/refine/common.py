@@ -13,6 +13,7 @@ import numpy as np
 from ..geometry.shapes import Pieces, obstacle_pieces, segment_pieces
 from ..scenario import Scenario
 from ..status import Status
+from .solvers import SHARED, SolverCache
 
 #: Constraints are tightened by these amounts (km, rad) so that answers within the solvers'
 #: tolerances still pass the audit's 1e-6 (SPEC §3).
@@ -57,9 +58,11 @@ class RefineProblem:
     """Vehicle turn radius, km (0: corners are points); the NLP then fits the fillets."""
     heading: np.ndarray | None = None
     """Unit direction flown into S (a re-plan): the first segment turns at most max_turn."""
+    solvers: SolverCache = SHARED
+    """Where the stages keep their built solvers (a Planner's own, or the shared one)."""
 
     @classmethod
-    def from_scenario(cls, s: Scenario) -> RefineProblem:
+    def from_scenario(cls, s: Scenario, solvers: SolverCache | None = None) -> RefineProblem:
         c = s.constraints
         start, goal = np.array(s.start, float), np.array(s.goal, float)
         pieces = obstacle_pieces(s)
@@ -80,6 +83,7 @@ class RefineProblem:
             w_length=s.cost.w_length,
             turn_radius=s.vehicle.min_turn_radius + (INFLATE_KM if s.vehicle.min_turn_radius else 0.0),
             heading=None if s.heading is None else np.asarray(s.heading, float) / np.hypot(*s.heading),
+            solvers=SHARED if solvers is None else solvers,
         )
 
     def to_unit(self, x: np.ndarray) -> np.ndarray:

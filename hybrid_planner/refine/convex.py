@@ -20,7 +20,6 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -109,9 +108,10 @@ class _Subproblem:
         self.P, self.slack = P, slack
 
 
-@lru_cache(maxsize=16)
-def _subproblem(n: int, k: int) -> _Subproblem:
-    return _Subproblem(n, k)
+def subproblem_for(problem: RefineProblem, n: int, k: int) -> _Subproblem:
+    """The built cvxpy subproblem for n segments and k slots per segment, from the problem's
+    cache."""
+    return problem.solvers.get(("convex", n, k), lambda: _Subproblem(n, k))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -146,7 +146,7 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
         slots = problem.near_pairs(track, reach, geometry)
         # Slots only grow within a run: each new shape costs a cvxpy canonicalisation.
         k = max(k, slot_count(slots))
-        sub = _subproblem(n, k)
+        sub = subproblem_for(problem, n, k)
         normals, offsets, _, _ = problem.separating_lines(track, slots, k, geometry)
         a = normals.reshape(-1, 2)
         sub.normals.value = a

@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -139,9 +138,12 @@ class _Solver:
 _VOID = 10.0
 
 
-@lru_cache(maxsize=16)
-def _solver(n: int, k: int, K: int, settings: NlpSettings, corners: bool) -> _Solver:
-    return _Solver(n, k, K, settings, corners)
+def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) -> _Solver:
+    """The built Ipopt solver for n segments and k slots per segment, from the problem's cache."""
+    K = problem.pieces.vertices.shape[1]
+    corners = problem.turn_radius > 0
+    return problem.solvers.get(("nlp", n, k, K, settings, corners),
+                               lambda: _Solver(n, k, K, settings, corners))
 
 
 def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
@@ -151,7 +153,7 @@ def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
     scale = problem.scale
     k = slot_count(slots)
     K = problem.pieces.vertices.shape[1]
-    sol = _solver(n, k, K, settings, problem.turn_radius > 0)
+    sol = solver_for(problem, n, k, settings)
     normals, offsets, verts, grown = problem.separating_lines(track, slots, k)
     a = normals.reshape(-1, 2)
     mask = np.zeros((n, k, K))
