@@ -51,8 +51,20 @@ def run(planner, res, evs):
         dt = time.perf_counter() - t
         length = new.final.audit.track_length
         lb = new.lower_bound.length if new.lower_bound is not None else float("nan")
-        rows.append((dt, new.final.status.value, new.final.audit.passed, length / lb if lb else float("nan")))
+        rows.append((dt, new.final.status.value, new.final.audit.passed,
+                     length / lb if lb else float("nan"), heading_forced(new)))
     return rows
+
+
+def heading_forced(new) -> bool:
+    """The shortest remaining path (which ignores the heading) starts with a turn beyond the
+    limit from the heading flown in: the turn limit forces a longer track than L*."""
+    sc, lb = new.scenario, new.lower_bound
+    if lb is None or sc.heading is None or len(lb.path) < 2:
+        return False
+    h, d = np.asarray(sc.heading, float), lb.path[1] - lb.path[0]
+    turn = abs(np.arctan2(h[0] * d[1] - h[1] * d[0], h @ d))
+    return bool(turn > sc.constraints.max_turn_angle)
 
 
 def summary(label, rows):
@@ -62,10 +74,14 @@ def summary(label, rows):
     ratios = [r[3] for r in passed]
     p95 = times[int(0.95 * (len(times) - 1))]
     within = sum(x <= 1.01 for x in ratios)
+    free = [r[3] for r in passed if not r[4]]
+    forced = [r[3] for r in passed if r[4]]
     print(f"{label}: {len(rows)} events, {len(rows) - len(answered)} without an answer (UAV inside "
           f"the pop-up, say); of the rest {len(passed)}/{len(answered)} pass the audit; length / "
           f"shortest remaining path: median {statistics.median(ratios):.4f}, within 1%: "
-          f"{within}/{len(ratios)}, worst {max(ratios):.4f}; time median "
+          f"{within}/{len(ratios)} (heading free: {sum(x <= 1.01 for x in free)}/{len(free)}; "
+          f"the heading forces a turn beyond the limit: {sum(x <= 1.01 for x in forced)}/"
+          f"{len(forced)}), worst {max(ratios):.4f}; time median "
           f"{statistics.median(times) * 1e3:.1f} ms, p95 {p95 * 1e3:.1f} ms")
 
 

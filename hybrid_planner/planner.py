@@ -48,7 +48,7 @@ def _replan_nlp():
     # Optimality to 1e-7 rather than 1e-9 (the constraints stay as tight: the audit decides),
     # and fewer iterations: a start that needs more falls back to the convex stage anyway;
     # measured in benchmarks/bench_replan.py.
-    return NlpSettings(tol=1e-7, max_iter=150)
+    return NlpSettings(tol=1e-7, max_iter=40)
 
 
 class Planner:

@@ -232,6 +232,28 @@ def test_bound_is_finite_and_valid_with_duplicate_and_nested_discs(base, copies,
         assert shapely.distance(line, shapely.Point(x, y)) >= r * math.cos(0.025) - 1e-9
 
 
+def test_bound_keeps_to_the_bounds_box():
+    # A disc of R 12 at (50, 3) between S (5, 0) and T (95, 0); the box y >= -8 shuts the short
+    # way below (the disc reaches y = -9), so the path goes over the top. By hand, with
+    # C = (50, 3) and d = |S - C|: two tangents of sqrt(d^2 - R^2) and the arc between the upper
+    # tangent points, at angles phi_S - acos(R/d) and its mirror pi - (phi_S - acos(R/d)).
+    from hybrid_planner.geometry.shapes import Pieces
+    from hybrid_planner.refine.bound import pieces_shortest_path
+
+    s, t, c, r = np.array([5.0, 0.0]), np.array([95.0, 0.0]), np.array([50.0, 3.0]), 12.0
+    pieces = Pieces.build([(c[None], r, 0)], ("d",))
+    d = math.dist(s, c)
+    upper = math.atan2(s[1] - c[1], s[0] - c[0]) % (2 * math.pi) - math.acos(r / d)
+    over = 2 * math.sqrt(d * d - r * r) + r * (upper - (math.pi - upper))
+    free, _ = pieces_shortest_path(s, t, pieces, 0.0)
+    boxed, path = pieces_shortest_path(s, t, pieces, 0.0, box=(0.0, -8.0, 100.0, 30.0))
+    assert free < over - 1.0  # unconstrained, below is shorter
+    assert boxed == pytest.approx(over, rel=1e-9) and path[:, 1].min() >= -8.0
+    # A box the disc spans from side to side leaves no way at all.
+    walled, _ = pieces_shortest_path(s, t, pieces, 0.0, box=(0.0, -8.0, 100.0, 14.0))
+    assert walled == math.inf
+
+
 def test_bound_uses_the_segment_floor():
     from hybrid_planner.refine.bound import lower_bound
 

@@ -4,8 +4,9 @@ Any track that clears every threat and zone by its margin has length >= L*, the 
 shortest path around the obstacles grown by the margin, and then by Cauchy-Schwarz
 J = w1 sum l_i^2 >= w1 (sum l_i)^2 / n >= w1 L*^2 / n. L* comes from the tangent visibility
 graph: tangent segments between S, T and the circles (discs, and circles of radius margin round
-every polygon vertex: the exact rounded offset), arcs along the circles, Dijkstra.
-Bounds and turn limits are dropped, which keeps the bound valid (a relaxation).
+every polygon vertex: the exact rounded offset), arcs along the circles, Dijkstra. The bounds
+box is kept as an obstacle ring round it; turn limits are dropped, which keeps the bound valid
+(a relaxation).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry.shapes import Pieces, obstacle_pieces
+from ..tolerance import TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,9 @@ class LowerBound:
     clearance-safe path exists at all)."""
     path: np.ndarray
     """The shortest path as a polyline (arcs sampled), for figures."""
+
+    def __repr__(self) -> str:
+        return f"LowerBound(length={self.length:.6g}, cost={self.cost:.6g}, {len(self.path)} path points)"
 
 
 def _tangent_nodes(start: np.ndarray, goal: np.ndarray, centers: np.ndarray, radii: np.ndarray
@@ -73,10 +78,12 @@ def shortest_path(start, goal, centers: np.ndarray, radii: np.ndarray,
     return pieces_shortest_path(start, goal, pieces, 0.0, arc_step)
 
 
-def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: float = 0.05
+def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: float = 0.05,
+                         box: tuple[float, float, float, float] | None = None
                          ) -> tuple[float, np.ndarray]:
     """Length and polyline of the shortest path from start to goal around convex pieces, each
-    grown by `grow` (its open dilation is the obstacle).
+    grown by `grow` (its open dilation is the obstacle), and inside `box` (x0, y0, x1, y1) if
+    given.
 
     The free space's boundary is made of arcs of the circles of radius r + grow around every
     vertex of every piece (a disc is one such circle) and of straight offset edges, which are
@@ -119,7 +126,8 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
     centers = np.array(cc, float).reshape(-1, 2)
     radii = np.array(cr, float)
     m = len(radii)
-    free = _Free(pieces, grow, max(1.0, float(np.abs(np.vstack([centers, [start, goal]])).max())))
+    free = _Free(pieces, grow, max(1.0, float(np.abs(np.vstack([centers, [start, goal]])).max())),
+                 box)
     # Nodes: 0 = S, 1 = T, then both ends of every tangent segment that touch a circle.
     ca, aa, cb, ab = _tangent_nodes(start, goal, centers, radii) if m else (np.zeros(0, int),) * 4
     if m:  # tangent points off their circle's boundary arc are inside its own grown piece
@@ -246,10 +254,11 @@ class _Free:
     that a test can only err towards "free". Both go through STRtrees, so only the pairs whose
     boxes meet are tested."""
 
-    def __init__(self, pieces: Pieces, grow: float, scale: float) -> None:
+    def __init__(self, pieces: Pieces, grow: float, scale: float, box=None) -> None:
         import shapely
 
         self.tol = 1e-9 * scale
+        self.box = box
         disc = pieces.count < 2
         self.disc_c = pieces.vertices[disc, 0]
         self.disc_r = pieces.radius[disc] + grow
@@ -269,6 +278,10 @@ class _Free:
         import shapely
 
         ok = np.ones(len(p0), bool)
+        if self.box is not None:  # a convex box: a segment is inside when both its ends are
+            x0, y0, x1, y1 = self.box
+            for p in (p0, p1):
+                ok &= (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
         geoms = (shapely.points(p0) if p0 is p1 else
                  shapely.linestrings(np.stack([p0, p1], axis=1)))
         if self.disc_tree is not None:
@@ -324,8 +337,13 @@ def lower_bound(scenario, inflate: float = -1e-6) -> LowerBound:
     1e-6 tolerance is still covered."""
     c = scenario.constraints
     pieces = obstacle_pieces(scenario, outside_fence="circumscribed")
+    # The audit holds every node, hence (the box being convex) every segment, inside the bounds
+    # within its tolerance: the path may not leave the box grown by twice that.
+    (x0, y0), (x1, y1) = scenario.bounds
+    e = 2 * TOLERANCE
     length, path = pieces_shortest_path(scenario.start, scenario.goal, pieces,
-                                        c.clearance_margin + inflate)
+                                        c.clearance_margin + inflate,
+                                        box=(x0 - e, y0 - e, x1 + e, y1 + e))
     # Every track is at least this long: round the obstacles, within L_min, and n segments
     # of at least l_min each. J >= w1 sum l_i^2 >= w1 (sum l_i)^2 / n (Cauchy-Schwarz).
     n = scenario.planner.segments
