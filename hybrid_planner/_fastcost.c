@@ -1,11 +1,12 @@
-/* The search's fitness kernel in C: J and V of a population of tracks in one pass.
+/* The search's fitness kernel in C: J and V of a population of tracks in one pass, and the
+ * length inside the zones.
  *
- * The same model as CostModel.evaluate_xy (cost.py), which stays the reference: a test holds
- * the two together on random populations. Fused per track so that no (pop, n, m) temporary is
- * made; the GIL is released while it runs. Only the Python C API and the buffer protocol are
+ * The same model as CostModel.evaluate_xy (cost.py) and geometry.shapes.length_inside, which
+ * stay the reference: tests hold them together on random populations. Fused per track so
+ * that no (pop, n, m) temporary is made; the GIL is released while it runs. Only the Python C API and the buffer protocol are
  * used (no numpy headers), so it builds wherever CPython's headers and a C compiler are.
  *
- * threat_cost_violation(x, y, discs, samples, params, out)
+ * threat_cost_violation(pop, x, y, discs, samples, params, out)
  *   x, y     float64 (pop, n+1) C-contiguous node coordinates
  *   discs    float64 (m, 4): cx, cy, R, K
  *   samples  float64 (s,): fractions of each segment where the threat index is sampled
@@ -142,6 +143,7 @@ static int get_buffer(PyObject *obj, Py_buffer *view, int writable, const char *
 
 static PyObject *threat_cost_violation(PyObject *self, PyObject *args)
 {
+    (void)self;
     PyObject *ox, *oy, *od, *os_, *op, *oo;
     Py_ssize_t pop;
     if (!PyArg_ParseTuple(args, "nOOOOOO", &pop, &ox, &oy, &od, &os_, &op, &oo))
@@ -203,9 +205,198 @@ done_p:
     return result;
 }
 
+/* zone_length_inside(pop, nodes, x, y, zones, K, margin, grid, cell_start, cell_items, out):
+ * per track, the summed length of its segments inside each zone piece grown by margin, as
+ * geometry.shapes.length_inside.
+ *   zones  float64 (P, 8 + 3K): box xmin ymin xmax ymax (ungrown), holding disc cx cy r,
+ *          1 for a disc (then cx cy r in the first three edge slots) or 0 for a polygon,
+ *          then K edges nx ny offset (offset +inf for an unused edge)
+ *   grid   float64 (6,): x0, y0, cell width, cell height, columns, rows: a uniform grid in
+ *          which cell c lists the pieces whose grown box meets it (cell_items[cell_start[c]:
+ *          cell_start[c + 1]], int64, ascending), both sides clamped to the grid the same way,
+ *          so a segment meets every piece whose box its box meets
+ *   out    float64 (pop,), written
+ */
+static double piece_length(const double *z, Py_ssize_t K, double margin, double ax, double ay,
+                           double dx, double dy)
+{
+    double bx = ax + dx, by = ay + dy;
+    double lo_x = ax < bx ? ax : bx, hi_x = ax < bx ? bx : ax;
+    double lo_y = ay < by ? ay : by, hi_y = ay < by ? by : ay;
+    if (!(lo_x <= z[2] + margin && hi_x >= z[0] - margin && lo_y <= z[3] + margin
+          && hi_y >= z[1] - margin))
+        return 0.0;
+    double length = hypot(dx, dy);
+    double cx = z[4] - ax, cy = z[5] - ay;
+    if (!(fabs(cx * dy - cy * dx) <= (z[6] + margin) * (length > 1e-300 ? length : 1e-300)))
+        return 0.0;
+    const double *e = z + 8;
+    double t_in, t_out;
+    if (z[7] != 0.0) {  /* disc of radius r + margin */
+        double r = e[2] + margin, fx = ax - e[0], fy = ay - e[1];
+        double a = dx * dx + dy * dy;
+        if (a < 1e-300) a = 1e-300;
+        double b = fx * dx + fy * dy;
+        double disc = b * b - a * (fx * fx + fy * fy - r * r);
+        double root = sqrt(disc > 0.0 ? disc : 0.0);
+        if (disc > 0) {
+            t_in = (-b - root) / a;
+            if (t_in < 0.0) t_in = 0.0;
+            t_out = (-b + root) / a;
+            if (t_out > 1.0) t_out = 1.0;
+        } else {
+            t_in = 1.0;
+            t_out = 0.0;
+        }
+    } else {  /* Cyrus-Beck against the edges pushed out by margin */
+        double lo = 0.0, hi = 1.0;
+        int outside = 0;
+        for (Py_ssize_t k = 0; k < K; k++) {
+            double nx = e[3 * k], ny = e[3 * k + 1], off = e[3 * k + 2];
+            if (isinf(off)) continue;
+            double num = off + margin - (nx * ax + ny * ay), den = nx * dx + ny * dy;
+            if (den < 0) {
+                double t = num / den;
+                if (t > lo) lo = t;
+            } else if (den > 0) {
+                double t = num / den;
+                if (t < hi) hi = t;
+            } else if (num < 0) {
+                outside = 1;
+            }
+        }
+        t_in = lo;
+        t_out = outside ? lo : hi;
+    }
+    double inside = t_out - t_in;
+    return inside > 0.0 ? inside * length : 0.0;
+}
+
+static int get_index_buffer(PyObject *obj, Py_buffer *view, const char *name)
+{
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    if (view->itemsize != 8 || view->format == NULL
+        || (strcmp(view->format, "q") != 0 && strcmp(view->format, "l") != 0)) {
+        PyErr_Format(PyExc_ValueError, "%s: expected contiguous int64 values", name);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static Py_ssize_t cell_of(double v, double origin, double width, Py_ssize_t count)
+{
+    double c = floor((v - origin) / width);
+    if (!(c >= 0.0)) return 0;  /* NaN too */
+    if (c >= (double)count) return count - 1;
+    return (Py_ssize_t)c;
+}
+
+static PyObject *zone_length_inside(PyObject *self, PyObject *args)
+{
+    PyObject *ox, *oy, *oz, *og, *ocs, *oci, *oo;
+    Py_ssize_t pop, nodes, K;
+    double margin;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "nnOOOndOOOO", &pop, &nodes, &ox, &oy, &oz, &K, &margin, &og,
+                          &ocs, &oci, &oo))
+        return NULL;
+    if (pop < 0 || nodes < 2 || K < 1) {
+        PyErr_SetString(PyExc_ValueError, "need pop >= 0, at least 2 nodes and K >= 1");
+        return NULL;
+    }
+    Py_buffer bufs[7];
+    int got = 0;
+    PyObject *result = NULL;
+    int *stamp = NULL;
+#define TAKE(call) do { if ((call) < 0) goto done; got++; } while (0)
+    TAKE(get_buffer(ox, &bufs[got], 0, "x", pop * nodes));
+    TAKE(get_buffer(oy, &bufs[got], 0, "y", pop * nodes));
+    TAKE(get_buffer(oz, &bufs[got], 0, "zones", -1));
+    TAKE(get_buffer(og, &bufs[got], 0, "grid", 6));
+    TAKE(get_index_buffer(ocs, &bufs[got], "cell_start"));
+    TAKE(get_index_buffer(oci, &bufs[got], "cell_items"));
+    TAKE(get_buffer(oo, &bufs[got], 1, "out", pop));
+#undef TAKE
+    Py_ssize_t row = 8 + 3 * K;
+    if (bufs[2].len % (row * (Py_ssize_t)sizeof(double)) != 0) {
+        PyErr_Format(PyExc_ValueError, "zones: expected rows of %zd float64 values", row);
+        goto done;
+    }
+    const double *g = bufs[3].buf;
+    Py_ssize_t cols = (Py_ssize_t)g[4], rows = (Py_ssize_t)g[5];
+    Py_ssize_t P = bufs[2].len / (row * (Py_ssize_t)sizeof(double));
+    Py_ssize_t n_items = bufs[5].len / 8;
+    const long long *start = bufs[4].buf, *items = bufs[5].buf;
+    if (cols < 1 || rows < 1 || !(g[2] > 0) || !(g[3] > 0)
+        || bufs[4].len != (cols * rows + 1) * 8 || start[0] != 0
+        || start[cols * rows] != n_items) {
+        PyErr_SetString(PyExc_ValueError, "grid: inconsistent cells");
+        goto done;
+    }
+    for (Py_ssize_t c = 0; c < cols * rows; c++)
+        if (start[c + 1] < start[c]) {
+            PyErr_SetString(PyExc_ValueError, "grid: cell_start must not decrease");
+            goto done;
+        }
+    for (Py_ssize_t k = 0; k < n_items; k++)
+        if (items[k] < 0 || items[k] >= P) {
+            PyErr_SetString(PyExc_ValueError, "grid: a cell lists a piece that does not exist");
+            goto done;
+        }
+    stamp = PyMem_RawMalloc((P > 0 ? P : 1) * sizeof(int));
+    if (stamp == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t p = 0; p < P; p++) stamp[p] = -1;
+    {
+        const double *x = bufs[0].buf, *y = bufs[1].buf, *zones = bufs[2].buf;
+        double *out = bufs[6].buf;
+        int seg_id = 0;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t k = 0; k < pop; k++) {
+            const double *tx = x + k * nodes, *ty = y + k * nodes;
+            double total = 0.0;
+            for (Py_ssize_t i = 0; i + 1 < nodes; i++, seg_id++) {
+                double ax = tx[i], ay = ty[i], dx = tx[i + 1] - ax, dy = ty[i + 1] - ay;
+                double lo_x = dx < 0 ? ax + dx : ax, hi_x = dx < 0 ? ax : ax + dx;
+                double lo_y = dy < 0 ? ay + dy : ay, hi_y = dy < 0 ? ay : ay + dy;
+                Py_ssize_t c0 = cell_of(lo_x, g[0], g[2], cols), c1 = cell_of(hi_x, g[0], g[2], cols);
+                Py_ssize_t r0 = cell_of(lo_y, g[1], g[3], rows), r1 = cell_of(hi_y, g[1], g[3], rows);
+                if (seg_id == 0x7fffffff) {  /* stamps wrap: clear them */
+                    for (Py_ssize_t p = 0; p < P; p++) stamp[p] = -1;
+                    seg_id = 0;
+                }
+                for (Py_ssize_t r = r0; r <= r1; r++)
+                    for (Py_ssize_t c = c0; c <= c1; c++) {
+                        Py_ssize_t cell = r * cols + c;
+                        for (long long q = start[cell]; q < start[cell + 1]; q++) {
+                            Py_ssize_t p = (Py_ssize_t)items[q];
+                            if (stamp[p] == seg_id) continue;  /* met in an earlier cell */
+                            stamp[p] = seg_id;
+                            total += piece_length(zones + p * row, K, margin, ax, ay, dx, dy);
+                        }
+                    }
+            }
+            out[k] = total;
+        }
+        Py_END_ALLOW_THREADS
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyMem_RawFree(stamp);
+    while (got > 0) PyBuffer_Release(&bufs[--got]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"threat_cost_violation", threat_cost_violation, METH_VARARGS,
      "J and V (zones excluded) of a population of tracks; see _fastcost.c."},
+    {"zone_length_inside", zone_length_inside, METH_VARARGS,
+     "Length of each track inside the grown zone pieces; see _fastcost.c."},
     {NULL, NULL, 0, NULL},
 };
 

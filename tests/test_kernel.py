@@ -119,3 +119,47 @@ def test_search_on_either_kernel_lands_on_the_same_track(monkeypatch):
     monkeypatch.setattr(kernel, "compiled", None)
     slow = run_search(scenario, "gpso", 1)
     assert math.isclose(fast.cost, slow.cost, rel_tol=1e-3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 25))
+def test_compiled_zone_length_equals_shapes_reference(seed, n):
+    from hybrid_planner.geometry.shapes import length_inside
+
+    rng = np.random.default_rng(seed)
+    scenario = random_scenario(rng, "z", zones=(2, 6))
+    model = CostModel.from_scenario(scenario)
+    # Uniform nodes: long segments that cross many grid cells and pieces.
+    lo, hi = np.array(scenario.bounds[0], float), np.array(scenario.bounds[1], float)
+    nodes = rng.uniform(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), size=(40, n + 1, 2))
+    x, y = np.ascontiguousarray(nodes[..., 0]), np.ascontiguousarray(nodes[..., 1])
+    reference = length_inside(x[:, :-1], y[:, :-1], np.diff(x), np.diff(y), model.zones,
+                              model.margin).sum(axis=-1)
+    grid, start, items = model._zone_grid
+    out = np.empty(len(x))
+    fastcost.zone_length_inside(len(x), n + 1, x, y, model._kernel_zones,
+                                model.zones.vertices.shape[1], model.margin, grid, start, items,
+                                out)
+    assert np.allclose(out, reference, rtol=1e-12, atol=1e-9)
+    assert (reference > 0).any()  # some segments did cross a zone
+
+
+def test_zone_length_by_hand():
+    # The square [0, 10]^2 with margin 1 (sharp-cornered, as the reference): a horizontal
+    # segment from x = -5 to 15 at y = 5 runs 12 inside; one along y = 11 (on the grown edge,
+    # parallel to it) and one at y = 11.5 (parallel, beyond it) run 12 and 0.
+    import dataclasses as dc
+
+    from hybrid_planner.geometry.shapes import Pieces
+
+    pieces = Pieces.build([(np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float), 0.0, 0)],
+                          ("sq",))
+    scenario = load_scenario("paper")
+    model = dc.replace(CostModel.from_scenario(scenario), zones=pieces, margin=1.0)
+    x = np.array([[-5.0, 15.0]] * 3)
+    y = np.array([[5.0, 5.0], [11.0, 11.0], [11.5, 11.5]])
+    grid, start, items = model._zone_grid
+    out = np.empty(3)
+    fastcost.zone_length_inside(3, 2, x, y, model._kernel_zones, pieces.vertices.shape[1], 1.0,
+                                grid, start, items, out)
+    assert out.tolist() == pytest.approx([12.0, 12.0, 0.0], abs=1e-12)
