@@ -141,11 +141,12 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
             tolerance)
     (x0, y0), (x1, y1) = scenario.bounds
     box = shapely.box(x0, y0, x1, y1)
-    for i, p in enumerate(shapely.points(nodes)):
-        # Signed distance to the box boundary: positive inside, negative outside.
-        inside = float(shapely.distance(p, box.exterior))
-        signed = inside if shapely.covers(box, p) else -inside
-        add("bounds", f"node {i}", signed, 0.0, signed, tolerance)
+    points = shapely.points(nodes)
+    # Signed distance to the box boundary: positive inside, negative outside.
+    away = shapely.distance(points, box.exterior)
+    signed = np.where(shapely.covers(box, points), away, -away)
+    for i, value in enumerate(signed.tolist()):
+        add("bounds", f"node {i}", value, 0.0, value, tolerance)
     flight_ok = all(ch.passed for ch in checks)
 
     min_clearance = math.inf

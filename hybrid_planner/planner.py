@@ -156,6 +156,19 @@ class Planner:
                              flown)
             return res
         res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers)
+        wider = _more_segments(scenario) if res is None else None
+        if wider is not None:
+            # Too few corners to turn round the new obstacles within the turn limit (a re-plan
+            # of a re-plan near the goal, say): twice the segments, as far as l_min allows.
+            from .pipeline import resample
+
+            few = scenario.planner.segments
+            scenario, remainder = wider, resample(remainder, wider.planner.segments)
+            model = CostModel.from_scenario(scenario)
+            res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers)
+            if res is not None:
+                res = replace(res, notes=res.notes + (
+                    f"{scenario.planner.segments} segments: {few} found no flyable way round.",))
         if res is None:  # the quick path found no passing track: the full candidate pipeline
             settings = replace(self.settings, global_search="none", graph_seed=True, candidates=2)
             res = plan(scenario, seed, settings, (remainder,), self.solvers)
@@ -263,6 +276,18 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         if exc.field == "constraints.min_segment_length":
             raise _NoAnswer(f"too little track left: {exc.reason}") from None
         raise _blame_addition(exc, kept) from None
+
+
+def _more_segments(scenario: Scenario) -> Scenario | None:
+    """The scenario with twice the segments, fewer where l_min does not fit them in the length
+    budget; None when that adds none."""
+    c, m = scenario.constraints, scenario.planner.segments
+    more = 2 * m
+    while more > m and more * c.min_segment_length > c.max_track_length:
+        more -= 1
+    if more <= m:
+        return None
+    return replace(scenario, planner=replace(scenario.planner, segments=more))
 
 
 def replan_segments(base: Scenario, at: int, budget: float = math.inf) -> int:

@@ -158,7 +158,7 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
     rows = [seg_a[ok], seg_b[ok]]
     cols = [seg_b[ok], seg_a[ok]]
     weights = [w, w]
-    arcs: dict[tuple[int, int], tuple[int, float, float]] = {}
+    arcs = None  # (circle, end node, other end node, from angle, to angle) of every arc
     # Arcs join consecutive tangent points round each circle; all their midpoints are tested
     # in one call. Zero-length arcs stay: they join tangent points that coincide (every tangent
     # point of a zero-radius circle, a polygon vertex without margin, is the vertex itself).
@@ -181,13 +181,17 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
         rows += [k0, k1]
         cols += [k1, k0]
         weights += [wa, wa]
-        for i, x, y, u, v in zip(ci.tolist(), k0.tolist(), k1.tolist(), a0.tolist(), a1.tolist()):
-            arcs[(x, y)] = arcs[(y, x)] = (i, u, v)
+        arcs = (ci, k0, k1, a0, a1)
     # Zero-length edges are dropped by sparse matrices: nudge them so they stay edges.
     weights = np.maximum(np.concatenate(weights), 1e-12)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
     n_pts = len(pts)
-    graph = coo_matrix((weights, (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(n_pts, n_pts)).tocsr()
+    # A circle with two tangent points has two arcs between them; a sparse matrix would add
+    # their weights (the whole circumference, and a bound too high): keep the lighter.
+    by_weight = np.argsort(weights, kind="stable")
+    _, first = np.unique(rows[by_weight] * n_pts + cols[by_weight], return_index=True)
+    pick = by_weight[first]
+    graph = coo_matrix((weights[pick], (rows[pick], cols[pick])), shape=(n_pts, n_pts)).tocsr()
     dist_all, pred = dijkstra(graph, indices=0, return_predecessors=True, min_only=False)
     length = float(dist_all[1])
     if not math.isfinite(length):
@@ -198,8 +202,9 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
     order.reverse()
     poly = [pts[order[0]]]
     for a, b in zip(order, order[1:]):
-        if (a, b) in arcs:
-            i, a0, a1 = arcs[(a, b)]
+        arc = _arc_between(arcs, a, b)
+        if arc is not None:
+            i, a0, a1 = arc
             steps = max(2, int(math.ceil((a1 - a0) / arc_step)))
             angles = np.linspace(a0, a1, steps + 1)
             if abs((node_angle[a] - a1 + math.pi) % (2 * math.pi) - math.pi) < 1e-12:
@@ -214,6 +219,18 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
     return length, np.array(out)
 
 
+def _arc_between(arcs, a: int, b: int) -> tuple[int, float, float] | None:
+    """The arc joining path nodes a and b (either way round), if that edge is an arc."""
+    if arcs is None:
+        return None
+    ci, k0, k1, a0, a1 = arcs
+    hit = np.nonzero(((k0 == a) & (k1 == b)) | ((k0 == b) & (k1 == a)))[0]
+    if not len(hit):
+        return None
+    j = hit[np.argmin(a1[hit] - a0[hit])]  # the shorter, as Dijkstra took the lighter edge
+    return int(ci[j]), float(a0[j]), float(a1[j])
+
+
 def _arcs_in_other_circles(ci: np.ndarray, a0: np.ndarray, a1: np.ndarray, centers: np.ndarray,
                            radii: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     """Arcs (circle ci from angle a0 to a1 >= a0) that pass strictly inside another circle.
@@ -224,27 +241,22 @@ def _arcs_in_other_circles(ci: np.ndarray, a0: np.ndarray, a1: np.ndarray, cente
     an arc is dropped only where it overlaps such an interval by more than eps, so a free arc
     is never dropped.
     """
-    blocked = np.zeros(len(ci), bool)
-    for i in np.unique(ci):
-        arcs = np.nonzero(ci == i)[0]
-        dv = centers - centers[i]
-        d = np.hypot(dv[:, 0], dv[:, 1])
-        ri, rj = radii[i], radii
-        others = np.arange(len(radii)) != i
-        if (others & (d + ri < rj - eps)).any():  # circle i lies inside another: all blocked
-            blocked[arcs] = True
-            continue
-        cut = np.nonzero(others & (d < ri + rj) & (d > np.abs(ri - rj)))[0]
-        if not len(cut):
-            continue
-        alpha = np.arctan2(dv[cut, 1], dv[cut, 0])
-        beta = np.arccos(np.clip((d[cut] ** 2 + ri ** 2 - rj[cut] ** 2) / (2 * d[cut] * ri), -1, 1))
-        span = (a1[arcs] - a0[arcs])[:, None]
-        shift = (alpha[None, :] - a0[arcs, None]) % (2 * math.pi)
-        hit = np.zeros((len(arcs), len(cut)), bool)
-        for centre in (shift, shift - 2 * math.pi):  # the interval may wrap past a0
-            hit |= (centre - beta < span - eps) & (centre + beta > eps)
-        blocked[arcs] = hit.any(axis=1)
+    # All (arc, other circle) pairs at once: a few thousand for the paper's threats.
+    dv = centers[None, :, :] - centers[ci][:, None, :]  # (arcs, m, 2)
+    d = np.hypot(dv[..., 0], dv[..., 1])
+    ri, rj = radii[ci][:, None], radii[None, :]
+    others = np.arange(len(radii))[None, :] != ci[:, None]
+    inside = (others & (d + ri < rj - eps)).any(axis=1)  # circle i inside another: all blocked
+    cut = others & (d < ri + rj) & (d > np.abs(ri - rj))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.arctan2(dv[..., 1], dv[..., 0])
+        beta = np.arccos(np.clip((d ** 2 + ri ** 2 - rj ** 2) / (2 * d * ri), -1, 1))
+    span = (a1 - a0)[:, None]
+    shift = (alpha - a0[:, None]) % (2 * math.pi)
+    hit = np.zeros(d.shape, bool)
+    for centre in (shift, shift - 2 * math.pi):  # the interval may wrap past a0
+        hit |= (centre - beta < span - eps) & (centre + beta > eps)
+    blocked = inside | (cut & hit).any(axis=1)
     return blocked
 
 
@@ -315,17 +327,12 @@ def outermost_discs(centers: np.ndarray, radii: np.ndarray, return_index: bool =
     """The discs not contained in another (of duplicates, the first): the union is unchanged,
     and no remaining circle lies wholly inside another disc, which would block every arc.
     (Dropping a disc can only shorten L*, so the bound stays valid whatever rounding does.)"""
-    keep = []
-    for i in range(len(radii)):
-        inside = False
-        for k in range(len(radii)):
-            d = math.dist(centers[i], centers[k])
-            # The smaller (or, for equal radii, the later) of two nested discs goes.
-            if k != i and d + radii[i] <= radii[k] * (1 + 1e-12) and (radii[i], -i) < (radii[k], -k):
-                inside = True
-                break
-        if not inside:
-            keep.append(i)
+    d = np.hypot(*(centers[:, None, :] - centers[None, :, :]).transpose(2, 0, 1))
+    i, k = np.arange(len(radii))[:, None], np.arange(len(radii))[None, :]
+    # The smaller (or, for equal radii, the later) of two nested discs goes.
+    smaller = (radii[:, None] < radii[None, :]) | ((radii[:, None] == radii[None, :]) & (i > k))
+    nested = (i != k) & (d + radii[:, None] <= radii[None, :] * (1 + 1e-12)) & smaller
+    keep = np.nonzero(~nested.any(axis=1))[0]
     if return_index:
         return centers[keep].reshape(-1, 2), np.array(keep, int)
     return centers[keep].reshape(-1, 2), radii[keep]
