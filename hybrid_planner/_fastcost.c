@@ -272,6 +272,84 @@ static double piece_length(const double *z, Py_ssize_t K, double margin, double 
     return inside > 0.0 ? inside * length : 0.0;
 }
 
+/* lateral_cost_violation(pop, offsets, frame, discs, samples, params, out): as
+ * threat_cost_violation for tracks given by the lateral encoding (track.LateralEncoding),
+ * decoded here: node i = base_i + offset_i * normal (S and T fixed), the same arithmetic as
+ * LateralEncoding.decode_xy, so both paths give the same numbers.
+ *   offsets  float64 (pop, n-1)
+ *   frame    float64 (6 + 2(n-1),): S x y, T x y, normal x y, then base_i x y
+ */
+static PyObject *lateral_cost_violation(PyObject *self, PyObject *args)
+{
+    PyObject *oo_, *of, *od, *os_, *op, *oo;
+    Py_ssize_t pop;
+    (void)self;
+    if (!PyArg_ParseTuple(args, "nOOOOOO", &pop, &oo_, &of, &od, &os_, &op, &oo))
+        return NULL;
+    Py_buffer bufs[6];
+    int got = 0;
+    PyObject *result = NULL;
+    double *scratch = NULL, *dirs = NULL;
+    Py_ssize_t *next_valid = NULL;
+#define TAKE(call) do { if ((call) < 0) goto done; got++; } while (0)
+    TAKE(get_buffer(op, &bufs[got], 0, "params", P_COUNT));
+    const double *p = bufs[0].buf;
+    Py_ssize_t nodes = (Py_ssize_t)p[P_NODES];
+    if (pop < 0 || nodes < 2) {
+        PyErr_SetString(PyExc_ValueError, "need pop >= 0 and at least 2 nodes per track");
+        goto done;
+    }
+    TAKE(get_buffer(oo_, &bufs[got], 0, "offsets", pop * (nodes - 2)));
+    TAKE(get_buffer(of, &bufs[got], 0, "frame", 6 + 2 * (nodes - 2)));
+    TAKE(get_buffer(od, &bufs[got], 0, "discs", -1));
+    TAKE(get_buffer(os_, &bufs[got], 0, "samples", -1));
+    TAKE(get_buffer(oo, &bufs[got], 1, "out", pop * 2));
+#undef TAKE
+    if (bufs[3].len % (4 * sizeof(double)) != 0) {
+        PyErr_SetString(PyExc_ValueError, "discs: expected rows of 4 float64 values");
+        goto done;
+    }
+    scratch = PyMem_RawMalloc(2 * nodes * sizeof(double));
+    dirs = PyMem_RawMalloc(2 * nodes * sizeof(double));
+    next_valid = PyMem_RawMalloc(nodes * sizeof(Py_ssize_t));
+    if (scratch == NULL || dirs == NULL || next_valid == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    {
+        const double *off = bufs[1].buf, *f = bufs[2].buf, *discs = bufs[3].buf;
+        const double *samples = bufs[4].buf;
+        double *out = bufs[5].buf, *xs = scratch, *ys = scratch + nodes;
+        Py_ssize_t m = bufs[3].len / (4 * (Py_ssize_t)sizeof(double));
+        Py_ssize_t s = bufs[4].len / (Py_ssize_t)sizeof(double);
+        Py_ssize_t inner = nodes - 2;
+        Py_BEGIN_ALLOW_THREADS
+        xs[0] = f[0];
+        ys[0] = f[1];
+        xs[nodes - 1] = f[2];
+        ys[nodes - 1] = f[3];
+        for (Py_ssize_t k = 0; k < pop; k++) {
+            const double *o = off + k * inner;
+            for (Py_ssize_t i = 0; i < inner; i++) {
+                double t = o[i] * f[4];
+                xs[i + 1] = t + f[6 + 2 * i];
+                t = o[i] * f[5];
+                ys[i + 1] = t + f[7 + 2 * i];
+            }
+            one_track(xs, ys, nodes, discs, m, samples, s, p, dirs, next_valid, out + 2 * k);
+        }
+        Py_END_ALLOW_THREADS
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyMem_RawFree(scratch);
+    PyMem_RawFree(dirs);
+    PyMem_RawFree(next_valid);
+    while (got > 0) PyBuffer_Release(&bufs[--got]);
+    return result;
+}
+
 static int get_index_buffer(PyObject *obj, Py_buffer *view, const char *name)
 {
     if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
@@ -395,6 +473,8 @@ done:
 static PyMethodDef methods[] = {
     {"threat_cost_violation", threat_cost_violation, METH_VARARGS,
      "J and V (zones excluded) of a population of tracks; see _fastcost.c."},
+    {"lateral_cost_violation", lateral_cost_violation, METH_VARARGS,
+     "threat_cost_violation for tracks in the lateral encoding; see _fastcost.c."},
     {"zone_length_inside", zone_length_inside, METH_VARARGS,
      "Length of each track inside the grown zone pieces; see _fastcost.c."},
     {NULL, NULL, 0, NULL},

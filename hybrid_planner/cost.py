@@ -249,6 +249,18 @@ class CostModel:
             v = v + inside / self.scale
         return cost + self.penalty * v
 
+    def fitness_lateral(self, offsets: np.ndarray, frame: np.ndarray) -> np.ndarray:
+        """F for (pop, n-1) offsets of the lateral encoding (`LateralEncoding.frame`), decoded
+        inside the compiled kernel; only for a kernel that is compiled and no zones."""
+        offsets = np.ascontiguousarray(offsets, dtype=float)
+        discs, params = self._kernel_inputs
+        params = params.copy()
+        params[-1] = offsets.shape[1] + 2
+        out = np.empty((offsets.shape[0], 2))
+        kernel.compiled.lateral_cost_violation(offsets.shape[0], offsets, frame, discs,
+                                               SAMPLE_FRACTIONS, params, out)
+        return out[:, 0] + self.penalty * out[:, 1]
+
     @cached_property
     def _zone_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A 16 x 16 grid over the bounds listing, per cell, the zone pieces whose box grown by

@@ -62,6 +62,12 @@ class LateralEncoding:
         ends = np.broadcast_to(self.start, (pop, 1, 2)), np.broadcast_to(self.goal, (pop, 1, 2))
         return np.concatenate([ends[0], inner, ends[1]], axis=1)
 
+    @property
+    def frame(self) -> np.ndarray:
+        """S, T, the normal and every base point in one flat array (the compiled kernel
+        decodes offsets itself; layout in _fastcost.c, lateral_cost_violation)."""
+        return np.concatenate([self.start, self.goal, self.normal, self.base.ravel()]).astype(float)
+
     def decode_xy(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pop, n-1) offsets -> node x and y as two contiguous (pop, n+1) arrays."""
         x = np.atleast_2d(x)

@@ -163,3 +163,25 @@ def test_zone_length_by_hand():
     fastcost.zone_length_inside(3, 2, x, y, model._kernel_zones, pieces.vertices.shape[1], 1.0,
                                 grid, start, items, out)
     assert out.tolist() == pytest.approx([12.0, 12.0, 0.0], abs=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), heading=st.booleans())
+def test_lateral_offsets_decoded_in_c_give_the_same_numbers(seed, heading):
+    # The search's path (offsets decoded inside the kernel) against decode_xy + the kernel:
+    # the same arithmetic, so equal to the last bit.
+    from hybrid_planner.search import Problem
+
+    rng = np.random.default_rng(seed)
+    scenario = random_scenario(rng, "l")
+    if heading:
+        scenario = dataclasses.replace(scenario, heading=tuple(rng.normal(size=2)))
+    problem = Problem(scenario)
+    x = problem.random(rng, 50, "uniform")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(kernel, "compiled", fastcost)
+        fused = problem.fitness(x)
+        decoded = problem.model.fitness_xy(*problem.encoding.decode_xy(x))
+    assert np.array_equal(fused, decoded)
+    assert np.allclose(fused, problem.model.evaluate_xy(*problem.encoding.decode_xy(x)).fitness,
+                       rtol=1e-12, atol=1e-9)

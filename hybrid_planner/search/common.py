@@ -7,9 +7,10 @@ from typing import Protocol
 
 import numpy as np
 
+from .. import kernel
 from ..cost import CostModel
 from ..scenario import Scenario
-from ..track import Encoding, make_encoding
+from ..track import Encoding, LateralEncoding, make_encoding
 
 #: A run "has converged" at the first generation whose best is within this of its final best.
 CONVERGENCE_TOLERANCE = 1e-3
@@ -86,10 +87,15 @@ class Problem:
         self.upper = self.encoding.upper
         self.dimension = self.encoding.dimension
         self.evaluations = 0
+        # The compiled kernel decodes lateral offsets itself (zones need the decoded nodes).
+        self._frame = (self.encoding.frame if isinstance(self.encoding, LateralEncoding)
+                       and not len(self.model.zones) else None)
 
     def fitness(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
         self.evaluations += x.shape[0]
+        if self._frame is not None and kernel.compiled is not None:
+            return self.model.fitness_lateral(x, self._frame)
         return self.model.fitness_xy(*self.encoding.decode_xy(x))
 
     def clip(self, x: np.ndarray) -> np.ndarray:
