@@ -106,6 +106,11 @@ class _Subproblem:
         self.objective = n * cp.sum_squares(U)
         self.problem = cp.Problem(cp.Minimize(self.objective + PENALTY * slack), cons)
         self.P, self.slack = P, slack
+        # Canonicalise now (any parameter values will do; each solve sets its own), so that
+        # building is the whole cost of a new shape and its first solve is as fast as the rest.
+        for parameter in self.problem.parameters():
+            parameter.value = np.full(parameter.shape, 0.5)
+        self.problem.get_problem_data(cp.CLARABEL)
 
 
 def subproblem_for(problem: RefineProblem, n: int, k: int) -> _Subproblem:
