@@ -78,8 +78,9 @@ class Planner:
 
     def prepare(self, replan: bool = True) -> Planner:
         """Build ahead the solvers of every shape a plan (and, with ``replan``, a re-plan at
-        any node) can need: for the paper scenario 4 + 48 solvers in about 2 s, after which no
-        re-plan waits for a build. Returns the planner."""
+        any node) can need: for the paper scenario 8 + 48 in about 2 s, after which no first
+        try of a re-plan waits for a build (the rarer retries with more segments still may).
+        Returns the planner."""
         from .refine.common import RefineProblem
         from .refine.convex import subproblem_for
         from .refine.nlp import NlpSettings, solver_for
