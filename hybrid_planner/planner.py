@@ -3,17 +3,18 @@
 Re-planning at node K of a result: the UAV is at P_K flying in from P_{K-1}. The new problem
 starts there with that heading (its first segment turns at most theta_max from it), keeps the
 goal, has the length budget left after the flown part, the old obstacles less `remove` plus
-`add`, and the n - K segments left (at least 2; measured against keeping n, which forces long
-detours where n x l_min exceeds what is left, and resamples a remainder that was fine).
-Strategy:
+`add`, and n - K segments, but at least MIN_SEGMENTS (a polygon of few corners round a 20-50 km
+pop-up is more than 1% longer than the way round it) and at most L* / l_min (more would force
+a longer track than the obstacles do). Strategy:
 
-1. the old remainder still passes the audit of the new problem (the pop-up is off the track):
-   it is returned at once, audited, with the new bound;
+1. the old remainder, as it is, still passes the audit of the new problem (the pop-up is off
+   the track): it is returned at once, audited, with the new bound;
 2. otherwise the NLP is warm-started from the bound's shortest path round the new obstacles
    and, unless that answer is certified within 1% of the bound, from the remainder (its
    homotopy class may survive); the best passing track wins;
-3. if neither passes, the whole candidate pipeline (convex then NLP) without, and at last with,
-   the swarm;
+3. if neither passes, the same with twice the segments (turning round within the turn limit
+   may need more corners), then the whole candidate pipeline (convex then NLP) without, and at
+   last with, the swarm;
 4. a pop-up that swallows the UAV's position or the goal, a budget that cannot reach the goal,
    or no way round at all is a result with status `infeasible` and a message, not an exception.
 """
@@ -35,7 +36,7 @@ from .status import Status
 
 
 #: A re-plan keeps at least this many segments (or the plan's, if fewer).
-MIN_SEGMENTS = 8
+MIN_SEGMENTS = 12
 #: Slots per segment the solvers are built for (slot_count rounds up to a power of two).
 SLOT_COUNTS = (1, 2, 4, 8)
 #: A quick re-plan certified this close to the bound (relative J) needs no second start.
@@ -78,7 +79,7 @@ class Planner:
 
     def prepare(self, replan: bool = True) -> Planner:
         """Build ahead the solvers of every shape a plan (and, with ``replan``, a re-plan at
-        any node) can need: for the paper scenario 8 + 48 in about 2 s, after which no first
+        any node) can need: for the paper scenario 8 + 72 in about 3 s, after which no first
         try of a re-plan waits for a build (the rarer retries with more segments still may).
         Returns the planner."""
         from .refine.common import RefineProblem
@@ -92,7 +93,9 @@ class Planner:
             solver_for(problem, n, k, self.settings.nlp or NlpSettings())
         if replan:
             quick = self.settings.nlp or _replan_nlp()
-            for m in sorted({replan_segments(self.scenario, at) for at in range(1, n - 1)}):
+            # From n - 1 down to 2: fewer where l_min does not fit them along the shortest way.
+            top = max(replan_segments(self.scenario, at) for at in range(1, n - 1))
+            for m in range(2, top + 1):
                 for k in SLOT_COUNTS:
                     solver_for(problem, m, k, quick)
         return self
@@ -135,38 +138,42 @@ class Planner:
         except _NoAnswer as exc:
             judged = _next_scenario(base, old, at, flown_length, add, remove, check=False)
             return _infeasible(judged, old[at:], flown, str(exc), seed, time.perf_counter() - t0)
-        remainder = old[at:]
-        n = scenario.planner.segments
-        if len(remainder) != n + 1:
-            from .pipeline import resample
-
-            remainder = resample(remainder, n)
         from .cost import CostModel
+        from .pipeline import resample
+        from .refine.bound import bound_cost, lower_bound
 
+        # The remainder as it is, first: a pop-up that does not reach it leaves it unchanged.
+        remainder = old[at:]
+        as_is = _with_segments(scenario, len(remainder) - 1)
         model = CostModel.from_scenario(scenario)
-        kept = _stage("refined", scenario, model, remainder, 0.0, Status.OPTIMAL,
+        kept = _stage("refined", as_is, model, remainder, 0.0, Status.OPTIMAL,
                       "the pop-up does not reach the remaining track: unchanged")
+        bound = lower_bound(as_is)  # L* and its path do not depend on the segment count
         if kept.audit.flyable:
-            from .refine.bound import lower_bound
-
             coarse = replace(kept, name="coarse", message="the remaining track")
-            res = PlanResult(scenario, seed, (coarse, replace(kept, name="convex"), kept),
-                             lower_bound(scenario), _searchless(kept), (), 0, self.settings,
-                             time.perf_counter() - t0, ("The remaining track clears every "
-                                                        "obstacle old and new: flown as it is.",),
-                             flown)
-            return res
-        res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers)
+            return PlanResult(as_is, seed, (coarse, replace(kept, name="convex"), kept), bound,
+                              _searchless(kept), (), 0, self.settings, time.perf_counter() - t0,
+                              ("The remaining track clears every obstacle old and new: flown "
+                               "as it is.",), flown)
+        if not math.isfinite(bound.length):
+            return _infeasible(scenario, remainder, flown, "no way round the obstacles to the "
+                               "goal from the UAV's position", seed, time.perf_counter() - t0)
+        # No more segments than l_min allows along the shortest way: more would force a
+        # longer track than the obstacles do.
+        scenario = _with_segments(scenario, _fit_segments(scenario, bound.length))
+        bound = replace(bound, cost=bound_cost(scenario, bound.length))
+        if len(remainder) != scenario.planner.segments + 1:
+            remainder = resample(remainder, scenario.planner.segments)
+        res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers, bound)
         wider = _more_segments(scenario) if res is None else None
         if wider is not None:
             # Too few corners to turn round the new obstacles within the turn limit (a re-plan
             # of a re-plan near the goal, say): twice the segments, as far as l_min allows.
-            from .pipeline import resample
-
             few = scenario.planner.segments
             scenario, remainder = wider, resample(remainder, wider.planner.segments)
-            model = CostModel.from_scenario(scenario)
-            res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers)
+            bound = replace(bound, cost=bound_cost(scenario, bound.length))
+            res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers,
+                               bound)
             if res is not None:
                 res = replace(res, notes=res.notes + (
                     f"{scenario.planner.segments} segments: {few} found no flyable way round.",))
@@ -185,7 +192,7 @@ class Planner:
 
 
 def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
-                 settings: PlanSettings, solvers=None) -> PlanResult | None:
+                 settings: PlanSettings, solvers=None, bound=None) -> PlanResult | None:
     """NLP straight from the old remainder and from the bound's shortest path round the new
     obstacles (no convex stage, no swarm); the best that passes the audit, or None."""
     from .audit import audit_track
@@ -196,7 +203,7 @@ def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
 
     REPLAN_NLP = _replan_nlp()
     t0 = time.perf_counter()
-    bound = lower_bound(scenario)
+    bound = lower_bound(scenario) if bound is None else bound
     if not math.isfinite(bound.length):
         return PlanResult(scenario, seed, (), bound, None, (), 0, settings, 0.0)  # type: ignore[arg-type]
     problem = RefineProblem.from_scenario(scenario, solvers)
@@ -279,6 +286,20 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         raise _blame_addition(exc, kept) from None
 
 
+def _with_segments(scenario: Scenario, segments: int) -> Scenario:
+    if segments == scenario.planner.segments:
+        return scenario
+    return replace(scenario, planner=replace(scenario.planner, segments=segments))
+
+
+def _fit_segments(scenario: Scenario, shortest: float) -> int:
+    """The scenario's segment count, at most shortest / l_min (at least 2)."""
+    m, lmin = scenario.planner.segments, scenario.constraints.min_segment_length
+    if lmin > 0:
+        m = min(m, max(2, int(shortest / lmin)))
+    return m
+
+
 def _more_segments(scenario: Scenario) -> Scenario | None:
     """The scenario with twice the segments, fewer where l_min does not fit them in the length
     budget; None when that adds none."""
@@ -286,9 +307,7 @@ def _more_segments(scenario: Scenario) -> Scenario | None:
     more = 2 * m
     while more > m and more * c.min_segment_length > c.max_track_length:
         more -= 1
-    if more <= m:
-        return None
-    return replace(scenario, planner=replace(scenario.planner, segments=more))
+    return _with_segments(scenario, more) if more > m else None
 
 
 def replan_segments(base: Scenario, at: int, budget: float = math.inf) -> int:

@@ -132,6 +132,9 @@ def test_compiled_zone_length_equals_shapes_reference(seed, n):
     # Uniform nodes: long segments that cross many grid cells and pieces.
     lo, hi = np.array(scenario.bounds[0], float), np.array(scenario.bounds[1], float)
     nodes = rng.uniform(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), size=(40, n + 1, 2))
+    # Some tracks through a zone piece's centre, so that crossings are always there.
+    centres = model.zones.centroids
+    nodes[:10, 1] = centres[rng.integers(0, len(centres), size=10)]
     x, y = np.ascontiguousarray(nodes[..., 0]), np.ascontiguousarray(nodes[..., 1])
     reference = length_inside(x[:, :-1], y[:, :-1], np.diff(x), np.diff(y), model.zones,
                               model.margin).sum(axis=-1)

@@ -207,6 +207,8 @@ discs = st.lists(st.tuples(st.floats(20, 80), st.floats(-30, 30), st.floats(1, 1
 # Two discs that overlap by 0.1 km: the arc of one between two tangent points ran through the
 # other (its midpoint outside it), so the path slipped between them.
 @example(base=[(44.0, 0.0, 9.0), (51.0, 9.0, 9.5), (65.0, -6.5, 11.5)], copies=[], shrink=1.0)
+# A small disc touching a large one from inside, where the path runs along both.
+@example(base=[(20.0, 0.0, 1.91015625), (20.0, 11.4765625, 13.38671875)], copies=[], shrink=1.0)
 def test_bound_is_finite_and_valid_with_duplicate_and_nested_discs(base, copies, shrink):
     from hybrid_planner.refine.bound import shortest_path
 
@@ -225,11 +227,13 @@ def test_bound_is_finite_and_valid_with_duplicate_and_nested_discs(base, copies,
                              np.array([r for *_, r in base]))
     assert math.isfinite(length) and length == pytest.approx(plain, rel=1e-9)
     # Independent check: the path is a real path (shapely) that clears every disc, but for the
-    # sagitta of the chords that sample its arcs (0.05 rad steps).
+    # sagitta of the chords that sample its arcs (0.05 rad steps), which is the largest
+    # circle's where a small disc touches a large one from inside.
     line = shapely.LineString(path)
     assert line.length == pytest.approx(length, rel=1e-3)
+    sagitta = radii.max() * (1 - math.cos(0.025))
     for (x, y), r in zip(centers, radii):
-        assert shapely.distance(line, shapely.Point(x, y)) >= r * math.cos(0.025) - 1e-9
+        assert shapely.distance(line, shapely.Point(x, y)) >= r - sagitta - 1e-9
 
 
 def test_bound_keeps_to_the_bounds_box():

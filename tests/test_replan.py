@@ -177,7 +177,7 @@ def test_after_prepare_no_replan_builds_a_solver(flight):
     planner = hp.Planner(hp.load_scenario()).prepare()
     n = len(res.final.nodes) - 1
     built = planner.solvers.builds
-    assert built == 4 * 2 + 4 * len({max(n - k, 8) for k in range(1, n - 1)})
+    assert built == 4 * 2 + 4 * len(range(2, n))  # plan: convex + NLP; re-plans: 2..n-1
     rng = np.random.default_rng(5)
     for k in (1, 4, 9, 13, 17):
         seg = int(rng.integers(k + 1, n - 1))

@@ -351,11 +351,17 @@ def lower_bound(scenario, inflate: float = -1e-6) -> LowerBound:
     length, path = pieces_shortest_path(scenario.start, scenario.goal, pieces,
                                         c.clearance_margin + inflate,
                                         box=(x0 - e, y0 - e, x1 + e, y1 + e))
+    return LowerBound(length=length, cost=bound_cost(scenario, length), path=path)
+
+
+def bound_cost(scenario, length: float) -> float:
+    """The cost bound from L* for the scenario's segment count (L* itself does not depend on
+    it, so a re-plan that changes the count reuses its shortest path)."""
+    c = scenario.constraints
     # Every track is at least this long: round the obstacles, within L_min, and n segments
     # of at least l_min each. J >= w1 sum l_i^2 >= w1 (sum l_i)^2 / n (Cauchy-Schwarz).
     n = scenario.planner.segments
     effective = max(length, c.min_track_length, n * c.min_segment_length)
     # Less a relative 1e-12: J is summed in floating point, and a track that meets the bound
     # (a straight one, say) must not come out a rounding error below it.
-    cost = scenario.cost.w_length * effective ** 2 / n * (1 - 1e-12)
-    return LowerBound(length=length, cost=cost, path=path)
+    return scenario.cost.w_length * effective ** 2 / n * (1 - 1e-12)
