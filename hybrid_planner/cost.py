@@ -215,88 +215,24 @@ class CostModel:
         return self.evaluate(nodes).fitness
 
     @cached_property
-    def _kernel_inputs(self) -> tuple[np.ndarray, np.ndarray]:
-        """The compiled kernel's discs (m, 4) and parameters (layout: P_* in _fastcost.c)."""
-        discs = np.ascontiguousarray(np.column_stack(
-            [self.centers, self.radii, self.strengths]).reshape(-1, 4), dtype=float)
-        h = (0.0, 0.0) if self.heading is None else tuple(self.heading)
-        params = np.array([self.w_length, self.w_threat, self.min_segment, self.max_turn,
-                           self.max_length, self.min_length, *self.lower, *self.upper,
-                           float(self.heading is not None), *h, CLAMP_FRACTION,
-                           REPEATED_NODE_KM, 0.0], float)
-        return discs, params
+    def _kernel(self) -> kernel.Inputs:
+        return kernel.Inputs.of(self)
 
     def fitness_xy(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """F from node coordinates as two (pop, n+1) arrays: the searches' hot path, on the
         compiled kernel when there is one (`kernel.NAME`), else `evaluate_xy`."""
         if kernel.compiled is None:
             return self.evaluate_xy(x, y).fitness
-        x = np.ascontiguousarray(x, dtype=float)
-        y = np.ascontiguousarray(y, dtype=float)
-        discs, params = self._kernel_inputs
-        params = params.copy()
-        params[-1] = x.shape[1]
-        out = np.empty((x.shape[0], 2))
-        kernel.compiled.threat_cost_violation(x.shape[0], x, y, discs, SAMPLE_FRACTIONS,
-                                              params, out)
-        cost, v = out[:, 0], out[:, 1]
+        cost, v = self._kernel.cost_violation(x, y)
         if len(self.zones):
-            inside = np.empty(x.shape[0])
-            grid, start, items = self._zone_grid
-            kernel.compiled.zone_length_inside(x.shape[0], x.shape[1], x, y, self._kernel_zones,
-                                               self.zones.vertices.shape[1], self.margin, grid,
-                                               start, items, inside)
-            v = v + inside / self.scale
+            v = v + self._kernel.zone_length(x, y) / self.scale
         return cost + self.penalty * v
 
     def fitness_lateral(self, offsets: np.ndarray, frame: np.ndarray) -> np.ndarray:
         """F for (pop, n-1) offsets of the lateral encoding (`LateralEncoding.frame`), decoded
         inside the compiled kernel; only for a kernel that is compiled and no zones."""
-        offsets = np.ascontiguousarray(offsets, dtype=float)
-        discs, params = self._kernel_inputs
-        params = params.copy()
-        params[-1] = offsets.shape[1] + 2
-        out = np.empty((offsets.shape[0], 2))
-        kernel.compiled.lateral_cost_violation(offsets.shape[0], offsets, frame, discs,
-                                               SAMPLE_FRACTIONS, params, out)
-        return out[:, 0] + self.penalty * out[:, 1]
-
-    @cached_property
-    def _zone_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A 16 x 16 grid over the bounds listing, per cell, the zone pieces whose box grown by
-        the margin meets it: a segment is tested against the pieces of its cells only."""
-        cells = 16
-        span = np.maximum(self.upper - self.lower, 1e-9)
-        width = span / cells
-        box = self.zones.boxes + np.array([-1.0, -1.0, 1.0, 1.0]) * self.margin
-
-        def cell(v, axis):  # the same clamped floor as cell_of in _fastcost.c
-            c = np.floor((v - self.lower[axis]) / width[axis])
-            return np.clip(np.nan_to_num(c, nan=0.0), 0, cells - 1).astype(int)
-
-        lists: list[list[int]] = [[] for _ in range(cells * cells)]
-        for p, (x0, y0, x1, y1) in enumerate(box):
-            for r in range(cell(y0, 1), cell(y1, 1) + 1):
-                for c in range(cell(x0, 0), cell(x1, 0) + 1):
-                    lists[r * cells + c].append(p)
-        start = np.concatenate([[0], np.cumsum([len(v) for v in lists])]).astype(np.int64)
-        items = np.array([p for v in lists for p in v], dtype=np.int64)
-        grid = np.array([self.lower[0], self.lower[1], width[0], width[1], cells, cells], float)
-        return grid, start, items
-
-    @cached_property
-    def _kernel_zones(self) -> np.ndarray:
-        """The zone pieces for the compiled kernel, (P, 8 + 3K): box, holding disc, disc flag,
-        then K edges (nx, ny, offset) or, for a disc, its centre and radius (_fastcost.c)."""
-        z = self.zones
-        nx, ny, off, _ = z.halfplanes
-        centres, radii = z.circles
-        disc = z.count < 3
-        edges = np.stack([nx, ny, off], axis=-1)  # (P, K, 3)
-        edges[disc, 0] = np.column_stack([z.vertices[disc, 0], z.radius[disc]])
-        rows = np.column_stack([z.boxes, centres, radii, disc.astype(float),
-                                edges.reshape(len(z), -1)])
-        return np.ascontiguousarray(rows, dtype=float)
+        cost, v = self._kernel.lateral_cost_violation(offsets, frame)
+        return cost + self.penalty * v
 
     def cost(self, nodes: np.ndarray) -> np.ndarray:
         """The paper's J for tracks (pop, n+1, 2) -> (pop,)."""

@@ -65,15 +65,11 @@ def test_compiled_kernel_equals_numpy_reference(seed, zones, heading, min_length
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(kernel, "compiled", fastcost)
         fast = model.fitness_xy(x, y)
+        # F = J + M V: J alone is checked too, where V would hide it.
+        cost, violation = kernel.Inputs.of(model).cost_violation(x, y)
     assert np.allclose(fast, reference.fitness, rtol=1e-12, atol=1e-9)
-    # F = J + M V: J alone is checked too, where V would hide it.
-    out = np.empty((len(x), 2))
-    discs, params = model._kernel_inputs
-    params = params.copy()
-    params[-1] = x.shape[1]
-    fastcost.threat_cost_violation(len(x), x, y, discs, SAMPLE_FRACTIONS, params, out)
-    assert np.allclose(out[:, 0], reference.cost, rtol=1e-12, atol=1e-12)
-    assert (out[:, 1] > 0).any()  # the violation terms were exercised
+    assert np.allclose(cost, reference.cost, rtol=1e-12, atol=1e-12)
+    assert (violation > 0).any()  # the violation terms were exercised
 
 
 def test_threat_index_by_hand():
@@ -83,7 +79,7 @@ def test_threat_index_by_hand():
     scenario = load_scenario("paper")
     model = CostModel.from_scenario(scenario)
     discs = np.array([[0.0, 0.0, 10.0, 1.0]])
-    params = model._kernel_inputs[1].copy()
+    params = kernel.Inputs.of(model).params.copy()
     params[0], params[1], params[-1] = 0.0, 1.0, 2  # w_length 0, w_threat 1, 2 nodes
     out = np.empty((1, 2))
     fastcost.threat_cost_violation(1, np.array([-20.0, 20.0]), np.array([0.0, 0.0]), discs,
@@ -138,11 +134,9 @@ def test_compiled_zone_length_equals_shapes_reference(seed, n):
     x, y = np.ascontiguousarray(nodes[..., 0]), np.ascontiguousarray(nodes[..., 1])
     reference = length_inside(x[:, :-1], y[:, :-1], np.diff(x), np.diff(y), model.zones,
                               model.margin).sum(axis=-1)
-    grid, start, items = model._zone_grid
-    out = np.empty(len(x))
-    fastcost.zone_length_inside(len(x), n + 1, x, y, model._kernel_zones,
-                                model.zones.vertices.shape[1], model.margin, grid, start, items,
-                                out)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(kernel, "compiled", fastcost)
+        out = kernel.Inputs.of(model).zone_length(x, y)
     assert np.allclose(out, reference, rtol=1e-12, atol=1e-9)
     assert (reference > 0).any()  # some segments did cross a zone
 
@@ -161,10 +155,9 @@ def test_zone_length_by_hand():
     model = dc.replace(CostModel.from_scenario(scenario), zones=pieces, margin=1.0)
     x = np.array([[-5.0, 15.0]] * 3)
     y = np.array([[5.0, 5.0], [11.0, 11.0], [11.5, 11.5]])
-    grid, start, items = model._zone_grid
-    out = np.empty(3)
-    fastcost.zone_length_inside(3, 2, x, y, model._kernel_zones, pieces.vertices.shape[1], 1.0,
-                                grid, start, items, out)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(kernel, "compiled", fastcost)
+        out = kernel.Inputs.of(model).zone_length(x, y)
     assert out.tolist() == pytest.approx([12.0, 12.0, 0.0], abs=1e-12)
 
 
