@@ -9,6 +9,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..io import write_json, write_text
+from ..status import Status
 from . import figures
 from .document import Details, Document, Figure, Heading, Para, Table
 from .waypoints import clock, csv_text, flight_time, table_rows, turn_text, waypoints
@@ -39,7 +40,10 @@ def build(result) -> Document:
     sc = result.scenario
     final = result.final
     doc = Document(f"hybrid_planner report: {sc.name} (seed {result.seed})")
-    best = min((s for s in result.stages if s.audit.passed), key=lambda s: s.cost, default=None)
+    # A stage that did not run (a quick re-plan's convex stage) carries a copy of another's
+    # track: on a tie it must not be named as the best.
+    best = min((s for s in result.stages if s.audit.passed and s.status is not Status.SKIPPED),
+               key=lambda s: s.cost, default=None)
     gap = result.gap
     verdict = ("**Flyable**: the final track passes every constraint of the audit."
                if final.audit.passed else
