@@ -94,7 +94,7 @@ class Planner:
         if replan:
             quick = self.settings.nlp or _replan_nlp()
             # From n - 1 down to 2: fewer where l_min does not fit them along the shortest way.
-            top = max(replan_segments(self.scenario, at) for at in range(1, n - 1))
+            top = max(replan_segments(self.scenario, at) for at in range(1, n))
             for m in range(2, top + 1):
                 for k in SLOT_COUNTS:
                     solver_for(problem, m, k, quick)
