@@ -64,12 +64,11 @@ static double segment_threat(double ax, double ay, double dx, double dy, const d
 
 static void one_track(const double *x, const double *y, Py_ssize_t nodes, const double *discs,
                       Py_ssize_t m, const double *samples, Py_ssize_t s, const double *p,
-                      double *dirs, Py_ssize_t *next_valid, double *out)
+                      double cos_max, double *dirs, Py_ssize_t *next_valid, double *out)
 {
     Py_ssize_t n = nodes - 1;
     double length_cost = 0.0, threat = 0.0, total = 0.0, short_sum = 0.0, sharp_sum = 0.0;
     double repeated2 = p[P_REPEATED] * p[P_REPEATED];
-    double cos_max = cos(p[P_MAX_TURN]);
     for (Py_ssize_t i = 0; i < n; i++) {
         double dx = x[i + 1] - x[i], dy = y[i + 1] - y[i];
         double l2 = dx * dx + dy * dy, len = sqrt(l2);
@@ -141,70 +140,6 @@ static int get_buffer(PyObject *obj, Py_buffer *view, int writable, const char *
     return 0;
 }
 
-static PyObject *threat_cost_violation(PyObject *self, PyObject *args)
-{
-    (void)self;
-    PyObject *ox, *oy, *od, *os_, *op, *oo;
-    Py_ssize_t pop;
-    if (!PyArg_ParseTuple(args, "nOOOOOO", &pop, &ox, &oy, &od, &os_, &op, &oo))
-        return NULL;
-    Py_buffer bp, bx = {0}, by = {0}, bd = {0}, bs = {0}, bo = {0};
-    if (get_buffer(op, &bp, 0, "params", P_COUNT) < 0)
-        return NULL;
-    const double *p = bp.buf;
-    Py_ssize_t nodes = (Py_ssize_t)p[P_NODES];
-    PyObject *result = NULL;
-    double *dirs = NULL;
-    Py_ssize_t *next_valid = NULL;
-    if (pop < 0 || nodes < 2) {
-        PyErr_SetString(PyExc_ValueError, "need pop >= 0 and at least 2 nodes per track");
-        goto done_p;
-    }
-    if (get_buffer(ox, &bx, 0, "x", pop * nodes) < 0) goto done_p;
-    if (get_buffer(oy, &by, 0, "y", pop * nodes) < 0) goto done_x;
-    if (get_buffer(od, &bd, 0, "discs", -1) < 0) goto done_y;
-    if (get_buffer(os_, &bs, 0, "samples", -1) < 0) goto done_d;
-    if (get_buffer(oo, &bo, 1, "out", pop * 2) < 0) goto done_s;
-    if (bd.len % (4 * sizeof(double)) != 0) {
-        PyErr_SetString(PyExc_ValueError, "discs: expected rows of 4 float64 values");
-        goto done_o;
-    }
-    dirs = PyMem_RawMalloc(2 * nodes * sizeof(double));
-    next_valid = PyMem_RawMalloc(nodes * sizeof(Py_ssize_t));
-    if (dirs == NULL || next_valid == NULL) {
-        PyErr_NoMemory();
-        goto done_o;
-    }
-    {
-        const double *x = bx.buf, *y = by.buf, *discs = bd.buf, *samples = bs.buf;
-        double *out = bo.buf;
-        Py_ssize_t m = bd.len / (4 * (Py_ssize_t)sizeof(double));
-        Py_ssize_t s = bs.len / (Py_ssize_t)sizeof(double);
-        Py_BEGIN_ALLOW_THREADS
-        for (Py_ssize_t k = 0; k < pop; k++)
-            one_track(x + k * nodes, y + k * nodes, nodes, discs, m, samples, s, p, dirs,
-                      next_valid, out + 2 * k);
-        Py_END_ALLOW_THREADS
-    }
-    Py_INCREF(Py_None);
-    result = Py_None;
-done_o:
-    PyMem_RawFree(dirs);
-    PyMem_RawFree(next_valid);
-    PyBuffer_Release(&bo);
-done_s:
-    PyBuffer_Release(&bs);
-done_d:
-    PyBuffer_Release(&bd);
-done_y:
-    PyBuffer_Release(&by);
-done_x:
-    PyBuffer_Release(&bx);
-done_p:
-    PyBuffer_Release(&bp);
-    return result;
-}
-
 /* zone_length_inside(pop, nodes, x, y, zones, K, margin, grid, cell_start, cell_items, out):
  * per track, the summed length of its segments inside each zone piece grown by margin, as
  * geometry.shapes.length_inside.
@@ -272,19 +207,17 @@ static double piece_length(const double *z, Py_ssize_t K, double margin, double 
     return inside > 0.0 ? inside * length : 0.0;
 }
 
-/* lateral_cost_violation(pop, offsets, frame, discs, samples, params, out): as
- * threat_cost_violation for tracks given by the lateral encoding (track.LateralEncoding),
- * decoded here: node i = base_i + offset_i * normal (S and T fixed), the same arithmetic as
- * LateralEncoding.decode_xy, so both paths give the same numbers.
- *   offsets  float64 (pop, n-1)
- *   frame    float64 (6 + 2(n-1),): S x y, T x y, normal x y, then base_i x y
+/* The two entry points below share this: (pop, a, b, discs, samples, params, out), where a, b
+ * are the node x and y (pop, n+1), or, with `lateral`, the offsets (pop, n-1) and the frame of
+ * the lateral encoding (track.LateralEncoding), decoded here with the arithmetic of its
+ * decode_xy (node i = offset_i * normal + base_i; S and T fixed), so both give the same numbers.
+ *   frame  float64 (6 + 2(n-1),): S x y, T x y, normal x y, then base_i x y
  */
-static PyObject *lateral_cost_violation(PyObject *self, PyObject *args)
+static PyObject *cost_violation(PyObject *args, int lateral)
 {
-    PyObject *oo_, *of, *od, *os_, *op, *oo;
+    PyObject *oa, *ob, *od, *os_, *op, *oo;
     Py_ssize_t pop;
-    (void)self;
-    if (!PyArg_ParseTuple(args, "nOOOOOO", &pop, &oo_, &of, &od, &os_, &op, &oo))
+    if (!PyArg_ParseTuple(args, "nOOOOOO", &pop, &oa, &ob, &od, &os_, &op, &oo))
         return NULL;
     Py_buffer bufs[6];
     int got = 0;
@@ -299,8 +232,14 @@ static PyObject *lateral_cost_violation(PyObject *self, PyObject *args)
         PyErr_SetString(PyExc_ValueError, "need pop >= 0 and at least 2 nodes per track");
         goto done;
     }
-    TAKE(get_buffer(oo_, &bufs[got], 0, "offsets", pop * (nodes - 2)));
-    TAKE(get_buffer(of, &bufs[got], 0, "frame", 6 + 2 * (nodes - 2)));
+    Py_ssize_t inner = nodes - 2;
+    if (lateral) {
+        TAKE(get_buffer(oa, &bufs[got], 0, "offsets", pop * inner));
+        TAKE(get_buffer(ob, &bufs[got], 0, "frame", 6 + 2 * inner));
+    } else {
+        TAKE(get_buffer(oa, &bufs[got], 0, "x", pop * nodes));
+        TAKE(get_buffer(ob, &bufs[got], 0, "y", pop * nodes));
+    }
     TAKE(get_buffer(od, &bufs[got], 0, "discs", -1));
     TAKE(get_buffer(os_, &bufs[got], 0, "samples", -1));
     TAKE(get_buffer(oo, &bufs[got], 1, "out", pop * 2));
@@ -317,26 +256,34 @@ static PyObject *lateral_cost_violation(PyObject *self, PyObject *args)
         goto done;
     }
     {
-        const double *off = bufs[1].buf, *f = bufs[2].buf, *discs = bufs[3].buf;
+        const double *a = bufs[1].buf, *b = bufs[2].buf, *discs = bufs[3].buf;
         const double *samples = bufs[4].buf;
         double *out = bufs[5].buf, *xs = scratch, *ys = scratch + nodes;
         Py_ssize_t m = bufs[3].len / (4 * (Py_ssize_t)sizeof(double));
         Py_ssize_t s = bufs[4].len / (Py_ssize_t)sizeof(double);
-        Py_ssize_t inner = nodes - 2;
+        double cos_max = cos(p[P_MAX_TURN]);
         Py_BEGIN_ALLOW_THREADS
-        xs[0] = f[0];
-        ys[0] = f[1];
-        xs[nodes - 1] = f[2];
-        ys[nodes - 1] = f[3];
+        if (lateral) {
+            xs[0] = b[0];
+            ys[0] = b[1];
+            xs[nodes - 1] = b[2];
+            ys[nodes - 1] = b[3];
+        }
         for (Py_ssize_t k = 0; k < pop; k++) {
-            const double *o = off + k * inner;
-            for (Py_ssize_t i = 0; i < inner; i++) {
-                double t = o[i] * f[4];
-                xs[i + 1] = t + f[6 + 2 * i];
-                t = o[i] * f[5];
-                ys[i + 1] = t + f[7 + 2 * i];
+            const double *tx = a + k * nodes, *ty = b + k * nodes;
+            if (lateral) {
+                const double *o = a + k * inner;
+                for (Py_ssize_t i = 0; i < inner; i++) {
+                    double t = o[i] * b[4];
+                    xs[i + 1] = t + b[6 + 2 * i];
+                    t = o[i] * b[5];
+                    ys[i + 1] = t + b[7 + 2 * i];
+                }
+                tx = xs;
+                ty = ys;
             }
-            one_track(xs, ys, nodes, discs, m, samples, s, p, dirs, next_valid, out + 2 * k);
+            one_track(tx, ty, nodes, discs, m, samples, s, p, cos_max, dirs, next_valid,
+                      out + 2 * k);
         }
         Py_END_ALLOW_THREADS
     }
@@ -348,6 +295,20 @@ done:
     PyMem_RawFree(next_valid);
     while (got > 0) PyBuffer_Release(&bufs[--got]);
     return result;
+}
+
+static PyObject *threat_cost_violation(PyObject *self, PyObject *args)
+{
+    (void)self;
+    return cost_violation(args, 0);
+}
+
+/* lateral_cost_violation(pop, offsets, frame, discs, samples, params, out): as
+ * threat_cost_violation for tracks given as lateral offsets (see cost_violation). */
+static PyObject *lateral_cost_violation(PyObject *self, PyObject *args)
+{
+    (void)self;
+    return cost_violation(args, 1);
 }
 
 static int get_index_buffer(PyObject *obj, Py_buffer *view, const char *name)

@@ -203,8 +203,8 @@ class CostModel:
                 v += (below / sp).sum(axis=-1) + (above / sp).sum(axis=-1)
                 excess = np.maximum(excess, np.maximum(below, above).max(axis=-1))
         if len(self.zones):  # hard zones: length inside the grown zones, relative to |ST|
-            inside = length_inside(x[:, :-1], y[:, :-1], dx, dy, self.zones, self.margin)
-            v += inside.sum(axis=-1) / self.scale
+            in_zones = length_inside(x[:, :-1], y[:, :-1], dx, dy, self.zones, self.margin)
+            v += in_zones.sum(axis=-1) / self.scale
         cost = length_cost + threat_cost
         return Evaluation(cost=cost, length_cost=length_cost, threat_cost=threat_cost,
                           violation=v, fitness=cost + self.penalty * v, lengths=lengths,
