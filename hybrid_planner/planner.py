@@ -192,45 +192,38 @@ class Planner:
 
 
 def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
-                 settings: PlanSettings, solvers=None, bound=None) -> PlanResult | None:
-    """NLP straight from the old remainder and from the bound's shortest path round the new
-    obstacles (no convex stage, no swarm); the best that passes the audit, or None."""
-    from .audit import audit_track
+                 settings: PlanSettings, solvers, bound) -> PlanResult | None:
+    """NLP straight from the bound's shortest path round the new obstacles and from the old
+    remainder (no convex stage, no swarm); the best that passes the audit, or None."""
     from .pipeline import resample
-    from .refine.bound import lower_bound
     from .refine.common import RefineProblem
     from .refine.nlp import refine_nlp
 
-    REPLAN_NLP = _replan_nlp()
     t0 = time.perf_counter()
-    bound = lower_bound(scenario) if bound is None else bound
-    if not math.isfinite(bound.length):
-        return PlanResult(scenario, seed, (), bound, None, (), 0, settings, 0.0)  # type: ignore[arg-type]
     problem = RefineProblem.from_scenario(scenario, solvers)
+    nlp = settings.nlp or _replan_nlp()
     # The bound's shortest path round the new obstacles first: near the optimum and nearly
     # clear, Ipopt settles it in a few iterations, where the remainder crosses the pop-up.
     starts = [("graph", resample(bound.path, scenario.planner.segments)), ("remainder", remainder)]
     best = None
     for source, start in starts:
-        out = refine_nlp(problem, start, settings.nlp or REPLAN_NLP)
+        out = refine_nlp(problem, start, nlp)
         if not out.status.has_solution:
             continue
-        audit = audit_track(scenario, out.nodes)
-        if not audit.flyable:
+        stage = _stage("refined", scenario, model, out.nodes, out.seconds, out.status,
+                       f"NLP from the {source}: {out.message}", out.iterations)
+        if not stage.audit.flyable:
             continue
-        cost = float(model.evaluate(out.nodes).cost[0])
-        if best is None or cost < best[0]:
-            best = (cost, source, out)
-        if cost <= bound.cost * (1 + QUICK_GAP):
+        if best is None or stage.cost < best[0].cost:
+            best = (stage, source)
+        if stage.cost <= bound.cost * (1 + QUICK_GAP):
             break  # certified within QUICK_GAP of the optimum: no other start can gain more
     if best is None:
         return None
-    _, source, out = best
-    refined = _stage("refined", scenario, model, out.nodes, out.seconds, out.status,
-                     f"NLP from the {source}: {out.message}", out.iterations)
+    refined, source = best
     coarse = _stage("coarse", scenario, model, remainder, 0.0, Status.OPTIMAL, "the remaining track")
     convex = replace(refined, name="convex", status=Status.SKIPPED, seconds=0.0,
-                           message="not needed: the NLP's answer passes the audit")
+                     message="not needed: the NLP's answer passes the audit")
     return PlanResult(scenario, seed, (coarse, convex, refined), bound, _searchless(coarse), (),
                       0, replace(settings, global_search="none"), time.perf_counter() - t0,
                       (f"Re-planned by the NLP from the {source}.",))
