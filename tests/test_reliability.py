@@ -587,3 +587,32 @@ def test_csv_headers_are_read_and_the_uninterpretable_refused(tmp_path, planned,
     assert "3 columns" in one_line_error(run("audit", tmp_path / "three2.csv", "--scenario", PAPER))
     (tmp_path / "north.csv").write_text("northing,easting\n5,5\n1023,1023\n")
     assert "header" in one_line_error(run("audit", tmp_path / "north.csv", "--scenario", PAPER))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(0.2, 4)), min_size=2,
+                max_size=6),
+       st.lists(st.tuples(st.integers(0, 5), st.floats(0, 2 * math.pi), st.floats(0, 2 * math.pi)),
+                min_size=1, max_size=12))
+def test_arc_blocking_agrees_with_dense_sampling(circles, arcs):
+    # The bound drops an arc only if it passes inside another circle (dropping a free arc could
+    # make L* too long, and the certificate false); it keeps one only if it stays outside. Both
+    # checked against points every 1e-4 rad along the arc.
+    from hybrid_planner.refine.bound import _arcs_in_other_circles
+
+    centers = np.array([[x, y] for x, y, _ in circles])
+    radii = np.array([r for *_, r in circles])
+    ci = np.array([i % len(circles) for i, _, _ in arcs])
+    a0 = np.array([a for _, a, _ in arcs])
+    a1 = a0 + np.array([w for *_, w in arcs])
+    blocked = _arcs_in_other_circles(ci, a0, a1, centers, radii)
+    for k in range(len(ci)):
+        t = np.linspace(a0[k], a1[k], max(2, int((a1[k] - a0[k]) / 1e-4)))
+        pts = centers[ci[k]] + radii[ci[k]] * np.column_stack([np.cos(t), np.sin(t)])
+        depth = radii[None, :] - np.linalg.norm(pts[:, None, :] - centers[None, :, :], axis=2)
+        depth[:, ci[k]] = -np.inf
+        deepest = depth.max()
+        if blocked[k]:
+            assert deepest > -1e-6, "a free arc was dropped"
+        else:
+            assert deepest < 1e-6, "an arc through another circle was kept"

@@ -241,23 +241,33 @@ def _arcs_in_other_circles(ci: np.ndarray, a0: np.ndarray, a1: np.ndarray, cente
     an arc is dropped only where it overlaps such an interval by more than eps, so a free arc
     is never dropped.
     """
-    # All (arc, other circle) pairs at once: a few thousand for the paper's threats.
-    dv = centers[None, :, :] - centers[ci][:, None, :]  # (arcs, m, 2)
+    # The circles' own pairs first (m x m, small), then each arc against the few circles that
+    # cut its own: (arcs, most cutters), not (arcs, m).
+    dv = centers[None, :, :] - centers[:, None, :]  # (m, m, 2): from circle i to circle j
     d = np.hypot(dv[..., 0], dv[..., 1])
-    ri, rj = radii[ci][:, None], radii[None, :]
-    others = np.arange(len(radii))[None, :] != ci[:, None]
+    ri, rj = radii[:, None], radii[None, :]
+    others = ~np.eye(len(radii), dtype=bool)
     inside = (others & (d + ri < rj - eps)).any(axis=1)  # circle i inside another: all blocked
     cut = others & (d < ri + rj) & (d > np.abs(ri - rj))
+    width = int(cut.sum(axis=1).max(initial=0))
+    blocked = inside[ci]
+    if width == 0:
+        return blocked
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha = np.arctan2(dv[..., 1], dv[..., 0])
         beta = np.arccos(np.clip((d ** 2 + ri ** 2 - rj ** 2) / (2 * d * ri), -1, 1))
+    # Per circle, its cutters' interval centres and half-widths (`has` marks the padding out).
+    order = np.argsort(~cut, axis=1, kind="stable")[:, :width]
+    has = np.take_along_axis(cut, order, axis=1)
+    alpha = np.take_along_axis(alpha, order, axis=1)
+    beta = np.take_along_axis(beta, order, axis=1)
     span = (a1 - a0)[:, None]
-    shift = (alpha - a0[:, None]) % (2 * math.pi)
-    hit = np.zeros(d.shape, bool)
+    shift = (alpha[ci] - a0[:, None]) % (2 * math.pi)
+    half = beta[ci]
+    hit = np.zeros(shift.shape, bool)
     for centre in (shift, shift - 2 * math.pi):  # the interval may wrap past a0
-        hit |= (centre - beta < span - eps) & (centre + beta > eps)
-    blocked = inside | (cut & hit).any(axis=1)
-    return blocked
+        hit |= (centre - half < span - eps) & (centre + half > eps)
+    return blocked | (hit & has[ci]).any(axis=1)
 
 
 class _Free:
