@@ -5,11 +5,12 @@ import pytest
 from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-# CI (`.ci/run` sets HYPOTHESIS_PROFILE=ci) draws the same examples on every run, so whether a
-# submission lands does not depend on the draw; elsewhere every run explores new ones (and
-# hypothesis keeps what failed in .hypothesis/ to replay it).
-settings.register_profile("ci", derandomize=True)
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+# Hypothesis draws the same examples on every run, so that whether a submission lands (and
+# what a user's `python -m pytest` says) does not depend on the draw; HYPOTHESIS_PROFILE=explore
+# draws new ones each run (and hypothesis keeps what failed in .hypothesis/ to replay it).
+settings.register_profile("fixed", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.toml"
 
