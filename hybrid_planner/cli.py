@@ -269,6 +269,15 @@ def _cmd_audit(args: argparse.Namespace) -> int:
         check_output_dir(args.out)
     track = read_track(args.track, args.stage, given)
     scenario, nodes = track.scenario, track.nodes
+    # A verdict is only as good as the scenario behind it, and one carried in a file can be
+    # edited with it: say which one this is, and when --scenario overrides another, say so.
+    judged = (f"against scenario {scenario.name!r} (hash {scenario.content_hash()[:8]}, "
+              f"{len(scenario.threats)} threats, {len(scenario.zones)} zones, "
+              f"{'from --scenario' if given is not None else 'carried by the file'})")
+    if given is not None and track.carried is not None \
+            and track.carried.content_hash() != given.content_hash():
+        print(f"note: {args.track} carries another scenario, {track.carried.name!r} (hash "
+              f"{track.carried.content_hash()[:8]}); judged against --scenario", file=sys.stderr)
     if args.turn_radius is not None:
         if not (math.isfinite(args.turn_radius) and args.turn_radius >= 0):
             raise InputError("--turn-radius", "", f"must be a finite number >= 0, got {args.turn_radius}")
@@ -288,16 +297,20 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     if scenario.vehicle.min_turn_radius > 0:
         lines.append(f"corners at turn radius {scenario.vehicle.min_turn_radius:g} km: "
                      f"{'flyable' if audit.flyable else 'NOT flyable'}")
-    lines.append(f"audit {verdict}: min segment {audit.min_segment_length:.3f} km, max turn "
-                 f"{audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} km, "
-                 f"min clearance {audit.min_clearance:.4f} km")
+    lines.append(f"audit {verdict} {judged}: min segment {audit.min_segment_length:.3f} km, "
+                 f"max turn {audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} "
+                 f"km, min clearance {audit.min_clearance:.4f} km")
     print("\n".join(lines))
     if args.out:
-        write_json(Path(args.out) / "audit.json", audit.to_dict())
+        write_json(Path(args.out) / "audit.json",
+                   {**audit.to_dict(), "scenario": scenario.name,
+                    "scenario_hash": scenario.content_hash(),
+                    "scenario_from": "--scenario" if given is not None else "the file"})
         md = ["| constraint | instance | value | limit | margin | pass |", "|---|---|---|---|---|---|"]
         md += [f"| {c.constraint} | {c.item} | {c.value:.6g} | {c.limit:.6g} | {c.margin:.6g} | "
                f"{'yes' if c.passed else '**no**'} |" for c in audit.checks]
-        write_text(Path(args.out) / "audit.md", f"# Audit: {verdict}\n\n" + "\n".join(md) + "\n")
+        write_text(Path(args.out) / "audit.md", f"# Audit: {verdict}\n\nJudged {judged}.\n\n"
+                   + "\n".join(md) + "\n")
     return 0 if ok else 1
 
 

@@ -41,6 +41,8 @@ class TrackFile:
     kind: str
     """result, csv, geojson, kml, qgc, wpl."""
     stage: str | None = None
+    carried: Scenario | None = None
+    """The scenario the file itself carries (an export's metadata, a result's definition)."""
 
 
 def _nodes(source: str, field: str, value: object) -> np.ndarray:
@@ -112,7 +114,9 @@ def read_track(path: str | Path, stage: str = "refined", scenario: Scenario | No
     if data.get("type") in ("FeatureCollection", "Feature"):
         return _read_geojson(data, source, scenario)
     nodes = stage_nodes(data, source, stage)
-    return TrackFile(nodes, scenario or scenario_from_result(data, source), "result", stage)
+    carried = embedded_scenario(data.get("scenario_definition"), source, "scenario_definition")
+    return TrackFile(nodes, scenario or scenario_from_result(data, source), "result", stage,
+                     carried)
 
 
 def _text_head(p: Path) -> str:
@@ -224,7 +228,8 @@ def _read_geojson(data: dict, source: str, scenario: Scenario | None) -> TrackFi
         raise InputError(source, field, "must be a list of [lon, lat] positions") from None
     if arr.ndim != 2 or arr.shape[1] < 2:
         raise InputError(source, field, "must be a list of [lon, lat] positions")
-    return TrackFile(_from_lonlat(arr[:, 0], arr[:, 1], sc, source, field), sc, "geojson", stage)
+    return TrackFile(_from_lonlat(arr[:, 0], arr[:, 1], sc, source, field), sc, "geojson", stage,
+                     carried)
 
 
 def _read_kml(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
@@ -260,7 +265,7 @@ def _read_kml(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise InputError(source, "LineString/coordinates", "must be lon,lat[,alt] tuples")
     return TrackFile(_from_lonlat(arr[:, 0], arr[:, 1], sc, source, "LineString/coordinates"),
-                     sc, "kml", stage)
+                     sc, "kml", stage, carried)
 
 
 def _read_qgc(data: dict, source: str, scenario: Scenario | None) -> TrackFile:
@@ -290,7 +295,7 @@ def _read_qgc(data: dict, source: str, scenario: Scenario | None) -> TrackFile:
         la, lo = np.array(lat, float), np.array(lon, float)
     except (TypeError, ValueError):
         raise InputError(source, "mission.items", "has a position that is not a number") from None
-    return TrackFile(_from_lonlat(lo, la, sc, source, "mission.items"), sc, "qgc", stage)
+    return TrackFile(_from_lonlat(lo, la, sc, source, "mission.items"), sc, "qgc", stage, carried)
 
 
 def _read_wpl(p: Path, source: str, scenario: Scenario | None) -> TrackFile:

@@ -180,6 +180,28 @@ def test_audit_judges_exported_geometry_not_a_cached_copy(planned, tmp_path, pap
         assert bad.returncode == 1 and "audit FAILED" in bad.stdout, (name, bad.stdout, bad.stderr)
 
 
+def test_a_scenario_edited_inside_the_file_shows_and_loses_to_the_given_one(planned, tmp_path,
+                                                                            paper):
+    # Someone drags a waypoint into a threat and deletes the threats from the scenario the
+    # file carries. The file alone then "passes", but the verdict line names what it was
+    # judged against (0 threats, another hash), and the real scenario fails it, with a note.
+    la, lo = _move_inside_threat(0, 0, paper)
+    gj = json.loads((planned / "t.geojson").read_text())
+    gj["features"][0]["geometry"]["coordinates"][5] = [lo, la]
+    gj["hybrid_planner"]["scenario"]["threats"] = []
+    (tmp_path / "e.geojson").write_text(json.dumps(gj))
+    alone = run("audit", tmp_path / "e.geojson", "--out", tmp_path / "a")
+    verdict = alone.stdout.strip().splitlines()[-1]
+    assert "0 threats" in verdict and "carried by the file" in verdict
+    assert paper.content_hash()[:8] not in verdict
+    assert json.loads((tmp_path / "a" / "audit.json").read_text())["scenario_hash"] \
+        != paper.content_hash()
+    real = run("audit", tmp_path / "e.geojson", "--scenario", PAPER)
+    assert real.returncode == 1 and "audit FAILED" in real.stdout
+    assert f"hash {paper.content_hash()[:8]}" in real.stdout.strip().splitlines()[-1]
+    assert "carries another scenario" in real.stderr
+
+
 def test_audit_without_a_scenario_never_assumes_one(planned, tmp_path):
     csv = tmp_path / "t.csv"
     csv.write_text("x,y\n5,5\n1023,1023\n")
