@@ -45,11 +45,24 @@ class TrackFile:
     """The scenario the file itself carries (an export's metadata, a result's definition)."""
 
 
-def _nodes(source: str, field: str, value: object) -> np.ndarray:
+def _json_floats(source: str, field: str, value: object, what: str) -> np.ndarray:
+    """A JSON array of numbers as floats: strings, booleans and nulls are refused (numpy would
+    read "12.3" as 12.3 and true as 1.0, and a hand-edited file would be judged on them)."""
+    def numbers_only(v: object) -> bool:
+        if isinstance(v, list):
+            return all(numbers_only(x) for x in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if not (isinstance(value, list) and numbers_only(value)):
+        raise InputError(source, field, f"must be {what}, all numbers")
     try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(source, field, "must be a list of [x, y] pairs") from None
+        return np.array(value, dtype=float)
+    except ValueError:  # ragged
+        raise InputError(source, field, f"must be {what}") from None
+
+
+def _nodes(source: str, field: str, value: object) -> np.ndarray:
+    arr = _json_floats(source, field, value, "a list of [x, y] pairs")
     if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 2:
         raise InputError(source, field, "must be a list of at least two [x, y] pairs")
     if not np.isfinite(arr).all():
@@ -222,10 +235,7 @@ def _read_geojson(data: dict, source: str, scenario: Scenario | None) -> TrackFi
     lines.sort(key=lambda t: not t[0])  # the feature marked kind = track first
     _, i, coords = lines[0]
     field = f"features[{i}].geometry.coordinates"
-    try:
-        arr = np.array(coords, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(source, field, "must be a list of [lon, lat] positions") from None
+    arr = _json_floats(source, field, coords, "a list of [lon, lat] positions")
     if arr.ndim != 2 or arr.shape[1] < 2:
         raise InputError(source, field, "must be a list of [lon, lat] positions")
     return TrackFile(_from_lonlat(arr[:, 0], arr[:, 1], sc, source, field), sc, "geojson", stage,
@@ -291,10 +301,8 @@ def _read_qgc(data: dict, source: str, scenario: Scenario | None) -> TrackFile:
                 raise InputError(source, f"mission.items[{i}].params", "must have 7 values")
             lat.append(params[4])
             lon.append(params[5])
-    try:
-        la, lo = np.array(lat, float), np.array(lon, float)
-    except (TypeError, ValueError):
-        raise InputError(source, "mission.items", "has a position that is not a number") from None
+    la = _json_floats(source, "mission (latitudes)", lat, "a position")
+    lo = _json_floats(source, "mission (longitudes)", lon, "a position")
     return TrackFile(_from_lonlat(lo, la, sc, source, "mission.items"), sc, "qgc", stage, carried)
 
 

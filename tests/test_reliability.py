@@ -202,6 +202,23 @@ def test_a_scenario_edited_inside_the_file_shows_and_loses_to_the_given_one(plan
     assert "carries another scenario" in real.stderr
 
 
+@pytest.mark.parametrize("value", ["12.3", True, None])
+def test_coordinates_that_are_not_json_numbers_are_refused(planned, tmp_path, value):
+    # numpy would read "12.3" as 12.3 and true as 1.0: a hand-edited file judged on guesses.
+    gj = json.loads((planned / "t.geojson").read_text())
+    gj["features"][0]["geometry"]["coordinates"][3][0] = value
+    (tmp_path / "s.geojson").write_text(json.dumps(gj))
+    assert "all numbers" in one_line_error(run("audit", tmp_path / "s.geojson"))
+    res = json.loads((planned / "result.json").read_text())
+    res["stages"][-1]["nodes"][3][0] = value
+    (tmp_path / "s.json").write_text(json.dumps(res))
+    assert "all numbers" in one_line_error(run("audit", tmp_path / "s.json"))
+    plan = json.loads((planned / "t.plan").read_text())
+    plan["mission"]["items"][4]["params"][4] = value
+    (tmp_path / "s.plan").write_text(json.dumps(plan))
+    assert "all numbers" in one_line_error(run("audit", tmp_path / "s.plan"))
+
+
 def test_audit_without_a_scenario_never_assumes_one(planned, tmp_path):
     csv = tmp_path / "t.csv"
     csv.write_text("x,y\n5,5\n1023,1023\n")
