@@ -69,11 +69,11 @@ class Inputs:
                                     edges.reshape(len(z), -1)])
             grid, start, items = _zone_grid(z.boxes, model.margin, model.lower, model.upper)
         else:
-            rows, grid = np.zeros((0, 11)), np.zeros(6)
+            rows, grid = np.zeros((0, 8 + 3 * z.vertices.shape[1])), np.zeros(6)
             start, items = np.zeros(1, np.int64), np.zeros(0, np.int64)
         return cls(np.ascontiguousarray(discs, float), params, np.asarray(SAMPLE_FRACTIONS, float),
-                   np.ascontiguousarray(rows, float), max(1, z.vertices.shape[1]) if len(z) else 1,
-                   float(model.margin), grid, start, items)
+                   np.ascontiguousarray(rows, float), z.vertices.shape[1], float(model.margin),
+                   grid, start, items)
 
     def _params(self, nodes: int) -> np.ndarray:
         params = self.params.copy()
