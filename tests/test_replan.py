@@ -24,15 +24,16 @@ def flight():
 
 
 def test_front_door_is_light_and_complete():
-    code = ("import sys, time; t = time.perf_counter(); import hybrid_planner as hp; "
-            "print(time.perf_counter() - t); print(sorted(dir(hp))); "
-            "print([m for m in ('numpy', 'cvxpy', 'casadi', 'matplotlib') if m in sys.modules])")
+    # "Light" by what it loads, not by a timer (import times are in benchmarks/bench_plan.py).
+    code = ("import sys, json; import hybrid_planner as hp; print(json.dumps(sorted(dir(hp)))); "
+            "print(json.dumps([m for m in ('numpy', 'cvxpy', 'casadi', 'matplotlib') "
+            "if m in sys.modules]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.splitlines()
-    names = eval(out[1])  # noqa: S307 - our own printed list
+    names = json.loads(out[0])
     for name in ("load_scenario", "plan", "Planner", "PlanSettings", "PlanResult", "audit_track",
                  "run_search", "export_track", "Status", "InputError"):
         assert name in names
-    assert eval(out[2]) == []  # noqa: S307 - nothing heavy at import
+    assert json.loads(out[1]) == []  # nothing heavy at import
 
 
 def test_reprs_are_short(flight):
