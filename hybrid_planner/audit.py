@@ -17,15 +17,18 @@ from .scenario import Scenario
 from .tolerance import REPEATED_NODE_KM, TOLERANCE
 
 
-ORDER = ("clearance", "max_turn_angle", "min_segment_length", "max_track_length",
-         "min_track_length", "bounds", "corner_fit", "fillet_clearance")
+ORDER = ("start", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
+         "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
+         "bounds", "corner_fit", "fillet_clearance")
+#: The loosest tolerance a caller may ask for (km, or radians for turns): beyond it a verdict
+#: would say PASSED for tracks that visibly break their limits.
+MAX_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
 class Check:
     constraint: str
-    """min_segment_length, max_turn_angle, max_track_length, min_track_length, bounds,
-    clearance, corner_fit, fillet_clearance."""
+    """One of ORDER: start, goal, clearance, max_turn_angle, min_segment_length, ..."""
     item: str
     """Which instance: 'segment 3', 'node 7', 'segment 4 / Radar 2', 'track'."""
     value: float
@@ -63,6 +66,24 @@ class Audit:
     def failures(self) -> list[Check]:
         return [c for c in self.checks if not c.passed]
 
+    def combined(self, others: list[tuple[str, "Audit"]], extra: list[Check]) -> "Audit":
+        """This audit with the clearance checks of `others` (the same track judged against
+        more airspace, labelled) and `extra` checks: it passes only if all of them pass."""
+        checks = list(self.checks) + list(extra)
+        for label, other in others:
+            for c in other.checks:
+                if c.constraint in ("clearance", "loiter_clearance", "fillet_clearance"):
+                    checks.append(Check(c.constraint, f"{c.item} ({label})" if label else c.item,
+                                        c.value, c.limit, c.margin, c.passed))
+        bad = [c for c in checks[len(self.checks):] if not c.passed]
+        flyable_bad = [c for c in bad if c.constraint != "fillet_clearance"]
+        checks.sort(key=lambda ch: (ch.passed, ORDER.index(ch.constraint), ch.margin))
+        return Audit(checks=tuple(checks), min_segment_length=self.min_segment_length,
+                     max_turn_angle_deg=self.max_turn_angle_deg, track_length=self.track_length,
+                     min_clearance=self.min_clearance, flight_ok=self.flight_ok and not flyable_bad,
+                     passed=self.passed and not flyable_bad, flyable=self.flyable and not bad,
+                     blind_crossings=self.blind_crossings)
+
     def to_dict(self) -> dict:
         out = self.summary()
         out.update(flight_ok=self.flight_ok, flyable=self.flyable, blind_crossings=list(self.blind_crossings),
@@ -88,16 +109,39 @@ def _turn_angles_deg(nodes: np.ndarray) -> np.ndarray:
     return turns
 
 
-def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERANCE) -> Audit:
+def _check_arguments(scenario, nodes, tolerance) -> np.ndarray:
+    """Arguments that would change a verdict are checked, not trusted: a TypeError for a wrong
+    type, a ValueError for a value no honest audit takes."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.floating, np.integer)):
+        raise TypeError(f"tolerance must be a number, got {type(tolerance).__name__}")
+    if not (0 <= float(tolerance) <= MAX_TOLERANCE):
+        raise ValueError(f"tolerance must lie in [0, {MAX_TOLERANCE:g}], got {tolerance!r}")
+    try:
+        arr = np.asarray(nodes, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError("nodes must be a (k, 2) array of numbers") from None
+    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 2:
+        raise ValueError(f"nodes must be a (k, 2) array with k >= 2, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError("nodes must be finite")
+    return arr
+
+
+def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERANCE,
+                loiters=()) -> Audit:
     """Every constraint of a track recomputed from its nodes alone (shapely geometry).
 
     Parameters
     ----------
     scenario : Scenario
     nodes : (k, 2) array
-        The track in local km, S first.
+        The track in local km, S first; it must start at S and pass through T.
     tolerance : float
-        Each check passes within this (km, or radians for turns).
+        Each check passes within this (km, or radians for turns), at most MAX_TOLERANCE.
+    loiters : sequence of (node, radius km)
+        Circles flown round a node (a mission's loiters): the whole disc must keep the margin.
 
     Examples
     --------
@@ -108,7 +152,8 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     >>> a.passed, a.failures()[0].constraint
     (False, 'clearance')
     """
-    nodes = np.asarray(nodes, float)
+    nodes = _check_arguments(scenario, nodes, tolerance)
+    tolerance = float(tolerance)
     c = scenario.constraints
     checks: list[Check] = []
 
@@ -116,6 +161,13 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
             tol: float) -> None:
         checks.append(Check(constraint, item, float(value), float(limit), float(margin),
                             bool(margin >= -tol)))
+
+    # The track must be the one between S and T: a mission cut short is not a pass.
+    off = float(np.linalg.norm(nodes[0] - np.asarray(scenario.start)))
+    add("start", "node 0", off, 0.0, -off, tolerance)
+    to_goal = np.linalg.norm(nodes - np.asarray(scenario.goal), axis=1)
+    k = int(np.argmin(to_goal))
+    add("goal", f"node {k} (nearest T)", to_goal[k], 0.0, -to_goal[k], tolerance)
 
     segs = shapely.linestrings(np.stack([nodes[:-1], nodes[1:]], axis=1))
     lengths = shapely.length(segs)
@@ -167,6 +219,10 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
         min_clearance = min(min_clearance, float(values[i]))
         add("clearance", f"segment {i + 1} / {name}", values[i], c.clearance_margin,
             values[i] - c.clearance_margin, tolerance)
+    for k, radius in loiters:
+        for name, value in _point_clearances(scenario, nodes[int(k)]):
+            add("loiter_clearance", f"node {int(k)} loiter r={radius:g} / {name}", value - radius,
+                c.clearance_margin, value - radius - c.clearance_margin, tolerance)
     passed = all(ch.passed for ch in checks)
     if scenario.vehicle.min_turn_radius > 0:
         _corner_checks(scenario, nodes, lengths, add, tolerance)
@@ -194,11 +250,21 @@ def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, a
         add("corner_fit", f"segment {i}", need, length, length - need, tolerance)
     margin = scenario.constraints.clearance_margin
     for f in fs:
-        if f.center is None or not scenario.threats:
+        if f.center is None:
             continue
-        gaps = [(arc_distance(f, np.array(t.center)) - t.radius, t) for t in scenario.threats]
-        gap, t = min(gaps, key=lambda g: g[0])
-        add("fillet_clearance", f"node {f.node} / {t.name}", gap, margin, gap - margin, tolerance)
+        gaps = [(arc_distance(f, np.array(t.center)) - t.radius, t.name) for t in scenario.threats]
+        if scenario.zones:
+            # Zones against the arc as a polyline whose chords sag at most `sag` from it:
+            # the arc's clearance is at least the polyline's less the sag.
+            sag = 1e-7
+            step = 2 * math.acos(max(1 - sag / r, -1.0))
+            pts = f.points(step)
+            segs = shapely.linestrings(np.stack([pts[:-1], pts[1:]], axis=1))
+            gaps += [(float(values.min()) - sag, name) for name, values in _zone_clearances(scenario, segs)]
+        if not gaps:
+            continue
+        gap, name = min(gaps, key=lambda g: g[0])
+        add("fillet_clearance", f"node {f.node} / {name}", gap, margin, gap - margin, tolerance)
 
 
 def _zone_clearances(scenario: Scenario, segs: np.ndarray):
@@ -231,6 +297,16 @@ def _zone_clearances(scenario: Scenario, segs: np.ndarray):
         for i in np.nonzero(~shapely.contains_properly(union, segs))[0]:
             values[i] = _signed(segs[i], union, outside=False)
         yield name, values
+
+
+def _point_clearances(scenario: Scenario, p: np.ndarray):
+    """(name, signed clearance) of one point from every threat, exclusion zone and the
+    geofences' union (negative inside a threat or zone, outside the fences)."""
+    for t in scenario.threats:
+        yield t.name, math.dist(p, t.center) - t.radius
+    point = shapely.linestrings([[p, p]])
+    for name, values in _zone_clearances(scenario, point):
+        yield name, float(values[0])
 
 
 def _signed(seg, region, outside: bool) -> float:

@@ -125,6 +125,7 @@ def _parser() -> argparse.ArgumentParser:
     audit.add_argument("--stage", default="refined", help="stage of a result.json")
     audit.add_argument("--out", default=None, help="write audit.json and audit.md to this folder "
                        "(default: print only)")
+    audit.add_argument("--quiet", action="store_true", help="print the verdict line only")
     audit.add_argument("--turn-radius", type=float, default=None,
                        help="also check the corners for this vehicle turn radius, km "
                             "(default: the scenario's)")
@@ -257,23 +258,26 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     import dataclasses
     import math
 
-    import numpy as np
-
-    from .audit import audit_track
-    from .io import check_output_dir, write_json, write_text
+    from .io import check_output_dir, check_not_input, write_json, write_text
     from .scenario import load_scenario
-    from .trackio import read_track
+    from .trackio import audit_file, read_track
 
     given = load_scenario(args.scenario) if args.scenario else None
     if args.out:
         check_output_dir(args.out)
+        check_not_input(Path(args.out) / "audit.json", [args.track, args.scenario])
     track = read_track(args.track, args.stage, given)
-    scenario, nodes = track.scenario, track.nodes
+    scenario = track.scenario
+    if not args.quiet:
+        for note in track.notes:
+            print(f"note: {note}", file=sys.stderr)
     # A verdict is only as good as the scenario behind it, and one carried in a file can be
     # edited with it: say which one this is, and when --scenario overrides another, say so.
     judged = (f"against scenario {scenario.name!r} (hash {scenario.content_hash()[:8]}, "
               f"{len(scenario.threats)} threats, {len(scenario.zones)} zones, "
               f"{'from --scenario' if given is not None else 'carried by the file'})")
+    if track.judged and len(track.judged) > 1 or track.differences:
+        judged += " and the airspace the file shows"
     if given is not None and track.carried is not None \
             and track.carried.content_hash() != given.content_hash():
         print(f"note: {args.track} carries another scenario, {track.carried.name!r} (hash "
@@ -283,11 +287,7 @@ def _cmd_audit(args: argparse.Namespace) -> int:
             raise InputError("--turn-radius", "", f"must be a finite number >= 0, got {args.turn_radius}")
         scenario = dataclasses.replace(scenario, vehicle=dataclasses.replace(
             scenario.vehicle, min_turn_radius=args.turn_radius))
-    if not (np.allclose(nodes[0], scenario.start, atol=1e-6)
-            and np.allclose(nodes[-1], scenario.goal, atol=1e-6)):
-        print(f"note: the track runs {nodes[0].tolist()} -> {nodes[-1].tolist()}, the scenario "
-              f"{list(scenario.start)} -> {list(scenario.goal)}", file=sys.stderr)
-    audit = audit_track(scenario, nodes)
+    audit = audit_file(track, scenario)
     lines = [f"{'constraint':<20} {'instance':<28} {'value':>12} {'limit':>10} {'margin':>12}  pass"]
     for c in audit.checks:
         lines.append(f"{c.constraint:<20} {c.item:<28} {c.value:>12.6g} {c.limit:>10.6g} "
@@ -297,20 +297,29 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     if scenario.vehicle.min_turn_radius > 0:
         lines.append(f"corners at turn radius {scenario.vehicle.min_turn_radius:g} km: "
                      f"{'flyable' if audit.flyable else 'NOT flyable'}")
+    for d in track.differences:
+        lines.append(f"difference: {d}")
+    first = audit.failures()[0] if not ok else None
     lines.append(f"audit {verdict} {judged}: min segment {audit.min_segment_length:.3f} km, "
                  f"max turn {audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} "
-                 f"km, min clearance {audit.min_clearance:.4f} km")
-    print("\n".join(lines))
+                 f"km, min clearance {audit.min_clearance:.4f} km"
+                 + (f"; first failure: {first.constraint} at {first.item}" if first else "")
+                 + (f"; {len(track.differences)} differences between what the file shows and "
+                    "carries" if track.differences else ""))
+    print(lines[-1] if args.quiet else "\n".join(lines))
     if args.out:
         write_json(Path(args.out) / "audit.json",
                    {**audit.to_dict(), "scenario": scenario.name,
                     "scenario_hash": scenario.content_hash(),
-                    "scenario_from": "--scenario" if given is not None else "the file"})
+                    "scenario_from": "--scenario" if given is not None else "the file",
+                    "differences": list(track.differences), "notes": list(track.notes)})
         md = ["| constraint | instance | value | limit | margin | pass |", "|---|---|---|---|---|---|"]
         md += [f"| {c.constraint} | {c.item} | {c.value:.6g} | {c.limit:.6g} | {c.margin:.6g} | "
                f"{'yes' if c.passed else '**no**'} |" for c in audit.checks]
+        diffs = "".join(f"- {d}\n" for d in track.differences)
         write_text(Path(args.out) / "audit.md", f"# Audit: {verdict}\n\nJudged {judged}.\n\n"
-                   + "\n".join(md) + "\n")
+                   + (f"Differences between what the file shows and what it carries:\n\n{diffs}\n"
+                      if diffs else "") + "\n".join(md) + "\n")
     return 0 if ok else 1
 
 

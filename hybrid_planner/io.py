@@ -36,8 +36,14 @@ def write_text(path: str | Path, text: str | bytes) -> None:
         raise
 
 
+def dumps_strict(data: Any, indent: int | None = 1) -> str:
+    """JSON text with inf and nan as null: readers such as QGroundControl refuse the
+    Infinity and NaN that Python would write."""
+    return json.dumps(_clean(data), indent=indent, allow_nan=False)
+
+
 def write_json(path: str | Path, data: Any) -> None:
-    write_text(path, json.dumps(_clean(data), indent=1) + "\n")
+    write_text(path, dumps_strict(data) + "\n")
 
 
 def _probe(folder: Path) -> str | None:
@@ -87,13 +93,33 @@ def check_output_file(path: str | Path, option: str = "--out") -> None:
     check_output_dir(target.parent, option)
 
 
+def check_not_input(output: str | Path, inputs, option: str = "--out") -> None:
+    """Refuse an output that is one of the inputs (the same file, by any path to it): writing
+    it would lose the input."""
+    from .errors import InputError
+
+    out = Path(output)
+    for given in inputs:
+        if given is None:
+            continue
+        p = Path(given)
+        try:
+            same = out.exists() and p.exists() and os.path.samefile(out, p)
+        except OSError:
+            same = False
+        if same or out.resolve() == p.resolve():
+            raise InputError(option, str(output), f"is the input {str(given)!r}: choose another "
+                             "path (nothing was written)")
+
+
 def read_text_file(path: str | Path) -> str:
     """A UTF-8 text file, or one InputError naming it and why it cannot be read."""
     from .errors import InputError
 
     source = str(path)
     try:
-        return Path(path).read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (Excel, Notepad) is not part of the text.
+        return Path(path).read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError(source, "", "no such file") from None
     except IsADirectoryError:
@@ -106,10 +132,18 @@ def parse_json_object(text: str, source: str) -> dict:
     """A JSON document that must be an object, or one InputError saying where it breaks."""
     from .errors import InputError
 
+    def no_constant(name: str):
+        raise ValueError(f"{name} is not JSON")
+
     try:
-        data = json.loads(text)
+        # Strict JSON: Python reads NaN and Infinity, which QGroundControl and RFC 8259 refuse.
+        data = json.loads(text, parse_constant=no_constant)
     except json.JSONDecodeError as exc:
         raise InputError(source, "", f"is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except ValueError as exc:
+        raise InputError(source, "", f"is not valid JSON ({exc})") from None
+    except RecursionError:
+        raise InputError(source, "", "is nested too deeply to be read") from None
     if not isinstance(data, dict):
         raise InputError(source, "", "must be a JSON object")
     return data

@@ -10,26 +10,19 @@ GeoJSON, KML and .plan exports embed theirs); a file that carries none is an err
 
 from __future__ import annotations
 
-import csv
 import json
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError
+from .formats.common import META_KEY
 from .io import parse_json_object, read_text_file
 from .scenario import MAX_KM, Scenario, parse_scenario
 
-#: Key under which the project's exports carry their metadata (scenario, stage, audit verdict).
-META_KEY = "hybrid_planner"
-KML_NS = "http://www.opengis.net/kml/2.2"
-GEO_SUFFIXES = (".geojson", ".kml", ".plan", ".waypoints", ".wpl")
-#: Commands whose parameters 5 and 6 are a position (MAV_CMD_NAV_*): waypoint, loiters,
-#: land, takeoff, spline waypoint.
-POSITION_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 82})
+GEO_SUFFIXES = (".geojson", ".kml", ".plan", ".mission", ".waypoints", ".wpl")
 
 
 @dataclass(frozen=True)
@@ -43,6 +36,17 @@ class TrackFile:
     stage: str | None = None
     carried: Scenario | None = None
     """The scenario the file itself carries (an export's metadata, a result's definition)."""
+    judged: tuple = ()
+    """shown.Judged entries: the scenarios the path is judged against (empty: `scenario`)."""
+    differences: tuple[str, ...] = ()
+    """Where the airspace the file shows and the scenario it carries differ, in words."""
+    loiters: tuple[tuple[int, float], ...] = ()
+    """(node, radius km) of loiters flown round a node."""
+    file_checks: tuple = ()
+    """audit.Check entries the file itself fails or passes (shown waypoints agreeing, a
+    mission that ends)."""
+    notes: tuple[str, ...] = ()
+    """What was taken from the file and what was ignored."""
 
 
 def _json_floats(source: str, field: str, value: object, what: str) -> np.ndarray:
@@ -70,10 +74,6 @@ def _nodes(source: str, field: str, value: object) -> np.ndarray:
     if np.abs(arr).max() > MAX_KM:
         raise InputError(source, field, f"has a coordinate beyond +-{MAX_KM:g} km")
     return arr
-
-
-def _read_text(path: Path, source: str) -> str:
-    return read_text_file(path)
 
 
 def read_result(path: str | Path) -> dict:
@@ -117,15 +117,11 @@ def read_track(path: str | Path, stage: str = "refined", scenario: Scenario | No
     suffix = p.suffix.lower()
     if suffix == ".csv":
         return _read_csv(p, source, scenario)
-    if suffix == ".kml":
-        return _read_kml(p, source, scenario)
-    if suffix in (".waypoints", ".wpl") or (suffix == ".txt" and _text_head(p) == "QGC WPL"):
-        return _read_wpl(p, source, scenario)
+    if suffix in GEO_SUFFIXES or (suffix == ".txt" and _text_head(p) == "QGC WPL"):
+        return _read_geo(p, scenario)
     data = read_result(path)
-    if data.get("fileType") == "Plan":
-        return _read_qgc(data, source, scenario)
-    if data.get("type") in ("FeatureCollection", "Feature"):
-        return _read_geojson(data, source, scenario)
+    if data.get("fileType") in ("Plan", "Mission") or data.get("type") in ("FeatureCollection", "Feature"):
+        return _read_geo(p, scenario)
     nodes = stage_nodes(data, source, stage)
     carried = embedded_scenario(data.get("scenario_definition"), source, "scenario_definition")
     return TrackFile(nodes, scenario or scenario_from_result(data, source), "result", stage,
@@ -134,7 +130,7 @@ def read_track(path: str | Path, stage: str = "refined", scenario: Scenario | No
 
 def _text_head(p: Path) -> str:
     try:
-        with p.open(encoding="utf-8", errors="replace") as fh:
+        with p.open(encoding="utf-8-sig", errors="replace") as fh:
             return fh.read(7)
     except OSError:
         return ""
@@ -167,32 +163,11 @@ def _from_lonlat(lon: np.ndarray, lat: np.ndarray, scenario: Scenario, source: s
 
 # --- CSV ----------------------------------------------------------------------------------------
 
-CSV_HEADERS = {("x", "y"): "km", ("lon", "lat"): "lonlat", ("lat", "lon"): "latlon"}
-
 
 def _read_csv(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
-    text = _read_text(p, source)
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))
-            if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    if not rows:
-        raise InputError(source, "", "has no rows")
-    line, first = rows[0]
-    columns = "km"
-    if not all(_is_number(c) for c in first):
-        key = tuple(c.strip().lower() for c in first)
-        if key not in CSV_HEADERS:
-            raise InputError(source, f"line {line}", f"header {','.join(first)!r} is not one of "
-                             "x,y (local km), lon,lat or lat,lon (degrees)")
-        columns = CSV_HEADERS[key]
-        rows = rows[1:]
-    values = []
-    for line, r in rows:
-        if len(r) != 2:
-            raise InputError(source, f"line {line}", f"has {len(r)} columns; a track has two "
-                             "(x,y in km, or lon,lat / lat,lon with a header)")
-        if not (_is_number(r[0]) and _is_number(r[1])):
-            raise InputError(source, f"line {line}", "needs two finite numbers")
-        values.append([float(r[0]), float(r[1])])
+    from .formats import csv
+
+    columns, values = csv.read(read_text_file(p), source)
     sc = _need_scenario(source, None, scenario)
     if columns == "km":
         return TrackFile(_nodes(source, "rows", values), sc, "csv")
@@ -201,14 +176,7 @@ def _read_csv(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
     return TrackFile(_from_lonlat(lon, lat, sc, source, "rows"), sc, "csv")
 
 
-def _is_number(text: str) -> bool:
-    try:
-        return math.isfinite(float(text))
-    except ValueError:
-        return False
-
-
-# --- geographic exports -----------------------------------------------------------------------
+# --- geographic files ---------------------------------------------------------------------------
 
 
 def _carried(meta: object, source: str, field: str) -> tuple[Scenario | None, str | None]:
@@ -218,110 +186,55 @@ def _carried(meta: object, source: str, field: str) -> tuple[Scenario | None, st
     return embedded_scenario(meta.get("scenario"), source, f"{field}.scenario"), stage
 
 
-def _read_geojson(data: dict, source: str, scenario: Scenario | None) -> TrackFile:
-    carried, stage = _carried(data.get(META_KEY), source, META_KEY)
+def _read_geo(p: Path, scenario: Scenario | None) -> TrackFile:
+    """A .plan, GeoJSON, KML or WPL file: the path it flies, judged against the scenario it
+    carries (or the one given) and the airspace it shows."""
+    from .audit import Check
+    from .formats import read_geofile
+    from .shown import judged
+
+    air = read_geofile(p)
+    source = air.source
+    field = META_KEY if air.kind != "kml" else f"ExtendedData {META_KEY}"
+    carried, stage = _carried(air.meta, source, field)
     sc = _need_scenario(source, carried, scenario)
-    feats = data.get("features") if data.get("type") == "FeatureCollection" else [data]
-    if not isinstance(feats, list):
-        raise InputError(source, "features", "must be a list")
-    lines = []
-    for i, f in enumerate(feats):
-        geom = f.get("geometry") if isinstance(f, dict) else None
-        if isinstance(geom, dict) and geom.get("type") == "LineString":
-            props = f.get("properties") if isinstance(f.get("properties"), dict) else {}
-            lines.append((props.get("kind") == "track", i, geom.get("coordinates")))
-    if not lines:
-        raise InputError(source, "features", "has no LineString track")
-    lines.sort(key=lambda t: not t[0])  # the feature marked kind = track first
-    _, i, coords = lines[0]
-    field = f"features[{i}].geometry.coordinates"
-    arr = _json_floats(source, field, coords, "a list of [lon, lat] positions")
-    if arr.ndim != 2 or arr.shape[1] < 2:
-        raise InputError(source, field, "must be a list of [lon, lat] positions")
-    return TrackFile(_from_lonlat(arr[:, 0], arr[:, 1], sc, source, field), sc, "geojson", stage,
-                     carried)
+    if not air.path:
+        what = {"qgc": "no mission (plannedHomePosition and items)",
+                "geojson": "no LineString track", "kml": "no track (a Placemark with a LineString)"}
+        raise InputError(source, "", f"has {what.get(air.kind, 'no track')}")
+    lat = np.array([w.lat for w in air.path])
+    lon = np.array([w.lon for w in air.path])
+    nodes = _from_lonlat(lon, lat, sc, source, "path")
+    runs, differences = judged(sc, air)
+    checks = [Check("shown_waypoints", what, d, 0.0, -d, False) for what, d in air.disagreements]
+    if air.endless:
+        checks.append(Check("mission_end", f"{air.endless} repeats forever", math.inf, 0.0,
+                            -math.inf, False))
+    loiters = tuple((k, w.loiter_m / 1000.0) for k, w in enumerate(air.path) if w.loiter_m > 0)
+    return TrackFile(nodes, sc, air.kind, stage, carried, judged=tuple(runs),
+                     differences=tuple(differences), loiters=loiters, file_checks=tuple(checks),
+                     notes=(air.summary(),))
 
 
-def _read_kml(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
-    text = _read_text(p, source)
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise InputError(source, "", f"is not valid XML ({exc})") from None
-    ns = {"k": KML_NS}
-    meta = None
-    for data in root.iter(f"{{{KML_NS}}}Data"):
-        if data.get("name") == META_KEY:
-            value = data.find("k:value", ns)
-            try:
-                meta = json.loads(value.text if value is not None and value.text else "")
-            except json.JSONDecodeError:
-                raise InputError(source, f"ExtendedData {META_KEY}", "is not valid JSON") from None
-    carried, stage = _carried(meta, source, f"ExtendedData {META_KEY}")
-    sc = _need_scenario(source, carried, scenario)
-    tracks = []
-    for pm in root.iter(f"{{{KML_NS}}}Placemark"):
-        coords = pm.find("k:LineString/k:coordinates", ns)
-        if coords is not None:
-            name = pm.find("k:name", ns)
-            tracks.append((name is not None and name.text == "track", coords.text or ""))
-    if not tracks:
-        raise InputError(source, "LineString", "has no track (a Placemark with a LineString)")
-    tracks.sort(key=lambda t: not t[0])
-    try:
-        arr = np.array([[float(v) for v in c.split(",")[:2]] for c in tracks[0][1].split()])
-    except ValueError:
-        raise InputError(source, "LineString/coordinates", "must be lon,lat[,alt] tuples") from None
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise InputError(source, "LineString/coordinates", "must be lon,lat[,alt] tuples")
-    return TrackFile(_from_lonlat(arr[:, 0], arr[:, 1], sc, source, "LineString/coordinates"),
-                     sc, "kml", stage, carried)
+def audit_file(track: TrackFile, scenario: Scenario | None = None):
+    """The audit of a track file: the path against every scenario it is judged against (the
+    carried or given one, with the shapes the file shows), with the file's own checks."""
+    from .audit import audit_track
+
+    scenario = scenario or track.scenario
+    runs = track.judged or ()
+    main = audit_track(scenario if not runs else _with_vehicle(runs[0].scenario, scenario),
+                       track.nodes, loiters=track.loiters)
+    others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), track.nodes,
+                                               loiters=track.loiters))
+              for r in runs[1:]]
+    if not others and not track.file_checks:
+        return main
+    return main.combined(others, list(track.file_checks))
 
 
-def _read_qgc(data: dict, source: str, scenario: Scenario | None) -> TrackFile:
-    carried, stage = _carried(data.get(META_KEY), source, META_KEY)
-    sc = _need_scenario(source, carried, scenario)
-    mission = data.get("mission")
-    if not isinstance(mission, dict):
-        raise InputError(source, "mission", "is missing")
-    home = mission.get("plannedHomePosition")
-    if not (isinstance(home, list) and len(home) >= 2):
-        raise InputError(source, "mission.plannedHomePosition", "is missing")
-    lat, lon = [home[0]], [home[1]]
-    items = mission.get("items")
-    if not isinstance(items, list):
-        raise InputError(source, "mission.items", "must be a list")
-    for i, item in enumerate(items):
-        if not isinstance(item, dict) or item.get("type") != "SimpleItem":
-            raise InputError(source, f"mission.items[{i}]", "is not a SimpleItem (complex "
-                             "items such as surveys cannot be audited as a track)")
-        params = item.get("params")
-        if item.get("command") in POSITION_COMMANDS:
-            if not (isinstance(params, list) and len(params) >= 7):
-                raise InputError(source, f"mission.items[{i}].params", "must have 7 values")
-            lat.append(params[4])
-            lon.append(params[5])
-    la = _json_floats(source, "mission (latitudes)", lat, "a position")
-    lo = _json_floats(source, "mission (longitudes)", lon, "a position")
-    return TrackFile(_from_lonlat(lo, la, sc, source, "mission.items"), sc, "qgc", stage, carried)
+def _with_vehicle(judged: Scenario, given: Scenario) -> Scenario:
+    """A judged scenario with the vehicle of the one the caller holds (--turn-radius)."""
+    from dataclasses import replace
 
-
-def _read_wpl(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
-    sc = _need_scenario(source, None, scenario)
-    lines = [ln for ln in _read_text(p, source).splitlines() if ln.strip()]
-    if not lines or not lines[0].startswith("QGC WPL 110"):
-        raise InputError(source, "line 1", "must be 'QGC WPL 110'")
-    lat, lon = [], []
-    for number, ln in enumerate(lines[1:], start=2):
-        cols = ln.split("\t")
-        if len(cols) != 12:
-            raise InputError(source, f"line {number}", f"has {len(cols)} tab-separated fields, not 12")
-        try:
-            command = int(cols[3])
-            la, lo = float(cols[8]), float(cols[9])
-        except ValueError:
-            raise InputError(source, f"line {number}", "has a field that is not a number") from None
-        if command in POSITION_COMMANDS:
-            lat.append(la)
-            lon.append(lo)
-    return TrackFile(_from_lonlat(np.array(lon), np.array(lat), sc, source, "waypoints"), sc, "wpl")
+    return replace(judged, vehicle=given.vehicle)

@@ -1,0 +1,253 @@
+"""KML: airspace Polygons, the track LineString, waypoint Points, and exports.
+
+KML has been written in several namespaces (OGC 2.2, Google's earth.google.com 2.0-2.2, and
+none at all by hand-made files); elements are matched by their local name, whatever the
+namespace. Names may span lines (whitespace runs become one space). A NetworkLink's content is
+elsewhere and not fetched: a file with one is refused, since what it links to could hold the
+airspace that matters.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from ..errors import InputError
+from .common import (META_KEY, GeoFile, Shape, Waypoint, check_latlon, count, name_text, rd,
+                     ring)
+
+NS = "http://www.opengis.net/kml/2.2"
+#: Elements read as airspace or track; everything else shown is named as ignored.
+_SHAPES = ("Polygon", "Point", "LineString")
+
+
+def _local(tag: object) -> str:
+    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
+
+
+def _children(el: ET.Element, name: str) -> list[ET.Element]:
+    return [c for c in el if _local(c.tag) == name]
+
+
+def _child(el: ET.Element, name: str) -> ET.Element | None:
+    return next(iter(_children(el, name)), None)
+
+
+def _descendants(el: ET.Element, name: str) -> list[ET.Element]:
+    return [c for c in el.iter() if _local(c.tag) == name]
+
+
+def parse(text: str, source: str) -> ET.Element:
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:  # entity expansion: refused, never expanded
+        raise InputError(source, "", "has a DOCTYPE or ENTITY declaration, which is not read")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise InputError(source, "", f"is not valid XML ({exc})") from None
+    except RecursionError:
+        raise InputError(source, "", "is nested too deeply to be read") from None
+    if _local(root.tag) != "kml":
+        raise InputError(source, "", f"is not KML (its root element is <{_local(root.tag)}>)")
+    return root
+
+
+def coordinates(text: str | None, source: str, where: str) -> list[tuple[float, float]]:
+    """KML coordinate tuples 'lon,lat[,alt]' separated by whitespace, as (lat, lon)."""
+    if text is None or not text.strip():
+        raise InputError(source, where, "has no coordinates")
+    out = []
+    for j, tup in enumerate(text.split()):
+        parts = tup.split(",")
+        try:
+            if len(parts) not in (2, 3):
+                raise ValueError
+            lon, lat = float(parts[0]), float(parts[1])
+            if len(parts) == 3:
+                float(parts[2])
+        except ValueError:
+            raise InputError(source, f"{where}[{j}]", f"must be lon,lat[,alt], got {tup[:40]!r}") from None
+        out.append(check_latlon(lat, lon, source, f"{where}[{j}] (lon,lat)"))
+    return out
+
+
+def read(text: str, source: str) -> GeoFile:
+    root = parse(text, source)
+    out = GeoFile(source, "kml")
+    for link in _descendants(root, "NetworkLink"):
+        href = next((h.text for h in _descendants(link, "href") if h.text), "?")
+        raise InputError(source, "NetworkLink", f"links to {href.strip()[:80]!r}, which is not "
+                         "fetched: download it and pass that file (or merge it into this one)")
+    for data in _descendants(root, "Data"):
+        if data.get("name") == META_KEY:
+            value = _child(data, "value")
+            try:
+                meta = json.loads(value.text if value is not None and value.text else "",
+                                  parse_constant=_no_constant)
+            except (json.JSONDecodeError, ValueError, RecursionError):
+                raise InputError(source, f"ExtendedData {META_KEY}", "is not valid JSON") from None
+            out.meta = meta if isinstance(meta, dict) else None
+    tracks, points, ignored = [], [], {}
+    for i, pm in enumerate(_descendants(root, "Placemark")):
+        where = f"Placemark[{i}]"
+        name = name_text(_text(_child(pm, "name")), f"Zone {i + 1}")
+        data = {d.get("name"): (_text(_child(d, "value")) or "").strip()
+                for d in _descendants(pm, "Data")}
+        inclusion = data.get("inclusion", "false").lower()
+        if inclusion not in ("true", "false", "1", "0"):
+            raise InputError(source, f"{where} ExtendedData inclusion",
+                             f"must be true or false, got {inclusion!r}")
+        polys = _descendants(pm, "Polygon")
+        for k, poly in enumerate(polys):
+            at = f"{where} ({name}) Polygon[{k}]"
+            if _descendants(poly, "innerBoundaryIs"):
+                raise InputError(source, at, "has holes, which zones do not support: split it")
+            outer = _child(poly, "outerBoundaryIs")
+            lr = _child(outer, "LinearRing") if outer is not None else None
+            coords = _child(lr, "coordinates") if lr is not None else None
+            if coords is None:
+                raise InputError(source, at, "has no outerBoundaryIs LinearRing coordinates")
+            pts = coordinates(coords.text, source, f"{at} coordinates")
+            out.shapes.append(Shape(name if len(polys) == 1 else f"{name} #{k + 1}", at,
+                                    polygon=ring(pts, source, f"{at} coordinates"),
+                                    inclusion=inclusion in ("true", "1"), kind="kml"))
+        for line in _descendants(pm, "LineString"):
+            coords = _child(line, "coordinates")
+            tracks.append((name == "track", where, coords.text if coords is not None else None))
+        if not polys:
+            for point in _descendants(pm, "Point"):
+                pos = coordinates(_text(_child(point, "coordinates")), source, f"{where} Point")
+                if len(pos) != 1:
+                    raise InputError(source, f"{where} Point", "must have one position")
+                role = data.get("role") or {"S": "start", "T": "goal"}.get(name)
+                if role in ("start", "goal"):
+                    setattr(out, role, pos[0])
+                if role in ("start", "goal") or name.startswith("WP"):
+                    points.append((where, name, pos[0]))
+                else:
+                    ignored["Point without a role"] = ignored.get("Point without a role", 0) + 1
+        for el in pm.iter():
+            tag = _local(el.tag)
+            if tag in ("Model", "Track", "MultiTrack"):
+                ignored[tag] = ignored.get(tag, 0) + 1
+    for el in root.iter():
+        if _local(el.tag) in ("GroundOverlay", "ScreenOverlay", "PhotoOverlay"):
+            ignored[_local(el.tag)] = ignored.get(_local(el.tag), 0) + 1
+    if out.shapes:
+        out.took.append(count(len(out.shapes), "Polygon zone"))
+    for tag, n in ignored.items():
+        out.ignored.append(count(n, tag))
+    if tracks:
+        tracks.sort(key=lambda t: not t[0])
+        _, where, text = tracks[0]
+        pos = coordinates(text, source, f"{where} LineString coordinates")
+        if len(pos) < 2:
+            raise InputError(source, f"{where} LineString", "needs at least two positions")
+        out.path = [Waypoint(a, b, f"LineString vertex {j}") for j, (a, b) in enumerate(pos)]
+        out.took.append(f"the track LineString ({count(len(pos), 'position')})")
+        if len(tracks) > 1:
+            out.ignored.append(f"{count(len(tracks) - 1, 'other LineString')} (one track is judged)")
+        _agree(out, points)
+    return out
+
+
+def _no_constant(name: str):
+    raise ValueError(name)
+
+
+def _text(el: ET.Element | None) -> str | None:
+    return el.text if el is not None else None
+
+
+def _agree(out: GeoFile, points: list) -> None:
+    """Waypoint Placemarks (S, WPk, T) against the track's vertices."""
+    from pyproj import Geod
+
+    if not points:
+        return
+    geod = Geod(ellps="WGS84")
+    n = len(out.path)
+    seen = set()
+    for where, name, (lat, lon) in points:
+        index = 0 if name == "S" else n - 1 if name == "T" else None
+        if index is None:
+            try:
+                index = int(name[2:])
+            except ValueError:
+                continue
+        if not 0 <= index < n:
+            out.disagreements.append((f"{where} ({name}) is no vertex of the track", math.inf))
+            continue
+        seen.add(index)
+        d = geod.inv(lon, lat, out.path[index].lon, out.path[index].lat)[2]
+        if d > 0:
+            out.disagreements.append((f"{where} ({name}) lies {d:.3f} m from the track's vertex "
+                                      f"{index}", d))
+    if len(points) >= n:
+        missing = [k for k in range(n) if k not in seen]
+        if missing:
+            out.disagreements.append((f"track vertices {missing[:5]} have no waypoint Placemark",
+                                      math.inf))
+    out.took.append(f"{count(len(points), 'waypoint Placemark')}, checked against the track")
+
+
+# --- writing -------------------------------------------------------------------------------------
+
+
+def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> str:
+    from ..frame import to_geodetic
+    from .geojson import circle_ring, closed_ccw
+
+    ns = NS
+    ET.register_namespace("", ns)
+    root = ET.Element(f"{{{ns}}}kml")
+    doc = ET.SubElement(root, f"{{{ns}}}Document")
+    ok = meta["audit"]["passed"]
+    ET.SubElement(doc, f"{{{ns}}}name").text = (
+        f"{scenario.name} ({meta['stage']}, audit {'passed' if ok else 'FAILED'})")
+    extended = ET.SubElement(doc, f"{{{ns}}}ExtendedData")
+    for key, value in (("audit_passed", "true" if ok else "false"),
+                       ("audit_first_failure", meta["audit"]["first_failure"] or ""),
+                       (META_KEY, json.dumps(meta, allow_nan=False))):
+        data = ET.SubElement(extended, f"{{{ns}}}Data", name=key)
+        ET.SubElement(data, f"{{{ns}}}value").text = value
+    lat, lon = to_geodetic(nodes, origin)
+
+    def placemark(name: str) -> ET.Element:
+        pm = ET.SubElement(doc, f"{{{ns}}}Placemark")
+        ET.SubElement(pm, f"{{{ns}}}name").text = name
+        return pm
+
+    def coords(parent: ET.Element, la, lo, alt: float) -> None:
+        ET.SubElement(parent, f"{{{ns}}}altitudeMode").text = "relativeToGround"
+        ET.SubElement(parent, f"{{{ns}}}coordinates").text = " ".join(
+            f"{rd(b)},{rd(a)},{alt:g}" for a, b in zip(la, lo))
+
+    def polygon(pm: ET.Element, shape_km: np.ndarray) -> None:
+        poly = ET.SubElement(pm, f"{{{ns}}}Polygon")
+        lr = ET.SubElement(ET.SubElement(poly, f"{{{ns}}}outerBoundaryIs"), f"{{{ns}}}LinearRing")
+        rlat, rlon = to_geodetic(shape_km, origin)
+        coords(lr, rlat, rlon, 0.0)
+
+    line = ET.SubElement(placemark("track"), f"{{{ns}}}LineString")
+    coords(line, lat, lon, altitude)
+    for i, (a, b) in enumerate(zip(lat, lon)):
+        name = "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}"
+        coords(ET.SubElement(placemark(name), f"{{{ns}}}Point"), [a], [b], altitude)
+    margin = scenario.constraints.clearance_margin
+    for t in scenario.threats:
+        pm = placemark(t.name)
+        ET.SubElement(pm, f"{{{ns}}}description").text = (
+            f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km")
+        polygon(pm, circle_ring(t.center, t.radius))
+    for z in scenario.zones:
+        pm = placemark(z.name)
+        ET.SubElement(pm, f"{{{ns}}}description").text = (
+            f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, margin {margin:g} km")
+        ext = ET.SubElement(pm, f"{{{ns}}}ExtendedData")
+        data = ET.SubElement(ext, f"{{{ns}}}Data", name="inclusion")
+        ET.SubElement(data, f"{{{ns}}}value").text = "true" if z.inclusion else "false"
+        polygon(pm, circle_ring(z.center, z.radius) if z.is_circle else closed_ccw(z.polygon))
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"

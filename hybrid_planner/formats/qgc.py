@@ -1,0 +1,376 @@
+"""QGroundControl's `.plan` (and older `.mission`) files: airspace, the flown path, and exports.
+
+Reading follows what QGroundControl and the autopilots do with a file, not only what our own
+exports hold:
+
+- `geoFence` version 2: `polygons[]` and `circles[]` with `inclusion` (a polygon without the
+  key is an exclusion, QGroundControl's constructor default; noted). Version 1 (one `polygon`,
+  an inclusion fence in the autopilots of that time) is read as that fence and noted, since
+  QGroundControl itself now ignores it.
+- The home position as `[lat, lon, alt]` or as an item with a `coordinate`; mission items with
+  `params` or with the older `coordinate` / `param1..4` keys.
+- The path flown: every item with a position in order, loiters with their radius, LAND ends
+  it, RTL flies straight back to home (or to the nearest rally point), DO_JUMP repeats are
+  unrolled, DO_SET_HOME moves the home RTL returns to. Items that do not move the vehicle
+  (speed, camera, gimbal, servo, delays, ROI) are passed over; any other command, and complex
+  items (surveys, corridor scans), are refused by name: a path that cannot be interpreted is
+  never judged by a part of it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import InputError
+from .common import (META_KEY, GeoFile, Shape, Waypoint, count, flag, latlon, name_text,
+                     radius_m, rd, ring)
+
+# MAV_CMD numbers (MAVLink common.xml).
+WAYPOINT, LOITER_UNLIM, LOITER_TURNS, LOITER_TIME, RTL, LAND, TAKEOFF = 16, 17, 18, 19, 20, 21, 22
+LOITER_TO_ALT, SPLINE_WAYPOINT, VTOL_TAKEOFF, VTOL_LAND, PAYLOAD_PLACE = 31, 82, 84, 85, 94
+DO_JUMP, DO_SET_HOME, DO_LAND_START = 177, 179, 189
+COMMAND_NAMES = {WAYPOINT: "WAYPOINT", LOITER_UNLIM: "LOITER_UNLIM", LOITER_TURNS: "LOITER_TURNS",
+                 LOITER_TIME: "LOITER_TIME", RTL: "RETURN_TO_LAUNCH", LAND: "LAND",
+                 TAKEOFF: "TAKEOFF", LOITER_TO_ALT: "LOITER_TO_ALT", VTOL_TAKEOFF: "VTOL_TAKEOFF",
+                 VTOL_LAND: "VTOL_LAND", PAYLOAD_PLACE: "PAYLOAD_PLACE", DO_JUMP: "DO_JUMP",
+                 DO_SET_HOME: "DO_SET_HOME", SPLINE_WAYPOINT: "SPLINE_WAYPOINT"}
+#: Commands that fly to their position: the vehicle's path goes through it.
+FLY_TO = frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TURNS, LOITER_TIME, LAND, TAKEOFF,
+                    LOITER_TO_ALT, VTOL_TAKEOFF, VTOL_LAND, PAYLOAD_PLACE})
+#: After these the mission is over (landed, or circling for good).
+ENDS = frozenset({LAND, VTOL_LAND, LOITER_UNLIM})
+#: Which parameter holds the loiter radius (metres; the sign gives the direction).
+LOITER_RADIUS_PARAM = {LOITER_UNLIM: 2, LOITER_TURNS: 2, LOITER_TIME: 2, LOITER_TO_ALT: 1}
+#: Commands that do not move the vehicle over the ground: speed, camera, gimbal, servos,
+#: relays, delays, regions of interest, VTOL transitions, the landing-sequence marker.
+PASSIVE = {178: "DO_CHANGE_SPEED", 181: "DO_SET_RELAY", 182: "DO_REPEAT_RELAY",
+           183: "DO_SET_SERVO", 184: "DO_REPEAT_SERVO", 189: "DO_LAND_START",
+           195: "DO_SET_ROI_LOCATION", 197: "DO_SET_ROI_NONE", 201: "DO_SET_ROI",
+           80: "NAV_ROI", 93: "NAV_DELAY", 112: "CONDITION_DELAY", 113: "CONDITION_CHANGE_ALT",
+           114: "CONDITION_DISTANCE", 115: "CONDITION_YAW", 200: "DO_CONTROL_VIDEO",
+           202: "DO_DIGICAM_CONFIGURE", 203: "DO_DIGICAM_CONTROL", 204: "DO_MOUNT_CONFIGURE",
+           205: "DO_MOUNT_CONTROL", 206: "DO_SET_CAM_TRIGG_DIST", 211: "DO_GRIPPER",
+           214: "DO_SET_CAM_TRIGG_INTERVAL", 530: "SET_CAMERA_MODE", 531: "SET_CAMERA_ZOOM",
+           532: "SET_CAMERA_FOCUS", 1000: "DO_GIMBAL_MANAGER_PITCHYAW",
+           1001: "DO_GIMBAL_MANAGER_CONFIGURE", 2000: "IMAGE_START_CAPTURE",
+           2001: "IMAGE_STOP_CAPTURE", 2003: "DO_TRIGGER_CONTROL", 2500: "VIDEO_START_CAPTURE",
+           2501: "VIDEO_STOP_CAPTURE", 3000: "DO_VTOL_TRANSITION"}
+#: A DO_JUMP may not unroll the path beyond this many waypoints.
+MAX_FLOWN = 20_000
+FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT = 0, 3
+#: QGroundControl's own default cruise speed (m/s), used when the scenario names none.
+DEFAULT_CRUISE = 15
+
+
+def is_plan(data: dict) -> bool:
+    return data.get("fileType") in ("Plan", "Mission")
+
+
+def read(data: dict, source: str) -> GeoFile:
+    out = GeoFile(source, "qgc")
+    out.meta = data.get(META_KEY) if isinstance(data.get(META_KEY), dict) else None
+    fence = data.get("geoFence", {})
+    if fence is None:
+        fence = {}
+    if not isinstance(fence, dict):
+        raise InputError(source, "geoFence", "must be an object")
+    _read_fence(fence, source, out)
+    if data.get("fileType") == "Mission":  # an older .mission file: the mission at the top
+        mission = data
+    else:
+        mission = data.get("mission", {})
+    if not isinstance(mission, dict):
+        raise InputError(source, "mission", "must be an object")
+    rally = _rally_points(data.get("rallyPoints"), source)
+    home = _home(mission, source, out)
+    if home is not None:
+        out.start = home
+    items = mission.get("items", [])
+    if not isinstance(items, list):
+        raise InputError(source, "mission.items", "must be a list")
+    if home is not None:
+        out.path = _flown(items, home, rally, source, out)
+        out.goal = _goal(out.path)
+    else:
+        out.goal = _last_position(items, source)
+    out.mission = {k: mission.get(k) for k in ("cruiseSpeed", "hoverSpeed", "firmwareType",
+                                                "vehicleType", "globalPlanAltitudeMode")
+                   if k in mission}
+    out.mission["items"] = items
+    if isinstance(mission.get("plannedHomePosition"), list):
+        out.mission["plannedHomePosition"] = mission["plannedHomePosition"]
+    return out
+
+
+def _read_fence(fence: dict, source: str, out: GeoFile) -> None:
+    version = fence.get("version")
+    polys = fence.get("polygons", [])
+    circles = fence.get("circles", [])
+    if "polygon" in fence:  # version 1: one polygon, an inclusion fence
+        if not isinstance(fence["polygon"], list):
+            raise InputError(source, "geoFence.polygon", "must be a list of [lat, lon] vertices")
+        if fence["polygon"]:
+            pts = [latlon(v, source, f"geoFence.polygon[{k}]") for k, v in enumerate(fence["polygon"])]
+            out.shapes.append(Shape("Fence", "geoFence.polygon",
+                                    polygon=ring(pts, source, "geoFence.polygon"),
+                                    inclusion=True, kind="qgc-fence"))
+            out.ignored.append("nothing of the version-1 geoFence: its polygon is read as an "
+                               "inclusion fence (QGroundControl itself no longer loads "
+                               "version-1 fences)")
+    if not isinstance(polys, list) or not isinstance(circles, list):
+        raise InputError(source, "geoFence", "polygons and circles must be lists")
+    if version not in (None, 1, 2):
+        out.ignored.append(f"the geoFence version {version!r} marker (read as version 2)")
+    defaulted = 0
+    for i, item in enumerate(polys):
+        where = f"geoFence.polygons[{i}]"
+        if not isinstance(item, dict) or not isinstance(item.get("polygon"), list):
+            raise InputError(source, where, "must have a polygon of [lat, lon] vertices")
+        pts = [latlon(v, source, f"{where}.polygon[{k}]") for k, v in enumerate(item["polygon"])]
+        defaulted += "inclusion" not in item
+        out.shapes.append(Shape(name_text(item.get("name"), f"Polygon {i + 1}"), where,
+                                polygon=ring(pts, source, f"{where}.polygon"),
+                                inclusion=flag(item.get("inclusion"), source, f"{where}.inclusion"),
+                                kind="qgc-fence"))
+    for i, item in enumerate(circles):
+        where = f"geoFence.circles[{i}]"
+        circle = item.get("circle") if isinstance(item, dict) else None
+        if not isinstance(circle, dict):
+            raise InputError(source, where, "must have a circle with center and radius")
+        defaulted += "inclusion" not in item
+        out.shapes.append(Shape(name_text(item.get("name"), f"Circle {i + 1}"), where,
+                                center=latlon(circle.get("center"), source, f"{where}.circle.center"),
+                                radius_m=radius_m(circle.get("radius"), source, f"{where}.circle.radius"),
+                                inclusion=flag(item.get("inclusion"), source, f"{where}.inclusion"),
+                                kind="qgc-fence"))
+    if defaulted:
+        out.ignored.append(f"nothing of {count(defaulted, 'fence')} without an inclusion key: "
+                           "read as exclusion (QGroundControl's default)")
+    if polys or circles:
+        out.took.append(f"{count(len(polys), 'fence polygon')} and "
+                        f"{count(len(circles), 'fence circle')}")
+    if fence.get("breachReturn") is not None:
+        out.ignored.append("geoFence.breachReturn (flown only after a breach)")
+
+
+def _rally_points(rally: object, source: str) -> list[tuple[float, float]]:
+    if rally is None:
+        return []
+    if not isinstance(rally, dict) or not isinstance(rally.get("points", []), list):
+        raise InputError(source, "rallyPoints", "must be an object with a list of points")
+    return [latlon(p, source, f"rallyPoints.points[{i}]") for i, p in enumerate(rally.get("points", []))]
+
+
+def _home(mission: dict, source: str, out: GeoFile) -> tuple[float, float] | None:
+    home = mission.get("plannedHomePosition")
+    if home is None:
+        return None
+    where = "mission.plannedHomePosition"
+    if isinstance(home, dict):  # older files: a whole item with a coordinate
+        coord = home.get("coordinate")
+        if coord is None and isinstance(home.get("params"), list) and len(home["params"]) >= 6:
+            coord = home["params"][4:7]
+        where += ".coordinate"
+        home = coord
+    position = latlon(home, source, where)
+    if isinstance(home, list) and len(home) > 2 and isinstance(home[2], (int, float)) \
+            and not isinstance(home[2], bool) and math.isfinite(home[2]):
+        out.home_alt = float(home[2])
+    return position
+
+
+def _params(item: dict, source: str, where: str) -> list:
+    params = item.get("params")
+    if params is None:  # older items: param1..param4 and a coordinate
+        params = [item.get(f"param{k}", 0) for k in range(1, 5)]
+        coord = item.get("coordinate")
+        params += list(coord[:3]) if isinstance(coord, list) else [None, None, None]
+    if not isinstance(params, list) or len(params) < 7:
+        raise InputError(source, f"{where}.params", "must be a list of 7 values")
+    return params
+
+
+def _position(params: list, source: str, where: str) -> tuple[float, float] | None:
+    """The item's lat/lon, or None where QGC writes none (0, 0 or null: 'here')."""
+    lat, lon = params[4], params[5]
+    if lat is None or lon is None or (lat == 0 and lon == 0):
+        return None
+    return latlon([lat, lon], source, f"{where}.params[4:6]")
+
+
+def _command(item: dict, source: str, where: str) -> int:
+    cmd = item.get("command")
+    if isinstance(cmd, bool) or not isinstance(cmd, int):
+        raise InputError(source, f"{where}.command", f"must be a MAV_CMD number, got {cmd!r}")
+    return cmd
+
+
+def _flown(items: list, home: tuple[float, float], rally: list, source: str,
+           out: GeoFile) -> list[Waypoint]:
+    """The path the vehicle flies through the mission, home first."""
+    path = [Waypoint(home[0], home[1], "home")]
+    rtl_home = home
+    by_jump_id = {}
+    for i, item in enumerate(items):
+        if isinstance(item, dict) and isinstance(item.get("doJumpId"), int):
+            by_jump_id.setdefault(item["doJumpId"], i)
+    jumps_left: dict[int, int] = {}
+    passive: dict[str, int] = {}
+    i = 0
+    while i < len(items):
+        item = items[i]
+        where = f"mission.items[{i}]"
+        if not isinstance(item, dict):
+            raise InputError(source, where, "must be an object")
+        if item.get("type") == "ComplexItem":
+            kind = item.get("complexItemType", "complex item")
+            raise InputError(source, where, f"is a {kind!r} complex item, which is not read: "
+                             "its flown path is QGroundControl's to generate (convert it to "
+                             "waypoints there, or plan without it)")
+        if item.get("type") not in ("SimpleItem", "missionItem", None):
+            raise InputError(source, f"{where}.type", f"{item.get('type')!r} is not a mission item")
+        cmd = _command(item, source, where)
+        params = _params(item, source, where)
+        name = COMMAND_NAMES.get(cmd, PASSIVE.get(cmd, str(cmd)))
+        label = f"{where} ({name})"
+        if cmd in FLY_TO:
+            pos = _position(params, source, where)
+            loiter = 0.0
+            if cmd in LOITER_RADIUS_PARAM:
+                r = params[LOITER_RADIUS_PARAM[cmd]]
+                loiter = abs(float(r)) if isinstance(r, (int, float)) and not isinstance(r, bool) \
+                    and math.isfinite(r) else 0.0
+            if pos is not None:
+                path.append(Waypoint(pos[0], pos[1], label, loiter))
+            elif loiter and len(path):
+                path[-1] = Waypoint(path[-1].lat, path[-1].lon, path[-1].label, loiter)
+            if cmd in ENDS:
+                if i + 1 < len(items):
+                    out.ignored.append(f"mission.items[{i + 1}:] (never flown: {name} at {where} "
+                                       "ends the mission)")
+                break
+        elif cmd == RTL:
+            here = (path[-1].lat, path[-1].lon)
+            dest = min([rtl_home, *rally], key=lambda p: _flat_distance(here, p))
+            path.append(Waypoint(dest[0], dest[1], f"{label} back to "
+                                 f"{'home' if dest == rtl_home else 'the nearest rally point'}"))
+            if i + 1 < len(items):
+                out.ignored.append(f"mission.items[{i + 1}:] (never flown: RTL at {where} ends "
+                                   "the mission)")
+            break
+        elif cmd == DO_JUMP:
+            target, repeat = params[0], params[1]
+            if not (isinstance(target, (int, float)) and isinstance(repeat, (int, float))
+                    and float(target).is_integer() and float(repeat).is_integer()):
+                raise InputError(source, f"{where}.params", "DO_JUMP needs a whole item number "
+                                 "and a whole repeat count")
+            goto = by_jump_id.get(int(target))
+            if goto is None and 1 <= int(target) <= len(items):
+                goto = int(target) - 1  # no doJumpId: the mission sequence, home being 0
+            if goto is None:
+                raise InputError(source, f"{where}.params[0]", f"DO_JUMP to item {int(target)}, "
+                                 "which the mission does not have")
+            left = jumps_left.setdefault(i, int(repeat))
+            if left < 0 and out.endless is None:  # repeat forever: fly the loop once, mark it
+                out.endless = label
+                jumps_left[i] = 0
+                i = goto
+                continue
+            if left > 0:
+                jumps_left[i] = left - 1
+                i = goto
+                continue
+        elif cmd == DO_SET_HOME:
+            if params[0] == 1:  # "use current position"
+                rtl_home = (path[-1].lat, path[-1].lon)
+            else:
+                pos = _position(params, source, where)
+                if pos is not None:
+                    rtl_home = pos
+        elif cmd in PASSIVE:
+            passive[PASSIVE[cmd]] = passive.get(PASSIVE[cmd], 0) + 1
+        else:
+            raise InputError(source, f"{where}.command", f"MAV_CMD {name} is not interpreted "
+                             "(it may move the vehicle off the judged path): remove it or "
+                             "replace it with waypoints")
+        if len(path) > MAX_FLOWN:
+            raise InputError(source, "mission.items", f"unrolls (DO_JUMP repeats) to more than "
+                             f"{MAX_FLOWN:,} waypoints, the most that is judged")
+        i += 1
+    out.took.append(f"the mission's flown path ({count(len(path) - 1, 'waypoint')} after home)")
+    if passive:
+        out.took.append("in place, not moving the vehicle: " + ", ".join(
+            f"{n}x {k}" for k, n in sorted(passive.items())))
+    return path
+
+
+def _flat_distance(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Nearest-point choice only (RTL destination): equirectangular distance, degrees."""
+    return math.hypot(a[0] - b[0], (a[1] - b[1]) * math.cos(math.radians((a[0] + b[0]) / 2)))
+
+
+def _goal(path: list[Waypoint]) -> tuple[float, float] | None:
+    """T: the last waypoint the mission flies to that is not an RTL leg home."""
+    for wp in reversed(path[1:]):
+        if "RETURN_TO_LAUNCH" not in wp.label:
+            return wp.lat, wp.lon
+    return None
+
+
+def _last_position(items: list, source: str) -> tuple[float, float] | None:
+    goal = None
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or item.get("type") == "ComplexItem":
+            continue
+        cmd = item.get("command")
+        if cmd in FLY_TO:
+            pos = _position(_params(item, source, f"mission.items[{i}]"), source,
+                            f"mission.items[{i}]")
+            goal = pos or goal
+    return goal
+
+
+# --- writing -------------------------------------------------------------------------------------
+
+
+def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
+    """A .plan of the track: waypoints, the fence (threats with their margin, zones as they
+    are), and our metadata, which QGroundControl ignores."""
+    from ..frame import ground_radius_m, to_geodetic
+
+    lat, lon = to_geodetic(nodes, origin)
+    items = []
+    for i, (a, b) in enumerate(zip(lat[1:], lon[1:]), start=1):
+        items.append({"type": "SimpleItem", "autoContinue": True, "command": WAYPOINT,
+                      "doJumpId": i, "frame": FRAME_GLOBAL_RELATIVE_ALT,
+                      "params": [0, 0, 0, None, rd(a), rd(b), altitude],
+                      "Altitude": altitude, "AltitudeMode": 1, "AMSLAltAboveTerrain": None})
+    circles, polygons = [], []
+    margin = scenario.constraints.clearance_margin
+
+    def circle(center, radius_km: float, inclusion: bool) -> dict:
+        clat, clon = to_geodetic(np.array([center]), origin)
+        return {"circle": {"center": [rd(clat[0]), rd(clon[0])],
+                           "radius": ground_radius_m(np.array(center), radius_km)},
+                "inclusion": inclusion, "version": 1}
+
+    for t in scenario.threats:  # the threat with its margin: a fence the track clears
+        circles.append(circle(t.center, t.radius + margin, False))
+    for z in scenario.zones:  # zones as they are: the same fence as an imported plan
+        if z.is_circle:
+            circles.append(circle(z.center, z.radius, z.inclusion))
+        else:
+            plat, plon = to_geodetic(np.asarray(z.polygon, float), origin)
+            polygons.append({"polygon": [[rd(a), rd(b)] for a, b in zip(plat, plon)],
+                             "inclusion": z.inclusion, "version": 1})
+    return {"fileType": "Plan", "version": 1, "groundStation": "hybrid_planner",
+            "mission": {"version": 2, "firmwareType": 0, "vehicleType": 1,
+                        "cruiseSpeed": scenario.vehicle.cruise_speed or DEFAULT_CRUISE,
+                        "hoverSpeed": 5, "globalPlanAltitudeMode": 1,
+                        "plannedHomePosition": [rd(lat[0]), rd(lon[0]), origin.alt],
+                        "items": items},
+            "geoFence": {"version": 2, "circles": circles, "polygons": polygons},
+            "rallyPoints": {"version": 2, "points": []},
+            META_KEY: meta}
