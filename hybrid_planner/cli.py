@@ -362,13 +362,15 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 def _cmd_import(args: argparse.Namespace) -> int:
     from .geofiles import parse_latlon, read_airspace
-    from .io import check_output_file, write_text
+    from .io import check_not_input, check_output_file, write_text
     from .scenario import scenario_to_toml
 
     check_output_file(args.out)
     start = parse_latlon(args.start, "--start") if args.start else None
     goal = parse_latlon(args.goal, "--goal") if args.goal else None
-    scenario = read_airspace(args.file, start, goal, args.margin, args.segments, args.name)
+    check_not_input(args.out, [args.file])
+    scenario = read_airspace(args.file, start, goal, args.margin, args.segments, args.name,
+                             report=print)
     write_text(args.out, scenario_to_toml(scenario))
     fences = len(scenario.fences)
     print(f"wrote {args.out}: {len(scenario.zones) - fences} no-fly zones, {fences} geofences, "

@@ -141,18 +141,21 @@ def split(scenario: Scenario, shown: list[Zone]) -> tuple[list[Zone], list[Zone]
 
 def _not_shown(scenario: Scenario, shown: list[Zone]) -> list[str]:
     """Carried obstacles that no shown shape holds (deleted in another tool): still judged,
-    but the vehicle will not enforce them."""
+    but the vehicle will not enforce them. A circle drawn as a polygon (GeoJSON, KML: 72
+    vertices) shows its disc within the polygon's sag, 0.1% of the radius."""
     import shapely
 
     if not shown:
         return []
-    excl = [_region(z, COVER_TOL_KM) for z in shown if not z.inclusion]
+    excl = [_region(z) for z in shown if not z.inclusion]
     union = shapely.union_all(excl) if excl else None
     out = []
-    inner = [(t.name, shapely.Point(t.center).buffer(t.radius, quad_segs=_QUAD))
-             for t in scenario.threats] + [(z.name, _region(z)) for z in scenario.exclusions]
-    for name, region in inner:
-        if union is None or not union.covers(region):
+    inner = [(t.name, shapely.Point(t.center).buffer(t.radius, quad_segs=_QUAD), t.radius)
+             for t in scenario.threats]
+    inner += [(z.name, _region(z), z.radius or 0.0) for z in scenario.exclusions]
+    for name, region, radius in inner:
+        slack = COVER_TOL_KM + 2e-3 * radius
+        if union is None or not union.buffer(slack).covers(region):
             out.append(f"{name} (carried, but the file no longer shows it: judged all the same)")
     fences = [z for z in shown if z.inclusion]
     if scenario.fences and not fences:

@@ -254,8 +254,9 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
         elif cmd == RTL:
             here = (path[-1].lat, path[-1].lon)
             dest = min([rtl_home, *rally], key=lambda p: _flat_distance(here, p))
-            path.append(Waypoint(dest[0], dest[1], f"{label} back to "
-                                 f"{'home' if dest == rtl_home else 'the nearest rally point'}"))
+            back = 'home' if dest == rtl_home else 'the nearest rally point'
+            path.append(Waypoint(dest[0], dest[1], f"{label} back to {back}"))
+            out.took.append(f"RETURN_TO_LAUNCH at {where}: a leg straight back to {back}")
             if i + 1 < len(items):
                 out.ignored.append(f"mission.items[{i + 1}:] (never flown: RTL at {where} ends "
                                    "the mission)")
@@ -273,6 +274,9 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                 raise InputError(source, f"{where}.params[0]", f"DO_JUMP to item {int(target)}, "
                                  "which the mission does not have")
             left = jumps_left.setdefault(i, int(repeat))
+            if left == int(repeat) and left != 0:
+                out.took.append(f"DO_JUMP at {where}: back to item {int(target)}, "
+                                f"{'for ever' if left < 0 else f'{left} more times'}")
             if left < 0 and out.endless is None:  # repeat forever: fly the loop once, mark it
                 out.endless = label
                 jumps_left[i] = 0

@@ -1,0 +1,394 @@
+"""Issue 17: what a file shows is what is judged, nothing is lost on the way in.
+
+Each case the issue reports is reproduced first (they all said PASSED or "0 zones"), then
+generalised where a generator fits. Files are edited the way other tools edit them: a circle
+added in QGroundControl, a Point moved in QGIS, items appended to a mission.
+"""
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hybrid_planner as hp
+from hybrid_planner.audit import audit_track
+from hybrid_planner.cli import main
+from hybrid_planner.corners import fillets
+from hybrid_planner.frame import Origin, to_geodetic
+from hybrid_planner.scenario import parse_scenario
+
+from conftest import PAPER
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """The paper plan and its exports, made in-process."""
+    out = tmp_path_factory.mktemp("trust")
+    sc = hp.load_scenario(PAPER)
+    res = hp.plan(sc, seed=3)
+    assert res.final.audit.passed
+    nodes = res.final.nodes
+    files = {}
+    for fmt, name in (("qgc", "t.plan"), ("geojson", "t.geojson"), ("kml", "t.kml")):
+        files[fmt] = out / name
+        files[fmt].write_text(hp.export_track(fmt, sc, nodes))
+    return sc, nodes, files
+
+
+def audit(capsys, *args):
+    code = main(["audit", *map(str, args)])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def edited(tmp_path, source, change, name=None):
+    data = json.loads(source.read_text())
+    change(data)
+    p = tmp_path / (name or source.name)
+    p.write_text(json.dumps(data))
+    return p
+
+
+def latlon_of(sc, point):
+    lat, lon = to_geodetic(np.array([point]), Origin(*sc.geo.origin))
+    return float(lat[0]), float(lon[0])
+
+
+def test_exports_pass_as_written(exported, capsys):
+    _, _, files = exported
+    for f in files.values():
+        code, out, err = audit(capsys, f)
+        assert code == 0 and "audit PASSED" in out, (f, out, err)
+        assert "difference" not in out
+
+
+# --- what a file shows ---------------------------------------------------------------------------
+
+
+def test_a_circle_added_in_qgc_is_judged(exported, tmp_path, capsys):
+    sc, nodes, files = exported
+    lat, lon = latlon_of(sc, (nodes[6] + nodes[7]) / 2)  # across a leg of the track
+
+    def add(d):
+        d["geoFence"]["circles"].append({"circle": {"center": [lat, lon], "radius": 3000.0},
+                                         "inclusion": False, "version": 1})
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], add))
+    assert code == 1 and "audit FAILED" in out
+    assert "difference: Circle 9" in out and "shown: Circle 9" in out
+
+
+def test_a_circle_near_the_track_keeps_the_margin(exported, tmp_path, capsys):
+    # Outside the track by less than the margin (1 km): judged as importing it would plan it.
+    sc, nodes, files = exported
+    p, q = nodes[6], nodes[7]
+    normal = np.array([-(q - p)[1], (q - p)[0]]) / np.linalg.norm(q - p)
+    lat, lon = latlon_of(sc, (p + q) / 2 + normal * 1.5)
+
+    def add(d):
+        d["geoFence"]["circles"].append({"circle": {"center": [lat, lon], "radius": 1000.0},
+                                         "inclusion": False, "version": 1})
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], add))
+    assert code == 1 and "shown: Circle 9" in out
+
+
+def test_a_fence_deleted_in_qgc_is_named_and_still_judged(exported, tmp_path, capsys):
+    _, _, files = exported
+
+    def drop(d):
+        del d["geoFence"]["circles"][0]
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], drop))
+    assert code == 0 and "no longer shows" in out
+
+
+def test_a_narrower_inclusion_fence_is_judged_alone(exported, tmp_path, capsys):
+    # A fence drawn round the first half of the route: the track leaves it.
+    sc, nodes, files = exported
+    ring = [latlon_of(sc, p) for p in ([0, 0], [600, 0], [600, 600], [0, 600])]
+
+    def add(d):
+        d["geoFence"]["polygons"].append({"polygon": [list(v) for v in ring], "inclusion": True,
+                                          "version": 1})
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], add))
+    assert code == 1 and "shown geofences" in out
+
+
+def test_a_waypoint_point_moved_in_qgis_fails_naming_it(exported, tmp_path, capsys):
+    sc, nodes, files = exported
+    lat, lon = latlon_of(sc, nodes[5] + [0.0, 3.0])
+
+    def move(d):
+        for f in d["features"]:
+            if f["properties"].get("kind") == "waypoint" and f["properties"]["index"] == 5:
+                f["geometry"]["coordinates"] = [lon, lat]
+    code, out, _ = audit(capsys, edited(tmp_path, files["geojson"], move))
+    assert code == 1 and "shown_waypoints" in out and "WP5" in out
+
+
+def test_a_kml_waypoint_moved_fails(exported, tmp_path, capsys):
+    sc, nodes, files = exported
+    text = files["kml"].read_text()
+    lat, lon = to_geodetic(np.array([nodes[4]]), Origin(*sc.geo.origin))
+    old = f"{round(float(lon[0]), 9)},{round(float(lat[0]), 9)},100"
+    assert text.count(old) == 2  # the track's vertex and WP4
+    cut = text.index("<name>WP4</name>")
+    text = text[:cut] + text[cut:].replace(old, f"{lon[0] + 0.05},{lat[0]},100", 1)
+    p = tmp_path / "moved.kml"
+    p.write_text(text)
+    code, out, _ = audit(capsys, p)
+    assert code == 1 and "WP4" in out
+
+
+# --- the path the vehicle flies -----------------------------------------------------------------
+
+
+def _item(cmd, params):
+    return {"type": "SimpleItem", "autoContinue": True, "command": cmd, "frame": 3,
+            "params": params, "doJumpId": 99}
+
+
+def test_a_mission_cut_short_fails(exported, tmp_path, capsys):
+    _, _, files = exported
+
+    def cut(d):
+        d["mission"]["items"] = d["mission"]["items"][:2]
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], cut))
+    assert code == 1 and "goal" in out
+
+
+def test_rtl_after_the_goal_flies_back_through_the_threats(exported, tmp_path, capsys):
+    _, _, files = exported
+
+    def rtl(d):
+        d["mission"]["items"].append(_item(20, [0, 0, 0, 0, 0, 0, 0]))
+    code, out, err = audit(capsys, edited(tmp_path, files["qgc"], rtl))
+    assert code == 1 and "clearance" in out and "RETURN_TO_LAUNCH" in err
+
+
+def test_do_jump_after_the_goal_flies_the_loop_again(exported, tmp_path, capsys):
+    # Jumping from T back to item 1 flies T -> WP1, straight across the threats.
+    _, _, files = exported
+
+    def jump(d):
+        d["mission"]["items"].append(_item(177, [1, 2, 0, 0, 0, 0, 0]))
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], jump))
+    assert code == 1
+
+
+def test_passive_items_are_kept_out_of_the_path(exported, tmp_path, capsys):
+    _, _, files = exported
+
+    def camera(d):
+        items = d["mission"]["items"]
+        items.insert(1, _item(178, [1, 20, -1, 0, 0, 0, 0]))      # DO_CHANGE_SPEED
+        items.insert(3, _item(206, [25, 0, 1, 0, 0, 0, 0]))       # DO_SET_CAM_TRIGG_DIST
+    code, out, err = audit(capsys, edited(tmp_path, files["qgc"], camera))
+    assert code == 0 and "DO_CHANGE_SPEED" in err
+
+
+@pytest.mark.parametrize("item, words", [
+    (_item(192, [0, 0, 0, 0, 47.0, 8.0, 100]), "MAV_CMD 192"),  # DO_REPOSITION moves it
+    (_item(82, [0, 0, 0, 0, 47.0, 8.0, 100]), "SPLINE_WAYPOINT"),
+    ({"type": "ComplexItem", "complexItemType": "survey"}, "survey"),
+])
+def test_items_that_cannot_be_interpreted_are_refused(exported, tmp_path, capsys, item, words):
+    _, _, files = exported
+
+    def add(d):
+        d["mission"]["items"].insert(3, item)
+    code, out, err = audit(capsys, edited(tmp_path, files["qgc"], add))
+    assert code == 2 and "mission.items[3]" in err and words in err
+    assert err.count("\n") == 1
+
+
+def test_a_loiter_circle_is_judged_as_a_disc(exported, tmp_path, capsys):
+    # A loiter at T whose 2 km circle reaches into nothing passes; one round a waypoint next
+    # to a threat, with a radius beyond the clearance, fails.
+    sc, nodes, files = exported
+    t = sc.threats[0]
+    k = int(np.argmin([math.dist(n, t.center) - t.radius for n in nodes]))
+    gap = math.dist(nodes[k], t.center) - t.radius
+
+    def loiter(d):
+        it = d["mission"]["items"][k - 1]
+        it["command"] = 19  # LOITER_TIME
+        it["params"][2] = (gap + 0.5) * 1000.0
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], loiter))
+    assert code == 1 and "loiter_clearance" in out
+
+
+# --- fillets and the API ------------------------------------------------------------------------
+
+
+def test_fillets_are_checked_against_zones():
+    # A 90 deg corner at (50, 0) with a zone the fillet (radius 5 km about (45, 5)) sweeps
+    # through: the straight legs clear it by 0.6 and 1.5 km.
+    zone = [[47.0, 0.6], [48.5, 0.6], [48.5, 1.6], [47.0, 1.6]]
+    sc = parse_scenario({"name": "f", "start": [0.0, 0.0], "goal": [50.0, 50.0],
+                         "bounds": [[-10, -10], [60, 60]], "threats": [],
+                         "zones": [{"name": "Z", "polygon": zone}],
+                         "constraints": {"min_segment_length": 1.0, "max_turn_angle_deg": 95.0,
+                                         "max_track_length": 200.0, "clearance_margin": 0.1},
+                         "vehicle": {"min_turn_radius": 5.0}}, "f")
+    nodes = np.array([[0.0, 0.0], [50.0, 0.0], [50.0, 50.0]])
+    a = audit_track(sc, nodes)
+    assert a.passed and not a.flyable
+    bad = [c for c in a.failures() if c.constraint == "fillet_clearance"]
+    assert bad and "Z" in bad[0].item
+    # Independent: sampled arc points inside the zone, by shapely.
+    arc = fillets(nodes, 5.0)[0].points(np.radians(0.1))
+    assert shapely.Polygon(zone).contains(shapely.points(arc)).any()
+
+
+def test_audit_tolerance_is_validated():
+    sc = hp.load_scenario()
+    straight = np.linspace(sc.start, sc.goal, 21)
+    for bad in (math.inf, math.nan, -1.0, 1.0):
+        with pytest.raises(ValueError):
+            audit_track(sc, straight, tolerance=bad)
+    with pytest.raises(TypeError):
+        audit_track(sc, straight, tolerance="1e-6")
+    with pytest.raises(TypeError):
+        audit_track("paper", straight)
+    # numpy scalars and lists are numbers and sequences
+    assert not audit_track(sc, straight.tolist(), tolerance=np.float64(1e-6)).passed
+
+
+def test_a_track_that_does_not_reach_the_goal_fails():
+    sc = hp.load_scenario()
+    res_nodes = np.array([sc.start, [5.0, 500.0]])
+    a = audit_track(sc, res_nodes)
+    assert any(c.constraint == "goal" and not c.passed for c in a.checks)
+
+
+# --- nothing lost on the way in -----------------------------------------------------------------
+
+
+def _plan_with_fence(fence, items=None):
+    return {"fileType": "Plan", "version": 1,
+            "mission": {"version": 2, "plannedHomePosition": [47.30, 8.50, 400],
+                        "items": items or [_item(16, [0, 0, 0, None, 47.40, 8.70, 100])]},
+            "geoFence": fence, "rallyPoints": {"version": 2, "points": []}}
+
+
+def test_qgc_version_1_fence_is_read_as_an_inclusion_fence(tmp_path, capsys):
+    poly = [[47.25, 8.45], [47.25, 8.75], [47.45, 8.75], [47.45, 8.45]]
+    p = tmp_path / "v1.plan"
+    p.write_text(json.dumps(_plan_with_fence({"version": 1, "polygon": poly})))
+    code = main(["import", str(p), "--out", str(tmp_path / "s.toml")])
+    out = capsys.readouterr()
+    assert code == 0 and "1 geofences" in out.out and "version-1" in out.out
+    sc = hp.load_scenario(tmp_path / "s.toml")
+    assert len(sc.fences) == 1
+
+
+def test_qgc_older_items_with_coordinate_are_read(tmp_path, capsys):
+    items = [{"type": "missionItem", "command": 16, "coordinate": [47.35, 8.6, 100],
+              "param1": 0, "param2": 0, "param3": 0, "param4": 0, "frame": 3},
+             {"type": "missionItem", "command": 16, "coordinate": [47.40, 8.70, 100],
+              "param1": 0, "param2": 0, "param3": 0, "param4": 0, "frame": 3}]
+    data = _plan_with_fence({"version": 2, "polygons": [], "circles": []}, items)
+    data["mission"]["plannedHomePosition"] = {"coordinate": [47.30, 8.50, 400]}
+    p = tmp_path / "old.plan"
+    p.write_text(json.dumps(data))
+    sc = hp.load_scenario(p)
+    lat, lon = to_geodetic(np.array([sc.goal]), Origin(*sc.geo.origin))
+    assert lat[0] == pytest.approx(47.40, abs=1e-9) and lon[0] == pytest.approx(8.70, abs=1e-9)
+
+
+KML_ZONE = """<?xml version="1.0"?>
+<kml{ns}><Document><Placemark><name>
+   Restricted
+   area R-1 </name><Polygon><outerBoundaryIs><LinearRing><coordinates>
+ 8.55,47.32,0 8.65,47.32,0 8.65,47.38,0 8.55,47.38,0 8.55,47.32,0
+</coordinates></LinearRing></outerBoundaryIs></Polygon></Placemark>{extra}</Document></kml>
+"""
+
+
+@pytest.mark.parametrize("ns", ['', ' xmlns="http://www.opengis.net/kml/2.2"',
+                                ' xmlns="http://earth.google.com/kml/2.0"',
+                                ' xmlns="http://earth.google.com/kml/2.1"',
+                                ' xmlns="http://earth.google.com/kml/2.2"'])
+def test_kml_in_every_namespace_is_read(tmp_path, ns):
+    p = tmp_path / "z.kml"
+    p.write_text(KML_ZONE.format(ns=ns, extra=""))
+    from hybrid_planner.geofiles import read_airspace
+
+    sc = read_airspace(p, start=(47.30, 8.50), goal=(47.40, 8.70))
+    assert len(sc.zones) == 1 and sc.zones[0].name == "Restricted area R-1"
+
+
+def test_kml_network_link_is_refused(tmp_path, capsys):
+    p = tmp_path / "z.kml"
+    p.write_text(KML_ZONE.format(ns="", extra="<NetworkLink><Link><href>http://x/zones.kml"
+                                 "</href></Link></NetworkLink>"))
+    code = main(["import", str(p), "--out", str(tmp_path / "s.toml"), "--start", "47.30,8.50",
+                 "--goal", "47.40,8.70"])
+    err = capsys.readouterr().err
+    assert code == 2 and "not fetched" in err and not (tmp_path / "s.toml").exists()
+
+
+def test_own_geojson_export_reimports_with_its_scenario(exported, tmp_path):
+    sc, _, files = exported
+    again = hp.load_scenario(files["geojson"])
+    assert again.constraints.clearance_margin == sc.constraints.clearance_margin == 1.0
+    assert again.content_hash() == sc.content_hash()
+
+
+def test_a_zone_added_to_an_export_survives_reimport(exported, tmp_path):
+    sc, nodes, files = exported
+    lat, lon = latlon_of(sc, (nodes[6] + nodes[7]) / 2)
+
+    def add(d):
+        d["features"].append({"type": "Feature", "properties": {"name": "New", "radius": 2000.0},
+                              "geometry": {"type": "Point", "coordinates": [lon, lat]}})
+    again = hp.load_scenario(edited(tmp_path, files["geojson"], add))
+    assert [z.name for z in again.zones] == ["shown: New"]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-179.99, 179.99), st.floats(-85.0, 85.0), st.floats(0.05, 0.5))
+def test_the_frame_sits_on_the_airspace_anywhere(lon0, lat0, span):
+    # Across the antimeridian or near a pole: S->T in the local frame is the geodesic length.
+    from pyproj import Geod
+
+    from hybrid_planner.formats.common import GeoFile
+    from hybrid_planner.geofiles import _scenario
+
+    lon1 = (lon0 + span + 180.0) % 360.0 - 180.0
+    air = GeoFile("g", "qgc", start=(lat0, lon0), goal=(lat0 + span / 4, lon1))
+    sc = _scenario(air, None, None, "g")
+    geodesic = Geod(ellps="WGS84").inv(lon0, lat0, lon1, lat0 + span / 4)[2] / 1000.0
+    assert math.dist(sc.start, sc.goal) == pytest.approx(geodesic, rel=1e-6)
+
+
+def test_excel_csv_with_bom_and_crlf(tmp_path, capsys):
+    sc = hp.load_scenario()
+    p = tmp_path / "t.csv"
+    rows = "\r\n".join(f"{x},{y}" for x, y in np.linspace(sc.start, sc.goal, 5))
+    p.write_bytes(("\ufeffx,y\r\n" + rows + "\r\n").encode("utf-8"))
+    code, out, err = audit(capsys, p, "--scenario", PAPER)
+    assert code == 1 and "audit FAILED" in out  # read (the straight line crosses threats)
+
+
+def test_output_equal_to_input_is_refused(exported, capsys, tmp_path):
+    _, _, files = exported
+    before = files["qgc"].read_text()
+    code = main(["export", str(files["qgc"]), "--format", "qgc", "--out", str(files["qgc"])])
+    assert code == 2 and "is the input" in capsys.readouterr().err
+    assert files["qgc"].read_text() == before
+
+
+@pytest.mark.parametrize("text, words", [("[" * 100000 + "]" * 100000, "nested"),
+                                          ('{"fileType": "Plan", "x": NaN}', "NaN"),
+                                          ('{"fileType": "Plan", "x": Infinity}', "Infinity")])
+def test_hostile_json_is_one_line_exit_2(tmp_path, capsys, text, words):
+    p = tmp_path / "h.plan"
+    p.write_text(text)
+    code = main(["audit", str(p)])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and err.count("\n") == 1
