@@ -214,10 +214,14 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
+    from .geometry.simplify import simplified
     from .track import make_encoding
 
     t0 = time.perf_counter()
-    model = CostModel.from_scenario(scenario)
+    # The stages plan round outer simplifications of large polygons; audits judge the
+    # scenario as given, the bound an inner simplification (geometry/simplify.py).
+    work = simplified(scenario, "plan")
+    model = CostModel.from_scenario(work)
     search_settings = settings.search or settings_for(scenario)
     settings = replace(settings, search=search_settings,
                        candidates=settings.candidates or scenario.planner.candidates)
@@ -225,13 +229,13 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     warm = [np.asarray(t, float) if len(t) == n + 1 else resample(np.asarray(t, float), n)
             for t in initial_tracks]
     if settings.global_search == "none":
-        search = _no_search(scenario, model, warm)
+        search = _no_search(work, model, warm)
         status = Status.OPTIMAL if search.feasible else Status.INFEASIBLE
         coarse = _stage("coarse", scenario, model, search.nodes, 0.0, status,
                         "no search: the best initial track" if warm else
                         "no search: the straight line S-T")
     else:
-        search = run_search(scenario, settings.algorithm, seed, search_settings)
+        search = run_search(work, settings.algorithm, seed, search_settings)
         status = Status.OPTIMAL if search.feasible else Status.INFEASIBLE
         coarse = _stage("coarse", scenario, model, search.nodes, search.seconds, status,
                         f"{search.algorithm}: {search.generations} generations"
@@ -248,11 +252,11 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     from .registry import REFINE_STAGES
 
     t_bound = time.perf_counter()
-    bound = lower_bound(scenario)
+    bound = lower_bound(simplified(scenario, "bound"))
     bound_seconds = time.perf_counter() - t_bound
-    problem = RefineProblem.from_scenario(scenario, solvers)
+    problem = RefineProblem.from_scenario(work, solvers)
     k = settings.candidates
-    encoding = make_encoding(scenario)
+    encoding = make_encoding(work)
     points = model.signature_points
 
     def signature(nodes: np.ndarray) -> tuple[int, ...]:

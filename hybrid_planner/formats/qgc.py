@@ -192,10 +192,17 @@ def _params(item: dict, source: str, where: str) -> list:
     return params
 
 
-def _position(params: list, source: str, where: str) -> tuple[float, float] | None:
-    """The item's lat/lon, or None where QGC writes none (0, 0 or null: 'here')."""
+#: Items that may leave their position out (0, 0 or null): they act where the vehicle is.
+HERE_ALLOWED = frozenset({TAKEOFF, VTOL_TAKEOFF, LAND, VTOL_LAND, LOITER_UNLIM, LOITER_TURNS,
+                          LOITER_TIME, LOITER_TO_ALT, DO_SET_HOME})
+
+
+def _position(params: list, source: str, where: str, cmd: int = TAKEOFF
+              ) -> tuple[float, float] | None:
+    """The item's lat/lon, or None where QGC writes none (0, 0 or null: 'here') for an item
+    that may act where the vehicle is; a waypoint must have one."""
     lat, lon = params[4], params[5]
-    if lat is None or lon is None or (lat == 0 and lon == 0):
+    if cmd in HERE_ALLOWED and (lat is None or lon is None or (lat == 0 and lon == 0)):
         return None
     return latlon([lat, lon], source, f"{where}.params[4:6]")
 
@@ -236,7 +243,7 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
         name = COMMAND_NAMES.get(cmd, PASSIVE.get(cmd, str(cmd)))
         label = f"{where} ({name})"
         if cmd in FLY_TO:
-            pos = _position(params, source, where)
+            pos = _position(params, source, where, cmd)
             loiter = 0.0
             if cmd in LOITER_RADIUS_PARAM:
                 r = params[LOITER_RADIUS_PARAM[cmd]]
@@ -290,7 +297,7 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
             if params[0] == 1:  # "use current position"
                 rtl_home = (path[-1].lat, path[-1].lon)
             else:
-                pos = _position(params, source, where)
+                pos = _position(params, source, where, cmd)
                 if pos is not None:
                     rtl_home = pos
         elif cmd in PASSIVE:
@@ -331,7 +338,7 @@ def _last_position(items: list, source: str) -> tuple[float, float] | None:
         cmd = item.get("command")
         if cmd in FLY_TO:
             pos = _position(_params(item, source, f"mission.items[{i}]"), source,
-                            f"mission.items[{i}]")
+                            f"mission.items[{i}]", cmd)
             goal = pos or goal
     return goal
 
