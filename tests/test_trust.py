@@ -392,3 +392,69 @@ def test_hostile_json_is_one_line_exit_2(tmp_path, capsys, text, words):
     code = main(["audit", str(p)])
     err = capsys.readouterr().err
     assert code == 2 and words in err and err.count("\n") == 1
+
+
+# --- real polygon sizes --------------------------------------------------------------------------
+
+
+def _star(n, seed, wobble):
+    rng = np.random.default_rng(seed)
+    a = np.sort(rng.uniform(0, 2 * np.pi, n))
+    r = 20 * (1 + wobble * np.sin(rng.integers(2, 9) * a) * np.cos(rng.integers(1, 5) * a))
+    return [(50 + float(x), float(y)) for x, y in zip(r * np.cos(a), r * np.sin(a))]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(65, 3000), st.integers(0, 10**6), st.floats(0.0, 0.4), st.booleans(),
+       st.floats(0.0, 2.0))
+def test_simplified_polygons_hold_or_sit_inside_the_original(n, seed, wobble, inclusion, margin):
+    from hybrid_planner.geometry.simplify import simplified
+    from hybrid_planner.scenario import Scenario, Zone
+
+    poly = _star(n, seed, wobble)
+    if not shapely.Polygon(poly).is_valid:
+        return
+    sc = Scenario(name="s", start=(-30.0, 0.0), goal=(130.0, 0.0),
+                  bounds=((-40.0, -80.0), (140.0, 80.0)), threats=(),
+                  zones=(Zone("Z", polygon=tuple(poly), inclusion=inclusion),))
+    sc = __import__("dataclasses").replace(sc, constraints=__import__("dataclasses").replace(
+        sc.constraints, clearance_margin=margin))
+    original = shapely.Polygon(poly)
+    for side in ("plan", "bound"):
+        q = simplified(sc, side).zones[0]
+        shape = shapely.Polygon(q.polygon)
+        assert shape.is_valid and len(q.polygon) <= n
+        grows = (side == "plan") != inclusion
+        # Containment, to rounding of the coordinates (1e-9 km).
+        if grows:
+            assert shape.buffer(1e-9).covers(original)
+        else:
+            assert original.buffer(1e-9).covers(shape)
+            # and within the offset plus the simplification (0.6 of it) of it, the offset
+            # being at most 0.1 of the margin (2e-3 of the size with no margin)
+            eps = 0.1 * margin if margin > 0 else 2e-3 * math.sqrt(original.area)
+            assert original.buffer(1.6 * eps + 1e-9).covers(shape)
+
+
+def test_a_2000_vertex_zone_plans_and_certifies():
+    a = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    poly = [[50 + 20 * float(np.cos(t)), 2 + 20 * float(np.sin(t))] for t in a]
+    sc = parse_scenario({"name": "c2000", "start": [0.0, 0.0], "goal": [100.0, 0.0],
+                         "bounds": [[-20, -60], [120, 60]], "threats": [],
+                         "zones": [{"name": "big", "polygon": poly}],
+                         "constraints": {"min_segment_length": 1.0, "max_turn_angle_deg": 60.0,
+                                         "max_track_length": 400.0, "clearance_margin": 1.0},
+                         "planner": {"segments": 20}}, "c2000")
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed  # judged on the 2,000-gon itself
+    assert res.lower_bound.cost <= res.final.cost and 0 <= res.gap < 0.01
+    # Against the analytic optimum round a disc of radius 21 (the 2,000-gon's circumcircle
+    # grown by the margin): tangents from S and T and the arc between them.
+    r, c = 21.0, np.array([50.0, 2.0])
+    length = 0.0
+    angles = []
+    for p in (np.array([0.0, 0.0]), np.array([100.0, 0.0])):
+        d = np.linalg.norm(p - c)
+        length += math.sqrt(d * d - r * r)
+        angles.append(math.acos(r / d) + math.atan2(*(p - c)[::-1]))
+    assert res.final.audit.track_length <= 1.001 * (length + r * 3.2)  # loose: the arc spans < 3.2 rad
