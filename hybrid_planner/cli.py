@@ -246,9 +246,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     write_plan_report(result, args.out)
     final = result.final
     gap = f"{result.gap:.3%}" if result.gap is not None else "n/a"
-    print(f"{scenario.name}: refined J = {final.cost:,.1f}  status {final.status.value}  "
-          f"audit {'passed' if final.audit.passed else 'FAILED'}  certified gap {gap}  "
-          f"({result.seconds:.2f} s)")
+    speed = scenario.vehicle.cruise_speed
+    length = final.audit.track_length
+    flight = (f"{length / (speed * 3.6):.2f} h at {speed:g} m/s" if speed
+              else "flight time n/a (no cruise speed)")
+    print(f"{scenario.name}: {length:,.1f} km, {flight}, J = {final.cost:,.1f}  status "
+          f"{final.status.value}  audit {'passed' if final.audit.passed else 'FAILED'}  "
+          f"certified gap {gap}  ({result.seconds:.2f} s)")
     print(f"wrote {Path(args.out) / 'report.html'}, report.md, result.json")
     # Scripts can tell: 1 when no stage gives a track that passes the audit (report written).
     return 0 if final.audit.flyable else 1

@@ -90,9 +90,10 @@ def read_airspace(path: str | Path, start: tuple[float, float] | None = None,
     if air.path is not None and len(air.path) > 2 and air.kind != "qgc":
         air.ignored.append(f"the track's {len(air.path) - 2} intermediate positions (a track, "
                            "not airspace)")
+    scenario = _scenario(air, margin, segments, name or p.stem)
     if report:
         report(air.summary())
-    return _scenario(air, margin, segments, name or p.stem)
+    return scenario
 
 
 def _carried_scenario(air):
@@ -170,6 +171,11 @@ def _scenario(air, margin: float | None, segments: int | None, name: str):
                             "clearance_margin": margin},
             "planner": {"segments": DEFAULT_SEGMENTS if segments is None else segments},
             "geo": {"origin": [origin.lat, origin.lon, origin.alt]}}
+    cruise = (air.mission or {}).get("cruiseSpeed")
+    if isinstance(cruise, (int, float)) and not isinstance(cruise, bool) and math.isfinite(cruise) \
+            and cruise > 0:  # the plan's own cruise speed, for flight times and the export
+        data["vehicle"] = {"cruise_speed": float(cruise)}
+        air.took.append(f"cruiseSpeed {cruise:g} m/s")
     return parse_scenario(data, air.source)
 
 

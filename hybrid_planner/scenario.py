@@ -292,12 +292,22 @@ def control_character(text: str, allow: str = "") -> str | None:
     for ch in text:
         if ch in allow:
             continue
-        if unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") or ch in _BIDI_CONTROLS:
+        if unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") or ch in _BIDI_CONTROLS \
+                or _noncharacter(ch):
             return ch
     return None
 
 
-_BIDI_CONTROLS = frozenset("\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
+#: Every bidirectional control (the marks, embeddings, overrides and isolates, and the Arabic
+#: letter mark): each can make a name read otherwise than it is.
+_BIDI_CONTROLS = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067"
+                           "\u2068\u2069")
+
+
+def _noncharacter(ch: str) -> bool:
+    """Unicode's 66 non-characters (U+FDD0..U+FDEF and the last two of every plane)."""
+    cp = ord(ch)
+    return 0xFDD0 <= cp <= 0xFDEF or (cp & 0xFFFE) == 0xFFFE
 
 
 def _point(r: _Reader, key: str) -> tuple[float, float]:

@@ -458,3 +458,21 @@ def test_a_2000_vertex_zone_plans_and_certifies():
         length += math.sqrt(d * d - r * r)
         angles.append(math.acos(r / d) + math.atan2(*(p - c)[::-1]))
     assert res.final.audit.track_length <= 1.001 * (length + r * 3.2)  # loose: the arc spans < 3.2 rad
+
+
+@pytest.mark.parametrize("ch", ["\ufffe", "\uffff", "\ufdd0", "\U0001fffe", "\u061c", "\u202e",
+                                "\u2066", "\u200f"])
+def test_non_characters_and_every_bidi_control_are_refused_alike(ch):
+    with pytest.raises(hp.InputError, match="control character"):
+        parse_scenario({"name": f"a{ch}b", "start": [0, 0], "goal": [10, 0],
+                        "bounds": [[-1, -1], [11, 1]], "threats": []}, "t")
+
+
+def test_import_takes_the_plans_cruise_speed(tmp_path, capsys):
+    data = _plan_with_fence({"version": 2, "polygons": [], "circles": []})
+    data["mission"]["cruiseSpeed"] = 22
+    p = tmp_path / "c.plan"
+    p.write_text(json.dumps(data))
+    assert main(["import", str(p), "--out", str(tmp_path / "s.toml")]) == 0
+    assert "cruiseSpeed 22 m/s" in capsys.readouterr().out
+    assert hp.load_scenario(tmp_path / "s.toml").vehicle.cruise_speed == 22.0
