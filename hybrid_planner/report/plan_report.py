@@ -52,7 +52,7 @@ def build(result) -> Document:
     r = sc.vehicle.min_turn_radius
     if r > 0:
         doc.add(Para(f"Corners at the vehicle's turn radius {r:g} km: " + (
-            "every fillet fits its segments and clears every threat by the margin."
+            "every fillet fits its segments and clears every threat, zone and fence by the margin."
             if final.audit.flyable else
             "**not all flyable** (see corner_fit / fillet_clearance below)."),
             "ok" if final.audit.flyable else "bad"))
