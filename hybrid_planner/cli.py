@@ -209,6 +209,45 @@ def main(argv: list[str] | None = None) -> int:
 QUICK_EXIT = frozenset({"plan", "audit", "export", "import", "replan", "generate", "compare"})
 
 
+class _ReaderMayLeave:
+    """stdout for a reader that may leave early (`plan ... | head`): once the pipe is closed,
+    further output is dropped, so the command finishes its work and keeps its own exit
+    status instead of failing on a message nobody reads."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+        self._gone = False
+
+    def write(self, text: str) -> int:
+        if not self._gone:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._gone = True
+                self._silence()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._gone = True
+                self._silence()
+
+    def _silence(self) -> None:
+        # Python flushes the original stream again at exit: point it at /dev/null.
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def run() -> None:
     """The console script: `main`, then, for most commands, a quick exit.
 
@@ -217,6 +256,7 @@ def run() -> None:
     and renamed into place, so only the standard streams need flushing.
     """
     argv = sys.argv[1:]
+    sys.stdout = _ReaderMayLeave(sys.stdout)
     code = main(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     if command not in QUICK_EXIT:

@@ -476,3 +476,19 @@ def test_import_takes_the_plans_cruise_speed(tmp_path, capsys):
     assert main(["import", str(p), "--out", str(tmp_path / "s.toml")]) == 0
     assert "cruiseSpeed 22 m/s" in capsys.readouterr().out
     assert hp.load_scenario(tmp_path / "s.toml").vehicle.cruise_speed == 22.0
+
+
+def test_a_closed_pipe_keeps_the_commands_exit_status(exported):
+    # `audit FILE | head`: the reader is gone before the audit prints (its end of the pipe is
+    # closed at once, while the command is still starting); the audit's own status (0 for a
+    # passing export) must come back, not an error.
+    import subprocess
+    import sys
+
+    _, _, files = exported
+    p = subprocess.Popen([sys.executable, "-m", "hybrid_planner", "audit", str(files["qgc"])],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 0, err
+    assert "error" not in err
