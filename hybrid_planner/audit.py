@@ -20,6 +20,9 @@ from .tolerance import REPEATED_NODE_KM, TOLERANCE
 ORDER = ("start", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
          "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
          "bounds", "corner_fit", "fillet_clearance")
+#: Checks of the distance to threats and zones (the others are the paper's flight checks, the
+#: corner fit, and what a file itself shows).
+CLEARANCES = frozenset({"clearance", "loiter_clearance", "fillet_clearance"})
 #: The loosest tolerance a caller may ask for (km, or radians for turns): beyond it a verdict
 #: would say PASSED for tracks that visibly break their limits.
 MAX_TOLERANCE = 1e-3
@@ -72,16 +75,18 @@ class Audit:
         checks = list(self.checks) + list(extra)
         for label, other in others:
             for c in other.checks:
-                if c.constraint in ("clearance", "loiter_clearance", "fillet_clearance"):
+                if c.constraint in CLEARANCES:
                     checks.append(Check(c.constraint, f"{c.item} ({label})" if label else c.item,
                                         c.value, c.limit, c.margin, c.passed))
         bad = [c for c in checks[len(self.checks):] if not c.passed]
-        flyable_bad = [c for c in bad if c.constraint != "fillet_clearance"]
+        # As in audit_track: fillets count for flyable only, clearances not for flight_ok.
+        passed_bad = [c for c in bad if c.constraint != "fillet_clearance"]
+        flight_bad = [c for c in passed_bad if c.constraint not in CLEARANCES]
         checks.sort(key=lambda ch: (ch.passed, ORDER.index(ch.constraint), ch.margin))
         return Audit(checks=tuple(checks), min_segment_length=self.min_segment_length,
                      max_turn_angle_deg=self.max_turn_angle_deg, track_length=self.track_length,
-                     min_clearance=self.min_clearance, flight_ok=self.flight_ok and not flyable_bad,
-                     passed=self.passed and not flyable_bad, flyable=self.flyable and not bad,
+                     min_clearance=self.min_clearance, flight_ok=self.flight_ok and not flight_bad,
+                     passed=self.passed and not passed_bad, flyable=self.flyable and not bad,
                      blind_crossings=self.blind_crossings)
 
     def to_dict(self) -> dict:

@@ -34,10 +34,9 @@ class Judged:
     """One scenario a track is judged against, and how its checks are labelled."""
 
     label: str
+    """Empty for the first (the carried scenario with the uncovered shapes): every check of
+    it counts; of the others only the clearance checks (`Audit.combined`)."""
     scenario: Scenario
-    flight: bool
-    """True: every check counts; False: only the clearance checks (the same track's turns and
-    lengths are judged once, against the carried scenario)."""
 
 
 def shown_zones(scenario: Scenario, air) -> list[Zone]:
@@ -167,21 +166,20 @@ def judged(scenario: Scenario, air) -> tuple[list[Judged], list[str]]:
     """The scenarios a file's track is judged against, and the differences in words."""
     shown = shown_zones(scenario, air)
     if not shown:
-        return [Judged("", scenario, True)], _not_shown(scenario, shown) if air.shapes else []
+        return [Judged("", scenario)], []
     covered, uncovered, fences_hold, words = split(scenario, shown)
     c = scenario.constraints
-    out = [Judged("", dataclasses.replace(scenario, zones=scenario.zones + tuple(uncovered)),
-                  True)]
+    out = [Judged("", dataclasses.replace(scenario, zones=scenario.zones + tuple(uncovered)))]
     if covered:
         out.append(Judged("as shown, no margin", dataclasses.replace(
             scenario, threats=(), zones=tuple(covered),
-            constraints=dataclasses.replace(c, clearance_margin=0.0)), False))
+            constraints=dataclasses.replace(c, clearance_margin=0.0))))
     fences = tuple(z for z in shown if z.inclusion)
     if fences:
         margin = 0.0 if fences_hold else c.clearance_margin
         out.append(Judged("shown geofences", dataclasses.replace(
             scenario, threats=(), zones=fences,
-            constraints=dataclasses.replace(c, clearance_margin=margin)), False))
+            constraints=dataclasses.replace(c, clearance_margin=margin))))
     return out, words
 
 

@@ -206,19 +206,36 @@ def test_items_that_cannot_be_interpreted_are_refused(exported, tmp_path, capsys
 
 
 def test_a_loiter_circle_is_judged_as_a_disc(exported, tmp_path, capsys):
-    # A loiter at T whose 2 km circle reaches into nothing passes; one round a waypoint next
-    # to a threat, with a radius beyond the clearance, fails.
+    # A loiter round the waypoint nearest a threat: a radius within its clearance less the
+    # margin passes, one beyond it fails.
     sc, nodes, files = exported
-    t = sc.threats[0]
-    k = int(np.argmin([math.dist(n, t.center) - t.radius for n in nodes]))
-    gap = math.dist(nodes[k], t.center) - t.radius
+    m = sc.constraints.clearance_margin
+    gaps = [min(math.dist(n, t.center) - t.radius for t in sc.threats) for n in nodes[1:-1]]
+    k = 1 + int(np.argmax(gaps))  # the interior waypoint with the most room
+    gap = gaps[k - 1]
+    assert gap > m + 0.2
 
-    def loiter(d):
-        it = d["mission"]["items"][k - 1]
-        it["command"] = 19  # LOITER_TIME
-        it["params"][2] = (gap + 0.5) * 1000.0
-    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], loiter))
+    def loiter(radius_km):
+        def change(d):
+            it = d["mission"]["items"][k - 1]
+            it["command"] = 19  # LOITER_TIME
+            it["params"][2] = radius_km * 1000.0
+        return change
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], loiter(gap - m - 0.1)))
+    assert code == 0 and "loiter_clearance" in out
+    code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], loiter(gap - m + 0.1)))
     assert code == 1 and "loiter_clearance" in out
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda it: it.update(frame=1), "MAV_FRAME 1"),                      # local NED: metres
+    (lambda it: it.update(command=19, params=[0, 0, "500", 0] + it["params"][4:]), "loiter radius"),
+])
+def test_positions_that_are_not_lat_lon_are_refused(exported, tmp_path, capsys, change, words):
+    _, _, files = exported
+    code, out, err = audit(capsys, edited(tmp_path, files["qgc"],
+                                          lambda d: change(d["mission"]["items"][2])))
+    assert code == 2 and words in err and "mission.items[2]" in err
 
 
 # --- fillets and the API ------------------------------------------------------------------------
@@ -409,17 +426,15 @@ def _star(n, seed, wobble):
        st.floats(0.0, 2.0))
 def test_simplified_polygons_hold_or_sit_inside_the_original(n, seed, wobble, inclusion, margin):
     from hybrid_planner.geometry.simplify import simplified
-    from hybrid_planner.scenario import Scenario, Zone
+    from hybrid_planner.scenario import Constraints, Scenario, Zone
 
     poly = _star(n, seed, wobble)
-    if not shapely.Polygon(poly).is_valid:
-        return
+    original = shapely.Polygon(poly)
+    assert original.is_valid  # a star polygon (sorted angles, positive radii) is simple
     sc = Scenario(name="s", start=(-30.0, 0.0), goal=(130.0, 0.0),
                   bounds=((-40.0, -80.0), (140.0, 80.0)), threats=(),
-                  zones=(Zone("Z", polygon=tuple(poly), inclusion=inclusion),))
-    sc = __import__("dataclasses").replace(sc, constraints=__import__("dataclasses").replace(
-        sc.constraints, clearance_margin=margin))
-    original = shapely.Polygon(poly)
+                  zones=(Zone("Z", polygon=tuple(poly), inclusion=inclusion),),
+                  constraints=Constraints(clearance_margin=margin))
     for side in ("plan", "bound"):
         q = simplified(sc, side).zones[0]
         shape = shapely.Polygon(q.polygon)
@@ -448,16 +463,25 @@ def test_a_2000_vertex_zone_plans_and_certifies():
     res = hp.plan(sc, seed=1)
     assert res.final.audit.passed  # judged on the 2,000-gon itself
     assert res.lower_bound.cost <= res.final.cost and 0 <= res.gap < 0.01
-    # Against the analytic optimum round a disc of radius 21 (the 2,000-gon's circumcircle
-    # grown by the margin): tangents from S and T and the arc between them.
-    r, c = 21.0, np.array([50.0, 2.0])
-    length = 0.0
-    angles = []
-    for p in (np.array([0.0, 0.0]), np.array([100.0, 0.0])):
-        d = np.linalg.norm(p - c)
-        length += math.sqrt(d * d - r * r)
-        angles.append(math.acos(r / d) + math.atan2(*(p - c)[::-1]))
-    assert res.final.audit.track_length <= 1.001 * (length + r * 3.2)  # loose: the arc spans < 3.2 rad
+
+    def round_disc(r: float) -> float:
+        """Shortest S -> T round the disc of radius r about (50, 2), by hand: two tangents
+        and the arc between their points, below the disc (its centre lies above S-T)."""
+        c = np.array([50.0, 2.0])
+        total, turn = 0.0, math.pi - 2 * math.atan2(2.0, 50.0)  # S-c to T-c, through the bottom
+        for p in (np.array([0.0, 0.0]), np.array([100.0, 0.0])):
+            d = float(np.linalg.norm(p - c))
+            total += math.sqrt(d * d - r * r)
+            turn -= math.acos(r / d)
+        return total + r * turn
+
+    # The 2,000-gon lies between the discs of radius 20 cos(pi/2000) and 20; grown by the
+    # 1 km margin, every passing track is at least as long as the way round the inner disc,
+    # and the way round the outer one is passing: the refined track lies between, within the
+    # chords' cost of 20 segments.
+    inner, outer = round_disc(20 * math.cos(math.pi / 2000) + 1), round_disc(21.0)
+    assert inner - 1e-6 <= res.final.audit.track_length <= 1.002 * outer
+    assert res.lower_bound.length <= outer
 
 
 @pytest.mark.parametrize("ch", ["\ufffe", "\uffff", "\ufdd0", "\U0001fffe", "\u061c", "\u202e",

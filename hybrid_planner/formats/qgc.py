@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from .common import (META_KEY, GeoFile, Shape, Waypoint, count, flag, latlon, name_text,
-                     radius_m, rd, ring)
+                     number, radius_m, rd, ring)
 
 # MAV_CMD numbers (MAVLink common.xml).
 WAYPOINT, LOITER_UNLIM, LOITER_TURNS, LOITER_TIME, RTL, LAND, TAKEOFF = 16, 17, 18, 19, 20, 21, 22
@@ -60,6 +60,9 @@ PASSIVE = {178: "DO_CHANGE_SPEED", 181: "DO_SET_RELAY", 182: "DO_REPEAT_RELAY",
 #: A DO_JUMP may not unroll the path beyond this many waypoints.
 MAX_FLOWN = 20_000
 FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT = 0, 3
+#: MAV_FRAMEs whose x, y are latitude and longitude: global (AMSL, relative to home, above
+#: terrain) in their float and int forms. A local frame's x, y are metres, not degrees.
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 #: QGroundControl's own default cruise speed (m/s), used when the scenario names none.
 DEFAULT_CRUISE = 15
 
@@ -207,6 +210,13 @@ def _position(params: list, source: str, where: str, cmd: int = TAKEOFF
     return latlon([lat, lon], source, f"{where}.params[4:6]")
 
 
+def _global_frame(item: dict, source: str, where: str) -> None:
+    frame = item.get("frame", FRAME_GLOBAL_RELATIVE_ALT)
+    if frame not in GLOBAL_FRAMES:
+        raise InputError(source, f"{where}.frame", f"MAV_FRAME {frame!r} does not give latitude "
+                         "and longitude: only global frames (0, 3, 5, 6, 10, 11) are read")
+
+
 def _command(item: dict, source: str, where: str) -> int:
     cmd = item.get("command")
     if isinstance(cmd, bool) or not isinstance(cmd, int):
@@ -245,10 +255,14 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
         if cmd in FLY_TO:
             pos = _position(params, source, where, cmd)
             loiter = 0.0
+            _global_frame(item, source, where)
             if cmd in LOITER_RADIUS_PARAM:
-                r = params[LOITER_RADIUS_PARAM[cmd]]
-                loiter = abs(float(r)) if isinstance(r, (int, float)) and not isinstance(r, bool) \
-                    and math.isfinite(r) else 0.0
+                k = LOITER_RADIUS_PARAM[cmd]
+                r = params[k]
+                if r is not None and not number(r):
+                    raise InputError(source, f"{where}.params[{k}]", "a loiter radius must be a "
+                                     f"number of metres, got {r!r}")
+                loiter = abs(float(r)) if r is not None else 0.0
             if pos is not None:
                 path.append(Waypoint(pos[0], pos[1], label, loiter))
             elif loiter and len(path):

@@ -35,7 +35,7 @@ def read(text: str, source: str) -> GeoFile:
     if not rows:
         raise InputError(source, "line 2", "is missing: no home row")
     _, home = rows[0]
-    items = [{"type": "SimpleItem", "command": int(v[3]), "doJumpId": int(v[0]),
+    items = [{"type": "SimpleItem", "command": int(v[3]), "doJumpId": int(v[0]), "frame": int(v[2]),
               "params": [v[4], v[5], v[6], v[7], v[8], v[9], v[10]]} for _, v in rows[1:]]
     as_plan = {"fileType": "Plan",
                "mission": {"plannedHomePosition": [home[8], home[9], home[10]], "items": items}}
