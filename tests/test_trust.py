@@ -516,3 +516,76 @@ def test_a_closed_pipe_keeps_the_commands_exit_status(exported):
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 0, err
     assert "error" not in err
+
+
+# --- the lower bound against an independent visibility graph ------------------------------------
+
+
+def _visibility_length(S, T, region) -> float:
+    """Shortest S -> T path avoiding the interior of a polygonal region: Dijkstra over the
+    visibility graph of its vertices (shapely for the visibility, nothing of the bound's)."""
+    import heapq
+
+    shapely.prepare(region)
+    rings = [region] if region.geom_type == "Polygon" else list(region.geoms)
+    verts = [np.asarray(S, float), np.asarray(T, float)]
+    for poly in rings:
+        verts += list(np.asarray(poly.exterior.coords)[:-1])
+    pts = np.array(verts)
+    i, j = np.triu_indices(len(pts), 1)
+    lines = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
+    free = ~shapely.relate_pattern(lines, region, "T********")
+    graph: dict[int, list] = {}
+    for a, b in zip(i[free], j[free]):
+        w = float(np.linalg.norm(pts[a] - pts[b]))
+        graph.setdefault(a, []).append((b, w))
+        graph.setdefault(b, []).append((a, w))
+    dist, heap = {0: 0.0}, [(0.0, 0)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u == 1:
+            return d
+        if d > dist.get(u, math.inf):
+            continue
+        for v, w in graph.get(u, ()):
+            if d + w < dist.get(v, math.inf):
+                dist[v] = d + w
+                heapq.heappush(heap, (d + w, v))
+    return math.inf
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(3, 12), st.integers(0, 10**6), st.floats(0.0, 0.6), st.floats(0.05, 1.0),
+       st.booleans(), st.floats(-3.0, 3.0))
+def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, threat_on_vertex, dy):
+    """L* never exceeds the shortest path round a region that holds the grown obstacles
+    (circumscribed polygons), and is never far below the one round a region inside them. The
+    degenerate cases are drawn on purpose: a threat centred exactly on a zone vertex, tangents
+    along edges (regular polygons), S and T level with a vertex."""
+    from hybrid_planner.refine.bound import lower_bound
+    from hybrid_planner.scenario import Constraints, Scenario, Threat, Zone
+
+    poly = _star(n, seed, wobble) if n > 3 else [(40.0, -8.0), (60.0, -8.0), (50.0, 10.0)]
+    poly = [(x, y + dy) for x, y in poly]
+    P = shapely.Polygon(poly)
+    threats = ()
+    if threat_on_vertex:
+        threats = (Threat("on vertex", "radar", poly[0], 3.0, 1.0),)
+    sc = Scenario(name="b", start=(0.0, 0.0), goal=(100.0, 1.0), bounds=((-50, -80), (150, 80)),
+                  threats=threats, zones=(Zone("Z", polygon=tuple(poly)),),
+                  constraints=Constraints(clearance_margin=margin, min_segment_length=0.0,
+                                          max_track_length=1000.0))
+    q = 32
+    grow_out = margin / math.cos(math.pi / (4 * q))
+
+    def region(grow: float, threat_grow: float):
+        parts = [P.buffer(grow, quad_segs=q)]
+        parts += [shapely.Point(t.center).buffer(t.radius + threat_grow, quad_segs=q) for t in threats]
+        return shapely.union_all(parts)
+
+    outer = _visibility_length(sc.start, sc.goal, region(grow_out, (3.0 + margin) /
+                                                                  math.cos(math.pi / (4 * q)) - 3.0))
+    inner = _visibility_length(sc.start, sc.goal, region(margin, margin))
+    bound = lower_bound(sc).length
+    assert bound <= outer + 1e-6
+    assert bound >= inner - 1e-6 * inner

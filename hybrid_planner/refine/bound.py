@@ -134,8 +134,12 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
         lo, width = np.array(cone_lo), np.array(cone_width)
 
         def on_arc(circle, angle):
+            # Within 1e-9 rad at both ends: the tangent along an edge touches its two circles
+            # exactly at a cone's end, where rounding may land it a hair before `lo` (and the
+            # wrap would put it a whole turn away, blocking the edge and raising the bound).
             c = np.maximum(circle, 0)
-            return (circle < 0) | ((angle - lo[c]) % (2 * math.pi) <= width[c] + 1e-9)
+            rel = (angle - lo[c]) % (2 * math.pi)
+            return (circle < 0) | (rel <= width[c] + 1e-9) | (rel >= 2 * math.pi - 1e-9)
 
         keep = on_arc(ca, aa) & on_arc(cb, ab)
         ca, aa, cb, ab = ca[keep], aa[keep], cb[keep], ab[keep]
