@@ -118,14 +118,21 @@ def read_text_file(path: str | Path) -> str:
 
     source = str(path)
     try:
-        # utf-8-sig: a byte-order mark (Excel, Notepad) is not part of the text.
-        return Path(path).read_text(encoding="utf-8-sig")
+        raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise InputError(source, "", "no such file") from None
     except IsADirectoryError:
         raise InputError(source, "", "is a directory, not a file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(source, "", f"cannot be read ({exc.__class__.__name__})") from None
+    except OSError as exc:
+        raise InputError(source, "", f"cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+    # A byte-order mark (Excel's CSV, Notepad, Windows tools' UTF-16 KML) is not part of the
+    # text; without one the file must be UTF-8.
+    encoding = "utf-16" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else "utf-8-sig"
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise InputError(source, "", f"is not {encoding.removesuffix('-sig').upper()} text "
+                         f"(byte {exc.start}); save it as UTF-8") from None
 
 
 def parse_json_object(text: str, source: str) -> dict:

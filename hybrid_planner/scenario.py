@@ -567,6 +567,8 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(source, "", f"is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(source, "", "is nested too deeply to be read") from None
     return parse_scenario(data, source)
 
 

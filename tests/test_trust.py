@@ -589,3 +589,30 @@ def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, thr
     bound = lower_bound(sc).length
     assert bound <= outer + 1e-6
     assert bound >= inner - 1e-6 * inner
+
+
+def test_utf16_kml_from_windows_tools_is_read(tmp_path):
+    from hybrid_planner.geofiles import read_airspace
+
+    p = tmp_path / "z.kml"
+    text = KML_ZONE.format(ns=' xmlns="http://www.opengis.net/kml/2.2"', extra="")
+    p.write_bytes(text.replace('<?xml version="1.0"?>',
+                               '<?xml version="1.0" encoding="UTF-16"?>').encode("utf-16"))
+    sc = read_airspace(p, start=(47.30, 8.50), goal=(47.40, 8.70))
+    assert len(sc.zones) == 1
+
+
+@pytest.mark.parametrize("name, content, words", [
+    ("deep.toml", "a = " + "[" * 100000 + "]" * 100000, "nested too deeply"),
+    ("latin1.kml", "<kml><name>caf\xe9</name></kml>".encode("latin-1"), "not UTF-8"),
+    ("list.geojson", json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": ["x"], "radius": 10.0},
+         "geometry": {"type": "Point", "coordinates": [8.6, 47.35]}}]}), "properties.name"),
+])
+def test_bad_files_are_one_line_exit_2(tmp_path, capsys, name, content, words):
+    p = tmp_path / name
+    p.write_bytes(content if isinstance(content, bytes) else content.encode())
+    code = main(["plan", str(p), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()

@@ -165,10 +165,13 @@ def strength(value: object, source: str, where: str) -> float:
     return float(value)
 
 
-def name_text(value: object, fallback: str) -> str:
-    """A display name: whitespace runs (a KML name over several lines) become one space."""
-    if not isinstance(value, str):
+def name_text(value: object, fallback: str, source: str = "", where: str = "") -> str:
+    """A display name: whitespace runs (a KML name over several lines) become one space; none
+    given, the fallback; anything but text (a list, a number) is refused."""
+    if value is None:
         return fallback
+    if not isinstance(value, str):
+        raise InputError(source, where, f"must be text, got {type(value).__name__}")
     text = " ".join(value.split())
     return text or fallback
 

@@ -43,7 +43,7 @@ def read(data: dict, source: str) -> GeoFile:
             raise InputError(source, f"{where}.properties", "must be an object")
         geom = f["geometry"]
         kind = geom.get("type")
-        name = name_text(props.get("name"), f"Zone {i + 1}")
+        name = name_text(props.get("name"), f"Zone {i + 1}", source, f"{where}.properties.name")
         if kind == "LineString":
             lines.append((props.get("kind") == "track", i, geom.get("coordinates")))
             if props.get("kind") != "track":
@@ -141,7 +141,7 @@ def _agree(out: GeoFile, points: list, source: str) -> None:
     seen = set()
     for where, props, (lat, lon) in points:
         index = props.get("index")
-        label = f"{where} ({name_text(props.get('name'), 'waypoint')})"
+        label = f"{where} ({name_text(props.get('name'), 'waypoint', source, where)})"
         if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(out.path):
             out.disagreements.append((f"{label}: index {index!r} is no vertex of the track",
                                       math.inf))

@@ -133,7 +133,7 @@ def _read_fence(fence: dict, source: str, out: GeoFile) -> None:
             raise InputError(source, where, "must have a polygon of [lat, lon] vertices")
         pts = [latlon(v, source, f"{where}.polygon[{k}]") for k, v in enumerate(item["polygon"])]
         defaulted += "inclusion" not in item
-        out.shapes.append(Shape(name_text(item.get("name"), f"Polygon {i + 1}"), where,
+        out.shapes.append(Shape(name_text(item.get("name"), f"Polygon {i + 1}", source, f"{where}.name"), where,
                                 polygon=ring(pts, source, f"{where}.polygon"),
                                 inclusion=flag(item.get("inclusion"), source, f"{where}.inclusion"),
                                 kind="qgc-fence"))
@@ -143,7 +143,7 @@ def _read_fence(fence: dict, source: str, out: GeoFile) -> None:
         if not isinstance(circle, dict):
             raise InputError(source, where, "must have a circle with center and radius")
         defaulted += "inclusion" not in item
-        out.shapes.append(Shape(name_text(item.get("name"), f"Circle {i + 1}"), where,
+        out.shapes.append(Shape(name_text(item.get("name"), f"Circle {i + 1}", source, f"{where}.name"), where,
                                 center=latlon(circle.get("center"), source, f"{where}.circle.center"),
                                 radius_m=radius_m(circle.get("radius"), source, f"{where}.circle.radius"),
                                 inclusion=flag(item.get("inclusion"), source, f"{where}.inclusion"),
