@@ -17,7 +17,7 @@ from .scenario import Scenario
 from .tolerance import REPEATED_NODE_KM, TOLERANCE
 
 
-ORDER = ("start", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
+ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
          "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
          "bounds", "corner_fit", "fillet_clearance")
 #: Checks of the distance to threats and zones (the others are the paper's flight checks, the
@@ -170,9 +170,16 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     # The track must be the one between S and T: a mission cut short is not a pass.
     off = float(np.linalg.norm(nodes[0] - np.asarray(scenario.start)))
     add("start", "node 0", off, 0.0, -off, tolerance)
-    to_goal = np.linalg.norm(nodes - np.asarray(scenario.goal), axis=1)
+    after = 0  # via points in order: each at a node at or after the one before it
+    for j, v in enumerate(scenario.via):
+        d = np.linalg.norm(nodes[after:] - np.asarray(v), axis=1)
+        hits = np.nonzero(d <= tolerance)[0]
+        k = int(hits[0] if len(hits) else np.argmin(d))
+        add("via", f"via {j + 1} (node {after + k})", d[k], 0.0, -d[k], tolerance)
+        after += k
+    to_goal = np.linalg.norm(nodes[after:] - np.asarray(scenario.goal), axis=1)
     k = int(np.argmin(to_goal))
-    add("goal", f"node {k} (nearest T)", to_goal[k], 0.0, -to_goal[k], tolerance)
+    add("goal", f"node {after + k} (nearest T)", to_goal[k], 0.0, -to_goal[k], tolerance)
 
     segs = shapely.linestrings(np.stack([nodes[:-1], nodes[1:]], axis=1))
     lengths = shapely.length(segs)

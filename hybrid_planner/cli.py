@@ -143,8 +143,9 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--origin", default=None,
                         help="LAT,LON,ALT (deg, deg, m) of the local (0, 0) (default: the "
                              "scenario's [geo] origin)")
-    export.add_argument("--altitude", type=float, default=100.0,
-                        help="flight altitude, m above home")
+    export.add_argument("--altitude", type=float, default=None,
+                        help="flight altitude, m above home (default: 100; for a scenario "
+                             "imported from a .plan, the altitude of the mission's own items)")
     export.add_argument("--fillet", action="store_true",
                         help="add the turn-radius fillets as intermediate points")
 
@@ -159,6 +160,9 @@ def _parser() -> argparse.ArgumentParser:
     imp.add_argument("--segments", type=_int_at_least(2), default=None,
                      help="track segments (default: 20)")
     imp.add_argument("--name", default=None, help="scenario name (default: the file name)")
+    imp.add_argument("--no-via", action="store_true",
+                     help="a .plan's intermediate waypoints are not via points: only the last "
+                          "one is taken, as the goal (default: the track passes through them)")
 
     rep = command("replan", "a new track from node K of a planned one, round pop-up threats or zones")
     rep.add_argument("result", help="result.json of the plan being flown")
@@ -414,7 +418,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
     goal = parse_latlon(args.goal, "--goal") if args.goal else None
     check_not_input(args.out, [args.file])
     scenario = read_airspace(args.file, start, goal, args.margin, args.segments, args.name,
-                             report=print)
+                             report=print, via=not args.no_via)
     write_text(args.out, scenario_to_toml(scenario))
     fences = len(scenario.fences)
     print(f"wrote {args.out}: {len(scenario.zones) - fences} no-fly zones, {fences} geofences, "

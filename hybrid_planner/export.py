@@ -56,7 +56,8 @@ def merge_repeated(nodes: np.ndarray) -> np.ndarray:
 
 
 def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin | None = None,
-                 stage: str = "refined", altitude: float = 100.0, audit: Audit | None = None) -> str:
+                 stage: str = "refined", altitude: float | None = None,
+                 audit: Audit | None = None) -> str:
     """The text of one export of a track.
 
     Parameters
@@ -69,7 +70,8 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     origin : Origin, optional
         Where local (0, 0) lies (default: the scenario's ``[geo] origin``).
     stage, altitude : str, float
-        The stage named in the file; flight altitude, m above home.
+        The stage named in the file; flight altitude, m above home (default: 100, or for a
+        scenario imported from a .plan, the altitude of each leg's mission item).
     audit : Audit, optional
         The verdict the file carries (default: audited here).
 
@@ -100,12 +102,13 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     from .formats import geojson, kml, qgc, wpl
     from .io import dumps_strict
 
+    if fmt == "qgc":
+        return dumps_strict(qgc.write(scenario, nodes, origin, meta, altitude), indent=2) + "\n"
+    altitude = 100.0 if altitude is None else altitude
     if fmt == "geojson":
         return dumps_strict(geojson.write(scenario, nodes, origin, meta, altitude)) + "\n"
     if fmt == "kml":
         return kml.write(scenario, nodes, origin, meta, altitude)
-    if fmt == "qgc":
-        return dumps_strict(qgc.write(scenario, nodes, origin, meta, altitude), indent=2) + "\n"
     if fmt == "wpl":
         return wpl.write(nodes, origin, altitude)
     raise InputError("--format", "", f"unknown format {fmt!r}")
@@ -121,7 +124,7 @@ def run_export_cli(args) -> int:
 
     check_output_file(args.out, "--out")
     check_not_input(args.out, [args.result, args.scenario])
-    if not math.isfinite(args.altitude):
+    if args.altitude is not None and not math.isfinite(args.altitude):
         raise InputError("--altitude", "", "must be finite")
     data = read_result(args.result)
     nodes = stage_nodes(data, args.result, args.stage)
@@ -155,6 +158,21 @@ def run_export_cli(args) -> int:
         # there); the arcs' short chords are not judged against l_min.
         nodes = merge_repeated(flown_path(nodes, scenario.vehicle.min_turn_radius))
     text = export_track(args.format, scenario, nodes, origin, args.stage, args.altitude, audit)
+    if args.format == "qgc" and scenario.mission and not args.force:
+        # The mission written holds more than the track (its RTL, loiters, jumps): it is
+        # judged as `audit` will judge the file, before it is written.
+        import json
+
+        from .formats import qgc
+        from .trackio import audit_file, track_of
+
+        written = audit_file(track_of(qgc.read(json.loads(text), args.out), scenario))
+        if not written.flyable:
+            first = written.failures()[0]
+            print(f"hybrid-planner: export refused: the mission as it would be written fails "
+                  f"the audit ({_describe(first)}): its own items (an RTL, a loiter) fly where "
+                  "the track does not; --force writes it anyway", file=sys.stderr)
+            return 1
     write_text(Path(args.out), text)
     state = "passes the audit" if ok else "FAILS the audit (forced)"
     print(f"wrote {args.out} ({args.format}, {len(nodes)} points, stage {args.stage}, {state})")

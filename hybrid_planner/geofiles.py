@@ -48,7 +48,8 @@ def parse_latlon(text: str, option: str) -> tuple[float, float]:
 
 def read_airspace(path: str | Path, start: tuple[float, float] | None = None,
                   goal: tuple[float, float] | None = None, margin: float | None = None,
-                  segments: int | None = None, name: str | None = None, report=None):
+                  segments: int | None = None, name: str | None = None, report=None,
+                  via: bool = True):
     """A Scenario from a .plan, GeoJSON or KML file (see the module's defaults).
 
     A file that one of our exports wrote carries its scenario: that is the one returned (its
@@ -90,10 +91,29 @@ def read_airspace(path: str | Path, start: tuple[float, float] | None = None,
     if air.path is not None and len(air.path) > 2 and air.kind != "qgc":
         air.ignored.append(f"the track's {len(air.path) - 2} intermediate positions (a track, "
                            "not airspace)")
-    scenario = _scenario(air, margin, segments, name or p.stem)
+    scenario = _scenario(air, margin, segments, name or p.stem,
+                         _via_points(air) if via and start is None and goal is None else [])
     if report:
         report(air.summary())
     return scenario
+
+
+def _via_points(air) -> list[tuple[float, float]]:
+    """A mission's intermediate positions (lat, lon), in order: the waypoints between home
+    and the goal, which its track must pass through (SPEC §7)."""
+    if air.kind != "qgc" or not air.path:
+        return []
+    inner = [(w.lat, w.lon) for w in air.path[1:] if "RETURN_TO_LAUNCH" not in w.label]
+    while inner and inner[-1] == air.goal:
+        inner.pop()
+    out = []
+    for p in inner:
+        if p != (out[-1] if out else air.start):  # a takeoff at home, a repeated item: no leg
+            out.append(p)
+    if out:
+        air.took.append(f"{len(out)} intermediate waypoints as via points (--no-via: only the "
+                        "last one, as T)")
+    return out
 
 
 def _carried_scenario(air):
@@ -140,30 +160,32 @@ def project(shapes, origin) -> tuple[list[dict], list[dict]]:
     return zones, threats
 
 
-def _scenario(air, margin: float | None, segments: int | None, name: str):
+def _scenario(air, margin: float | None, segments: int | None, name: str, via=()):
     from .frame import Origin, to_local
     from .scenario import parse_scenario
 
     margin = DEFAULT_MARGIN_KM if margin is None else margin
     if not (math.isfinite(margin) and margin >= 0):
         raise InputError("--margin", "", f"must be a finite number of km >= 0, got {margin}")
-    points = [air.start, air.goal]
+    points = [air.start, air.goal, *via]
     for z in air.shapes:  # each shape counts once, however many vertices it has
         points.append(_centre(z.polygon) if z.polygon else z.center)
     origin = Origin(*_centre(points), air.home_alt)
     zones, threats = project(air.shapes, origin)
     start, goal = ([round(float(v), 9) for v in to_local([p[0]], [p[1]], origin)[0]]
                    for p in (air.start, air.goal))
-    xy = np.array([start, goal] + [v for z in zones for v in z.get("polygon", [])]
+    via_xy = [[round(float(v), 9) for v in to_local([p[0]], [p[1]], origin)[0]] for p in via]
+    xy = np.array([start, goal, *via_xy] + [v for z in zones for v in z.get("polygon", [])]
                   + [z["center"] for z in zones + threats if "center" in z])
-    reach = np.array([0.0, 0.0] + [0.0] * sum(len(z.get("polygon", [])) for z in zones)
+    reach = np.array([0.0] * (2 + len(via_xy)) + [0.0] * sum(len(z.get("polygon", [])) for z in zones)
                      + [z["radius"] for z in zones + threats if "center" in z])
     lo = (xy - reach[:, None]).min(axis=0)
     hi = (xy + reach[:, None]).max(axis=0)
     pad = max(0.1 * float((hi - lo).max()), 2 * margin, 1.0)
-    direct = math.dist(start, goal)
+    chain = [start, *via_xy, goal]
+    direct = sum(math.dist(a, b) for a, b in zip(chain, chain[1:]))
     data = {"name": name, "description": f"imported from {Path(air.source).name}",
-            "start": start, "goal": goal,
+            "start": start, "goal": goal, **({"via": via_xy} if via_xy else {}),
             "bounds": [[float(lo[0] - pad), float(lo[1] - pad)], [float(hi[0] + pad), float(hi[1] + pad)]],
             "threats": threats, "zones": zones,
             "constraints": {"min_segment_length": 0.0, "max_turn_angle_deg": 60.0,
@@ -171,6 +193,10 @@ def _scenario(air, margin: float | None, segments: int | None, name: str):
                             "clearance_margin": margin},
             "planner": {"segments": DEFAULT_SEGMENTS if segments is None else segments},
             "geo": {"origin": [origin.lat, origin.lon, origin.alt]}}
+    if air.mission is not None:  # kept whole, so that an export gives the mission back
+        import json
+
+        data["mission"] = json.dumps(air.mission, allow_nan=False)
     cruise = (air.mission or {}).get("cruiseSpeed")
     if isinstance(cruise, (int, float)) and not isinstance(cruise, bool) and math.isfinite(cruise) \
             and cruise > 0:  # the plan's own cruise speed, for flight times and the export

@@ -217,6 +217,13 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     from .geometry.simplify import simplified
     from .track import make_encoding
 
+    if scenario.via:  # one leg per pair of fixed points (via.py), each planned as below
+        from .via import plan_via
+
+        if initial_tracks:
+            raise ValueError("initial_tracks are not taken for a scenario with via points")
+        return plan_via(scenario, seed, settings,
+                        lambda leg, s, st: plan(leg, s, st, solvers=solvers))
     t0 = time.perf_counter()
     # The stages plan round outer simplifications of large polygons; audits judge the
     # scenario as given, the bound an inner simplification (geometry/simplify.py).

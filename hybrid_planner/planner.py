@@ -256,6 +256,14 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
     data["constraints"]["max_track_length"] = budget
     data["constraints"]["min_track_length"] = max(0.0, c.min_track_length - flown_length)
     data["planner"]["segments"] = replan_segments(base, at, budget)
+    if base.via:  # the via points still ahead of the UAV (those it passed are behind it)
+        from .via import fixed_nodes
+
+        reached = (fixed_nodes(base, old) or [])[:len(base.via)]
+        ahead = [list(v) for k, v in enumerate(base.via) if k >= len(reached) or reached[k] > at]
+        data["via"] = ahead
+        if not ahead:
+            data.pop("via")
     if not data["zones"]:
         data.pop("zones")
     direct = math.dist(old[at], base.goal)

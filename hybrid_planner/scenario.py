@@ -142,12 +142,25 @@ class Scenario:
     description: str = ""
     geo: Geo | None = None
     vehicle: Vehicle = field(default_factory=Vehicle)
+    via: tuple[tuple[float, float], ...] = ()
+    """Points the track passes through, in order, between S and T (SPEC §7), km."""
+    mission: str | None = None
+    """The mission software's own mission this scenario was imported from (QGC items and
+    settings, as JSON text), so that an export can give it back whole."""
     source: str = ""
     """Where it was read from (for messages); not part of the content hash."""
+
+    def fixed_points(self) -> list[tuple[str, tuple[float, float]]]:
+        """S, the via points and T with their field names, in flight order."""
+        return [("start", self.start), *((f"via[{i}]", v) for i, v in enumerate(self.via)),
+                ("goal", self.goal)]
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data.pop("source")
+        for key in ("via", "mission"):  # absent keys keep older scenarios' hashes as they were
+            if not data[key]:
+                data.pop(key)
         if not self.zones:  # keeps the content hash of zone-free scenarios as it was
             data.pop("zones")
         else:
@@ -316,8 +329,8 @@ def _point(r: _Reader, key: str) -> tuple[float, float]:
 
 
 THREAT_KEYS = ("name", "kind", "center", "radius", "strength")
-TOP_KEYS = ("name", "description", "start", "goal", "heading", "bounds", "threats", "zones",
-            "constraints", "cost", "planner", "geo", "vehicle")
+TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "bounds", "threats",
+            "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission")
 ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
 CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
                    "min_track_length", "clearance_margin")
@@ -380,6 +393,22 @@ def _zones(r: _Reader) -> tuple[Zone, ...]:
     return tuple(zones)
 
 
+#: At most this many via points: each is a leg planned on its own.
+MAX_VIA = 200
+
+
+def _via(r: "_Reader") -> tuple[tuple[float, float], ...]:
+    if not r.has("via"):
+        return ()
+    raw = r.raw("via")
+    if not isinstance(raw, list):
+        raise r.fail("via", "must be a list of [x, y] points")
+    if len(raw) > MAX_VIA:
+        raise r.fail("via", f"has {len(raw)} points; at most {MAX_VIA} are planned")
+    pts = _Reader(r.source, {str(i): v for i, v in enumerate(raw)}, r.path("via"))
+    return tuple(_point(pts, str(i)) for i in range(len(raw)))
+
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool = True) -> Scenario:
     """Build and validate a Scenario from a parsed TOML document (`check=False` skips only the
     geometric checks of S, T and the length budget: for judging a track that has no answer)."""
@@ -391,6 +420,19 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     heading = _point(r, "heading") if r.has("heading") else None
     if heading is not None and math.hypot(*heading) == 0.0:
         raise r.fail("heading", "must be a non-zero direction [dx, dy]")
+    via = _via(r)
+    mission = None
+    if r.has("mission"):
+        mission = r.raw("mission")
+        if isinstance(mission, dict):  # a carried definition (result.json) holds it parsed
+            mission = json.dumps(mission)
+        if not isinstance(mission, str):
+            raise r.fail("mission", "must be the source mission as JSON text")
+        try:
+            if not isinstance(json.loads(mission), dict):
+                raise ValueError
+        except (ValueError, RecursionError):
+            raise r.fail("mission", "must be a JSON object (the source mission)") from None
     b = r.raw("bounds")
     if not isinstance(b, list) or len(b) != 2:
         raise r.fail("bounds", "must be [[xmin, ymin], [xmax, ymax]]")
@@ -452,6 +494,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     r.close()
 
     scenario = Scenario(name=name, description=description, start=start, goal=goal, heading=heading,
+                        via=via, mission=mission,
                         bounds=bounds, threats=threats, zones=zones, constraints=constraints, cost=cost,
                         planner=planner, geo=geo, vehicle=vehicle, source=source)
     if check:
@@ -463,7 +506,11 @@ def check_geometry(s: Scenario) -> None:
     """Reject scenarios that no track can satisfy, before any search is spent on them."""
     src = s.source
     (x0, y0), (x1, y1) = s.bounds
-    for key, (px, py) in (("start", s.start), ("goal", s.goal)):
+    points = s.fixed_points()
+    for (_, a), (key, b) in zip(points, points[1:]):
+        if a == b:
+            raise InputError(src, key, f"({b[0]:g}, {b[1]:g}) repeats the point before it")
+    for key, (px, py) in points:
         if not (x0 <= px <= x1 and y0 <= py <= y1):
             raise InputError(src, key, f"({px:g}, {py:g}) lies outside the bounds")
         for i, t in enumerate(s.threats):
@@ -473,7 +520,7 @@ def check_geometry(s: Scenario) -> None:
                                  f"clearance margin: distance {d:g} < {t.radius + s.constraints.clearance_margin:g}")
     if s.zones:
         check_zones(s)
-    direct = math.dist(s.start, s.goal)
+    direct = sum(math.dist(a, b) for (_, a), (_, b) in zip(points, points[1:]))
     if direct == 0.0:
         raise InputError(src, "goal", "equals start")
     c = s.constraints
@@ -514,14 +561,14 @@ def check_zones(s: Scenario) -> None:
         if z.inclusion:
             fences.append(shape)
             continue
-        for key, p in (("start", s.start), ("goal", s.goal)):
+        for key, p in s.fixed_points():
             d = _zone_distance(z, shape, p)
             if d < margin:
                 raise InputError(src, key, f"lies inside zones[{i}] ({z.name}) with its clearance "
                                  f"margin: distance {max(d, 0.0):g} < {margin:g}")
     if fences:
         union = shapely.union_all(fences)
-        for key, p in (("start", s.start), ("goal", s.goal)):
+        for key, p in s.fixed_points():
             pt = shapely.Point(p)
             inside = union.contains(pt) and union.boundary.distance(pt) >= margin
             if not inside:
@@ -591,6 +638,8 @@ def scenario_to_toml(s: Scenario) -> str:
     lines = [f"name = {json.dumps(s.name)}", f"description = {json.dumps(s.description)}",
              f"start = {vec(s.start)}", f"goal = {vec(s.goal)}",
              *([f"heading = {vec(s.heading)}"] if s.heading is not None else []),
+             *([f"via = [{', '.join(vec(v) for v in s.via)}]"] if s.via else []),
+             *([f"mission = {json.dumps(s.mission, ensure_ascii=False)}"] if s.mission else []),
              f"bounds = [{vec(s.bounds[0])}, {vec(s.bounds[1])}]", ""]
     for t in s.threats:
         lines += ["[[threats]]", f"name = {json.dumps(t.name)}", f"kind = {json.dumps(t.kind)}",

@@ -189,11 +189,16 @@ def _carried(meta: object, source: str, field: str) -> tuple[Scenario | None, st
 def _read_geo(p: Path, scenario: Scenario | None) -> TrackFile:
     """A .plan, GeoJSON, KML or WPL file: the path it flies, judged against the scenario it
     carries (or the one given) and the airspace it shows."""
-    from .audit import Check
     from .formats import read_geofile
+
+    return track_of(read_geofile(p), scenario)
+
+
+def track_of(air, scenario: Scenario | None = None) -> TrackFile:
+    """The TrackFile of a read geographic file (formats.common.GeoFile)."""
+    from .audit import Check
     from .shown import judged
 
-    air = read_geofile(p)
     source = air.source
     field = META_KEY if air.kind != "kml" else f"ExtendedData {META_KEY}"
     carried, stage = _carried(air.meta, source, field)

@@ -616,3 +616,114 @@ def test_bad_files_are_one_line_exit_2(tmp_path, capsys, name, content, words):
     err = capsys.readouterr().err
     assert code == 2 and words in err and err.count("\n") == 1, err
     assert not (tmp_path / "out").exists()
+
+
+# --- missions, not just tracks (SPEC §7) --------------------------------------------------------
+
+
+def test_via_points_are_passed_in_order_and_certified():
+    import dataclasses
+
+    sc = dataclasses.replace(hp.load_scenario(), via=((300.0, 700.0), (700.0, 850.0)))
+    res = hp.plan(sc, seed=1)
+    a = res.final.audit
+    assert a.passed
+    vias = [c for c in a.checks if c.constraint == "via"]
+    assert len(vias) == 2 and all(c.passed for c in vias)
+    # The bound is the sum of the legs' shortest paths: below J, and above the bound without
+    # via points (they can only lengthen the way).
+    free = hp.plan(hp.load_scenario(), seed=1)
+    assert free.lower_bound.length <= res.lower_bound.length <= a.track_length
+    assert 0 <= res.gap
+    # Turns at the via points are within the limit: the audit's turn check covers every node.
+    assert a.max_turn_angle_deg <= sc.constraints.max_turn_angle_deg + 1e-6
+    # The same track judged without its second via point's node fails on it.
+    skip = np.delete(res.final.nodes, int(vias[1].item.split("node ")[1].rstrip(")")), axis=0)
+    assert any(c.constraint == "via" and not c.passed for c in audit_track(sc, skip).checks)
+
+
+def _mission_plan(extra_items=()):
+    def item(cmd, params, jump, frame=3, alt=None):
+        out = {"type": "SimpleItem", "command": cmd, "doJumpId": jump, "frame": frame,
+               "params": params, "autoContinue": True}
+        if alt is not None:
+            out.update(Altitude=alt, AltitudeMode=1)
+        return out
+    items = [item(22, [0, 0, 0, None, 0, 0, 50], 1, alt=50),
+             item(178, [1, 18, -1, 0, 0, 0, 0], 2, frame=2),
+             item(16, [0, 0, 0, None, 47.33, 8.58, 120], 3, alt=120),
+             item(206, [25, 0, 1, 0, 0, 0, 0], 4, frame=2),
+             item(16, [0, 0, 0, None, 47.40, 8.70, 120], 5, alt=120),
+             item(206, [0, 0, 1, 0, 0, 0, 0], 6, frame=2),
+             *extra_items]
+    return {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+            "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 22,
+                        "hoverSpeed": 7, "globalPlanAltitudeMode": 1,
+                        "plannedHomePosition": [47.30, 8.50, 420.5], "items": items},
+            "geoFence": {"version": 2, "polygons": [], "circles": [
+                {"circle": {"center": [47.36, 8.62], "radius": 1500}, "inclusion": False,
+                 "version": 1}]},
+            "rallyPoints": {"version": 2, "points": [[47.31, 8.52, 30]]}}
+
+
+def test_an_imported_mission_comes_back_whole(tmp_path, capsys):
+    src = tmp_path / "m.plan"
+    src.write_text(json.dumps(_mission_plan()))
+    assert main(["import", str(src), "--out", str(tmp_path / "m.toml")]) == 0
+    assert "1 intermediate waypoints as via points" in capsys.readouterr().out
+    sc = hp.load_scenario(tmp_path / "m.toml")
+    assert len(sc.via) == 1 and sc.mission
+    assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "p")]) == 0
+    assert main(["export", str(tmp_path / "p" / "result.json"), "--format", "qgc",
+                 "--out", str(tmp_path / "out.plan")]) == 0
+    out = json.loads((tmp_path / "out.plan").read_text())
+    m, source = out["mission"], _mission_plan()["mission"]
+    for key in ("firmwareType", "vehicleType", "hoverSpeed", "cruiseSpeed", "plannedHomePosition"):
+        assert m[key] == source[key], key
+    assert out["rallyPoints"] == _mission_plan()["rallyPoints"]
+    cmds = [it["command"] for it in m["items"]]
+    # Takeoff and speed first; the camera on at the via point, off at T: all where they were.
+    assert cmds[:2] == [22, 178] and cmds[-1] == 206
+    via_at = next(i for i, it in enumerate(m["items"]) if it["params"][4:6] == [47.33, 8.58])
+    assert m["items"][via_at + 1]["command"] == 206
+    assert all(it["params"][6] == 120 for it in m["items"][2:-1] if it["command"] == 16)
+    assert [it["doJumpId"] for it in m["items"]] == list(range(1, len(m["items"]) + 1))
+    capsys.readouterr()
+    code, text, _ = audit(capsys, tmp_path / "out.plan")
+    assert code == 0 and "audit PASSED" in text
+
+
+def test_a_mission_whose_rtl_crosses_a_fence_is_refused_at_export(tmp_path, capsys):
+    # RTL from T straight back to home runs through the fence circle at (47.36, 8.62).
+    rtl = {"type": "SimpleItem", "command": 20, "doJumpId": 7, "frame": 2,
+           "params": [0, 0, 0, 0, 0, 0, 0], "autoContinue": True}
+    src = tmp_path / "m.plan"
+    src.write_text(json.dumps(_mission_plan([rtl])))
+    assert main(["import", str(src), "--out", str(tmp_path / "m.toml")]) == 0
+    assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "p")]) == 0
+    capsys.readouterr()
+    code = main(["export", str(tmp_path / "p" / "result.json"), "--format", "qgc",
+                 "--out", str(tmp_path / "out.plan")])
+    assert code == 1 and "mission as it would be written" in capsys.readouterr().err
+    assert not (tmp_path / "out.plan").exists()
+
+
+def test_no_via_takes_only_the_last_waypoint(tmp_path, capsys):
+    src = tmp_path / "m.plan"
+    src.write_text(json.dumps(_mission_plan()))
+    assert main(["import", str(src), "--out", str(tmp_path / "m.toml"), "--no-via"]) == 0
+    assert hp.load_scenario(tmp_path / "m.toml").via == ()
+
+
+def test_a_replan_keeps_only_the_via_points_ahead():
+    import dataclasses
+
+    sc = dataclasses.replace(hp.load_scenario(), via=((300.0, 700.0), (700.0, 850.0)))
+    planner = hp.Planner(sc)
+    res = planner.plan(seed=1)
+    from hybrid_planner.via import fixed_nodes
+
+    first_via = fixed_nodes(sc, res.final.nodes)[0]
+    new = planner.replan(res, at=first_via + 1)
+    assert new.scenario.via == ((700.0, 850.0),)
+    assert new.final.audit.passed

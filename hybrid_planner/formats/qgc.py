@@ -104,6 +104,8 @@ def read(data: dict, source: str) -> GeoFile:
     out.mission["items"] = items
     if isinstance(mission.get("plannedHomePosition"), list):
         out.mission["plannedHomePosition"] = mission["plannedHomePosition"]
+    if isinstance(data.get("rallyPoints"), dict):
+        out.mission["rallyPoints"] = data["rallyPoints"]
     return out
 
 
@@ -360,18 +362,88 @@ def _last_position(items: list, source: str) -> tuple[float, float] | None:
 # --- writing -------------------------------------------------------------------------------------
 
 
-def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
+def _waypoint(lat: float, lon: float, altitude: float, like: dict | None = None) -> dict:
+    """A NAV_WAYPOINT item; `like` (the mission item the leg flies to) lends its frame and
+    altitude mode."""
+    item = {"type": "SimpleItem", "autoContinue": True, "command": WAYPOINT, "doJumpId": 0,
+            "frame": FRAME_GLOBAL_RELATIVE_ALT, "params": [0, 0, 0, None, rd(lat), rd(lon), altitude],
+            "Altitude": altitude, "AltitudeMode": 1, "AMSLAltAboveTerrain": None}
+    if like is not None:
+        for key in ("frame", "AltitudeMode", "AMSLAltAboveTerrain"):
+            if key in like:
+                item[key] = like[key]
+    return item
+
+
+def _mission_items(scenario, nodes: np.ndarray, origin, altitude: float | None,
+                   source: dict) -> list[dict] | None:
+    """The source mission's items with the planned legs in place: before each item that flies
+    to a via point (or T), the track's nodes leading there; every other item (takeoff, speed,
+    camera, RTL, land) where it was. None when the mission no longer fits the track."""
+    from ..frame import to_geodetic, to_local
+    from ..via import fixed_nodes
+
+    fixed = fixed_nodes(scenario, nodes)
+    items = source.get("items")
+    if fixed is None or not isinstance(items, list):
+        return None
+    lat, lon = to_geodetic(nodes, origin)
+    targets = [*scenario.via, scenario.goal]
+    out, k, prev = [], 0, 0
+    for item in items:
+        if not isinstance(item, dict):
+            return None
+        cmd, params = item.get("command"), item.get("params")
+        pos = None
+        if cmd in FLY_TO and isinstance(params, list) and len(params) >= 7 \
+                and number(params[4]) and number(params[5]) and (params[4], params[5]) != (0, 0):
+            pos = to_local([params[4]], [params[5]], origin)[0]
+        if pos is not None and k < len(targets) and np.linalg.norm(pos - targets[k]) <= 1e-3:
+            alt = params[6] if altitude is None and number(params[6]) else altitude
+            for j in range(prev + 1, fixed[k]):
+                out.append(_waypoint(lat[j], lon[j], 100.0 if alt is None else alt, item))
+            prev, k = fixed[k], k + 1
+        out.append(dict(item))
+    if k < len(targets):
+        return None
+    # doJumpIds in sequence again, and every DO_JUMP to the same item as before.
+    renumber = {}
+    for n, item in enumerate(out, start=1):
+        old = item.get("doJumpId")
+        if isinstance(old, int) and old not in renumber and old > 0:
+            renumber[old] = n
+        item["doJumpId"] = n
+    for item in out:
+        if item.get("command") == DO_JUMP and isinstance(item.get("params"), list):
+            p = list(item["params"])
+            if isinstance(p[0], (int, float)) and int(p[0]) in renumber:
+                p[0] = renumber[int(p[0])]
+            item["params"] = p
+    return out
+
+
+def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | None) -> dict:
     """A .plan of the track: waypoints, the fence (threats with their margin, zones as they
-    are), and our metadata, which QGroundControl ignores."""
+    are), and our metadata, which QGroundControl ignores. A scenario imported from a .plan
+    gives its mission back: its items in place round the planned legs, its settings, home
+    and rally points (SPEC §7); `altitude` (m), when given, sets the new waypoints'."""
+    import json
+
     from ..frame import ground_radius_m, to_geodetic
 
     lat, lon = to_geodetic(nodes, origin)
-    items = []
-    for i, (a, b) in enumerate(zip(lat[1:], lon[1:]), start=1):
-        items.append({"type": "SimpleItem", "autoContinue": True, "command": WAYPOINT,
-                      "doJumpId": i, "frame": FRAME_GLOBAL_RELATIVE_ALT,
-                      "params": [0, 0, 0, None, rd(a), rd(b), altitude],
-                      "Altitude": altitude, "AltitudeMode": 1, "AMSLAltAboveTerrain": None})
+    source = json.loads(scenario.mission) if scenario.mission else None
+    items = _mission_items(scenario, nodes, origin, altitude, source) if source else None
+    meta = dict(meta)
+    if source and items is None:
+        meta["mission_note"] = ("the scenario's source mission does not fit this track (its "
+                                "waypoints are not the via points): written without it")
+    if items is None:
+        source = None
+        alt = 100.0 if altitude is None else altitude
+        items = [_waypoint(a, b, alt) for a, b in zip(lat[1:], lon[1:])]
+        for n, item in enumerate(items, start=1):
+            item["doJumpId"] = n
     circles, polygons = [], []
     margin = scenario.constraints.clearance_margin
 
@@ -390,12 +462,27 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> d
             plat, plon = to_geodetic(np.asarray(z.polygon, float), origin)
             polygons.append({"polygon": [[rd(a), rd(b)] for a, b in zip(plat, plon)],
                              "inclusion": z.inclusion, "version": 1})
+    mission = {"version": 2, "firmwareType": 0, "vehicleType": 1,
+               "cruiseSpeed": scenario.vehicle.cruise_speed or DEFAULT_CRUISE,
+               "hoverSpeed": 5, "globalPlanAltitudeMode": 1,
+               "plannedHomePosition": [rd(lat[0]), rd(lon[0]), origin.alt], "items": items}
+    rally = {"version": 2, "points": []}
+    if source:
+        for key in ("firmwareType", "vehicleType", "hoverSpeed", "globalPlanAltitudeMode"):
+            if key in source:
+                mission[key] = source[key]
+        if scenario.vehicle.cruise_speed is None and "cruiseSpeed" in source:
+            mission["cruiseSpeed"] = source["cruiseSpeed"]
+        home = source.get("plannedHomePosition")
+        if isinstance(home, list) and len(home) >= 2 and number(home[0]) and number(home[1]):
+            from ..frame import to_local
+
+            if np.linalg.norm(to_local([home[0]], [home[1]], origin)[0] - nodes[0]) <= 1e-6:
+                mission["plannedHomePosition"] = home  # the real home, as it was written
+        if isinstance(source.get("rallyPoints"), dict):
+            rally = source["rallyPoints"]
     return {"fileType": "Plan", "version": 1, "groundStation": "hybrid_planner",
-            "mission": {"version": 2, "firmwareType": 0, "vehicleType": 1,
-                        "cruiseSpeed": scenario.vehicle.cruise_speed or DEFAULT_CRUISE,
-                        "hoverSpeed": 5, "globalPlanAltitudeMode": 1,
-                        "plannedHomePosition": [rd(lat[0]), rd(lon[0]), origin.alt],
-                        "items": items},
+            "mission": mission,
             "geoFence": {"version": 2, "circles": circles, "polygons": polygons},
-            "rallyPoints": {"version": 2, "points": []},
+            "rallyPoints": rally,
             META_KEY: meta}

@@ -1,0 +1,125 @@
+"""Tracks through via points (SPEC §7): one leg per pair of fixed points, planned in order.
+
+Each leg is a scenario of its own (same airspace and weights) from one fixed point to the
+next, and every stage of it (search, convex, NLP) keeps both ends fixed. Its first segment
+turns at most the turn limit from the heading the leg before it ends with (the re-planning
+mechanism), so the limit holds at every via point. The segments and the length budget are
+shared out in proportion to the legs' shortest paths. The whole track is then audited against
+the whole scenario, and its bound is the sum of the legs' shortest paths: a track through the
+via points in order is at least that long.
+
+Legs are planned one after another, each given the heading its predecessor chose, so a leg
+whose best start turns too sharply from that heading is planned within the limit rather than
+the two being chosen together: the result is flyable and certified, not jointly optimal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from .scenario import Scenario
+from .tolerance import REPEATED_NODE_KM
+
+
+def fixed_nodes(scenario: Scenario, nodes: np.ndarray, tol: float = 1e-6) -> list[int] | None:
+    """The node index of every via point and of T, in order, as the audit finds them (the
+    first node within tol at or after the one before); None when one is missing."""
+    out, after = [], 0
+    for p in [*scenario.via, scenario.goal]:
+        d = np.linalg.norm(np.asarray(nodes, float)[after:] - np.asarray(p), axis=1)
+        hits = np.nonzero(d <= tol)[0]
+        if not len(hits):
+            return None
+        after += int(hits[0])
+        out.append(after)
+    return out
+
+
+def legs(scenario: Scenario) -> list[Scenario]:
+    """The leg scenarios, without segments and budgets shared out yet."""
+    points = [p for _, p in scenario.fixed_points()]
+    return [dataclasses.replace(scenario, name=f"{scenario.name} leg {i + 1}", start=a, goal=b,
+                                via=(), heading=scenario.heading if i == 0 else None)
+            for i, (a, b) in enumerate(zip(points, points[1:]))]
+
+
+def share(total: int, weights: list[float], least: int = 2) -> list[int]:
+    """Whole shares of `total`, each at least `least`, in proportion to the weights (largest
+    remainders take the rest)."""
+    k = len(weights)
+    total = max(total, least * k)
+    w = np.asarray(weights, float)
+    w = np.ones(k) if not np.isfinite(w).all() or w.sum() <= 0 else w
+    spare = total - least * k
+    raw = spare * w / w.sum()
+    out = least + np.floor(raw).astype(int)
+    for i in np.argsort(-(raw - np.floor(raw)), kind="stable")[: total - int(out.sum())]:
+        out[i] += 1
+    return out.tolist()
+
+
+def _exit_heading(nodes: np.ndarray) -> tuple[float, float] | None:
+    d = np.diff(nodes, axis=0)
+    moving = np.nonzero(np.linalg.norm(d, axis=1) > REPEATED_NODE_KM)[0]
+    return None if not len(moving) else (float(d[moving[-1], 0]), float(d[moving[-1], 1]))
+
+
+def plan_via(scenario: Scenario, seed: int, settings, plan_leg):
+    """The PlanResult of a scenario with via points; `plan_leg(leg, seed, settings)` plans one
+    leg (pipeline.plan)."""
+    from .cost import CostModel
+    from .geometry.simplify import simplified
+    from .pipeline import PlanResult, _stage
+    from .refine.bound import LowerBound, bound_cost, lower_bound
+    from .status import Status
+
+    t0 = time.perf_counter()
+    parts = legs(scenario)
+    shortest = [lower_bound(simplified(leg, "bound")).length for leg in parts]
+    finite = all(math.isfinite(x) for x in shortest)
+    segments = share(scenario.planner.segments, shortest if finite else [1.0] * len(parts))
+    c = scenario.constraints
+    total = sum(shortest) if finite else math.inf
+    results = []
+    heading = scenario.heading
+    for i, (leg, n) in enumerate(zip(parts, segments)):
+        part = (shortest[i] / total) if finite and total > 0 else 1.0 / len(parts)
+        budget = max(c.max_track_length * part, shortest[i] * (1 + 1e-9) if finite else 0.0)
+        leg = dataclasses.replace(
+            leg, heading=heading,
+            planner=dataclasses.replace(leg.planner, segments=n),
+            constraints=dataclasses.replace(c, max_track_length=budget,
+                                            min_track_length=c.min_track_length * part))
+        res = plan_leg(leg, seed + 7919 * i, settings)
+        results.append(res)
+        heading = _exit_heading(res.final.nodes) or heading
+    whole = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner,
+                                                                      segments=sum(segments)))
+    model = CostModel.from_scenario(simplified(whole, "plan"))
+    stages = []
+    for j, first in enumerate(results[0].stages):
+        pieces = [r.stages[j] for r in results]
+        nodes = np.vstack([pieces[0].nodes] + [p.nodes[1:] for p in pieces[1:]])
+        worst = next((p.status for p in pieces if p.status is not Status.OPTIMAL), first.status)
+        message = "; ".join(f"leg {i + 1}: {p.message}" for i, p in enumerate(pieces) if p.message)
+        stages.append(_stage(first.name, whole, model, nodes, sum(p.seconds for p in pieces),
+                             worst, message, sum(p.iterations for p in pieces),
+                             sum(p.evaluations for p in pieces)))
+    bounds = [r.lower_bound for r in results]
+    bound = None
+    if all(b is not None for b in bounds):
+        length = sum(b.length for b in bounds)
+        path = np.vstack([bounds[0].path] + [b.path[1:] for b in bounds[1:]])
+        bound = LowerBound(length=length, cost=bound_cost(whole, length), path=path)
+    search = dataclasses.replace(results[0].search,
+                                 evaluations=sum(r.search.evaluations for r in results))
+    notes = (f"Planned as {len(parts)} legs through {len(scenario.via)} via points "
+             f"(segments {', '.join(map(str, segments))}); each leg's search, convex and NLP "
+             "stages keep its ends fixed; the bound is the sum of the legs' shortest paths.",
+             *(f"Leg {i + 1}: {note}" for i, r in enumerate(results) for note in r.notes))
+    return PlanResult(whole, seed, tuple(stages), bound, search, (), 0, settings,
+                      time.perf_counter() - t0, notes)
