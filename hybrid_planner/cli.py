@@ -146,6 +146,9 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--altitude", type=float, default=None,
                         help="flight altitude, m above home (default: 100; for a scenario "
                              "imported from a .plan, the altitude of the mission's own items)")
+    export.add_argument("--simplify", action="store_true",
+                        help="merge straight-through waypoints (turn below 1e-4 rad), keeping S, T "
+                             "and via points, when the audit still passes")
     export.add_argument("--fillet", action="store_true",
                         help="add the turn-radius fillets as intermediate points")
 
@@ -390,7 +393,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
-    from .generate import write_suite
+    from .generate import MAX_COUNT, MAX_ZONES, write_suite
     from .io import check_output_dir
 
     check_output_dir(args.out)
@@ -402,7 +405,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             raise InputError("--zones", "", f"must be MIN-MAX, e.g. 10-30, got {args.zones!r}") from None
         if not 0 < lo <= hi:
             raise InputError("--zones", "", f"needs 0 < MIN <= MAX, got {args.zones!r}")
+        if hi > MAX_ZONES:
+            raise InputError("--zones", "", f"at most {MAX_ZONES} zones per scenario, got {hi}")
         zones = (lo, hi)
+    if args.count > MAX_COUNT:
+        raise InputError("--count", "", f"at most {MAX_COUNT:,} scenarios, got {args.count:,}")
     paths = write_suite(args.out, args.count, args.seed, zones)
     print(f"wrote {len(paths)} scenarios to {args.out}")
     return 0
@@ -428,8 +435,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
 
 
 def _cmd_replan(args: argparse.Namespace) -> int:
-    import tomllib
-
+    from .geofiles import read_popups
     from .io import check_output_dir
     from .planner import Planner
     from .report.plan_report import write_replan_report
@@ -438,26 +444,7 @@ def _cmd_replan(args: argparse.Namespace) -> int:
     data = read_result(args.result)
     nodes = stage_nodes(data, args.result, args.stage)
     scenario = scenario_from_result(data, args.result)
-    add: list[dict] = []
-    if args.add:
-        from pathlib import Path as _P
-
-        try:
-            frag = tomllib.loads(_P(args.add).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InputError(args.add, "", "no such file") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(args.add, "", f"is not a readable TOML file ({exc})") from None
-        for key in frag:
-            if key not in ("threats", "zones"):
-                raise InputError(args.add, key, "unknown key (a fragment has [[threats]] and [[zones]])")
-        for kind in ("threats", "zones"):
-            items = frag.get(kind, [])
-            if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
-                raise InputError(args.add, kind, f"must be an array of tables ([[{kind}]])")
-            for item in items:
-                # A [[zones]] entry stays a zone even as a circle: mark it by its inclusion key.
-                add.append({**item, "inclusion": item.get("inclusion", False)} if kind == "zones" else item)
+    add = read_popups(args.add, scenario) if args.add else []
     check_output_dir(args.out)
     seed = data.get("seed", 1) if isinstance(data.get("seed"), int) else 1
     if args.at > len(nodes) - 2:

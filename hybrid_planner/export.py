@@ -11,6 +11,7 @@ WPL (whose readers accept nothing but 12-field rows) carry the scenario, so that
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,28 @@ def merge_repeated(nodes: np.ndarray) -> np.ndarray:
     if len(out) == 1:
         out.append(nodes[-1])
     out[-1] = nodes[-1]  # a T merged into the node before it replaces that node
+    return np.array(out)
+
+
+#: Waypoints whose turn is below this (radians) are straight-through: merging them moves the
+#: track by at most this times the shorter neighbouring leg / 4 (checked by the audit anyway).
+COLLINEAR_RAD = 1e-4
+
+
+def merge_collinear(scenario: Scenario, nodes: np.ndarray) -> np.ndarray:
+    """The track without its straight-through waypoints (turn below COLLINEAR_RAD), keeping S,
+    T and every via point: fewer items for the ground station, the same path."""
+    from .via import fixed_nodes
+
+    nodes = np.asarray(nodes, float)
+    keep = set(fixed_nodes(scenario, nodes) or range(len(nodes))) | {0, len(nodes) - 1}
+    out = [nodes[0]]
+    for i in range(1, len(nodes) - 1):
+        u, v = nodes[i] - out[-1], nodes[i + 1] - nodes[i]
+        turn = math.atan2(abs(u[0] * v[1] - u[1] * v[0]), float(u @ v))
+        if i in keep or turn > COLLINEAR_RAD:
+            out.append(nodes[i])
+    out.append(nodes[-1])
     return np.array(out)
 
 
@@ -115,8 +138,6 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
 
 
 def run_export_cli(args) -> int:
-    import sys
-
     from .audit import audit_track
     from .io import check_not_input, check_output_file, write_text
     from .scenario import load_scenario
@@ -141,6 +162,13 @@ def run_export_cli(args) -> int:
     check_frame(np.vstack([corners, nodes]), origin, scenario.source or args.result)
     nodes = merge_repeated(nodes)
     audit = audit_track(scenario, nodes)
+    if args.simplify and audit.flyable:
+        fewer = merge_collinear(scenario, nodes)
+        checked = audit_track(scenario, fewer)
+        if checked.flyable and len(fewer) < len(nodes):
+            print(f"--simplify: {len(nodes) - len(fewer)} collinear waypoints merged; the audit "
+                  "still passes", file=sys.stderr)
+            nodes, audit = fewer, checked
     ok = audit.flyable  # with a vehicle turn radius, the corner checks count too
     if not ok and not args.force:
         first = audit.failures()[0]

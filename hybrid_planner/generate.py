@@ -17,6 +17,12 @@ from .scenario import (Constraints, CostWeights, PlannerSettings, Scenario, Thre
                        check_geometry, scenario_to_toml)
 
 
+#: Limits a user can ask of `generate` (each scenario is certified by planning round its
+#: obstacles, whose bound graph grows with the square of the vertex count).
+MAX_COUNT = 10_000
+MAX_ZONES = 60
+
+
 def random_polygon(rng: np.random.Generator, center: np.ndarray, size: float) -> list:
     """A simple polygon about `center`: a convex hull of random points, a star (usually not
     convex), or a U / L block (never convex)."""
@@ -147,7 +153,8 @@ def generate(count: int, seed: int, certified: bool = True, zones: tuple[int, in
     while len(out) < count:
         attempts += 1
         if attempts > 50 * count:
-            raise RuntimeError(f"only {len(out)} feasible scenarios in {attempts} attempts")
+            raise InputError("generate", "", f"only {len(out)} feasible scenarios in "
+                             f"{attempts - 1} attempts: ask for fewer zones or another seed")
         prefix = "zones" if zones[1] else "gen"
         s = random_scenario(rng, f"{prefix}-{seed}-{len(out) + 1:02d}", zones)
         try:

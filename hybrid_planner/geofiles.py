@@ -215,3 +215,82 @@ def _centre(points) -> tuple[float, float]:
         raise InputError("", "", "the airspace spans the globe: no local frame holds it")
     return (float(np.degrees(math.atan2(v[2], math.hypot(v[0], v[1])))),
             float(np.degrees(math.atan2(v[1], v[0]))))
+
+
+#: Pop-ups one `replan --add` takes: each is an obstacle of the quick re-plan's NLP.
+MAX_POPUPS = 200
+#: Keys of a TOML pop-up given in degrees, beside the scenario file's km keys.
+LATLON_KEYS = {"center_latlon": "center", "polygon_latlon": "polygon", "radius_m": "radius"}
+
+
+def read_popups(path: str, scenario) -> list[dict]:
+    """Pop-up threats and zones for a re-plan, as scenario entries in local km: a TOML fragment
+    ([[threats]] / [[zones]], in km or with center_latlon = [lat, lon], polygon_latlon and
+    radius_m), or a GeoJSON file of zones and threats ([lon, lat]), taken to the scenario's
+    frame as an import would."""
+    from .frame import Origin, ground_radius_km, to_local
+    from .io import read_text_file
+
+    def origin() -> Origin:
+        if scenario.geo is None:
+            raise InputError(path, "", "gives lat/lon positions, but the plan's scenario has no "
+                             "[geo] origin to place them")
+        return Origin(*scenario.geo.origin)
+
+    if Path(path).suffix.lower() in (".geojson", ".json"):
+        from .formats import geojson
+        from .io import parse_json_object
+
+        air = geojson.read(parse_json_object(read_text_file(path), path), path)
+        if len(air.shapes) > MAX_POPUPS:
+            raise InputError(path, "features", f"has {len(air.shapes):,} shapes; a re-plan takes "
+                             f"at most {MAX_POPUPS} pop-ups")
+        zones, threats = project(air.shapes, origin())
+        return threats + zones
+    import tomllib
+
+    try:
+        frag = tomllib.loads(read_text_file(path))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, "", f"is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise InputError(path, "", "is nested too deeply to be read") from None
+    out = []
+    for key in frag:
+        if key not in ("threats", "zones"):
+            raise InputError(path, key, "unknown key (a fragment has [[threats]] and [[zones]])")
+    for kind in ("threats", "zones"):
+        items = frag.get(kind, [])
+        if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+            raise InputError(path, kind, f"must be an array of tables ([[{kind}]])")
+        if len(items) > MAX_POPUPS:
+            raise InputError(path, kind, f"has {len(items):,} entries; a re-plan takes at most "
+                             f"{MAX_POPUPS} pop-ups")
+        for i, item in enumerate(items):
+            where = f"{kind}[{i}]"
+            item = dict(item)
+            if "center_latlon" in item:
+                from .formats.common import latlon, radius_m
+
+                lat, lon = latlon(item.pop("center_latlon"), path, f"{where}.center_latlon")
+                c = to_local([lat], [lon], origin())[0]
+                item["center"] = [float(c[0]), float(c[1])]
+                if "radius_m" in item:
+                    r = radius_m(item.pop("radius_m"), path, f"{where}.radius_m")
+                    item["radius"] = ground_radius_km(c, r)
+            if "polygon_latlon" in item:
+                from .formats.common import latlon
+
+                pts = item.pop("polygon_latlon")
+                if not isinstance(pts, list):
+                    raise InputError(path, f"{where}.polygon_latlon", "must be a list of [lat, lon]")
+                ll = [latlon(v, path, f"{where}.polygon_latlon[{k}]") for k, v in enumerate(pts)]
+                xy = to_local([p[0] for p in ll], [p[1] for p in ll], origin()) if ll else []
+                item["polygon"] = [[float(x), float(y)] for x, y in xy]
+            if "radius_m" in item:
+                raise InputError(path, f"{where}.radius_m", "goes with center_latlon (in km "
+                                 "positions, give radius in km)")
+            # A [[zones]] entry stays a zone even as a circle: mark it by its inclusion key.
+            out.append({**item, "inclusion": item.get("inclusion", False)} if kind == "zones"
+                       else item)
+    return out

@@ -507,9 +507,10 @@ def check_geometry(s: Scenario) -> None:
     src = s.source
     (x0, y0), (x1, y1) = s.bounds
     points = s.fixed_points()
-    for (_, a), (key, b) in zip(points, points[1:]):
+    for (before, a), (key, b) in zip(points, points[1:]):
         if a == b:
-            raise InputError(src, key, f"({b[0]:g}, {b[1]:g}) repeats the point before it")
+            raise InputError(src, key, f"equals {before}" if before == "start" else
+                             f"({b[0]:g}, {b[1]:g}) repeats {before}")
     for key, (px, py) in points:
         if not (x0 <= px <= x1 and y0 <= py <= y1):
             raise InputError(src, key, f"({px:g}, {py:g}) lies outside the bounds")

@@ -19,8 +19,11 @@ def _leg_samples(lat0, lon0, lat1, lon1, step_m):
 
 def flown_points(plan: dict, step_m: float = 200.0) -> list[tuple[float, float]]:
     m = plan["mission"]
-    pts = [tuple(m["plannedHomePosition"][:2])] + [(it["params"][4], it["params"][5])
-                                                    for it in m["items"]]
+    # Items that fly to a position; those that act where the vehicle is (a takeoff, a camera
+    # trigger: 0, 0 or null) add no leg.
+    pts = [tuple(m["plannedHomePosition"][:2])] + [
+        (it["params"][4], it["params"][5]) for it in m["items"]
+        if it["params"][4] not in (None, 0) or it["params"][5] not in (None, 0)]
     out = []
     for (a, b), (c, d) in zip(pts, pts[1:]):
         out += list(_leg_samples(a, b, c, d, step_m))

@@ -727,3 +727,126 @@ def test_a_replan_keeps_only_the_via_points_ahead():
     new = planner.replan(res, at=first_via + 1)
     assert new.scenario.via == ((700.0, 850.0),)
     assert new.final.audit.passed
+
+
+def test_popups_in_lat_lon_are_placed_as_in_km(exported, tmp_path, capsys):
+    from hybrid_planner.geofiles import read_popups
+
+    sc, nodes, _ = exported
+    p = (nodes[8] + nodes[9]) / 2
+    lat, lon = latlon_of(sc, p)
+    (tmp_path / "km.toml").write_text(f'[[zones]]\nname = "z"\ncenter = [{float(p[0])!r}, {float(p[1])!r}]\n'
+                                      'radius = 30.0\n')
+    (tmp_path / "ll.toml").write_text(f'[[zones]]\nname = "z"\ncenter_latlon = [{lat!r}, {lon!r}]\n'
+                                      'radius_m = 30000.0\n')
+    (tmp_path / "ll.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"name": "z", "radius": 30000.0},
+         "geometry": {"type": "Point", "coordinates": [lon, lat]}}]}))
+    km, ll, gj = (read_popups(str(tmp_path / f), sc)[0] for f in ("km.toml", "ll.toml", "ll.geojson"))
+    for other in (ll, gj):
+        assert np.allclose(other["center"], km["center"], atol=1e-6)
+        # a ground radius of 30 km: grown by the frame's scale there (at most its bound at
+        # that distance from the origin, with the ellipsoid's 0.34%), never smaller
+        from hybrid_planner.frame import scale_bound
+
+        grow = scale_bound(float(np.linalg.norm(km["center"])) + 30.0) - 1.0
+        assert 30.0 <= other["radius"] <= 30.0 * (1 + grow * 1.0034) * (1 + 1e-9)
+        assert other["inclusion"] is False
+
+
+@pytest.fixture(scope="module")
+def paper_result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    assert main(["plan", "--out", str(out), "--seed", "3"]) == 0
+    return out / "result.json"
+
+
+def test_the_replan_report_judges_the_previous_track_and_numbers_on(paper_result, tmp_path,
+                                                                    capsys):
+    data = json.loads(paper_result.read_text())
+    nodes = np.array(data["stages"][-1]["nodes"])
+    p = (nodes[8] + nodes[9]) / 2  # a pop-up across the previous track, ahead of node 5
+    (tmp_path / "pop.toml").write_text(f'[[threats]]\nname = "pop"\nkind = "radar"\n'
+                                       f'center = [{float(p[0])!r}, {float(p[1])!r}]\n'
+                                       'radius = 20.0\nstrength = 1e9\n')
+    code = main(["replan", str(paper_result), "--at", "5", "--add", str(tmp_path / "pop.toml"),
+                 "--out", str(tmp_path / "r")])
+    assert code == 0
+    md = (tmp_path / "r" / "report.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| previous track"))
+    assert "**no** (clearance" in row and "pop" in row
+    csv_rows = (tmp_path / "r" / "waypoints.csv").read_text().splitlines()
+    assert csv_rows[1].startswith("WP5 (UAV)") and csv_rows[2].startswith("WP6")
+
+
+def test_replan_and_generate_refuse_beyond_their_limits(paper_result, tmp_path, capsys):
+    from hybrid_planner.geofiles import MAX_POPUPS
+
+    frag = "".join(f'[[zones]]\nname = "z{i}"\ncenter = [{10 + i}.0, 900.0]\nradius = 0.1\n'
+                   for i in range(MAX_POPUPS + 1))
+    (tmp_path / "many.toml").write_text(frag)
+    capsys.readouterr()
+    code = main(["replan", str(paper_result), "--at", "5", "--add",
+                 str(tmp_path / "many.toml"), "--out", str(tmp_path / "o")])
+    assert code == 2 and f"at most {MAX_POPUPS}" in capsys.readouterr().err
+    for args, words in ((["--zones", "1000-1000"], "at most 60 zones"),
+                        (["--count", "100000"], "at most 10,000")):
+        code = main(["generate", "--seed", "1", "--out", str(tmp_path / "g"), *args])
+        assert code == 2 and words in capsys.readouterr().err
+
+
+def test_batch_summaries_name_a_best_only_when_significant():
+    from hybrid_planner.batch.summary import _winners
+
+    def rows(alg, costs):
+        return [{"status": "ok", "scenario": "s", "scenario_hash": "0" * 16, "algorithm": alg,
+                 "best_cost": c, "refined_cost": c, "refined_passed": True, "seed": k}
+                for k, c in enumerate(costs)]
+    close = rows("gpso", [10.0, 10.2, 9.9, 10.1]) + rows("pso", [10.05, 10.15, 9.95, 10.0])
+    apart = rows("gpso", [10.0, 10.1, 10.2, 10.3, 10.4]) + rows("pso", [20, 21, 22, 23, 24])
+    assert _winners(close)["s (00000000)"][0] == "no significant difference"
+    best, coarse, seeds = _winners(apart)["s (00000000)"]
+    assert best == coarse == "gpso" and seeds == "0, 1, 2, 3, 4"
+
+
+def test_ctrl_c_in_a_batch_says_what_was_kept_and_how_to_resume(tmp_path, capsys, monkeypatch):
+    import hybrid_planner.batch as batch
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(batch, "execute", interrupted)
+    argv = ["batch", str(PAPER), "--runs", "2", "--jobs", "1", "--out", str(tmp_path / "b")]
+    monkeypatch.setattr("sys.argv", ["hybrid-planner", *argv])
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 130 and "0 of 6 runs of this study are kept" in err
+    assert f"hybrid-planner batch {PAPER} --runs 2" in err
+
+
+def test_export_simplify_merges_straight_through_waypoints(tmp_path, capsys):
+    # A zone beside the way: the track runs straight past it, then bends round nothing.
+    (tmp_path / "s.toml").write_text("""name = "straight"
+start = [0.0, 0.0]
+goal = [100.0, 0.0]
+via = [[50.0, 10.0]]
+bounds = [[-10.0, -50.0], [110.0, 50.0]]
+threats = []
+[constraints]
+min_segment_length = 0.5
+max_turn_angle_deg = 60.0
+max_track_length = 300.0
+clearance_margin = 0.5
+[planner]
+segments = 20
+[geo]
+origin = [47.0, 8.0, 400.0]
+""")
+    assert main(["plan", str(tmp_path / "s.toml"), "--out", str(tmp_path / "p")]) == 0
+    assert main(["export", str(tmp_path / "p" / "result.json"), "--format", "qgc", "--simplify",
+                 "--out", str(tmp_path / "t.plan")]) == 0
+    err = capsys.readouterr().err
+    assert "collinear waypoints merged" in err
+    items = json.loads((tmp_path / "t.plan").read_text())["mission"]["items"]
+    assert 2 <= len(items) < 20  # the via point and T at least; straight runs merged
+    code, out, _ = audit(capsys, tmp_path / "t.plan")
+    assert code == 0 and "via 1" in out

@@ -26,6 +26,7 @@ __all__ = ["STORE", "Store", "Task", "check_store", "derive_seed", "execute", "m
 def run_batch_cli(args) -> int:
     """Exit 0 when every run of this study is done and ok; 1 when one failed or timed out."""
     import math
+    import shlex
 
     from ..errors import InputError
     from ..io import check_output_dir
@@ -52,7 +53,15 @@ def run_batch_cli(args) -> int:
             todo = [t for t in tasks if t.key not in done]
             print(f"batch: {len(tasks)} runs, {len(tasks) - len(todo)} already in {out / STORE}, "
                   f"{len(todo)} to do", file=sys.stderr)
-            counts = execute(todo, store, engine=engine)
+            try:
+                counts = execute(todo, store, engine=engine)
+            except KeyboardInterrupt:
+                # Every finished run is in the store already: say so, and how to go on.
+                kept = len(keys & store.done_keys(retry_failed=False))
+                resume = "hybrid-planner " + shlex.join(sys.argv[1:])
+                print(f"batch: interrupted; {kept} of {len(tasks)} runs of this study are kept in "
+                      f"{out / STORE}; run the same command to resume: {resume}", file=sys.stderr)
+                raise
             rows = write_summaries(store, out, args.reports,
                                    None if args.whole_store else keys)
         finally:

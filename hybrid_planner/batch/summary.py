@@ -73,21 +73,15 @@ def write_summaries(store: Store, out: Path, reports: bool = False,
     if failed:
         doc.add(Para(f"**{len(failed)} of {len(rows)} runs failed or timed out** (listed under "
                      "Failed runs); `--retry-failed` runs them again.", "bad"))
-    wins = _winners(summary)
+    wins = _winners(rows)
     if wins:
-        ties = sum(v.startswith("refined tie") for v in wins.values())
-        coarse: dict[str, int] = {}
-        for v in wins.values():
-            name = v.split("coarse ")[1]
-            coarse[name] = coarse.get(name, 0) + 1
-        doc.add(Para(f"**Which algorithm wins where.** After refinement the algorithms tie (refined "
-                     f"mean J within 0.01%) on {ties} of {len(wins)} scenarios; the best coarse mean "
-                     f"J (the search alone): " + ", ".join(f"{a} on {n}" for a, n in
-                                                           sorted(coarse.items(), key=lambda x: -x[1]))
-                     + " scenarios."))
-        doc.add(Table(["scenario", "best refined mean J", "best coarse mean J"],
-                      [[k, v.split(", ")[0].removeprefix("refined "), v.split("coarse ")[1]]
-                       for k, v in wins.items()]))
+        named = sum(v[0] not in ("no significant difference", "–") for v in wins.values())
+        doc.add(Para(f"**Which algorithm wins where.** An algorithm is named only where its mean "
+                     "J is the lowest and a two-sided rank-sum test (Mann-Whitney U) against "
+                     f"every other gives p < 0.05: after refinement on {named} of {len(wins)} "
+                     "scenarios."))
+        doc.add(Table(["scenario", "best refined J", "best coarse J", "seeds"],
+                      [[k, *v] for k, v in wins.items()]))
     else:
         doc.add(Para("No finished runs."))
     doc.add(Table(["scenario", "algorithm", "runs", "failed", "coarse feasible", "refined passed",
@@ -129,18 +123,44 @@ def write_summaries(store: Store, out: Path, reports: bool = False,
     return rows
 
 
-def _winners(summary: list[dict]) -> dict[str, str]:
-    """Per scenario: who has the best refined mean J (a tie when all are within 0.01%), and
-    who has the best coarse mean J (the search alone)."""
-    by: dict[str, list[dict]] = {}
-    for s in summary:
-        if s["refined_mean"] is not None:
-            by.setdefault(s["scenario"], []).append(s)
+def _best(samples: dict[str, list[float]]) -> str:
+    """The algorithm with the lowest mean, named only when a two-sided rank-sum test (as
+    `compare` uses) against every other gives p < 0.05; else no significant difference."""
+    from scipy.stats import mannwhitneyu
+
+    samples = {a: v for a, v in samples.items() if v}
+    if not samples:
+        return "–"
+    best = min(samples, key=lambda a: float(np.mean(samples[a])))
+    if len(samples) == 1:
+        return best
+    for other, values in samples.items():
+        if other == best:
+            continue
+        xa, xb = samples[best], values
+        if len(xa) < 2 or len(xb) < 2 or len(set(xa) | set(xb)) < 2 or \
+                mannwhitneyu(xa, xb, alternative="two-sided").pvalue >= 0.05:
+            return "no significant difference"
+    return best
+
+
+def _winners(rows: list[dict]) -> dict[str, tuple[str, str, str]]:
+    """Per scenario: (best refined, best coarse, seeds): an algorithm named only when its J is
+    significantly the lowest (rank-sum, p < 0.05), and the seeds of its runs."""
+    by: dict[str, dict[str, dict[str, list]]] = {}
+    for r in rows:
+        if r["status"] != "ok":
+            continue
+        scen = by.setdefault(scenario_label(r["scenario"], r["scenario_hash"]), {})
+        entry = scen.setdefault(r["algorithm"], {"refined": [], "coarse": [], "seeds": []})
+        entry["coarse"].append(float(r["best_cost"]))
+        if r["refined_passed"]:
+            entry["refined"].append(float(r["refined_cost"]))
+        entry["seeds"].append(int(r["seed"]))
     out = {}
-    for scen, rows in by.items():
-        ref = min(rows, key=lambda r: r["refined_mean"])
-        spread = max(r["refined_mean"] for r in rows) / ref["refined_mean"] - 1
-        coarse = min(rows, key=lambda r: r["coarse_mean"] if r["coarse_mean"] is not None else np.inf)
-        refined = "tie" if spread < 1e-4 and len(rows) > 1 else ref["algorithm"]
-        out[scen] = f"refined {refined}, coarse {coarse['algorithm']}"
+    for scen, algs in sorted(by.items()):
+        seeds = sorted({s for e in algs.values() for s in e["seeds"]})
+        shown = ", ".join(map(str, seeds[:8])) + (f" … ({len(seeds)})" if len(seeds) > 8 else "")
+        out[scen] = (_best({a: e["refined"] for a, e in algs.items()}),
+                     _best({a: e["coarse"] for a, e in algs.items()}), shown)
     return out

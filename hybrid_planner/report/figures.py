@@ -150,6 +150,9 @@ def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
+    if scenario.geo is not None:
+        _graticule(ax, scenario)
+    _scale_bar(ax, (x0, y0, x1, y1))
     ax.set_xlabel("x east, km")
     ax.set_ylabel("y north, km")
     ax.legend(loc="upper left", fontsize=8)

@@ -71,7 +71,7 @@ def build(result) -> Document:
                     f"{result.seconds:.2f} s"]]))
     for note in result.notes:
         doc.add(Para(note))
-    wps = waypoints(sc, final.nodes)
+    wps = waypoints(sc, final.nodes, _first(result))
     tips = [f"{w.name}" + (f"  {w.lat:.6f}°, {w.lon:.6f}°" if w.lat is not None else "")
             + f"  x {w.x:.2f} km, y {w.y:.2f} km" + (f"  leg {w.leg:.2f} km" if w.leg else "")
             + ("" if w.bearing is None else f"  bearing {w.bearing:05.1f}°")
@@ -177,6 +177,11 @@ def build(result) -> Document:
     return doc
 
 
+def _first(result) -> int:
+    """The number of the first waypoint: a re-plan goes on from the node the UAV is at."""
+    return len(result.flown) - 1 if result.flown is not None else 0
+
+
 def write_replan_report(result, old_nodes, out_dir: str | Path, popups=()) -> list[Path]:
     """The report of a re-plan: the plan report of the new track, opened by a comparison
     of the previous and new tracks (map with both, the flown part marked)."""
@@ -190,9 +195,15 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=()) -> li
     k = len(result.flown) - 1 if result.flown is not None else 0
     old_rest = float(np.linalg.norm(np.diff(old[k:], axis=0), axis=1).sum())
     new_len = result.final.audit.track_length
+    from ..audit import audit_track
+
+    # The rest of the previous track, judged against the new airspace from the UAV's position.
+    before = audit_track(result.scenario, old[k:])
+    first = next(iter(before.failures()), None)
+    verdict = "yes" if before.passed else f"**no** ({first.constraint} at {first.item})"
     head = [Heading("Re-plan: previous and new track"),
             Table(["", "from the UAV's position to T", "passes the audit now"],
-                  [["previous track", f"{old_rest:,.1f} km", "–"],
+                  [["previous track", f"{old_rest:,.1f} km", verdict],
                    ["new track", f"{new_len:,.1f} km ({new_len / old_rest - 1:+.1%})",
                     "yes" if result.final.audit.passed else "**no**"]]),
             Figure("replan", figures.replan_map(result.scenario, old, result.flown,
@@ -219,7 +230,8 @@ def _write(doc: Document, result, out: Path, data: dict) -> list[Path]:
         paths.append(out / f"{fig.name}.svg")
     write_text(out / "report.md", doc.markdown())
     write_text(out / "report.html", doc.html())
-    write_text(out / "waypoints.csv", csv_text(waypoints(result.scenario, result.final.nodes)))
+    write_text(out / "waypoints.csv",
+               csv_text(waypoints(result.scenario, result.final.nodes, _first(result))))
     write_json(out / "result.json", data)
     return paths + [out / "report.md", out / "report.html", out / "waypoints.csv",
                     out / "result.json"]

@@ -34,7 +34,9 @@ class Waypoint:
     """Seconds from S at the cruise speed (None without a speed)."""
 
 
-def waypoints(scenario, nodes: np.ndarray) -> list[Waypoint]:
+def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
+    """The waypoint table of a track; `first` > 0 (a re-plan from node K of an earlier track)
+    numbers them on from there, the UAV's position being WP K."""
     nodes = np.asarray(nodes, float)
     d = np.diff(nodes, axis=0)
     legs = np.hypot(d[:, 0], d[:, 1])
@@ -58,7 +60,8 @@ def waypoints(scenario, nodes: np.ndarray) -> list[Waypoint]:
     speed = scenario.vehicle.cruise_speed
     out = []
     for i in range(len(nodes)):
-        name = "S" if i == 0 else "T" if i == len(nodes) - 1 else f"WP{i}"
+        name = "T" if i == len(nodes) - 1 else ("S" if first == 0 else f"WP{first} (UAV)") \
+            if i == 0 else f"WP{first + i}"
         out.append(Waypoint(name, None if lat is None else float(lat[i]),
                             None if lon is None else float(lon[i]), float(nodes[i, 0]),
                             float(nodes[i, 1]), float(legs[i - 1]) if i else 0.0,
