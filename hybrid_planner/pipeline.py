@@ -189,6 +189,27 @@ def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
     return out
 
 
+def whole(value, name: str, lo: int = 0) -> int:
+    """An integer argument (numpy integers too), or a TypeError / ValueError naming it."""
+    import numbers
+
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
+    if int(value) < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {int(value)}")
+    return int(value)
+
+
+def checked_call(scenario, seed, settings) -> int:
+    """The library's own arguments checked before any work: the seed as an int."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario (hp.load_scenario), got "
+                        f"{type(scenario).__name__}")
+    if not isinstance(settings, PlanSettings):
+        raise TypeError(f"settings must be a PlanSettings, got {type(settings).__name__}")
+    return whole(seed, "seed")
+
+
 def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSettings(),
          initial_tracks=(), solvers=None) -> PlanResult:
     """Plan a track: coarse search, then convex and NLP refinement of several candidates.
@@ -217,6 +238,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     from .geometry.simplify import simplified
     from .track import make_encoding
 
+    seed = checked_call(scenario, seed, settings)
     if scenario.via:  # one leg per pair of fixed points (via.py), each planned as below
         from .via import plan_via
 

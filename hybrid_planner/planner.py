@@ -71,8 +71,10 @@ class Planner:
     """
 
     def __init__(self, scenario: Scenario, settings: PlanSettings = PlanSettings()) -> None:
+        from .pipeline import checked_call
         from .refine.solvers import SolverCache
 
+        checked_call(scenario, 0, settings)
         self.scenario = scenario
         self.settings = settings
         self.solvers = SolverCache(maxsize=256)  # one scenario's shapes: at most a few hundred
@@ -120,7 +122,15 @@ class Planner:
         raise InputError; a pop-up that leaves no flyable answer is a result whose final
         status is ``infeasible``.
         """
-        return self.replan_track(result.scenario, result.final.nodes, at, add, remove, result.seed)
+        from .pipeline import whole
+
+        if not isinstance(result, PlanResult):
+            raise TypeError(f"result must be a PlanResult (from plan), got {type(result).__name__}")
+        if isinstance(add, dict) or isinstance(remove, str):
+            raise TypeError("add takes a list of entries and remove a list of names, not one "
+                            "entry or one name")
+        return self.replan_track(result.scenario, result.final.nodes, whole(at, "at", 1),
+                                 list(add), list(remove), result.seed)
 
     def replan_track(self, scenario: Scenario, nodes, at: int, add: Iterable[dict] = (),
                      remove: Iterable[str] = (), seed: int = 1) -> PlanResult:

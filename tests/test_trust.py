@@ -674,6 +674,8 @@ def test_an_imported_mission_comes_back_whole(tmp_path, capsys):
     sc = hp.load_scenario(tmp_path / "m.toml")
     assert len(sc.via) == 1 and sc.mission
     assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "p")]) == 0
+    head = (tmp_path / "p" / "report.md").read_text()
+    assert "at 22 m/s (the mission's cruiseSpeed)" in head
     assert main(["export", str(tmp_path / "p" / "result.json"), "--format", "qgc",
                  "--out", str(tmp_path / "out.plan")]) == 0
     out = json.loads((tmp_path / "out.plan").read_text())
@@ -850,3 +852,19 @@ origin = [47.0, 8.0, 400.0]
     assert 2 <= len(items) < 20  # the via point and T at least; straight runs merged
     code, out, _ = audit(capsys, tmp_path / "t.plan")
     assert code == 0 and "via 1" in out
+
+
+def test_the_api_names_a_wrong_argument_and_takes_numpy_numbers():
+    sc = hp.load_scenario()
+    for args, error in (((sc.to_dict(),), TypeError), ((sc, "1"), TypeError),
+                        ((sc, 1.0), TypeError), ((sc, True), TypeError), ((sc, -1), ValueError)):
+        with pytest.raises(error):
+            hp.plan(*args)
+    res = hp.plan(sc, seed=np.int64(2))
+    assert res.seed == 2 and type(res.seed) is int
+    planner = hp.Planner(sc)
+    with pytest.raises(TypeError):
+        planner.replan(res, at="5")
+    with pytest.raises(TypeError):
+        planner.replan(res, at=5, remove="Radar 1")  # one name, not a list of names
+    assert planner.replan(res, at=np.int32(5)).final.audit.passed

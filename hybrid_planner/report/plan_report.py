@@ -59,16 +59,16 @@ def build(result) -> Document:
     lb = result.lower_bound
     fly = flight_time(sc, final.audit.track_length)
     speed = sc.vehicle.cruise_speed
-    doc.add(Table(["scenario", "seed", "final status", "track length", "flight time",
-                   "refined J", "lower bound", "certified gap", "best passing stage",
-                   "planning time"],
-                  [[sc.name, str(result.seed), final.status.value,
-                    f"{final.audit.track_length:,.1f} km",
-                    f"{fly} at {speed:g} m/s" if fly else "– (no [vehicle] cruise_speed)",
+    # Who flies it reads length and time first; J and the bound are the planner's measures.
+    doc.add(Table(["track length", "flight time", "refined J", "lower bound", "certified gap",
+                   "final status", "best passing stage", "scenario", "seed", "planning time"],
+                  [[f"{final.audit.track_length:,.1f} km",
+                    f"{fly} at {speed:g} m/s ({speed_source(sc)})" if fly
+                    else "– (no cruise speed: [vehicle] cruise_speed, or QGC cruiseSpeed)",
                     _f(final.cost), _f(lb.cost) if lb else "–",
-                    f"{gap:.3%}" if gap is not None else "–",
+                    f"{gap:.3%}" if gap is not None else "–", final.status.value,
                     f"{best.name} (J {best.cost:,.1f})" if best else "none",
-                    f"{result.seconds:.2f} s"]]))
+                    sc.name, str(result.seed), f"{result.seconds:.2f} s"]]))
     for note in result.notes:
         doc.add(Para(note))
     wps = waypoints(sc, final.nodes, _first(result))
@@ -175,6 +175,17 @@ def build(result) -> Document:
     doc.add(Table(["package", "version"], [[k, v] for k, v in versions().items()]))
     doc.add(Para("Scenario echo: `" + json.dumps(sc.to_dict(), default=list) + "`"))
     return doc
+
+
+def speed_source(sc) -> str:
+    """Where the cruise speed comes from: the mission file's cruiseSpeed, or [vehicle]."""
+    import json
+
+    if sc.mission:
+        given = json.loads(sc.mission).get("cruiseSpeed")
+        if isinstance(given, (int, float)) and float(given) == sc.vehicle.cruise_speed:
+            return "the mission's cruiseSpeed"
+    return "[vehicle] cruise_speed"
 
 
 def _first(result) -> int:
