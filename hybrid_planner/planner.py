@@ -129,7 +129,7 @@ class Planner:
         if isinstance(add, dict) or isinstance(remove, str):
             raise TypeError("add takes a list of entries and remove a list of names, not one "
                             "entry or one name")
-        return self.replan_track(result.scenario, result.final.nodes, whole(at, "at", 1),
+        return self.replan_track(result.scenario, result.final.nodes, whole(at, "at"),
                                  list(add), list(remove), result.seed)
 
     def replan_track(self, scenario: Scenario, nodes, at: int, add: Iterable[dict] = (),

@@ -868,3 +868,19 @@ def test_the_api_names_a_wrong_argument_and_takes_numpy_numbers():
     with pytest.raises(TypeError):
         planner.replan(res, at=5, remove="Radar 1")  # one name, not a list of names
     assert planner.replan(res, at=np.int32(5)).final.audit.passed
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(4, 400), st.integers(0, 10**6), st.floats(0.0, 0.6))
+def test_convex_parts_of_random_polygons_tile_them(n, seed, wobble):
+    """Hertel-Mehlhorn on random star polygons, against shapely: every piece convex, their
+    areas summing to the polygon's (no overlap), their union the polygon, and no more pieces
+    than the triangulation has triangles."""
+    from hybrid_planner.geometry.shapes import convex_parts
+
+    poly = shapely.Polygon(_star(n, seed, wobble))
+    parts = [shapely.Polygon(p) for p in convex_parts(poly)]
+    assert all(p.convex_hull.area <= p.area * (1 + 1e-9) + 1e-12 for p in parts)
+    assert sum(p.area for p in parts) == pytest.approx(poly.area, rel=1e-9)
+    assert shapely.union_all(parts).symmetric_difference(poly).area <= 1e-9 * poly.area
+    assert len(parts) <= max(1, n - 2)  # never more than the triangles

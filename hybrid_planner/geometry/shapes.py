@@ -16,7 +16,7 @@ A new shape is one more way to make pieces.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -271,32 +271,48 @@ def length_inside(x0: np.ndarray, y0: np.ndarray, dx: np.ndarray, dy: np.ndarray
 
 
 def convex_parts(polygon) -> list[np.ndarray]:
-    """Convex pieces (CCW vertex arrays) whose union is the polygon (holes allowed):
-    constrained Delaunay triangles merged greedily while the union stays convex."""
+    """Convex pieces (CCW vertex arrays) whose union is the polygon (holes allowed).
+
+    Hertel-Mehlhorn: the constrained Delaunay triangles, then every diagonal between two
+    pieces removed where their union stays convex, each diagonal once (a union-find keeps the
+    pieces): linear in the diagonals, at most four times the fewest pieces. The stages ask for
+    the same polygon's parts several times in a plan, so they are kept by the polygon's WKB."""
+    return [part.copy() for part in _convex_parts(polygon.wkb)]
+
+
+@lru_cache(maxsize=256)
+def _convex_parts(wkb: bytes) -> tuple[np.ndarray, ...]:
     import shapely
 
+    polygon = shapely.from_wkb(wkb)
     if _is_convex(polygon):
-        return [_ccw(polygon)]
-    tris = list(shapely.constrained_delaunay_triangles(polygon).geoms)
-    parts = [t for t in tris if t.area > 0]
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(parts)):
-            for j in range(i + 1, len(parts)):
-                a, b = parts[i], parts[j]
-                if a.intersection(b).length <= 0:  # must share an edge, not only a vertex
-                    continue
-                u = shapely.union(a, b)
-                if u.geom_type == "Polygon" and _is_convex(u):
-                    parts[i] = u.simplify(0)
-                    del parts[j]
-                    merged = True
-                    break
-            if merged:
-                break
-    return [_ccw(p) for p in parts]
+        return (_ccw(polygon),)
+    tris = [t for t in shapely.constrained_delaunay_triangles(polygon).geoms if t.area > 0]
+    parent = list(range(len(tris)))
+    shape = list(tris)
 
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    edges: dict[tuple, list[int]] = {}
+    for i, t in enumerate(tris):
+        pts = [tuple(v) for v in np.asarray(t.exterior.coords)[:-1]]
+        for a, b in zip(pts, pts[1:] + pts[:1]):
+            edges.setdefault((min(a, b), max(a, b)), []).append(i)
+    for owners in edges.values():
+        if len(owners) != 2:
+            continue  # a boundary edge: no diagonal to remove
+        a, b = root(owners[0]), root(owners[1])
+        if a == b:
+            continue
+        u = shapely.union(shape[a], shape[b])
+        if u.geom_type == "Polygon" and _is_convex(u):
+            parent[b] = a
+            shape[a] = u.simplify(0)
+    return tuple(_ccw(shape[i]) for i in range(len(tris)) if root(i) == i)
 
 def reflex_corners(polygon) -> dict[tuple[float, float], float]:
     """Reflex corners of a region (holes included) -> the shorter of the two edges there."""
