@@ -434,6 +434,13 @@ def _cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _history(data: dict, source: str, nodes):
+    """The flight before a re-plan result's track (its `history`), or None."""
+    from .trackio import whole_flight
+
+    return whole_flight(data, source, nodes)[1]
+
+
 def _cmd_replan(args: argparse.Namespace) -> int:
     from .geofiles import read_popups
     from .io import check_output_dir
@@ -450,7 +457,9 @@ def _cmd_replan(args: argparse.Namespace) -> int:
     if args.at > len(nodes) - 2:
         raise InputError("--at", str(args.at), f"must be a node of the track, 1 to {len(nodes) - 2}")
     try:
-        new = Planner(scenario).replan_track(scenario, nodes, args.at, add, args.remove, seed)
+        history = _history(data, args.result, nodes)
+        new = Planner(scenario).replan_track(scenario, nodes, args.at, add, args.remove, seed,
+                                             history)
     except InputError as exc:
         if exc.source in ("add", "remove"):  # name the option and the file as the user gave them
             where = args.add if exc.source == "add" else "--remove"

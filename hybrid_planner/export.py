@@ -141,7 +141,7 @@ def run_export_cli(args) -> int:
     from .audit import audit_track
     from .io import check_not_input, check_output_file, write_text
     from .scenario import load_scenario
-    from .trackio import read_result, scenario_from_result, stage_nodes
+    from .trackio import read_result, scenario_from_result, stage_nodes, whole_flight
 
     check_output_file(args.out, "--out")
     check_not_input(args.out, [args.result, args.scenario])
@@ -150,6 +150,17 @@ def run_export_cli(args) -> int:
     data = read_result(args.result)
     nodes = stage_nodes(data, args.result, args.stage)
     scenario = load_scenario(args.scenario) if args.scenario else scenario_from_result(data, args.result)
+    nodes, history = whole_flight(data, args.result, nodes)
+    if history is not None:
+        # A re-plan goes out as the whole flight from the real home (the vehicle's RTL home),
+        # judged as one track: the length budget is the flight's again.
+        from dataclasses import replace
+
+        done = float(np.linalg.norm(np.diff(history, axis=0), axis=1).sum())
+        c = scenario.constraints
+        scenario = replace(scenario, start=tuple(map(float, history[0])), heading=None,
+                           constraints=replace(c, max_track_length=c.max_track_length + done,
+                                               min_track_length=c.min_track_length + done))
     if args.origin:
         origin = parse_origin(args.origin)
     elif scenario.geo is not None:

@@ -136,6 +136,9 @@ class PlanResult:
 
     flown: np.ndarray | None = None
     """A re-plan: the nodes already flown (the old track's S up to the UAV's position)."""
+    history: np.ndarray | None = None
+    """A re-plan: the whole flight so far, from the first plan's S (every re-plan's flown
+    part in turn) to the UAV's position."""
 
     def __repr__(self) -> str:
         gap = "–" if self.gap is None else f"{self.gap:.3%}"
@@ -242,10 +245,9 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     if scenario.via:  # one leg per pair of fixed points (via.py), each planned as below
         from .via import plan_via
 
-        if initial_tracks:
-            raise ValueError("initial_tracks are not taken for a scenario with via points")
         return plan_via(scenario, seed, settings,
-                        lambda leg, s, st: plan(leg, s, st, solvers=solvers))
+                        lambda leg, s, st, warm: plan(leg, s, st, warm, solvers=solvers),
+                        initial_tracks)
     t0 = time.perf_counter()
     # The stages plan round outer simplifications of large polygons; audits judge the
     # scenario as given, the bound an inner simplification (geometry/simplify.py).
@@ -456,6 +458,7 @@ def result_json(result: PlanResult) -> dict:
         "winner": result.winner,
         "notes": list(result.notes),
         "flown": None if result.flown is None else result.flown.tolist(),
+        "history": None if result.history is None else result.history.tolist(),
         "scenario_hash": result.scenario.content_hash(),
         "scenario_definition": result.scenario.to_dict(),
         "version": __version__,

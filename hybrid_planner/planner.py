@@ -130,11 +130,24 @@ class Planner:
             raise TypeError("add takes a list of entries and remove a list of names, not one "
                             "entry or one name")
         return self.replan_track(result.scenario, result.final.nodes, whole(at, "at"),
-                                 list(add), list(remove), result.seed)
+                                 list(add), list(remove), result.seed, result.history)
 
     def replan_track(self, scenario: Scenario, nodes, at: int, add: Iterable[dict] = (),
-                     remove: Iterable[str] = (), seed: int = 1) -> PlanResult:
-        """`replan` for a track given as nodes (a result.json read back, say)."""
+                     remove: Iterable[str] = (), seed: int = 1, history=None) -> PlanResult:
+        """`replan` for a track given as nodes (a result.json read back, say); `history`, the
+        flight before `nodes[0]` from the real start (an earlier re-plan's), is carried on so
+        that the result knows the whole flight (its `history`: exports keep the real home)."""
+        res = self._replan_track(scenario, nodes, at, add, remove, seed)
+        if history is None or res.flown is None:
+            return replace(res, history=res.flown)
+        before = np.asarray(history, float)
+        if before.ndim != 2 or before.shape[1] != 2 or \
+                np.linalg.norm(before[-1] - np.asarray(nodes, float)[0]) > 1e-9:
+            raise ValueError("history must end where the re-planned track starts")
+        return replace(res, history=np.vstack([before[:-1], res.flown]))
+
+    def _replan_track(self, scenario: Scenario, nodes, at: int, add: Iterable[dict] = (),
+                      remove: Iterable[str] = (), seed: int = 1) -> PlanResult:
         t0 = time.perf_counter()
         old = np.asarray(nodes, float)
         if not (isinstance(at, (int, np.integer)) and 1 <= at <= len(old) - 2):

@@ -91,6 +91,17 @@ def stage_nodes(data: dict, source: str, stage: str) -> np.ndarray:
     raise InputError(source, "stages", f"has no stage {stage!r} (has {', '.join(map(str, names))})")
 
 
+def whole_flight(data: dict, source: str, nodes: np.ndarray):
+    """(nodes from the real start, the history before them or None): a re-plan's result.json
+    holds the flight before its track (`history`, ending where the track starts)."""
+    if data.get("history") is None:
+        return nodes, None
+    history = _nodes(source, "history", data["history"])
+    if np.linalg.norm(history[-1] - nodes[0]) > 1e-9:
+        raise InputError(source, "history", "does not end where the track starts")
+    return np.vstack([history[:-1], nodes]), history
+
+
 def embedded_scenario(definition: object, source: str, field: str) -> Scenario | None:
     """A scenario definition carried inside a file (result.json, an export's metadata)."""
     if definition is None:

@@ -68,9 +68,10 @@ def _exit_heading(nodes: np.ndarray) -> tuple[float, float] | None:
     return None if not len(moving) else (float(d[moving[-1], 0]), float(d[moving[-1], 1]))
 
 
-def plan_via(scenario: Scenario, seed: int, settings, plan_leg):
-    """The PlanResult of a scenario with via points; `plan_leg(leg, seed, settings)` plans one
-    leg (pipeline.plan)."""
+def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=()):
+    """The PlanResult of a scenario with via points; `plan_leg(leg, seed, settings, warm)`
+    plans one leg (pipeline.plan), `warm` its pieces of the initial tracks that pass through
+    every via point (the others cannot be split into legs and are left out)."""
     from .cost import CostModel
     from .geometry.simplify import simplified
     from .pipeline import PlanResult, _stage
@@ -84,6 +85,15 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg):
     segments = share(scenario.planner.segments, shortest if finite else [1.0] * len(parts))
     c = scenario.constraints
     total = sum(shortest) if finite else math.inf
+    warm: list[list[np.ndarray]] = [[] for _ in parts]
+    for track in initial_tracks:
+        track = np.asarray(track, float)
+        cut = fixed_nodes(scenario, track)
+        if cut is None or np.linalg.norm(track[0] - np.asarray(scenario.start)) > 1e-6:
+            continue
+        for i, (a, b) in enumerate(zip([0, *cut[:-1]], cut)):
+            if b - a >= 1:
+                warm[i].append(track[a:b + 1])
     results = []
     heading = scenario.heading
     for i, (leg, n) in enumerate(zip(parts, segments)):
@@ -94,7 +104,7 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg):
             planner=dataclasses.replace(leg.planner, segments=n),
             constraints=dataclasses.replace(c, max_track_length=budget,
                                             min_track_length=c.min_track_length * part))
-        res = plan_leg(leg, seed + 7919 * i, settings)
+        res = plan_leg(leg, seed + 7919 * i, settings, tuple(warm[i]))
         results.append(res)
         heading = _exit_heading(res.final.nodes) or heading
     whole = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner,

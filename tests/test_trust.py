@@ -884,3 +884,30 @@ def test_convex_parts_of_random_polygons_tile_them(n, seed, wobble):
     assert sum(p.area for p in parts) == pytest.approx(poly.area, rel=1e-9)
     assert shapely.union_all(parts).symmetric_difference(poly).area <= 1e-9 * poly.area
     assert len(parts) <= max(1, n - 2)  # never more than the triangles
+
+
+def test_a_replanned_mission_keeps_the_real_home(tmp_path, capsys):
+    src = tmp_path / "m.plan"
+    src.write_text(json.dumps(_mission_plan()))
+    assert main(["import", str(src), "--out", str(tmp_path / "m.toml")]) == 0
+    assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "p")]) == 0
+    nodes = np.array(json.loads((tmp_path / "p" / "result.json").read_text())
+                     ["stages"][-1]["nodes"])
+    p = (nodes[-4] + nodes[-3]) / 2  # a pop-up on the last leg, beyond the via point
+    (tmp_path / "pop.toml").write_text(f'[[zones]]\nname = "pop"\ncenter = [{float(p[0])!r}, '
+                                       f'{float(p[1])!r}]\nradius = 0.3\n')
+    # Twice: a re-plan of a re-plan still knows the whole flight from home.
+    assert main(["replan", str(tmp_path / "p" / "result.json"), "--at", "3", "--add",
+                 str(tmp_path / "pop.toml"), "--out", str(tmp_path / "r1")]) == 0
+    assert main(["replan", str(tmp_path / "r1" / "result.json"), "--at", "2",
+                 "--out", str(tmp_path / "r2")]) == 0
+    history = json.loads((tmp_path / "r2" / "result.json").read_text())["history"]
+    assert np.allclose(history[0], hp.load_scenario(tmp_path / "m.toml").start)
+    assert main(["export", str(tmp_path / "r2" / "result.json"), "--format", "qgc",
+                 "--out", str(tmp_path / "out.plan")]) == 0
+    out = json.loads((tmp_path / "out.plan").read_text())["mission"]
+    assert out["plannedHomePosition"] == [47.30, 8.50, 420.5]  # not the UAV's position
+    assert [it["command"] for it in out["items"][:2]] == [22, 178]  # takeoff and speed kept
+    capsys.readouterr()
+    code, text, _ = audit(capsys, tmp_path / "out.plan")
+    assert code == 0 and "audit PASSED" in text and "pop" in text  # judged with the pop-up

@@ -381,31 +381,32 @@ def _mission_items(scenario, nodes: np.ndarray, origin, altitude: float | None,
     to a via point (or T), the track's nodes leading there; every other item (takeoff, speed,
     camera, RTL, land) where it was. None when the mission no longer fits the track."""
     from ..frame import to_geodetic, to_local
-    from ..via import fixed_nodes
 
-    fixed = fixed_nodes(scenario, nodes)
     items = source.get("items")
-    if fixed is None or not isinstance(items, list):
+    if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
         return None
     lat, lon = to_geodetic(nodes, origin)
-    targets = [*scenario.via, scenario.goal]
-    out, k, prev = [], 0, 0
+    # Every item that flies to a position is a fixed point of the track (its via points and
+    # T, and, for a re-plan's whole flight, the ones already passed): found on the track in
+    # order, the nodes between two of them are the leg's new waypoints.
+    out, prev = [], 0
     for item in items:
-        if not isinstance(item, dict):
-            return None
         cmd, params = item.get("command"), item.get("params")
-        pos = None
         if cmd in FLY_TO and isinstance(params, list) and len(params) >= 7 \
                 and number(params[4]) and number(params[5]) and (params[4], params[5]) != (0, 0):
             pos = to_local([params[4]], [params[5]], origin)[0]
-        if pos is not None and k < len(targets) and np.linalg.norm(pos - targets[k]) <= 1e-3:
+            d = np.linalg.norm(nodes[prev:] - pos, axis=1)
+            hits = np.nonzero(d <= 1e-3)[0]
+            if not len(hits):
+                return None  # the track does not pass this item: the mission does not fit
+            at = prev + int(hits[0])
             alt = params[6] if altitude is None and number(params[6]) else altitude
-            for j in range(prev + 1, fixed[k]):
+            for j in range(prev + 1, at):
                 out.append(_waypoint(lat[j], lon[j], 100.0 if alt is None else alt, item))
-            prev, k = fixed[k], k + 1
+            prev = at
         out.append(dict(item))
-    if k < len(targets):
-        return None
+    if prev != len(nodes) - 1:
+        return None  # the track goes on beyond the mission's last position
     # doJumpIds in sequence again, and every DO_JUMP to the same item as before.
     renumber = {}
     for n, item in enumerate(out, start=1):
