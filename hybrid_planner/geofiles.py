@@ -149,14 +149,16 @@ def project(shapes, origin) -> tuple[list[dict], list[dict]]:
             c = local([z.center])[0]
             shape = {"center": c, "radius": ground_radius_km(np.array(c), z.radius_m)}
         if not z.is_threat:
-            zones.append({"name": z.name, "kind": z.kind, "inclusion": z.inclusion, **shape})
+            zones.append({"name": z.name, "kind": z.kind, "inclusion": z.inclusion, **shape,
+                          "where": z.where})
             continue
         if "polygon" in shape:
             pts = shapely.MultiPoint(shape["polygon"])
             c = shapely.minimum_bounding_circle(pts).centroid
             shape = {"center": [c.x, c.y],
                      "radius": float(shapely.minimum_bounding_radius(pts)) * (1 + 1e-9)}
-        threats.append({"name": z.name, "kind": z.kind, "strength": z.strength, **shape})
+        threats.append({"name": z.name, "kind": z.kind, "strength": z.strength, **shape,
+                        "where": z.where})
     return zones, threats
 
 
@@ -172,6 +174,8 @@ def _scenario(air, margin: float | None, segments: int | None, name: str, via=()
         points.append(_centre(z.polygon) if z.polygon else z.center)
     origin = Origin(*_centre(points), air.home_alt)
     zones, threats = project(air.shapes, origin)
+    for z in zones + threats:  # the file's field is for messages, not the scenario
+        z.pop("where")
     start, goal = ([round(float(v), 9) for v in to_local([p[0]], [p[1]], origin)[0]]
                    for p in (air.start, air.goal))
     via_xy = [[round(float(v), 9) for v in to_local([p[0]], [p[1]], origin)[0]] for p in via]
@@ -246,7 +250,7 @@ def read_popups(path: str, scenario) -> list[dict]:
             raise InputError(path, "features", f"has {len(air.shapes):,} shapes; a re-plan takes "
                              f"at most {MAX_POPUPS} pop-ups")
         zones, threats = project(air.shapes, origin())
-        return threats + zones
+        return [{k: v for k, v in z.items() if k != "where"} for z in threats + zones]
     import tomllib
 
     try:

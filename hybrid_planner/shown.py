@@ -55,10 +55,11 @@ def shown_zones(scenario: Scenario, air) -> list[Zone]:
     out = []
     for z in zones + threats:
         poly = tuple(tuple(v) for v in z["polygon"]) if "polygon" in z else None
+        # The kind names where the file shows it, for the difference lines.
         out.append(Zone(name=f"shown: {z['name']}", polygon=poly,
                         center=None if poly else tuple(z["center"]),
                         radius=None if poly else z["radius"],
-                        inclusion=bool(z.get("inclusion", False)), kind=z["kind"]))
+                        inclusion=bool(z.get("inclusion", False)), kind=z["where"]))
     return out
 
 
@@ -122,8 +123,8 @@ def split(scenario: Scenario, shown: list[Zone]) -> tuple[list[Zone], list[Zone]
             covered.append(z)
         else:
             uncovered.append(z)
-            words.append(f"{z.name[len('shown: '):]} (a no-fly zone the carried scenario does "
-                         f"not hold: judged with the {m:g} km margin)")
+            words.append(f"{z.name[len('shown: '):]} at {z.kind} (a no-fly zone the carried "
+                         f"scenario does not hold: judged with the {m:g} km margin)")
     fences = [z for z in shown if z.inclusion]
     fences_hold = True
     if fences:

@@ -40,10 +40,10 @@ def fixed_nodes(scenario: Scenario, nodes: np.ndarray, tol: float = 1e-6) -> lis
 
 
 def legs(scenario: Scenario) -> list[Scenario]:
-    """The leg scenarios, without segments and budgets shared out yet."""
+    """The leg scenarios, without segments, budgets and headings shared out yet."""
     points = [p for _, p in scenario.fixed_points()]
     return [dataclasses.replace(scenario, name=f"{scenario.name} leg {i + 1}", start=a, goal=b,
-                                via=(), heading=scenario.heading if i == 0 else None)
+                                via=())
             for i, (a, b) in enumerate(zip(points, points[1:]))]
 
 

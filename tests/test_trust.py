@@ -79,7 +79,7 @@ def test_a_circle_added_in_qgc_is_judged(exported, tmp_path, capsys):
                                          "inclusion": False, "version": 1})
     code, out, _ = audit(capsys, edited(tmp_path, files["qgc"], add))
     assert code == 1 and "audit FAILED" in out
-    assert "difference: Circle 9" in out and "shown: Circle 9" in out
+    assert "difference: Circle 9 at geoFence.circles[8]" in out and "shown: Circle 9" in out
 
 
 def test_a_circle_near_the_track_keeps_the_margin(exported, tmp_path, capsys):
@@ -556,8 +556,9 @@ def _visibility_length(S, T, region) -> float:
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(3, 12), st.integers(0, 10**6), st.floats(0.0, 0.6), st.floats(0.05, 1.0),
-       st.booleans(), st.floats(-3.0, 3.0))
-def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, threat_on_vertex, dy):
+       st.booleans(), st.floats(-3.0, 3.0), st.sampled_from(["none", "touching", "overlapping"]))
+def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, threat_on_vertex, dy,
+                                                    second):
     """L* never exceeds the shortest path round a region that holds the grown obstacles
     (circumscribed polygons), and is never far below the one round a region inside them. The
     degenerate cases are drawn on purpose: a threat centred exactly on a zone vertex, tangents
@@ -568,11 +569,19 @@ def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, thr
     poly = _star(n, seed, wobble) if n > 3 else [(40.0, -8.0), (60.0, -8.0), (50.0, 10.0)]
     poly = [(x, y + dy) for x, y in poly]
     P = shapely.Polygon(poly)
+    zones = [Zone("Z", polygon=tuple(poly))]
+    if second != "none":
+        # A square against the polygon's rightmost vertex: touching it, or across it.
+        vx, vy = max(poly)
+        lo = vx if second == "touching" else vx - 2.0
+        square = ((lo, vy - 3.0), (lo + 6.0, vy - 3.0), (lo + 6.0, vy + 3.0), (lo, vy + 3.0))
+        zones.append(Zone("square", polygon=square))
+        P = shapely.union_all([P, shapely.Polygon(square)])
     threats = ()
     if threat_on_vertex:
         threats = (Threat("on vertex", "radar", poly[0], 3.0, 1.0),)
     sc = Scenario(name="b", start=(0.0, 0.0), goal=(100.0, 1.0), bounds=((-50, -80), (150, 80)),
-                  threats=threats, zones=(Zone("Z", polygon=tuple(poly)),),
+                  threats=threats, zones=tuple(zones),
                   constraints=Constraints(clearance_margin=margin, min_segment_length=0.0,
                                           max_track_length=1000.0))
     q = 32
