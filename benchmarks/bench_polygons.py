@@ -4,7 +4,8 @@ Each case runs `hp.plan` in a fresh process (so peak RSS is its own): a 256-gon 
 2,000-vertex circle, a 1,000-vertex coastline-like non-convex zone and a 10,000-vertex
 circle, all of radius ~20 km between S and T 100 km apart, margin 1 km. `--baseline` also
 runs the cases up to 2,000 vertices with simplification off (MAX_VERTICES raised), in the same
-command, and prints the ratios. Usage: python benchmarks/bench_polygons.py [--baseline]
+command, and prints the ratios; `--budget` plans the 256-gon at 1x and 10x the search's
+iterations. Usage: python benchmarks/bench_polygons.py [--baseline | --budget]
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import hybrid_planner as hp
 from hybrid_planner.geometry import simplify
 from hybrid_planner.scenario import parse_scenario
 n, kind, off = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "off"
+budget = int(sys.argv[4]) if len(sys.argv) > 4 else 1
 if off:
     simplify.MAX_VERTICES = 10**9
 a = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -36,7 +38,7 @@ sc = parse_scenario({"name": f"{kind}{n}", "start": [0.0, 0.0], "goal": [100.0, 
                      "zones": [{"name": "big", "polygon": poly}],
                      "constraints": {"min_segment_length": 1.0, "max_turn_angle_deg": 60.0,
                                      "max_track_length": 400.0, "clearance_margin": 1.0},
-                     "planner": {"segments": 20}}, "bench")
+                     "planner": {"segments": 20, "iterations": 250 * budget}}, "bench")
 t = time.perf_counter()
 res = hp.plan(sc, seed=1)
 dt = time.perf_counter() - t
@@ -47,15 +49,24 @@ print(json.dumps({"seconds": dt, "J": res.final.cost, "passed": res.final.audit.
 CASES = [(256, "ellipse"), (2000, "circle"), (1000, "coast"), (10000, "circle")]
 
 
-def run(n: int, kind: str, mode: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(n), kind, mode], capture_output=True,
-                         text=True, timeout=1800)
+def run(n: int, kind: str, mode: str, budget: int = 1) -> dict:
+    out = subprocess.run([sys.executable, "-c", CHILD, str(n), kind, mode, str(budget)],
+                         capture_output=True, text=True, timeout=1800)
     if out.returncode:
         return {"error": out.stderr.strip().splitlines()[-1] if out.stderr else "failed"}
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
+    if "--budget" in sys.argv:  # the 256-gon as planned, against the best at 10x the budget
+        runs = {"simplified, 1x": run(256, "ellipse", "on"),
+                "simplified, 10x": run(256, "ellipse", "on", 10),
+                "unsimplified, 10x": run(256, "ellipse", "off", 10)}
+        best = min(r["J"] for r in runs.values())
+        for name, r in runs.items():
+            print(f"ellipse256 {name:<18} J {r['J']:.4f} ({r['J'] / best - 1:+.4%} to the best), "
+                  f"{r['seconds']:.2f} s, audit {'passed' if r['passed'] else 'FAILED'}")
+        return
     baseline = "--baseline" in sys.argv
     print(f"{'case':<14} {'mode':<5} {'plan s':>8} {'peak MB':>8} {'J':>10} {'gap':>8}  audit")
     for n, kind in CASES:
