@@ -251,14 +251,9 @@ def read_popups(path: str, scenario) -> list[dict]:
                              f"at most {MAX_POPUPS} pop-ups")
         zones, threats = project(air.shapes, origin())
         return [{k: v for k, v in z.items() if k != "where"} for z in threats + zones]
-    import tomllib
+    from .io import parse_toml
 
-    try:
-        frag = tomllib.loads(read_text_file(path))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(path, "", f"is not valid TOML ({exc})") from None
-    except RecursionError:
-        raise InputError(path, "", "is nested too deeply to be read") from None
+    frag = parse_toml(read_text_file(path), path)
     out = []
     for key in frag:
         if key not in ("threats", "zones"):

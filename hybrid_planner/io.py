@@ -135,6 +135,20 @@ def read_text_file(path: str | Path) -> str:
                          f"(byte {exc.start}); save it as UTF-8") from None
 
 
+def parse_toml(text: str, source: str) -> dict:
+    """A TOML document, or one InputError saying where it breaks."""
+    import tomllib
+
+    from .errors import InputError
+
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(source, "", f"is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(source, "", "is nested too deeply to be read") from None
+
+
 def parse_json_object(text: str, source: str) -> dict:
     """A JSON document that must be an object, or one InputError saying where it breaks."""
     from .errors import InputError

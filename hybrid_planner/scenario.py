@@ -608,16 +608,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
 
     if is_airspace_file(p):  # mission software's airspace, with the documented defaults
         return read_airspace(p)
-    from .io import read_text_file
+    from .io import parse_toml, read_text_file
 
-    text = read_text_file(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(source, "", f"is not valid TOML: {exc}") from None
-    except RecursionError:
-        raise InputError(source, "", "is nested too deeply to be read") from None
-    return parse_scenario(data, source)
+    return parse_scenario(parse_toml(read_text_file(p), source), source)
 
 
 def scenario_from_result(data: dict[str, Any], source: str) -> Scenario:

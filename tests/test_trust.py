@@ -920,3 +920,14 @@ def test_a_replanned_mission_keeps_the_real_home(tmp_path, capsys):
     capsys.readouterr()
     code, text, _ = audit(capsys, tmp_path / "out.plan")
     assert code == 0 and "audit PASSED" in text and "pop" in text  # judged with the pop-up
+
+
+def test_a_fixed_wing_loiter_of_radius_0_is_refused(exported, tmp_path, capsys):
+    # Our exports say vehicleType 1 (fixed wing): its loiter radius is the autopilot's, unknown.
+    _, _, files = exported
+
+    def loiter(d):
+        d["mission"]["items"][3].update(command=17)
+        d["mission"]["items"][3]["params"][2] = 0
+    code, _, err = audit(capsys, edited(tmp_path, files["qgc"], loiter))
+    assert code == 2 and "radius 0" in err and "mission.items[3].params[2]" in err

@@ -57,6 +57,8 @@ PASSIVE = {178: "DO_CHANGE_SPEED", 181: "DO_SET_RELAY", 182: "DO_REPEAT_RELAY",
            1001: "DO_GIMBAL_MANAGER_CONFIGURE", 2000: "IMAGE_START_CAPTURE",
            2001: "IMAGE_STOP_CAPTURE", 2003: "DO_TRIGGER_CONTROL", 2500: "VIDEO_START_CAPTURE",
            2501: "VIDEO_STOP_CAPTURE", 3000: "DO_VTOL_TRANSITION"}
+#: MAV_TYPEs that loiter on a circle: fixed wings and the VTOLs (in their plane mode).
+FIXED_WING = frozenset({1, 19, 20, 21, 22, 23, 24, 25})
 #: A DO_JUMP may not unroll the path beyond this many waypoints.
 MAX_FLOWN = 20_000
 FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT = 0, 3
@@ -94,7 +96,7 @@ def read(data: dict, source: str) -> GeoFile:
     if not isinstance(items, list):
         raise InputError(source, "mission.items", "must be a list")
     if home is not None:
-        out.path = _flown(items, home, rally, source, out)
+        out.path = _flown(items, home, rally, source, out, mission.get("vehicleType"))
         out.goal = _goal(out.path)
     else:
         out.goal = _last_position(items, source)
@@ -227,7 +229,7 @@ def _command(item: dict, source: str, where: str) -> int:
 
 
 def _flown(items: list, home: tuple[float, float], rally: list, source: str,
-           out: GeoFile) -> list[Waypoint]:
+           out: GeoFile, vehicle: object = None) -> list[Waypoint]:
     """The path the vehicle flies through the mission, home first."""
     path = [Waypoint(home[0], home[1], "home")]
     rtl_home = home
@@ -265,6 +267,10 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                     raise InputError(source, f"{where}.params[{k}]", "a loiter radius must be a "
                                      f"number of metres, got {r!r}")
                 loiter = abs(float(r)) if r is not None else 0.0
+                if loiter == 0.0 and vehicle in FIXED_WING:
+                    raise InputError(source, f"{where}.params[{k}]", "a loiter of radius 0 on a "
+                                     "fixed-wing flies the autopilot's own radius, which the file "
+                                     "does not give: set the radius (m)")
             if pos is not None:
                 path.append(Waypoint(pos[0], pos[1], label, loiter))
             elif loiter and len(path):
