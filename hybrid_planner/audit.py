@@ -18,6 +18,7 @@ from .tolerance import REPEATED_NODE_KM, TOLERANCE
 
 
 ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
+         "min_agl", "max_agl", "max_climb_angle", "max_descent_angle",
          "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
          "bounds", "corner_fit", "fillet_clearance")
 #: Checks of the distance to threats and zones (the others are the paper's flight checks, the
@@ -58,6 +59,9 @@ class Audit:
     """passed, and (with a vehicle turn radius) every corner fits and its fillet clears."""
     blind_crossings: tuple[str, ...]
     """Segment/threat pairs that cross a disc while the paper's 3-point rule sees no threat."""
+    altitudes: tuple = ()
+    """3-D tracks: per segment, its altitude.SegmentAltitude (heights above the terrain, climb,
+    and what QGroundControl's 30 m sampling would see)."""
 
     def summary(self) -> dict:
         """The result.json audit block (SPEC §3)."""
@@ -87,12 +91,14 @@ class Audit:
                      max_turn_angle_deg=self.max_turn_angle_deg, track_length=self.track_length,
                      min_clearance=self.min_clearance, flight_ok=self.flight_ok and not flight_bad,
                      passed=self.passed and not passed_bad, flyable=self.flyable and not bad,
-                     blind_crossings=self.blind_crossings)
+                     blind_crossings=self.blind_crossings, altitudes=self.altitudes)
 
     def to_dict(self) -> dict:
         out = self.summary()
         out.update(flight_ok=self.flight_ok, flyable=self.flyable, blind_crossings=list(self.blind_crossings),
                    checks=[asdict(c) for c in self.checks])
+        if self.altitudes:
+            out["altitudes"] = [asdict(a) for a in self.altitudes]
         return out
 
 
@@ -127,8 +133,11 @@ def _check_arguments(scenario, nodes, tolerance) -> np.ndarray:
         arr = np.asarray(nodes, dtype=float)
     except (TypeError, ValueError):
         raise TypeError("nodes must be a (k, 2) array of numbers") from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 2:
-        raise ValueError(f"nodes must be a (k, 2) array with k >= 2, got shape {arr.shape}")
+    dim = 3 if scenario.three_d else 2
+    if arr.ndim != 2 or arr.shape[1] != dim or len(arr) < 2:
+        what = " (x, y km; z m AMSL: the scenario has terrain)" if dim == 3 else ""
+        raise ValueError(f"nodes must be a (k, {dim}) array{what} with k >= 2, got shape "
+                         f"{arr.shape}")
     if not np.isfinite(arr).all():
         raise ValueError("nodes must be finite")
     return arr
@@ -159,6 +168,9 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     """
     nodes = _check_arguments(scenario, nodes, tolerance)
     tolerance = float(tolerance)
+    # 3-D tracks: the horizontal projection is judged as a 2-D track, lengths in 3-D.
+    nodes3, nodes = (nodes, np.ascontiguousarray(nodes[:, :2])) if nodes.shape[1] == 3 \
+        else (None, nodes)
     c = scenario.constraints
     checks: list[Check] = []
 
@@ -183,6 +195,12 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
 
     segs = shapely.linestrings(np.stack([nodes[:-1], nodes[1:]], axis=1))
     lengths = shapely.length(segs)
+    flat_lengths = lengths  # corners are flown in the horizontal plane
+    altitudes = ()
+    if nodes3 is not None:
+        from .altitude import altitude_checks
+
+        lengths, altitudes = altitude_checks(scenario, nodes3, lengths, add, tolerance)
     for i, length in enumerate(lengths, start=1):
         add("min_segment_length", f"segment {i}", length, c.min_segment_length,
             length - c.min_segment_length, tolerance)
@@ -197,7 +215,8 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
         add("max_turn_angle", "node 0", first, c.max_turn_angle_deg,  # S: from the heading
             c.max_turn_angle_deg - first, tol_deg)
         turns = np.concatenate([[first], turns])
-    total = float(shapely.length(shapely.linestrings(nodes)))
+    total = float(lengths.sum()) if nodes3 is not None else \
+        float(shapely.length(shapely.linestrings(nodes)))
     add("max_track_length", "track", total, c.max_track_length, c.max_track_length - total,
         tolerance)
     if c.min_track_length > 0:
@@ -237,14 +256,15 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
                 c.clearance_margin, value - radius - c.clearance_margin, tolerance)
     passed = all(ch.passed for ch in checks)
     if scenario.vehicle.min_turn_radius > 0:
-        _corner_checks(scenario, nodes, lengths, add, tolerance)
+        _corner_checks(scenario, nodes, flat_lengths, add, tolerance)
     flyable = all(ch.passed for ch in checks)
     # Failures first, then by constraint, tightest first within each (units differ across).
     checks.sort(key=lambda ch: (ch.passed, ORDER.index(ch.constraint), ch.margin))
     return Audit(checks=tuple(checks), min_segment_length=float(lengths.min()),
                  max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
                  track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,
-                 passed=passed, flyable=flyable, blind_crossings=tuple(blind))
+                 passed=passed, flyable=flyable, blind_crossings=tuple(blind),
+                 altitudes=altitudes)
 
 
 def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, add,

@@ -164,12 +164,31 @@ class PlanResult:
 
 def _stage(name: str, scenario: Scenario, model: CostModel, nodes: np.ndarray, seconds: float,
            status: Status, message: str = "", iterations: int = 0, evaluations: int = 0) -> Stage:
-    ev = model.evaluate(nodes)
-    return Stage(name=name, nodes=np.asarray(nodes, float), cost=float(ev.cost[0]),
-                 length_cost=float(ev.length_cost[0]), threat_cost=float(ev.threat_cost[0]),
-                 exposure=float(model.exact_exposure(nodes)), feasible=bool(ev.feasible[0]),
+    """A stage's track judged: J, its terms, the audit. Over terrain a horizontal track is
+    first given its best altitude profile (refine/profile.py), so every stage is 3-D."""
+    nodes = np.asarray(nodes, float)
+    if scenario.three_d and nodes.shape[1] == 2:
+        from .refine.profile import lift
+        from .terrain import terrain_of
+
+        profile = lift(scenario, terrain_of(scenario), nodes)
+        nodes, seconds = profile.nodes, seconds + profile.seconds
+        message = "; ".join(m for m in (message, profile.message) if m)
+    flat = np.ascontiguousarray(nodes[:, :2])
+    ev = model.evaluate(flat)
+    extra = 0.0
+    if scenario.three_d:
+        from .altitude import cost_terms
+
+        extra = sum(cost_terms(scenario, nodes))
+    audit = audit_track(scenario, nodes)
+    return Stage(name=name, nodes=nodes, cost=float(ev.cost[0]) + extra,
+                 length_cost=float(ev.length_cost[0]) + extra,
+                 threat_cost=float(ev.threat_cost[0]),
+                 exposure=float(model.exact_exposure(flat)),
+                 feasible=audit.flight_ok if scenario.three_d else bool(ev.feasible[0]),
                  seconds=seconds, status=status, message=message, iterations=iterations,
-                 evaluations=evaluations, audit=audit_track(scenario, nodes))
+                 evaluations=evaluations, audit=audit)
 
 
 def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
@@ -179,7 +198,8 @@ def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
     fit = np.concatenate([[search.fitness], search.population_fitness])
     tracks = encoding.decode(xs)
     points = model.signature_points
-    signatures = winding_numbers(tracks, points) if len(points) else np.zeros((len(xs), 0), int)
+    signatures = winding_numbers(np.ascontiguousarray(tracks[..., :2]), points) if len(points) \
+        else np.zeros((len(xs), 0), int)
     out, seen = [], set()
     for i in np.argsort(fit, kind="stable"):
         sig = tuple(int(v) for v in signatures[i])
@@ -291,7 +311,8 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     points = model.signature_points
 
     def signature(nodes: np.ndarray) -> tuple[int, ...]:
-        return tuple(int(v) for v in winding_numbers(nodes, points)) if len(points) else ()
+        return tuple(int(v) for v in winding_numbers(np.ascontiguousarray(nodes[:, :2]), points)) \
+            if len(points) else ()
 
     seeds = [] if settings.global_search == "none" else \
         [("swarm", sig, nodes) for sig, nodes in pick_candidates(search, encoding, model, k)]
@@ -440,7 +461,7 @@ def result_json(result: PlanResult) -> dict:
         "scenario": result.scenario.name, "seed": result.seed,
         "stages": [st.to_json() for st in result.stages],
         "lower_bound": lb.cost if lb is not None else None,
-        "lower_bound_length": lb.length if lb is not None else None,
+        "lower_bound_length": lb.track_length if lb is not None else None,
         "gap": result.gap,
         "status": result.final.status.value, "passed": result.final.audit.passed,
         "seconds": result.seconds,

@@ -91,6 +91,8 @@ class CostWeights:
     """omega_1, weight of sum l_i^2."""
     w_threat: float = 1.0
     """omega_2, weight of the threat cost."""
+    w_agl: float = 0.0
+    """3-D only: adds w_agl * sum_i l_i * mean AGL_i / 1000 (flying low, SPEC §6)."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,34 @@ class PlannerSettings:
 class Geo:
     origin: tuple[float, float, float]
     """Latitude, longitude (deg) and altitude (m) of the local (0, 0); x east, y north, km."""
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    dem: str
+    """Path of the DEM (GeoTIFF, SRTM .hgt, .npz), resolved against the scenario's folder."""
+
+
+@dataclass(frozen=True)
+class Altitude:
+    """The altitude band and climb limits of a 3-D scenario (SPEC §6), metres and degrees."""
+
+    min_agl: float
+    max_agl: float
+    max_climb_deg: float = 90.0
+    """Flight-path angle of every segment, up (90: no limit)."""
+    max_descent_deg: float = 90.0
+    start_agl: float | None = None
+    """Height of S above its terrain (None: min_agl)."""
+    goal_agl: float | None = None
+
+    @property
+    def start_height(self) -> float:
+        return self.min_agl if self.start_agl is None else self.start_agl
+
+    @property
+    def goal_height(self) -> float:
+        return self.min_agl if self.goal_agl is None else self.goal_agl
 
 
 @dataclass(frozen=True)
@@ -147,6 +177,10 @@ class Scenario:
     mission: str | None = None
     """The mission software's own mission this scenario was imported from (QGC items and
     settings, as JSON text), so that an export can give it back whole."""
+    terrain: TerrainSpec | None = None
+    """A DEM under the airspace: the scenario is planned in 3-D (SPEC §6)."""
+    altitude: Altitude | None = None
+    """The band and climb limits (with terrain only)."""
     source: str = ""
     """Where it was read from (for messages); not part of the content hash."""
 
@@ -158,9 +192,13 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data.pop("source")
-        for key in ("via", "mission"):  # absent keys keep older scenarios' hashes as they were
-            if not data[key]:
+        for key in ("via", "mission", "terrain", "altitude"):  # absent keys keep older
+            if not data[key]:                                 # scenarios' hashes as they were
                 data.pop(key)
+        if not self.cost.w_agl:
+            data["cost"].pop("w_agl")
+        if self.altitude is not None:
+            data["altitude"] = {k: v for k, v in data["altitude"].items() if v is not None}
         if not self.zones:  # keeps the content hash of zone-free scenarios as it was
             data.pop("zones")
         else:
@@ -170,6 +208,11 @@ class Scenario:
         if self.heading is None:
             data.pop("heading")
         return data
+
+    @property
+    def three_d(self) -> bool:
+        """Planned over terrain: nodes are (x km, y km, z m AMSL)."""
+        return self.terrain is not None
 
     @property
     def exclusions(self) -> tuple[Zone, ...]:
@@ -330,11 +373,17 @@ def _point(r: _Reader, key: str) -> tuple[float, float]:
 
 THREAT_KEYS = ("name", "kind", "center", "radius", "strength")
 TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "bounds", "threats",
-            "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission")
+            "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission", "terrain",
+            "altitude")
 ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
 CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
                    "min_track_length", "clearance_margin")
-COST_KEYS = ("w_length", "w_threat")
+COST_KEYS = ("w_length", "w_threat", "w_agl")
+TERRAIN_KEYS = ("dem",)
+ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "start_agl",
+                 "goal_agl")
+#: Heights above the terrain a band may ask for (m): beyond it is not low-altitude flight.
+MAX_AGL = 20000.0
 PLANNER_KEYS = ("segments", "algorithm", "swarm", "iterations", "encoding", "candidates")
 GEO_KEYS = ("origin",)
 VEHICLE_KEYS = ("min_turn_radius", "cruise_speed")
@@ -460,7 +509,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     cost = CostWeights()
     if (w := r.table_of("cost", COST_KEYS)) is not None:
         cost = CostWeights(w_length=w.number("w_length", 1.0, lo=0.0, hi=MAX_FACTOR),
-                           w_threat=w.number("w_threat", 1.0, lo=0.0, hi=MAX_FACTOR))
+                           w_threat=w.number("w_threat", 1.0, lo=0.0, hi=MAX_FACTOR),
+                           w_agl=w.number("w_agl", 0.0, lo=0.0, hi=MAX_FACTOR))
         w.close()
         if cost.w_length == 0.0 and cost.w_threat == 0.0:
             raise InputError(source, "cost", "w_length and w_threat cannot both be 0")
@@ -491,15 +541,59 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
         vehicle = Vehicle(min_turn_radius=v.number("min_turn_radius", 0.0, lo=0.0, hi=MAX_KM),
                           cruise_speed=speed)
         v.close()
+    terrain, altitude = _terrain(r, geo)
     r.close()
 
     scenario = Scenario(name=name, description=description, start=start, goal=goal, heading=heading,
                         via=via, mission=mission,
                         bounds=bounds, threats=threats, zones=zones, constraints=constraints, cost=cost,
-                        planner=planner, geo=geo, vehicle=vehicle, source=source)
+                        planner=planner, geo=geo, vehicle=vehicle, terrain=terrain,
+                        altitude=altitude, source=source)
+    if cost.w_agl and terrain is None:
+        raise InputError(source, "cost.w_agl", "needs a [terrain] section (it weighs the "
+                                               "height above the terrain)")
     if check:
         check_geometry(scenario)
     return scenario
+
+
+def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude | None]:
+    """[terrain] and [altitude]: both or neither; the DEM path is resolved against the
+    scenario's folder and must exist (it is read when the scenario is planned or audited)."""
+    t = r.table_of("terrain", TERRAIN_KEYS)
+    a = r.table_of("altitude", ALTITUDE_KEYS)
+    if t is None and a is None:
+        return None, None
+    if t is None:
+        raise r.fail("altitude", "needs a [terrain] section with the DEM it is measured over")
+    dem = t.text("dem")
+    t.close()
+    if geo is None:
+        raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
+    path = Path(dem)
+    if not path.is_absolute() and r.source and not r.source.startswith("<"):
+        path = Path(r.source).parent / path
+    if not path.is_file():
+        raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file")
+    if a is None:
+        raise r.fail("altitude", "is required with [terrain]: min_agl and max_agl at least")
+    altitude = Altitude(
+        min_agl=a.number("min_agl", lo=0.0, hi=MAX_AGL),
+        max_agl=a.number("max_agl", lo=0.0, lo_open=True, hi=MAX_AGL),
+        max_climb_deg=a.number("max_climb_deg", 90.0, lo=0.0, hi=90.0, lo_open=True),
+        max_descent_deg=a.number("max_descent_deg", 90.0, lo=0.0, hi=90.0, lo_open=True),
+        start_agl=a.number("start_agl", lo=0.0, hi=MAX_AGL) if a.has("start_agl") else None,
+        goal_agl=a.number("goal_agl", lo=0.0, hi=MAX_AGL) if a.has("goal_agl") else None)
+    a.close()
+    if altitude.max_agl <= altitude.min_agl:
+        raise InputError(r.source, "altitude.max_agl", f"{altitude.max_agl:g} must exceed "
+                                                       f"min_agl {altitude.min_agl:g}")
+    for key in ("start_agl", "goal_agl"):
+        v = getattr(altitude, key)
+        if v is not None and not altitude.min_agl <= v <= altitude.max_agl:
+            raise InputError(r.source, f"altitude.{key}", f"{v:g} lies outside the band "
+                                                          f"[{altitude.min_agl:g}, {altitude.max_agl:g}]")
+    return TerrainSpec(dem=str(path.resolve())), altitude
 
 
 def check_geometry(s: Scenario) -> None:
@@ -653,7 +747,8 @@ def scenario_to_toml(s: Scenario) -> str:
     if c.min_track_length:
         lines.append(f"min_track_length = {c.min_track_length!r}")
     lines += [f"clearance_margin = {c.clearance_margin!r}", "",
-              "[cost]", f"w_length = {s.cost.w_length!r}", f"w_threat = {s.cost.w_threat!r}", "",
+              "[cost]", f"w_length = {s.cost.w_length!r}", f"w_threat = {s.cost.w_threat!r}",
+              *([f"w_agl = {s.cost.w_agl!r}"] if s.cost.w_agl else []), "",
               "[planner]", f"segments = {s.planner.segments}"]
     defaults = PlannerSettings()
     for key in PLANNER_KEYS[1:]:  # the rest only where they differ from the defaults
@@ -663,6 +758,10 @@ def scenario_to_toml(s: Scenario) -> str:
     lines.append("")
     if s.geo is not None:
         lines += ["[geo]", f"origin = {vec(s.geo.origin)}", ""]
+    if s.terrain is not None and s.altitude is not None:
+        lines += ["[terrain]", f"dem = {json.dumps(s.terrain.dem)}", "", "[altitude]"]
+        lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items() if v is not None]
+        lines.append("")
     if s.vehicle.min_turn_radius or s.vehicle.cruise_speed is not None:
         lines += ["[vehicle]", f"min_turn_radius = {s.vehicle.min_turn_radius!r}"]
         if s.vehicle.cruise_speed is not None:

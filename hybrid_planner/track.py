@@ -124,13 +124,95 @@ class FreeEncoding:
         return nodes[..., 1:-1, :].reshape(*nodes.shape[:-2], -1)
 
 
-Encoding = LateralEncoding | FreeEncoding
+@dataclass(frozen=True, eq=False)
+class AltitudeEncoding:
+    """A horizontal encoding plus one altitude gene a in [0, 1] per interior node, node by
+    node ([horizontal genes of node 1, a_1, ...]): z = H(node) + min_agl + a (max_agl - min_agl),
+    within the band over the terrain under the node (SPEC §6). S and T sit at their heights."""
+
+    flat: LateralEncoding | FreeEncoding
+    terrain: object
+    """terrain.Terrain: heights under the nodes."""
+    floor: float
+    """min_agl, m."""
+    band: float
+    """max_agl - min_agl, m."""
+    ends: tuple[float, float]
+    """z of S and T, m AMSL."""
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @classmethod
+    def from_scenario(cls, s: Scenario, flat: LateralEncoding | FreeEncoding) -> AltitudeEncoding:
+        from .refine.profile import end_heights
+        from .terrain import terrain_of
+
+        terrain = terrain_of(s)
+        per = flat.dimension // (flat.segments - 1)
+        lo = np.column_stack([flat.lower.reshape(-1, per), np.zeros(flat.segments - 1)]).ravel()
+        hi = np.column_stack([flat.upper.reshape(-1, per), np.ones(flat.segments - 1)]).ravel()
+        alt = s.altitude
+        return cls(flat, terrain, alt.min_agl, alt.max_agl - alt.min_agl,
+                   end_heights(s, terrain), lo, hi)
+
+    @property
+    def segments(self) -> int:
+        return self.flat.segments
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.flat.start
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.flat.goal
+
+    @property
+    def dimension(self) -> int:
+        return self.flat.dimension + self.segments - 1
+
+    def _split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.atleast_2d(x)
+        per = self.flat.dimension // (self.segments - 1) + 1
+        genes = x.reshape(x.shape[0], self.segments - 1, per)
+        return genes[..., :-1].reshape(x.shape[0], -1), genes[..., -1]
+
+    def decode_xy(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.flat.decode_xy(self._split(x)[0])
+
+    def decode(self, x: np.ndarray) -> np.ndarray:
+        """(pop, dim) -> (pop, n+1, 3) tracks: x, y km; z m AMSL."""
+        flat_x, a = self._split(x)
+        xy = self.flat.decode(flat_x)
+        z = np.empty(xy.shape[:2])
+        z[:, 1:-1] = self.terrain.height(xy[:, 1:-1]) + self.floor + a * self.band
+        z[:, 0], z[:, -1] = self.ends
+        return np.concatenate([xy, z[..., None]], axis=-1)
+
+    def encode(self, nodes: np.ndarray) -> np.ndarray:
+        """Tracks (..., n+1, 2 or 3) -> genes; a 2-D track flies mid-band."""
+        nodes = np.asarray(nodes, float)
+        flat = self.flat.encode(nodes[..., :2])
+        inner = nodes[..., 1:-1, :]
+        if nodes.shape[-1] == 3:
+            a = np.clip((inner[..., 2] - self.terrain.height(inner[..., :2]) - self.floor)
+                        / self.band, 0.0, 1.0)
+        else:
+            a = np.full(inner.shape[:-1], 0.5)
+        per = self.flat.dimension // (self.segments - 1)
+        lead = flat.shape[:-1]
+        out = np.concatenate([flat.reshape(*lead, self.segments - 1, per), a[..., None]], axis=-1)
+        return out.reshape(*lead, -1)
+
+
+Encoding = LateralEncoding | FreeEncoding | AltitudeEncoding
 
 ENCODINGS = {"lateral": LateralEncoding, "free": FreeEncoding}
 
 
 def make_encoding(s: Scenario, name: str | None = None) -> Encoding:
-    return ENCODINGS[name or s.planner.encoding].from_scenario(s)
+    flat = ENCODINGS[name or s.planner.encoding].from_scenario(s)
+    return AltitudeEncoding.from_scenario(s, flat) if s.three_d else flat
 
 
 def straight_track(s: Scenario, segments: int | None = None) -> np.ndarray:

@@ -29,6 +29,13 @@ class LowerBound:
     clearance-safe path exists at all)."""
     path: np.ndarray
     """The shortest path as a polyline (arcs sampled), for figures."""
+    climb: float = 0.0
+    """3-D: |z_T - z_S|, km (0 on a flat scenario)."""
+
+    @property
+    def track_length(self) -> float:
+        """No track is shorter: sqrt(L*^2 + dz^2) (SPEC §6), L* on a flat scenario."""
+        return math.hypot(self.length, self.climb)
 
     def __repr__(self) -> str:
         return f"LowerBound(length={self.length:.6g}, cost={self.cost:.6g}, {len(self.path)} path points)"
@@ -365,7 +372,8 @@ def lower_bound(scenario, inflate: float = -1e-6) -> LowerBound:
     length, path = pieces_shortest_path(scenario.start, scenario.goal, pieces,
                                         c.clearance_margin + inflate,
                                         box=(x0 - e, y0 - e, x1 + e, y1 + e))
-    return LowerBound(length=length, cost=bound_cost(scenario, length), path=path)
+    return LowerBound(length=length, cost=bound_cost(scenario, length), path=path,
+                      climb=_climb_km(scenario))
 
 
 def bound_cost(scenario, length: float) -> float:
@@ -376,6 +384,25 @@ def bound_cost(scenario, length: float) -> float:
     # of at least l_min each. J >= w1 sum l_i^2 >= w1 (sum l_i)^2 / n (Cauchy-Schwarz).
     n = scenario.planner.segments
     effective = max(length, c.min_track_length, n * c.min_segment_length)
+    climb = _climb_km(scenario)
+    # 3-D: J's length term is w1 sum (lh_i^2 + dz_i^2) >= w1 ((sum lh_i)^2 + dz_total^2) / n,
+    # and the 3-D length is at least sqrt(L*^2 + dz^2) (SPEC §6); flying at least min_agl
+    # high, w_agl's term is at least w_agl * length * min_agl / 1000.
+    low = 0.0
+    if scenario.cost.w_agl:
+        low = scenario.cost.w_agl * math.hypot(effective, climb) * scenario.altitude.min_agl / 1000
     # Less a relative 1e-12: J is summed in floating point, and a track that meets the bound
     # (a straight one, say) must not come out a rounding error below it.
-    return scenario.cost.w_length * effective ** 2 / n * (1 - 1e-12)
+    return (scenario.cost.w_length * (effective ** 2 + climb ** 2) / n + low) * (1 - 1e-12)
+
+
+def _climb_km(scenario) -> float:
+    """|z_T - z_S| in km for a 3-D scenario (0 for a flat one)."""
+    if not scenario.three_d:
+        return 0.0
+    from ..terrain import terrain_of
+    from .profile import end_heights
+
+    zs, zt = end_heights(scenario, terrain_of(scenario))
+    return abs(zt - zs) / 1000.0
+

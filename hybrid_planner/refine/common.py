@@ -60,6 +60,9 @@ class RefineProblem:
     """Unit direction flown into S (a re-plan): the first segment turns at most max_turn."""
     solvers: SolverCache = SHARED
     """Where the stages keep their built solvers (a Planner's own, or the shared one)."""
+    scenario: Scenario | None = None
+    terrain: object | None = None
+    """3-D scenarios: the terrain.Terrain the NLP flies over (None: a flat scenario)."""
 
     @classmethod
     def from_scenario(cls, s: Scenario, solvers: SolverCache | None = None) -> RefineProblem:
@@ -84,6 +87,7 @@ class RefineProblem:
             turn_radius=s.vehicle.min_turn_radius + (INFLATE_KM if s.vehicle.min_turn_radius else 0.0),
             heading=None if s.heading is None else np.asarray(s.heading, float) / np.hypot(*s.heading),
             solvers=SHARED if solvers is None else solvers,
+            scenario=s, terrain=_terrain(s),
         )
 
     def to_unit(self, x: np.ndarray) -> np.ndarray:
@@ -139,6 +143,14 @@ class RefineProblem:
                     verts[i, s_idx] = self.pieces.vertices[j]
                     grown[i, s_idx] = self.pieces.radius[j] + self.clearance[j]
         return normals, offsets, verts, grown
+
+
+def _terrain(s: Scenario):
+    if not s.three_d:
+        return None
+    from ..terrain import terrain_of
+
+    return terrain_of(s)
 
 
 def slot_count(slots: list[list[int]]) -> int:

@@ -126,6 +126,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def refine_convex(problem: RefineProblem, nodes: np.ndarray,
                   settings: ConvexSettings = ConvexSettings()) -> StageResult:
     t0 = time.perf_counter()
+    nodes = np.asarray(nodes, float)[:, :2]  # horizontal (3-D tracks get their profile after)
     n = len(nodes) - 1
     scale = problem.scale
     z = problem.to_unit(nodes)

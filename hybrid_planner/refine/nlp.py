@@ -185,7 +185,12 @@ def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
 
 def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
                settings: NlpSettings = NlpSettings()) -> StageResult:
+    if problem.terrain is not None:  # over terrain: x, y and z at once
+        from .nlp3d import refine_nlp3d
+
+        return refine_nlp3d(problem, nodes, settings)
     t0 = time.perf_counter()
+    nodes = np.asarray(nodes, float)[:, :2]
     n = len(nodes) - 1
     scale = problem.scale
     track = np.asarray(nodes, float)

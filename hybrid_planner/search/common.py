@@ -90,10 +90,19 @@ class Problem:
         # The compiled kernel decodes lateral offsets itself (zones need the decoded nodes).
         self._frame = (self.encoding.frame if isinstance(self.encoding, LateralEncoding)
                        and not len(self.model.zones) else None)
+        self._altitude = scenario.three_d
 
     def fitness(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
         self.evaluations += x.shape[0]
+        if self._altitude:  # 3-D: the horizontal F plus the altitude terms and violations
+            from ..altitude import search_terms
+
+            nodes = self.encoding.decode(x)
+            cost, violation = search_terms(self.scenario, self.encoding.terrain, nodes)
+            flat = self.model.fitness_xy(np.ascontiguousarray(nodes[..., 0]),
+                                         np.ascontiguousarray(nodes[..., 1]))
+            return flat + cost + self.model.penalty * violation
         if self._frame is not None and kernel.compiled is not None:
             return self.model.fitness_lateral(x, self._frame)
         return self.model.fitness_xy(*self.encoding.decode_xy(x))
@@ -207,10 +216,18 @@ def finish(name: str, problem: Problem, best_x: np.ndarray, history: list[float]
            mean_history: list[float], generations: int, seconds: float,
            population: np.ndarray, population_fitness: np.ndarray) -> SearchResult:
     nodes = problem.encoding.decode(best_x)[0]
-    ev = problem.model.evaluate(nodes)
+    ev = problem.model.evaluate(nodes[:, :2])
+    fitness, cost, feasible = float(ev.fitness[0]), float(ev.cost[0]), bool(ev.feasible[0])
+    if problem.scenario.three_d:
+        from ..altitude import search_terms
+
+        extra, violation = search_terms(problem.scenario, problem.encoding.terrain, nodes[None])
+        cost += float(extra[0])
+        fitness += float(extra[0]) + problem.model.penalty * float(violation[0])
+        feasible = feasible and float(violation[0]) == 0.0
     return SearchResult(
-        algorithm=name, x=np.array(best_x), nodes=nodes, fitness=float(ev.fitness[0]),
-        cost=float(ev.cost[0]), feasible=bool(ev.feasible[0]), history=np.array(history),
+        algorithm=name, x=np.array(best_x), nodes=nodes, fitness=fitness,
+        cost=cost, feasible=feasible, history=np.array(history),
         mean_history=np.array(mean_history), evaluations=problem.evaluations,
         generations=generations, seconds=seconds, population=population,
         population_fitness=population_fitness)

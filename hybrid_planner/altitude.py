@@ -1,0 +1,135 @@
+"""What a 3-D track's altitudes are judged by (SPEC §6): the band over the terrain, the climb
+and descent limits, S and T at their heights, 3-D lengths; and the 3-D terms of J.
+
+Heights above the terrain are exact for every point of every segment (terrain.Terrain.band).
+Beside them, each segment records what QGroundControl's own check would see: the terrain
+sampled every 30 m under the straight leg, which can miss a ridge between samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: QGroundControl samples the terrain under a leg this often (m) in its collision check.
+QGC_SPACING_M = 30.0
+
+
+@dataclass(frozen=True)
+class SegmentAltitude:
+    segment: int
+    lowest_agl: float
+    """m above the terrain, exact over the whole segment."""
+    lowest_at_km: float
+    """Horizontal distance from the segment's start of the lowest point."""
+    highest_agl: float
+    highest_at_km: float
+    climb_deg: float
+    """Flight-path angle: positive climbing, negative descending."""
+    qgc_lowest_agl: float
+    """The lowest height above the terrain QGroundControl's 30 m sampling sees."""
+
+
+def lengths_3d(nodes: np.ndarray) -> np.ndarray:
+    """Segment lengths, km, of (n+1, 3) nodes (x, y km; z m)."""
+    d = np.diff(np.asarray(nodes, float), axis=0)
+    return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (d[:, 2] / 1000.0) ** 2)
+
+
+def segment_altitudes(terrain, nodes: np.ndarray) -> list[SegmentAltitude]:
+    nodes = np.asarray(nodes, float)
+    out = []
+    for i, (p, q) in enumerate(zip(nodes[:-1], nodes[1:]), start=1):
+        band = terrain.band(p, q)
+        lh = float(math.hypot(*(q[:2] - p[:2])))
+        samples = max(int(math.ceil(lh * 1000.0 / QGC_SPACING_M)), 1)
+        t = np.linspace(0.0, 1.0, samples + 1)
+        qgc = float((p[2] + t * (q[2] - p[2]) - terrain.height(p[:2] + t[:, None] * (q[:2] - p[:2]))).min())
+        climb = math.degrees(math.atan2(q[2] - p[2], lh * 1000.0))
+        out.append(SegmentAltitude(i, band.lowest, band.lowest_at * lh, band.highest,
+                                   band.highest_at * lh, climb, qgc))
+    return out
+
+
+def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, tolerance: float
+                    ) -> tuple[np.ndarray, tuple[SegmentAltitude, ...]]:
+    """Adds the altitude checks of a 3-D track through `add`; returns its 3-D segment lengths
+    and the per-segment altitudes. Heights are judged within tolerance km as metres."""
+    from .refine.profile import end_heights
+    from .terrain import terrain_of
+
+    terrain = terrain_of(scenario)
+    alt = scenario.altitude
+    tol_m = tolerance * 1000.0
+    zs, zt = end_heights(scenario, terrain)
+    for item, z, want in (("start", nodes[0, 2], zs), ("goal", nodes[-1, 2], zt)):
+        off = abs(float(z) - want)
+        add(item, f"node {0 if item == 'start' else len(nodes) - 1} altitude (m)", off, 0.0,
+            -off, tol_m)
+    rows = segment_altitudes(terrain, nodes)
+    tol_deg = math.degrees(tolerance)
+    for r in rows:
+        add("min_agl", f"segment {r.segment} at {r.lowest_at_km:.3f} km (m)", r.lowest_agl,
+            alt.min_agl, r.lowest_agl - alt.min_agl, tol_m)
+        add("max_agl", f"segment {r.segment} at {r.highest_at_km:.3f} km (m)", r.highest_agl,
+            alt.max_agl, alt.max_agl - r.highest_agl, tol_m)
+        if r.climb_deg >= 0:
+            add("max_climb_angle", f"segment {r.segment}", r.climb_deg, alt.max_climb_deg,
+                alt.max_climb_deg - r.climb_deg, tol_deg)
+        else:
+            add("max_descent_angle", f"segment {r.segment}", -r.climb_deg, alt.max_descent_deg,
+                alt.max_descent_deg + r.climb_deg, tol_deg)
+    return lengths_3d(nodes), tuple(rows)
+
+
+def cost_terms(scenario, nodes: np.ndarray) -> tuple[float, float]:
+    """The 3-D additions to J: w1 sum dz_i^2 (km^2, beside the horizontal w1 sum lh_i^2) and
+    w_agl sum_i l_i mean AGL_i / 1000, the mean exact (Simpson is exact on each quadratic
+    piece of the terrain under the segment)."""
+    from .terrain import terrain_of
+
+    nodes = np.asarray(nodes, float)
+    dz = np.diff(nodes[:, 2]) / 1000.0
+    climb = scenario.cost.w_length * float(np.sum(dz * dz))
+    if not scenario.cost.w_agl:
+        return climb, 0.0
+    terrain = terrain_of(scenario)
+    lengths = lengths_3d(nodes)
+    low = 0.0
+    for length, p, q in zip(lengths, nodes[:-1], nodes[1:]):
+        t, h3 = terrain.pieces(p, q)
+        mean_h = float(np.sum(np.diff(t) * (h3[:, 0] + 4 * h3[:, 1] + h3[:, 2]) / 6))
+        low += length * ((p[2] + q[2]) / 2 - mean_h) / 1000.0
+    return climb, scenario.cost.w_agl * low
+
+
+#: The searches sample each segment's band at this many points (the refinement and the audit
+#: judge every point; the search only has to find the right valleys).
+SEARCH_SAMPLES = 8
+
+
+def search_terms(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For tracks (pop, n+1, 3): the 3-D additions to J and the altitude violation for the
+    searches' V: band excess at SEARCH_SAMPLES points a segment and climb/descent excess, in
+    band widths."""
+    nodes = np.asarray(nodes, float)
+    alt = scenario.altitude
+    band = alt.max_agl - alt.min_agl
+    d = np.diff(nodes, axis=-2)
+    dz_m = d[..., 2]
+    lh_m = np.hypot(d[..., 0], d[..., 1]) * 1000.0
+    cost = scenario.cost.w_length * np.sum((dz_m / 1000.0) ** 2, axis=-1)
+    t = (np.arange(SEARCH_SAMPLES) + 0.5) / SEARCH_SAMPLES
+    pts = nodes[..., :-1, None, :] + t[:, None] * d[..., None, :]  # (pop, n, m, 3)
+    agl = pts[..., 2] - terrain.height(pts[..., :2])
+    v = (np.maximum(alt.min_agl - agl, 0.0).sum(axis=(-1, -2))
+         + np.maximum(agl - alt.max_agl, 0.0).sum(axis=(-1, -2))) / (band * SEARCH_SAMPLES)
+    rise = np.tan(np.radians(min(alt.max_climb_deg, 89.999))) * lh_m
+    fall = np.tan(np.radians(min(alt.max_descent_deg, 89.999))) * lh_m
+    v = v + (np.maximum(dz_m - rise, 0.0) + np.maximum(-dz_m - fall, 0.0)).sum(axis=-1) / band
+    if scenario.cost.w_agl:
+        lengths = np.sqrt(lh_m ** 2 + dz_m ** 2) / 1000.0
+        cost = cost + scenario.cost.w_agl * np.sum(lengths * agl.mean(axis=-1), axis=-1) / 1000.0
+    return cost, v

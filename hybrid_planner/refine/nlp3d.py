@@ -1,0 +1,253 @@
+"""NLP stage over terrain: x, y and z of every node at once, CasADi + Ipopt (SPEC §6).
+
+The horizontal problem is the 2-D NLP's (separating lines for every slotted obstacle piece,
+turn limit, segment lengths), with 3-D lengths in J and L_max, climb and descent limits, and
+the band [min_agl, max_agl] at m sample points a segment. The terrain enters as its tangent
+plane at each sample, re-taken round the last iterate within a trust region (sequential
+linearisation: the solver is built once per shape and every terrain is a parameter; CasADi's
+B-spline interpolant takes minutes to build on a 1,000 x 1,000 DEM).
+
+What the solver answers is never trusted as a pass: its horizontal track gets the exact
+altitude profile (refine/profile.py), which holds the band at every point of every segment
+or says that it cannot; the audit then judges the result.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..status import Status, from_ipopt
+from .common import RefineProblem, StageResult, slot_count
+from .nlp import _VOID, NlpSettings
+
+
+#: Price of a unit of band slack (unit heights) against J's O(1) scaled length term.
+SLACK_WEIGHT = 1e4
+#: The band at the samples is tightened by this (m): the terrain between samples and the
+#: tangent planes' error are the exact profile's to settle.
+MARGIN_M = 3.0
+
+
+@dataclass(frozen=True)
+class Terrain3dSettings:
+    samples: int = 32
+    """Band sample points per segment (doubled while the exact profile still fails)."""
+    rounds: int = 10
+    """Re-linearisations of the terrain."""
+    trust: float = 3.0
+    """Trust region: horizontal moves of at most this many DEM cells a round."""
+
+
+class _Solver3d:
+    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings) -> None:
+        nk, ns = n * k, n * m
+        nz = 2 * (n - 1) + (n - 1) + 3 * nk + 2 * ns
+        x = ca.SX.sym("x", nz)
+        # goal(2), z ends(2), vertices, mask, rho, cos theta, lmin^2, lmax, then per sample
+        # h0, gx, gy, px, py (terrain plane, unit coordinates), then band lo, hi, tan climb,
+        # tan descent.
+        npar = 2 + 2 + 3 * nk * K + nk + 3 + 5 * ns + 5
+        p = ca.SX.sym("p", npar)
+        goal, zends = p[0:2], p[2:4]
+        o = 4
+        verts = ca.reshape(p[o:o + 2 * nk * K], 2, nk * K)
+        o += 2 * nk * K
+        mask = p[o:o + nk * K]
+        o += nk * K
+        rho = p[o:o + nk]
+        o += nk
+        cos_t, lmin2, lmax = p[o], p[o + 1], p[o + 2]
+        o += 3
+        plane = ca.reshape(p[o:o + 5 * ns], 5, ns)
+        o += 5 * ns
+        lo, hi, tan_c, tan_d, weight = p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4]
+        inner = ca.reshape(x[:2 * (n - 1)], 2, n - 1)
+        heights = x[2 * (n - 1):3 * (n - 1)]
+        normals = ca.reshape(x[3 * (n - 1):3 * (n - 1) + 2 * nk], 2, nk)
+        offs = x[3 * (n - 1) + 2 * nk:3 * (n - 1) + 3 * nk]
+        # Elastic band: a warm start far below a ridge is infeasible for the linearised
+        # problem within its trust region; the slack, paid at `weight`, pulls it out round by round.
+        s_lo = x[3 * (n - 1) + 3 * nk:3 * (n - 1) + 3 * nk + ns]
+        s_hi = x[3 * (n - 1) + 3 * nk + ns:]
+        Z = ca.horzcat(ca.DM.zeros(2, 1), inner, goal)
+        W = ca.vertcat(zends[0], heights, zends[1]).T  # 1 x (n+1), unit coordinates
+        U = Z[:, 1:] - Z[:, :-1]
+        dW = W[:, 1:] - W[:, :-1]
+        l2 = ca.sum1(U * U)
+        length = ca.sqrt(l2)
+        f = n * (ca.sum2(l2) + ca.sum2(dW * dW)) + weight * (ca.sum1(s_lo) + ca.sum1(s_hi))
+        start_col = np.repeat(np.arange(n), k)
+        Z0, Z1 = Z[:, list(start_col)], Z[:, list(start_col + 1)]
+        g_end0 = (ca.sum1(normals * Z0) - offs.T).T
+        g_end1 = (ca.sum1(normals * Z1) - offs.T).T
+        slot_of_vertex = list(np.repeat(np.arange(nk), K))
+        g_vert = offs[slot_of_vertex] - ca.sum1(normals[:, slot_of_vertex] * verts).T \
+            - rho[slot_of_vertex] + (1 - mask) * _VOID
+        g_norm = ca.sum1(normals * normals).T
+        dots = ca.sum1(U[:, :-1] * U[:, 1:])
+        g_turn = dots - cos_t * length[:-1] * length[1:]
+        total = ca.sum2(ca.sqrt(l2 + dW * dW))
+        # Band at samples t = s/m of each segment: z(t) - plane(xy(t)) in [lo, hi].
+        seg = np.repeat(np.arange(n), m)
+        t = np.tile(np.arange(m) / m, n)
+        P = Z[:, list(seg)] + ca.repmat(ca.DM(t).T, 2, 1) * U[:, list(seg)]
+        zs = W[:, list(seg)] + ca.DM(t).T * dW[:, list(seg)]
+        ground = plane[0, :] + plane[1, :] * (P[0, :] - plane[3, :]) \
+            + plane[2, :] * (P[1, :] - plane[4, :])
+        agl = zs - ground
+        g_climb_up = tan_c * length - dW
+        g_climb_dn = tan_d * length + dW
+        g = ca.vertcat(g_end0, g_end1, g_vert, g_norm, g_turn.T, (l2 - lmin2).T, total - lmax,
+                       agl.T + s_lo - lo, agl.T - s_hi - hi, g_climb_up.T, g_climb_dn.T)
+        inf = ca.inf
+        self.nz, self.npar, self.n, self.k, self.K, self.m = nz, npar, n, k, K, m
+        self.lbg = np.concatenate([np.zeros(2 * nk + nk * K), np.full(nk, -inf), np.zeros(n - 1),
+                                   np.zeros(n), [-inf], np.zeros(ns), np.full(ns, -inf),
+                                   np.zeros(2 * n)])
+        self.ubg = np.concatenate([np.full(2 * nk + nk * K, inf), np.ones(nk), np.full(n - 1, inf),
+                                   np.full(n, inf), [0.0], np.full(ns, inf), np.zeros(ns),
+                                   np.full(2 * n, inf)])
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8,
+                "ipopt.mu_strategy": "adaptive", "error_on_fail": False,
+                "show_eval_warnings": False}
+        self.solver = ca.nlpsol("refine3d", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
+
+
+def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSettings = NlpSettings(),
+                 terrain_settings: Terrain3dSettings = Terrain3dSettings()) -> StageResult:
+    from .profile import lift
+
+    t0 = time.perf_counter()
+    scenario, terrain = problem.scenario, problem.terrain
+    alt = scenario.altitude
+    if np.asarray(nodes).shape[1] == 2:
+        nodes = lift(scenario, terrain, nodes).nodes
+    track = np.asarray(nodes, float).copy()
+    n = len(track) - 1
+    L0 = problem.scale
+    zs = track[0, 2]
+    cell = min(terrain.dx, terrain.dy)
+    m = terrain_settings.samples
+    status, message, iterations = Status.FAILED, "", 0
+    best, best_cost = None, math.inf
+    radius = terrain_settings.trust * cell
+    current = (_violation(terrain, alt, track), _cost(track))
+    rounds = 0
+    for rounds in range(1, terrain_settings.rounds + 1):
+        slots = problem.near_pairs(track[:, :2], settings.reach * L0)
+        k = slot_count(slots)
+        K = problem.pieces.vertices.shape[1]
+        sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
+                                  lambda: _Solver3d(n, k, K, m, settings))
+        out = sol.solver(**_instance(problem, sol, track, slots, radius))
+        stats = sol.solver.stats()
+        status = from_ipopt(stats.get("return_status", ""))
+        message = stats.get("return_status", "")
+        iterations += int(stats.get("iter_count", 0))
+        if not status.has_solution:
+            radius /= 2
+            if radius < cell / 8:
+                break
+            continue
+        xs = np.array(out["x"]).ravel()
+        inner = xs[:2 * (n - 1)].reshape(n - 1, 2)
+        xy = problem.track_from_unit(np.vstack([problem.to_unit(track[:1, :2]), inner,
+                                                problem.to_unit(track[-1:, :2])]))
+        zz = np.concatenate([[zs], xs[2 * (n - 1):3 * (n - 1)] * L0 * 1000 + zs, [track[-1, 2]]])
+        trial = np.column_stack([xy, zz])
+        score = (_violation(terrain, alt, trial), _cost(trial))
+        clear = not (problem.clearances(xy) < -1e-9).any()
+        # Trust region on the true terrain: a step is kept when it lowers the exact band
+        # violation (or keeps it nil and lowers J); otherwise the linearisation was too far out.
+        better = score[0] < current[0] - 1e-3 or (score[0] <= 1e-3 and score[1] < current[1])
+        if not (better and clear):
+            radius /= 2
+            if radius < cell / 8:
+                break
+            continue
+        moved = float(np.abs(xy - track[:, :2]).max())
+        track, current = trial, score
+        if score[0] <= MARGIN_M:  # close to the band: the exact profile decides
+            lifted = lift(scenario, terrain, xy)
+            if lifted.status is Status.OPTIMAL:
+                cost = _cost(lifted.nodes)
+                if cost < best_cost:
+                    best, best_cost = lifted.nodes, cost
+        if best is not None and moved < 1e-2 * cell:
+            break
+    if best is None:
+        return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,
+                           iterations=iterations, seconds=time.perf_counter() - t0,
+                           message=f"3-D NLP ({message}): no iterate whose exact profile holds "
+                                   f"the band [{alt.min_agl:g}, {alt.max_agl:g}] m")
+    return StageResult(nodes=best, status=Status.OPTIMAL, iterations=iterations,
+                       seconds=time.perf_counter() - t0,
+                       message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
+
+
+def _violation(terrain, alt, track: np.ndarray) -> float:
+    """Exact band excess summed over segments (m)."""
+    return float(sum(max(alt.min_agl - b.lowest, 0.0) + max(b.highest - alt.max_agl, 0.0)
+                     for b in terrain.bands(track)))
+
+
+def _cost(nodes: np.ndarray) -> float:
+    d = np.diff(nodes, axis=0)
+    return float(np.sum(d[:, 0] ** 2 + d[:, 1] ** 2 + (d[:, 2] / 1000) ** 2))
+
+
+def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, radius: float):
+    n, k, K, m = sol.n, sol.k, sol.K, sol.m
+    L0 = problem.scale
+    scenario, terrain = problem.scenario, problem.terrain
+    alt = scenario.altitude
+    xy = track[:, :2]
+    zs = track[0, 2]
+    normals, offsets, verts, grown = problem.separating_lines(xy, slots, k)
+    a = normals.reshape(-1, 2)
+    mask = np.zeros((n, k, K))
+    mask[..., 0] = 1.0
+    for i, pieces in enumerate(slots):
+        for s_idx, j in enumerate(pieces):
+            mask[i, s_idx, :problem.pieces.count[j]] = 1.0
+    t = np.arange(m) / m
+    pts = xy[:-1, None, :] + t[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]
+    pts = pts.reshape(-1, 2)
+    h0 = terrain.height(pts)
+    grad = terrain.gradient(pts)  # m per km
+    # In unit coordinates: heights (m) as (z - zs) / 1000 / L0, positions as (x - S) / L0.
+    unit_pts = problem.to_unit(pts)
+    plane = np.column_stack([(h0 - zs) / 1000 / L0, grad[:, 0] / 1000, grad[:, 1] / 1000,
+                             unit_pts[:, 0], unit_pts[:, 1]])
+    par = np.concatenate([
+        problem.to_unit(problem.goal),
+        [0.0, (track[-1, 2] - zs) / 1000 / L0],
+        problem.to_unit(verts.reshape(-1, 2)).ravel(), mask.ravel(), grown.ravel() / L0,
+        [math.cos(problem.max_turn), (problem.min_segment / L0) ** 2, problem.max_length / L0],
+        plane.ravel(),
+        # The band (unit heights), tightened by MARGIN_M.
+        [(alt.min_agl + MARGIN_M) / 1000 / L0, (alt.max_agl - MARGIN_M) / 1000 / L0,
+         math.tan(math.radians(min(alt.max_climb_deg, 89.999))),
+         math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT],
+    ])
+    z_unit = problem.to_unit(xy)
+    b0 = (offsets.ravel() - a @ problem.start) / L0
+    w0 = (track[1:-1, 2] - zs) / 1000 / L0
+    ns = n * m
+    x0 = np.concatenate([z_unit[1:-1].ravel(), w0, a.ravel(), b0, np.zeros(2 * ns)])
+    lo_u, hi_u = problem.to_unit(problem.lower), problem.to_unit(problem.upper)
+    r = radius / L0
+    lo_xy = np.maximum(z_unit[1:-1] - r, lo_u).ravel()
+    hi_xy = np.minimum(z_unit[1:-1] + r, hi_u).ravel()
+    nk = n * k
+    lbx = np.concatenate([lo_xy, np.full(n - 1, -ca.inf), np.full(2 * nk, -1.0),
+                          np.full(nk, -ca.inf), np.zeros(2 * ns)])
+    ubx = np.concatenate([hi_xy, np.full(n - 1, ca.inf), np.full(2 * nk, 1.0),
+                          np.full(nk, ca.inf), np.full(2 * ns, ca.inf)])
+    return {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": sol.lbg, "ubg": sol.ubg}

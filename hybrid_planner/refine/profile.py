@@ -1,0 +1,180 @@
+"""The altitude profile of a horizontal track over terrain: an exact convex problem (SPEC §6).
+
+With the horizontal track fixed, every 3-D constraint is convex in the node altitudes z:
+- the band, for every point of segment i: z_i + t (z_{i+1} - z_i) - H_i(t) in [min, max]. H_i
+  is piecewise quadratic (one piece per DEM cell crossed); a line lies above H_i + min iff it
+  lies above the upper hull of H_i's points, so the constraint is kept at the hull points of
+  H_i's breakpoints and piece midpoints, and where the exact band check still finds a dip
+  inside a piece that point is added and the problem solved again (a cutting plane);
+- climb and descent: |z_{i+1} - z_i| <= tan(angle) * horizontal length, linear;
+- the 3-D length budget: sum_i sqrt(lh_i^2 + dz_i^2) <= L_max, a second-order cone.
+J's length term sum_i w1 (lh_i^2 + dz_i^2) (km) is a convex quadratic in z, so the profile is
+the optimum for its horizontal track, solved by Clarabel through cvxpy. The horizontal stages
+stay the 2-D ones; this lifts each of their tracks.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..status import Status
+
+#: The band is tightened by this (m) so that the solver's tolerance stays inside the audit's.
+INFLATE_M = 1e-3
+#: Cutting-plane rounds before giving up on a dip the hull points miss.
+ROUNDS = 6
+
+
+@dataclass(frozen=True)
+class Profile:
+    nodes: np.ndarray
+    """(n+1, 3): x, y km; z m AMSL."""
+    status: Status
+    message: str
+    seconds: float
+    rounds: int
+
+
+def end_heights(scenario, terrain) -> tuple[float, float]:
+    """z of S and T (m AMSL): their terrain plus start_agl / goal_agl."""
+    alt = scenario.altitude
+    hs, ht = terrain.height(np.array([scenario.start, scenario.goal], float))
+    return float(hs) + alt.start_height, float(ht) + alt.goal_height
+
+
+def _hull(t: np.ndarray, h: np.ndarray, upper: bool) -> np.ndarray:
+    """Indices of the upper (or lower) convex hull of points sorted by t (monotone chain)."""
+    sign = 1.0 if upper else -1.0
+    keep: list[int] = []
+    for k in range(len(t)):
+        while len(keep) >= 2:
+            a, b = keep[-2], keep[-1]
+            cross = (t[b] - t[a]) * (h[k] - h[a]) - (h[b] - h[a]) * (t[k] - t[a])
+            if sign * cross >= 0:  # b lies on or under the chord a-k: not on the hull
+                keep.pop()
+            else:
+                break
+        keep.append(k)
+    return np.array(keep, dtype=np.int64)
+
+
+def _segment_points(terrain, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    t, h3 = terrain.pieces(p, q)
+    ts = np.concatenate([t, (t[:-1] + t[1:]) / 2])
+    hs = np.concatenate([h3[:, 0], h3[-1:, 2], h3[:, 1]])
+    order = np.argsort(ts, kind="stable")
+    return ts[order], hs[order]
+
+
+def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None) -> Profile:
+    """The best altitudes for the horizontal track `nodes` (n+1, 2 or 3) over `terrain`."""
+    import cvxpy as cp
+    import scipy.sparse as sp
+
+    t0 = time.perf_counter()
+    xy = np.asarray(nodes, float)[:, :2]
+    n = len(xy) - 1
+    alt = scenario.altitude
+    c = scenario.constraints
+    w_len = scenario.cost.w_length
+    w_agl = scenario.cost.w_agl if w_agl is None else w_agl
+    lh = np.hypot(*np.diff(xy, axis=0).T)  # km
+    zs, zt = end_heights(scenario, terrain)
+    lo_band, hi_band = alt.min_agl + INFLATE_M, alt.max_agl - INFLATE_M
+    rise = np.tan(np.radians(min(alt.max_climb_deg, 89.999))) * lh * 1000 - INFLATE_M
+    fall = np.tan(np.radians(min(alt.max_descent_deg, 89.999))) * lh * 1000 - INFLATE_M
+    below: list[list[tuple[float, float]]] = []  # per segment: (t, H) the line stays above
+    above: list[list[tuple[float, float]]] = []  # ... and below (+ the band)
+    means = np.zeros(n)
+    for i in range(n):
+        t, h = _segment_points(terrain, np.r_[xy[i], 0.0], np.r_[xy[i + 1], 0.0])
+        up, dn = _hull(t, h, True), _hull(t, h, False)
+        below.append(list(zip(t[up], h[up])))
+        above.append(list(zip(t[dn], h[dn])))
+        means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
+    status, message, z_val, rounds = Status.FAILED, "", None, 0
+    for rounds in range(1, ROUNDS + 1):
+        rows, cols, vals, lo_rhs, kinds = [], [], [], [], []
+
+        def point_rows(table, sign):
+            for i, pts in enumerate(table):
+                for t, h in pts:
+                    r = len(lo_rhs)
+                    rows.extend([r, r])
+                    cols.extend([i, i + 1])
+                    vals.extend([sign * (1 - t), sign * t])
+                    lo_rhs.append(sign * (h + (lo_band if sign > 0 else hi_band)))
+                    kinds.append(i)
+
+        point_rows(below, 1.0)    # z(t) - H >= min
+        point_rows(above, -1.0)   # -(z(t) - H) >= -max
+        A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
+        b = np.array(lo_rhs)
+        z = cp.Variable(n + 1)
+        slack = cp.Variable(len(b), nonneg=True)
+        dz = (z[1:] - z[:-1]) / 1000.0  # km
+        cons = [z[0] == zs, z[n] == zt, A @ z + slack >= b,
+                z[1:] - z[:-1] <= rise, z[:-1] - z[1:] <= fall]
+        if c.max_track_length < math.inf:
+            cons.append(cp.sum(cp.norm(cp.vstack([lh, dz]), 2, axis=0))
+                        <= c.max_track_length - 2e-6)
+        objective = w_len * cp.sum_squares(dz)
+        if w_agl:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
+            objective += w_agl * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means)) / 1000.0
+        # The band's slack is paid far above any cost: it is non-zero only where no profile
+        # holds the band over this horizontal track (the audit then says where).
+        big = 1e6 * max(w_len, 1e-6)
+        prob = cp.Problem(cp.Minimize(objective + big * cp.sum(slack)), cons)
+        try:
+            prob.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as exc:
+            return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.FAILED,
+                           f"profile: {exc}"[:200], time.perf_counter() - t0, rounds)
+        if prob.status not in ("optimal", "optimal_inaccurate") or z.value is None:
+            return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.INFEASIBLE,
+                           f"profile: no altitudes meet the climb limits and the length "
+                           f"budget over this track ({prob.status})", time.perf_counter() - t0,
+                           rounds)
+        z_val = np.array(z.value, float)
+        z_val[0], z_val[-1] = zs, zt
+        if float(slack.value.max(initial=0.0)) > 1e-6:
+            worst = int(kinds[int(np.argmax(slack.value))])
+            status = Status.INFEASIBLE
+            message = (f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held "
+                       f"over segment {worst + 1} within the climb limits (best effort kept)")
+            break
+        # The exact check: where a segment still dips out of the band inside a piece, add
+        # that point and solve again.
+        track = _with_z(xy, z_val)
+        added = False
+        for i, band in enumerate(terrain.bands(track)):
+            if band.lowest < alt.min_agl:
+                h = float(terrain.height(xy[i] + band.lowest_at * (xy[i + 1] - xy[i])))
+                below[i].append((band.lowest_at, h))
+                added = True
+            if band.highest > alt.max_agl:
+                h = float(terrain.height(xy[i] + band.highest_at * (xy[i + 1] - xy[i])))
+                above[i].append((band.highest_at, h))
+                added = True
+        status = Status.OPTIMAL
+        message = f"profile: {rounds} round{'s' if rounds > 1 else ''}"
+        if not added:
+            break
+    else:
+        status, message = Status.FAILED, f"profile: the band still fails after {ROUNDS} rounds"
+    return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
+
+
+def _with_z(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
+    return np.column_stack([xy, z])
+
+
+def _fallback(xy, terrain, zs, zt, alt) -> np.ndarray:
+    """Mid-band over each node's terrain (ends fixed): what a failed solve still carries."""
+    z = terrain.height(xy) + (alt.min_agl + alt.max_agl) / 2
+    z[0], z[-1] = zs, zt
+    return z

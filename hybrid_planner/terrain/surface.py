@@ -1,0 +1,153 @@
+"""The terrain as the stages and the audit ask it: heights, gradients, exact segment bands.
+
+The surface is the bilinear interpolation of a regular grid in the local frame (x east,
+y north, km; heights m AMSL), what ArduPilot flies. Inside one grid cell the terrain under a
+straight segment is a quadratic in the segment parameter, so the lowest and highest height
+above the terrain of a whole segment are exact: found cell by cell, never sampled (SPEC §6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Band:
+    """Height above the terrain of one straight segment, over all its points (m)."""
+
+    lowest: float
+    lowest_at: float
+    """Segment parameter t in [0, 1] of the lowest point."""
+    highest: float
+    highest_at: float
+
+
+@dataclass(frozen=True, eq=False)
+class Terrain:
+    """Heights (ny, nx) m AMSL at x0 + j dx, y0 + i dy (km): row i north of row i - 1."""
+
+    x0: float
+    y0: float
+    dx: float
+    dy: float
+    heights: np.ndarray
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        h = np.ascontiguousarray(self.heights, dtype=float)
+        h.setflags(write=False)
+        object.__setattr__(self, "heights", h)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.heights.shape
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """xmin, ymin, xmax, ymax (km) the grid covers."""
+        ny, nx = self.heights.shape
+        return self.x0, self.y0, self.x0 + (nx - 1) * self.dx, self.y0 + (ny - 1) * self.dy
+
+    def covers(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        x0, y0, x1, y1 = self.extent
+        return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+
+    def _cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Cell indices (clipped to the grid) and the fractions inside it."""
+        ny, nx = self.heights.shape
+        u = (xy[..., 0] - self.x0) / self.dx
+        v = (xy[..., 1] - self.y0) / self.dy
+        j = np.clip(np.floor(u).astype(np.int64), 0, nx - 2)
+        i = np.clip(np.floor(v).astype(np.int64), 0, ny - 2)
+        return i, j, u - j, v - i
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        """Terrain height (m AMSL) at local points (..., 2) km."""
+        xy = np.asarray(xy, float)
+        i, j, fu, fv = self._cell(xy)
+        h = self.heights
+        return (h[i, j] * (1 - fu) * (1 - fv) + h[i, j + 1] * fu * (1 - fv)
+                + h[i + 1, j] * (1 - fu) * fv + h[i + 1, j + 1] * fu * fv)
+
+    def gradient(self, xy: np.ndarray) -> np.ndarray:
+        """dH/dx, dH/dy (m per km) at local points (..., 2): the surface's own derivative
+        inside the cell (one-sided on a cell edge)."""
+        xy = np.asarray(xy, float)
+        i, j, fu, fv = self._cell(xy)
+        h = self.heights
+        du = (h[i, j + 1] - h[i, j]) * (1 - fv) + (h[i + 1, j + 1] - h[i + 1, j]) * fv
+        dv = (h[i + 1, j] - h[i, j]) * (1 - fu) + (h[i + 1, j + 1] - h[i, j + 1]) * fu
+        return np.stack([du / self.dx, dv / self.dy], axis=-1)
+
+    def pieces(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The segment p -> q (km) cut where it crosses a grid line: breakpoints t (k+1,) and
+        the terrain's quadratic on each piece, as heights at its start, middle and end (k, 3)."""
+        p, q = np.asarray(p, float)[:2], np.asarray(q, float)[:2]
+        u0, v0 = (p[0] - self.x0) / self.dx, (p[1] - self.y0) / self.dy
+        u1, v1 = (q[0] - self.x0) / self.dx, (q[1] - self.y0) / self.dy
+        ts = [np.array([0.0, 1.0])]
+        for a, b in ((u0, u1), (v0, v1)):
+            if a != b:
+                lines = np.arange(np.ceil(min(a, b)), np.floor(max(a, b)) + 1)
+                ts.append((lines - a) / (b - a))
+        t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+        mid = (t[:-1] + t[1:]) / 2
+        # Each piece lies in one cell: evaluate that cell's polynomial at its three points (a
+        # point on a grid line belongs to both cells, where both polynomials agree).
+        cell_xy = p + mid[:, None] * (q - p)
+        i, j, _, _ = self._cell(cell_xy)
+        three = np.stack([t[:-1], mid, t[1:]], axis=1)
+        xy = p + three[..., None] * (q - p)
+        u = (xy[..., 0] - self.x0) / self.dx - j[:, None]
+        v = (xy[..., 1] - self.y0) / self.dy - i[:, None]
+        h = self.heights
+        i, j = i[:, None], j[:, None]
+        heights = (h[i, j] * (1 - u) * (1 - v) + h[i, j + 1] * u * (1 - v)
+                   + h[i + 1, j] * (1 - u) * v + h[i + 1, j + 1] * u * v)
+        return t, heights
+
+    def band(self, p: np.ndarray, q: np.ndarray) -> Band:
+        """Lowest and highest height above the terrain of every point of the 3-D segment
+        p -> q (x, y km; z m AMSL): exact, from the quadratic on each cell the segment crosses."""
+        t, h3 = self.pieces(p, q)
+        z0, z1 = float(p[2]), float(q[2])
+        ts = np.stack([t[:-1], (t[:-1] + t[1:]) / 2, t[1:]], axis=1)
+        agl = z0 + ts * (z1 - z0) - h3  # the clearance is a quadratic on each piece too
+        a, b, c = agl[:, 0], agl[:, 1], agl[:, 2]
+        # q(s) = a + s(-3a + 4b - c) + s^2 (2a - 4b + 2c) for s in [0, 1] along the piece.
+        lin, quad = -3 * a + 4 * b - c, 2 * a - 4 * b + 2 * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(quad != 0, -lin / (2 * quad), -1.0)
+        inside = (s > 0) & (s < 1)
+        s = np.where(inside, s, 0.0)
+        vertex = np.where(inside, a + s * lin + s * s * quad, a)
+        cand = np.concatenate([a, c, vertex])
+        where = np.concatenate([ts[:, 0], ts[:, 2], ts[:, 0] + s * (ts[:, 2] - ts[:, 0])])
+        lo, hi = int(np.argmin(cand)), int(np.argmax(cand))
+        return Band(float(cand[lo]), float(where[lo]), float(cand[hi]), float(where[hi]))
+
+    def bands(self, nodes: np.ndarray) -> list[Band]:
+        nodes = np.asarray(nodes, float)
+        return [self.band(nodes[i], nodes[i + 1]) for i in range(len(nodes) - 1)]
+
+    def profile(self, nodes: np.ndarray, step_km: float | None = None) -> tuple[np.ndarray, ...]:
+        """Distance along the track (km), terrain and track heights (m) at every grid-line
+        crossing and at least every `step_km` (default: a tenth of a cell): for figures."""
+        nodes = np.asarray(nodes, float)
+        step = step_km or min(self.dx, self.dy) / 10
+        dist, ground, track = [], [], []
+        offset = 0.0
+        for p, q in zip(nodes[:-1], nodes[1:]):
+            length = float(np.hypot(*(q[:2] - p[:2])))
+            t, _ = self.pieces(p, q)
+            fine = np.linspace(0, 1, max(int(length / step), 1) + 1)
+            t = np.unique(np.concatenate([t, fine]))
+            xy = p[:2] + t[:, None] * (q[:2] - p[:2])
+            dist.append(offset + t * length)
+            ground.append(self.height(xy))
+            track.append(p[2] + t * (q[2] - p[2]))
+            offset += length
+        return np.concatenate(dist), np.concatenate(ground), np.concatenate(track)
