@@ -327,6 +327,12 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
         # a new obstacle's centre, where its winding number says nothing.
         if sig not in {s[1] for s in seeds if s[0] == "swarm"}:
             seeds.append(("graph", sig, nodes))
+    if scenario.three_d:  # a track laid through the terrain's flyable states (terrain_seed.py)
+        from .refine.terrain_seed import terrain_seed
+
+        nodes = terrain_seed(work, problem.terrain, problem.pieces, problem.clearance)
+        if nodes is not None:
+            seeds.append(("terrain", signature(nodes), nodes))
     if not seeds:  # nothing to refine (no way round the obstacles): the coarse track itself
         seeds.append(("initial", signature(search.nodes), search.nodes))
     candidates: list[Candidate] = []
@@ -338,7 +344,11 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     def latest(i: int, flyable: bool = False) -> Stage:
         chain = [inputs[i][2], *done[i].values()]
         if flyable:
-            chain = [st for st in chain if st.audit.flyable] or chain
+            passing = [st for st in chain if st.audit.flyable]
+            if passing:
+                return passing[-1]
+            if scenario.three_d:  # over terrain: the one closest to flyable (the 2-D convex
+                return min(chain, key=_excess)  # stage may have straightened it over a ridge)
         return chain[-1]
 
     for pos, name in enumerate(names):
@@ -411,6 +421,12 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     return PlanResult(scenario, seed, (coarse, *earlier, final), bound, search,
                       tuple(candidates), winner, settings, time.perf_counter() - t0, tuple(notes))
+
+
+def _excess(stage: Stage) -> float:
+    """How far a stage's track is from passing: its failed checks' margins summed (mixed
+    units; only to choose which of a candidate's tracks the next stage starts from)."""
+    return -sum(c.margin for c in stage.audit.failures())
 
 
 def _no_search(scenario: Scenario, model: CostModel, tracks: list[np.ndarray]) -> SearchResult:

@@ -35,23 +35,24 @@ MARGIN_M = 3.0
 
 @dataclass(frozen=True)
 class Terrain3dSettings:
-    samples: int = 32
+    samples: int = 16
     """Band sample points per segment (doubled while the exact profile still fails)."""
-    rounds: int = 10
+    rounds: int = 8
     """Re-linearisations of the terrain."""
     trust: float = 3.0
     """Trust region: horizontal moves of at most this many DEM cells a round."""
 
 
 class _Solver3d:
-    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings) -> None:
+    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings,
+                 surface=None) -> None:
         nk, ns = n * k, n * m
         nz = 2 * (n - 1) + (n - 1) + 3 * nk + 2 * ns
         x = ca.SX.sym("x", nz)
         # goal(2), z ends(2), vertices, mask, rho, cos theta, lmin^2, lmax, then per sample
         # h0, gx, gy, px, py (terrain plane, unit coordinates), then band lo, hi, tan climb,
         # tan descent.
-        npar = 2 + 2 + 3 * nk * K + nk + 3 + 5 * ns + 5
+        npar = 2 + 2 + 3 * nk * K + nk + 3 + 5 * ns + 5 + 4
         p = ca.SX.sym("p", npar)
         goal, zends = p[0:2], p[2:4]
         o = 4
@@ -66,6 +67,7 @@ class _Solver3d:
         plane = ca.reshape(p[o:o + 5 * ns], 5, ns)
         o += 5 * ns
         lo, hi, tan_c, tan_d, weight = p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4]
+        sx, sy, scale, z_start = p[o + 5], p[o + 6], p[o + 7], p[o + 8]
         inner = ca.reshape(x[:2 * (n - 1)], 2, n - 1)
         heights = x[2 * (n - 1):3 * (n - 1)]
         normals = ca.reshape(x[3 * (n - 1):3 * (n - 1) + 2 * nk], 2, nk)
@@ -97,8 +99,12 @@ class _Solver3d:
         t = np.tile(np.arange(m) / m, n)
         P = Z[:, list(seg)] + ca.repmat(ca.DM(t).T, 2, 1) * U[:, list(seg)]
         zs = W[:, list(seg)] + ca.DM(t).T * dW[:, list(seg)]
-        ground = plane[0, :] + plane[1, :] * (P[0, :] - plane[3, :]) \
-            + plane[2, :] * (P[1, :] - plane[4, :])
+        if surface is None:
+            ground = plane[0, :] + plane[1, :] * (P[0, :] - plane[3, :]) \
+                + plane[2, :] * (P[1, :] - plane[4, :])
+        else:  # the DEM's own bilinear surface (km in, m out), in unit heights
+            km = ca.vertcat(sx + scale * P[0, :], sy + scale * P[1, :])
+            ground = (surface.map(ns)(km) - z_start) / 1000 / scale
         agl = zs - ground
         g_climb_up = tan_c * length - dW
         g_climb_dn = tan_d * length + dW
@@ -136,21 +142,31 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     m = terrain_settings.samples
     status, message, iterations = Status.FAILED, "", 0
     best, best_cost = None, math.inf
-    radius = terrain_settings.trust * cell
+    # A start that crosses an obstacle gets one round without a trust region (the separating
+    # lines must be free to move it out), then the region applies.
+    radius = BOUNDLESS if (problem.clearances(track[:, :2]) < 0).any() else terrain_settings.trust * cell
     current = (_violation(terrain, alt, track), _cost(track))
     rounds = 0
     for rounds in range(1, terrain_settings.rounds + 1):
         slots = problem.near_pairs(track[:, :2], settings.reach * L0)
         k = slot_count(slots)
         K = problem.pieces.vertices.shape[1]
-        sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
-                                  lambda: _Solver3d(n, k, K, m, settings))
+        if EXACT:
+            sol = problem.solvers.get(("nlp3d-exact", id(terrain), n, k, K, m, settings),
+                                      lambda: _Solver3d(n, k, K, m, settings, _surface(terrain)))
+        else:
+            sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
+                                      lambda: _Solver3d(n, k, K, m, settings))
         out = sol.solver(**_instance(problem, sol, track, slots, radius))
         stats = sol.solver.stats()
         status = from_ipopt(stats.get("return_status", ""))
         message = stats.get("return_status", "")
         iterations += int(stats.get("iter_count", 0))
         if not status.has_solution:
+            # A start that crosses an obstacle cannot leave it within a trust region: give
+            # up on it at once rather than shrink the region further.
+            if radius >= BOUNDLESS or (problem.clearances(track[:, :2]) < 0).any():
+                break
             radius /= 2
             if radius < cell / 8:
                 break
@@ -166,6 +182,8 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         # Trust region on the true terrain: a step is kept when it lowers the exact band
         # violation (or keeps it nil and lowers J); otherwise the linearisation was too far out.
         better = score[0] < current[0] - 1e-3 or (score[0] <= 1e-3 and score[1] < current[1])
+        if radius >= BOUNDLESS and clear:
+            better = True  # the first step out of an obstacle is kept whatever the band says
         if not (better and clear):
             radius /= 2
             if radius < cell / 8:
@@ -173,6 +191,7 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
             continue
         moved = float(np.abs(xy - track[:, :2]).max())
         track, current = trial, score
+        radius = min(radius, terrain_settings.trust * cell)
         if score[0] <= MARGIN_M:  # close to the band: the exact profile decides
             lifted = lift(scenario, terrain, xy)
             if lifted.status is Status.OPTIMAL:
@@ -189,6 +208,18 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     return StageResult(nodes=best, status=Status.OPTIMAL, iterations=iterations,
                        seconds=time.perf_counter() - t0,
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
+
+
+EXACT = False
+#: A trust radius (km) that bounds nothing.
+BOUNDLESS = 1e9
+
+
+def _surface(terrain):
+    ny, nx = terrain.shape
+    x0, y0, x1, y1 = terrain.extent
+    xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
+    return ca.interpolant("terrain", "linear", [xs, ys], terrain.heights.ravel())
 
 
 def _violation(terrain, alt, track: np.ndarray) -> float:
@@ -234,7 +265,8 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
         # The band (unit heights), tightened by MARGIN_M.
         [(alt.min_agl + MARGIN_M) / 1000 / L0, (alt.max_agl - MARGIN_M) / 1000 / L0,
          math.tan(math.radians(min(alt.max_climb_deg, 89.999))),
-         math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT],
+         math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT,
+         problem.start[0], problem.start[1], L0, zs],
     ])
     z_unit = problem.to_unit(xy)
     b0 = (offsets.ravel() - a @ problem.start) / L0

@@ -1,0 +1,107 @@
+"""A track laid through the terrain: the 3-D analogue of the bound's graph seed.
+
+Neither the searches' sampled band nor the 2-D refinement sees which valleys a track can fly
+within its band and climb limits. A shortest path over (grid cell, altitude level) states
+can: a state is kept when its altitude lies in the band over every point of its cell (the
+cell's highest terrain + min_agl up to its lowest + max_agl), an edge joins neighbouring
+cells' states whose climb or descent is within the limits, and cells inside an obstacle grown
+by the margin and half a cell are left out. The path's cells, resampled to n segments, are one
+more candidate; whether it can be flown is the exact profile's verdict, not this grid's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Grid cells across the straight distance S-T (fewer where the DEM itself is coarser).
+CELLS_ACROSS = 120
+#: The eight neighbours of a cell.
+MOVES = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
+    """(n+1, 2) horizontal track from S to T through flyable (cell, altitude) states, or
+    None when the grid has no such path."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from ..geometry.shapes import segment_pieces
+    from ..pipeline import resample
+    from .profile import end_heights
+
+    alt = scenario.altitude
+    start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
+    (x0, y0), (x1, y1) = scenario.bounds
+    step = max(float(np.linalg.norm(goal - start)) / CELLS_ACROSS, terrain.dx, terrain.dy)
+    xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    ny, nx = gx.shape
+    free = np.ones(len(pts), bool)
+    if len(pieces):
+        signed, _ = segment_pieces(pts, pts, pieces)
+        free = (signed - clearance[None, :] - step / 2 >= 0).all(axis=1)
+    # The terrain over each cell's footprint (a cell reaches half a step round its centre):
+    # sampled on a grid ~4x finer, then the max / min over the footprint.
+    fine = 4
+    fx = np.linspace(x0 - step / 2, xs[-1] + step / 2, nx * fine + 1)
+    fy = np.linspace(y0 - step / 2, ys[-1] + step / 2, ny * fine + 1)
+    fgx, fgy = np.meshgrid(np.clip(fx, *terrain.extent[0::2]), np.clip(fy, *terrain.extent[1::2]))
+    hf = terrain.height(np.stack([fgx, fgy], axis=-1))
+    size = fine + 1
+    high = maximum_filter(hf, size=size)[fine // 2::fine, fine // 2::fine][:ny, :nx].ravel()
+    low = minimum_filter(hf, size=size)[fine // 2::fine, fine // 2::fine][:ny, :nx].ravel()
+    lo_z, hi_z = high + alt.min_agl, low + alt.max_agl
+    level = min(alt.max_agl - alt.min_agl, 400.0) / 4  # several levels across the band
+    base = float(lo_z[free].min()) if free.any() else 0.0
+    count = int(math.ceil((float(hi_z.max()) - base) / level)) + 1
+    z = base + level * np.arange(count)
+    valid = free[:, None] & (z[None, :] >= lo_z[:, None]) & (z[None, :] <= hi_z[:, None])
+    ids = np.full(valid.shape, -1, np.int64)
+    ids[valid] = np.arange(int(valid.sum()))
+    up = math.tan(math.radians(min(alt.max_climb_deg, 89.0)))
+    down = math.tan(math.radians(min(alt.max_descent_deg, 89.0)))
+    index = np.arange(len(pts)).reshape(ny, nx)
+    rows, cols, costs = [], [], []
+    for di, dj in MOVES:
+        a = index[max(0, -di):ny - max(0, di), max(0, -dj):nx - max(0, dj)].ravel()
+        b = a + di * nx + dj
+        keep = free[a] & free[b]
+        a, b = a[keep], b[keep]
+        length = step * math.hypot(di, dj)
+        reach_up = int(math.floor(up * length * 1000.0 / level))
+        reach_down = int(math.floor(down * length * 1000.0 / level))
+        for dk in range(-reach_down, reach_up + 1):
+            k0 = np.arange(max(0, -dk), count - max(0, dk))
+            src, dst = ids[a][:, k0], ids[b][:, k0 + dk]
+            ok = (src >= 0) & (dst >= 0)
+            rows.append(src[ok])
+            cols.append(dst[ok])
+            costs.append(np.full(int(ok.sum()), math.hypot(length, dk * level / 1000.0)))
+    states = int(valid.sum())
+    if not states or not rows:
+        return None
+    graph = csr_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(states, states))
+    zs, zt = end_heights(scenario, terrain)
+
+    def state(p: np.ndarray, height: float) -> int:
+        c = int(np.argmin(np.where(valid.any(axis=1), np.linalg.norm(pts - p, axis=1), np.inf)))
+        k = int(np.argmin(np.where(valid[c], np.abs(z - height), np.inf)))
+        return int(ids[c, k])
+
+    s_id, t_id = state(start, zs), state(goal, zt)
+    if s_id < 0 or t_id < 0:
+        return None
+    dist, pred = dijkstra(graph, indices=s_id, return_predecessors=True)
+    if not np.isfinite(dist[t_id]):
+        return None
+    cell_of = np.nonzero(valid)[0]  # state id -> cell
+    path = [t_id]
+    while path[-1] != s_id:
+        path.append(int(pred[path[-1]]))
+    poly = np.vstack([start, pts[cell_of[path[::-1]]], goal])
+    return resample(poly, scenario.planner.segments)
