@@ -78,9 +78,11 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
     fig.subplots_adjust(left=0.1, right=0.98, top=0.95, bottom=0.08)
     ax = fig.add_subplot()
     margin = scenario.constraints.clearance_margin
+    if scenario.three_d:
+        _hillshade(ax, scenario)
     for t in scenario.threats:
         ax.add_patch(Circle(t.center, t.radius, fc="#fdd" if t.kind == "radar" else "#fec",
-                            ec="#b55", lw=0.8))
+                            ec="#b55", lw=0.8, alpha=0.6 if scenario.three_d else 1.0))
         if margin > 0:
             ax.add_patch(Circle(t.center, t.radius + margin, fill=False, ec="#b55", lw=0.5,
                                 ls=":"))
@@ -91,7 +93,7 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
                 label="shortest path (bound)")
     for st in stages:
         style = STAGE_STYLE.get(st.name, {})
-        ax.plot(*st.nodes.T, marker="o", ms=2.5, label=f"{st.name} J={st.cost:,.0f}", **style)
+        ax.plot(*st.nodes[:, :2].T, marker="o", ms=2.5, label=f"{st.name} J={st.cost:,.0f}", **style)
     refined = stages[-1]
     for i, p in enumerate(refined.nodes if tooltips else ()):
         # One artist per waypoint, so that the SVG can carry its data as a hover title.
@@ -99,7 +101,8 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
     # Mark the closest approach of the final track to each threat.
     for t in scenario.threats:
         c = np.array(t.center)
-        p0, d = refined.nodes[:-1], np.diff(refined.nodes, axis=0)
+        flat = refined.nodes[:, :2]
+        p0, d = flat[:-1], np.diff(flat, axis=0)
         tt = np.clip(((c - p0) * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0, 1)
         q = p0 + tt[:, None] * d
         i = int(np.argmin(np.linalg.norm(q - c, axis=1)))
@@ -123,6 +126,69 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
 
         svg = svg.replace(f'<g id="wp-{i}">', f'<g id="wp-{i}" class="wp"><title>{html.escape(text)}</title>', 1)
     return svg
+
+
+def _hillshade(ax, scenario) -> None:
+    """The DEM under the map: hillshade (light from the north-west) and 50/250 m contours."""
+    from matplotlib.colors import LightSource
+
+    from ..terrain import terrain_of
+
+    terrain = terrain_of(scenario)
+    h = terrain.heights
+    stride = max(1, max(h.shape) // 600)  # an SVG raster need not be finer than the figure
+    h = h[::stride, ::stride]
+    x0, y0, x1, y1 = terrain.extent
+    ls = LightSource(azdeg=315, altdeg=45)
+    rgb = ls.shade(h, cmap=_terrain_cmap(), vert_exag=1.0, dx=terrain.dx * 1000 * stride,
+                   dy=terrain.dy * 1000 * stride, blend_mode="soft")
+    ax.imshow(rgb, origin="lower", extent=(x0, x1, y0, y1), interpolation="bilinear",
+              zorder=0, alpha=0.85)
+    xs = np.linspace(x0, x1, h.shape[1])
+    ys = np.linspace(y0, y1, h.shape[0])
+    span = float(h.max() - h.min())
+    minor = _nice_step(span / 12)
+    levels = np.arange(math.floor(h.min() / minor) * minor, h.max() + minor, minor)
+    cs = ax.contour(xs, ys, h, levels=levels, colors="#6b5", linewidths=0.3, alpha=0.6, zorder=1)
+    ax.clabel(cs, levels[::4], fontsize=6, fmt="%d m")
+
+
+def _terrain_cmap():
+    from matplotlib import colormaps
+
+    return colormaps["gist_earth"]
+
+
+def elevation_profile(scenario, stage) -> str:
+    """The terrain along the final track, the track, the band above the terrain, the lowest
+    clearance marked (x: distance along the horizontal track)."""
+    from ..terrain import terrain_of
+
+    terrain = terrain_of(scenario)
+    alt = scenario.altitude
+    dist, ground, track = terrain.profile(stage.nodes)
+    fig, ax = _figure(height=3.8)
+    ax.fill_between(dist, ground.min() - 20, ground, color="#c9b79c", lw=0, label="terrain")
+    ax.fill_between(dist, ground + alt.min_agl, ground + alt.max_agl, color="#9ecae1",
+                    alpha=0.35, lw=0, label=f"band {alt.min_agl:g}–{alt.max_agl:g} m AGL")
+    ax.plot(dist, track, color="#d62728", lw=1.6, label=f"{stage.name} track")
+    nodes = stage.nodes
+    legs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes[:, :2], axis=0).T))])
+    ax.plot(legs, nodes[:, 2], "o", color="#d62728", ms=3)
+    rows = stage.audit.altitudes
+    if rows:
+        low = min(rows, key=lambda r: r.lowest_agl)
+        at = legs[low.segment - 1] + low.lowest_at_km
+        z = float(np.interp(at, dist, track))
+        ax.annotate(f"lowest {low.lowest_agl:.1f} m AGL (segment {low.segment})", (at, z),
+                    xytext=(0, 28), textcoords="offset points", ha="center", fontsize=8,
+                    arrowprops={"arrowstyle": "->", "color": "#333", "lw": 0.8})
+    ax.set_xlim(0, float(dist[-1]))
+    ax.set_ylim(float(ground.min()) - 20, float(max(track.max(), (ground + alt.max_agl).max())) + 30)
+    ax.set_xlabel("distance along the track (horizontal), km")
+    ax.set_ylabel("altitude, m AMSL")
+    ax.legend(fontsize=8, ncol=4, loc="upper left")
+    return _svg(fig)
 
 
 def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:

@@ -36,6 +36,25 @@ def _f(x: float | None, digits: int = 1) -> str:
     return f"{x:,.{digits}f}"
 
 
+def _altitude_table(sc, stage) -> Table:
+    """Per segment: exact lowest and highest height above the terrain and where, the climb,
+    and what QGroundControl's 30 m sampling sees (it can miss a ridge between samples)."""
+    alt = sc.altitude
+    rows, bad = [], set()
+    for i, r in enumerate(stage.audit.altitudes):
+        ok = alt.min_agl - 1e-3 <= r.lowest_agl and r.highest_agl <= alt.max_agl + 1e-3 and \
+            -alt.max_descent_deg - 1e-4 <= r.climb_deg <= alt.max_climb_deg + 1e-4
+        rows.append([str(r.segment), f"{r.lowest_agl:.2f}", f"{r.lowest_at_km:.3f}",
+                     f"{r.highest_agl:.2f}", f"{r.highest_at_km:.3f}", f"{r.climb_deg:+.2f}",
+                     f"{r.qgc_lowest_agl:.2f}", "yes" if r.qgc_lowest_agl >= 0 else "**collision**",
+                     "yes" if ok else "**no**"])
+        if not ok:
+            bad.add(i)
+    return Table(["segment", "lowest AGL m (exact)", "at km", "highest AGL m", "at km",
+                  "climb °", "QGC 30 m lowest AGL m", "QGC check", "band and climb held"],
+                 rows, bad)
+
+
 def build(result) -> Document:
     sc = result.scenario
     final = result.final
@@ -83,10 +102,18 @@ def build(result) -> Document:
                    "closest approaches of the final track (grey lines) and the bound's shortest "
                    "path; with a geographic origin, meridians and parallels in degrees.",
                    interactive=True))
+    if sc.three_d:
+        doc.add(Heading("Elevation profile of the final track"))
+        doc.add(Figure("profile", figures.elevation_profile(sc, final),
+                       "Terrain under the final track (the DEM's bilinear surface), the track and "
+                       "the altitude band above the terrain; the lowest height above the terrain "
+                       "is marked. Heights are exact for every point of every segment."))
+        doc.add(_altitude_table(sc, final))
     doc.add(Heading("Waypoints of the final track"))
     geo = "true bearing (WGS84)" if sc.geo is not None else "grid bearing"
     doc.add(Table(["WP", "lat °", "lon °", "x km", "y km", "leg km", f"{geo} °", "turn °",
-                   "to go km", "ETA h:mm:ss"], table_rows(wps)))
+                   "to go km", "ETA h:mm:ss"]
+                  + (["AMSL m", "AGL m", "climb °"] if sc.three_d else []), table_rows(wps)))
     doc.add(Para("Also in `waypoints.csv` beside this report. Bearings are those of the leg that "
                  "leaves the waypoint; turns are L(eft) or R(ight); ETA from S at the cruise "
                  "speed" + (f" ({speed:g} m/s)." if speed else " (set `[vehicle] cruise_speed`, "

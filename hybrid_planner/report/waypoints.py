@@ -12,6 +12,8 @@ import numpy as np
 
 COLUMNS = ("wp", "lat_deg", "lon_deg", "x_km", "y_km", "leg_km", "bearing_deg", "turn_deg",
            "to_go_km", "eta_s")
+#: 3-D tracks add these: altitude AMSL and above the terrain, and the leg's climb angle.
+ALTITUDE_COLUMNS = ("amsl_m", "agl_m", "climb_deg")
 
 
 @dataclass(frozen=True)
@@ -32,14 +34,28 @@ class Waypoint:
     """Distance left to T along the track, km."""
     eta: float | None
     """Seconds from S at the cruise speed (None without a speed)."""
+    amsl: float | None = None
+    """3-D: altitude, m above mean sea level."""
+    agl: float | None = None
+    """3-D: height above the terrain under the waypoint, m."""
+    climb: float | None = None
+    """3-D: flight-path angle of the leg that leaves here, degrees (None at T)."""
 
 
 def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     """The waypoint table of a track; `first` > 0 (a re-plan from node K of an earlier track)
     numbers them on from there, the UAV's position being WP K."""
     nodes = np.asarray(nodes, float)
+    heights = nodes[:, 2] if nodes.shape[1] == 3 else None
+    nodes = np.ascontiguousarray(nodes[:, :2])
     d = np.diff(nodes, axis=0)
     legs = np.hypot(d[:, 0], d[:, 1])
+    if heights is not None:  # 3-D: legs and distances flown are 3-D lengths
+        legs = np.sqrt(legs ** 2 + (np.diff(heights) / 1000.0) ** 2)
+        from ..terrain import terrain_of
+
+        ground = terrain_of(scenario).height(nodes)
+        climbs = np.degrees(np.arctan2(np.diff(heights), np.hypot(d[:, 0], d[:, 1]) * 1000.0))
     total = float(legs.sum())
     done = np.concatenate([[0.0], np.cumsum(legs)])
     lat = lon = None
@@ -67,7 +83,10 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
                             float(nodes[i, 1]), float(legs[i - 1]) if i else 0.0,
                             float(bearings[i]) if i < len(nodes) - 1 else None, float(turns[i]),
                             total - float(done[i]),
-                            None if speed is None else float(done[i]) * 1000.0 / speed))
+                            None if speed is None else float(done[i]) * 1000.0 / speed,
+                            *((None, None, None) if heights is None else
+                              (float(heights[i]), float(heights[i] - ground[i]),
+                               float(climbs[i]) if i < len(nodes) - 1 else None))))
     return out
 
 
@@ -88,21 +107,29 @@ def table_rows(wps: list[Waypoint]) -> list[list[str]]:
     def deg(v: float | None) -> str:
         return "–" if v is None else f"{v:.6f}"
 
-    return [[w.name, deg(w.lat), deg(w.lon), f"{w.x:.3f}", f"{w.y:.3f}",
+    rows = [[w.name, deg(w.lat), deg(w.lon), f"{w.x:.3f}", f"{w.y:.3f}",
              f"{w.leg:.3f}" if w.leg else "–",
              "–" if w.bearing is None else f"{w.bearing:05.1f}", turn_text(w.turn),
              f"{w.to_go:.3f}", clock(w.eta)] for w in wps]
+    if wps and wps[0].amsl is not None:
+        for row, w in zip(rows, wps):
+            row += [f"{w.amsl:.1f}", f"{w.agl:.1f}", "–" if w.climb is None else f"{w.climb:+.2f}"]
+    return rows
 
 
 def csv_text(wps: list[Waypoint]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
+    three_d = bool(wps) and wps[0].amsl is not None
+    w.writerow(COLUMNS + (ALTITUDE_COLUMNS if three_d else ()))
     for p in wps:
-        w.writerow([p.name, "" if p.lat is None else f"{p.lat:.9f}",
-                    "" if p.lon is None else f"{p.lon:.9f}", f"{p.x:.6f}", f"{p.y:.6f}",
-                    f"{p.leg:.6f}", "" if p.bearing is None else f"{p.bearing:.3f}",
-                    f"{p.turn:.3f}", f"{p.to_go:.6f}", "" if p.eta is None else f"{p.eta:.1f}"])
+        row = [p.name, "" if p.lat is None else f"{p.lat:.9f}",
+               "" if p.lon is None else f"{p.lon:.9f}", f"{p.x:.6f}", f"{p.y:.6f}",
+               f"{p.leg:.6f}", "" if p.bearing is None else f"{p.bearing:.3f}",
+               f"{p.turn:.3f}", f"{p.to_go:.6f}", "" if p.eta is None else f"{p.eta:.1f}"]
+        if three_d:
+            row += [f"{p.amsl:.3f}", f"{p.agl:.3f}", "" if p.climb is None else f"{p.climb:.3f}"]
+        w.writerow(row)
     return buf.getvalue()
 
 
