@@ -66,9 +66,10 @@ def _json_floats(source: str, field: str, value: object, what: str) -> np.ndarra
 
 
 def _nodes(source: str, field: str, value: object) -> np.ndarray:
-    arr = _json_floats(source, field, value, "a list of [x, y] pairs")
-    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 2:
-        raise InputError(source, field, "must be a list of at least two [x, y] pairs")
+    arr = _json_floats(source, field, value, "a list of [x, y] (or [x, y, z]) nodes")
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3) or len(arr) < 2:
+        raise InputError(source, field, "must be a list of at least two [x, y] pairs (or "
+                                        "[x, y, z] nodes over terrain)")
     if not np.isfinite(arr).all():
         raise InputError(source, field, "has a non-finite coordinate")
     if np.abs(arr).max() > MAX_KM:
@@ -239,9 +240,16 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
 
     scenario = scenario or track.scenario
     runs = track.judged or ()
+    nodes = track.nodes
+    if scenario.three_d and nodes.shape[1] != 3:
+        raise InputError(scenario.source or track.kind, "nodes",
+                         "the scenario has terrain: the track needs altitudes (x, y km and z m "
+                         "AMSL; mission files with their altitudes)")
+    if not scenario.three_d and nodes.shape[1] == 3:
+        nodes = np.ascontiguousarray(nodes[:, :2])  # a flat scenario judges the ground track
     main = audit_track(scenario if not runs else _with_vehicle(runs[0].scenario, scenario),
-                       track.nodes, loiters=track.loiters)
-    others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), track.nodes,
+                       nodes, loiters=track.loiters)
+    others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), nodes,
                                                loiters=track.loiters))
               for r in runs[1:]]
     if not others and not track.file_checks:

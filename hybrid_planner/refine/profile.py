@@ -93,8 +93,12 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None) -> Pr
     for i in range(n):
         t, h = _segment_points(terrain, np.r_[xy[i], 0.0], np.r_[xy[i + 1], 0.0])
         up, dn = _hull(t, h, True), _hull(t, h, False)
-        below.append(list(zip(t[up], h[up])))
-        above.append(list(zip(t[dn], h[dn])))
+        # S and T sit at their given heights, which may be the band's very edge: the
+        # tightened band does not apply at them (the audit judges them within its tolerance).
+        keep = lambda idx: [(t[j], h[j]) for j in idx
+                            if not ((i == 0 and t[j] == 0.0) or (i == n - 1 and t[j] == 1.0))]
+        below.append(keep(up))
+        above.append(keep(dn))
         means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
     status, message, z_val, rounds = Status.FAILED, "", None, 0
     for rounds in range(1, ROUNDS + 1):
@@ -115,22 +119,33 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None) -> Pr
         A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
         b = np.array(lo_rhs)
         z = cp.Variable(n + 1)
-        slack = cp.Variable(len(b), nonneg=True)
         dz = (z[1:] - z[:-1]) / 1000.0  # km
-        cons = [z[0] == zs, z[n] == zt, A @ z + slack >= b,
-                z[1:] - z[:-1] <= rise, z[:-1] - z[1:] <= fall]
+        flight = [z[0] == zs, z[n] == zt, z[1:] - z[:-1] <= rise, z[:-1] - z[1:] <= fall]
         if c.max_track_length < math.inf:
-            cons.append(cp.sum(cp.norm(cp.vstack([lh, dz]), 2, axis=0))
-                        <= c.max_track_length - 2e-6)
-        objective = w_len * cp.sum_squares(dz)
+            flight.append(cp.sum(cp.norm(cp.vstack([lh, dz]), 2, axis=0))
+                          <= c.max_track_length - 2e-6)
+        # J's altitude terms times 1e6 (metres squared), so that the solver's tolerance is
+        # millimetres, not the 0.3 m it would be on km^2.
+        objective = w_len * cp.sum_squares(z[1:] - z[:-1])
         if w_agl:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
-            objective += w_agl * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means)) / 1000.0
-        # The band's slack is paid far above any cost: it is non-zero only where no profile
-        # holds the band over this horizontal track (the audit then says where).
-        big = 1e6 * max(w_len, 1e-6)
-        prob = cp.Problem(cp.Minimize(objective + big * cp.sum(slack)), cons)
+            objective += w_agl * 1000.0 * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means))
+        prob = cp.Problem(cp.Minimize(objective), [*flight, A @ z >= b])
         try:
             prob.solve(solver=cp.CLARABEL)
+            if prob.status == "infeasible":
+                # No profile holds the band over this track: the least total excess instead,
+                # so that the audit says where and by how much.
+                slack = cp.Variable(len(b), nonneg=True)
+                least = cp.Problem(cp.Minimize(cp.sum(slack)), [*flight, A @ z + slack >= b])
+                least.solve(solver=cp.CLARABEL)
+                if least.status in ("optimal", "optimal_inaccurate") and z.value is not None:
+                    worst = int(kinds[int(np.argmax(slack.value))])
+                    z_val = np.array(z.value, float)
+                    z_val[0], z_val[-1] = zs, zt
+                    return Profile(_with_z(xy, z_val), Status.INFEASIBLE,
+                                   f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m "
+                                   f"cannot be held over segment {worst + 1} within the climb "
+                                   "limits (least excess kept)", time.perf_counter() - t0, rounds)
         except cp.error.SolverError as exc:
             return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.FAILED,
                            f"profile: {exc}"[:200], time.perf_counter() - t0, rounds)
@@ -141,12 +156,6 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None) -> Pr
                            rounds)
         z_val = np.array(z.value, float)
         z_val[0], z_val[-1] = zs, zt
-        if float(slack.value.max(initial=0.0)) > 1e-6:
-            worst = int(kinds[int(np.argmax(slack.value))])
-            status = Status.INFEASIBLE
-            message = (f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held "
-                       f"over segment {worst + 1} within the climb limits (best effort kept)")
-            break
         # The exact check: where a segment still dips out of the band inside a piece, add
         # that point and solve again.
         track = _with_z(xy, z_val)

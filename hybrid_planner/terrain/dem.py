@@ -173,8 +173,10 @@ def _geotiff(p: Path) -> _Open:
 
         def pixels(lon, lat):
             x, y = (lon, lat) if to_crs is None else to_crs.transform(lon, lat)
-            col, row = inverse * (np.asarray(x), np.asarray(y))
-            return np.asarray(col) - 0.5, np.asarray(row) - 0.5  # centres at integers
+            x, y = np.asarray(x, float), np.asarray(y, float)
+            col = inverse.a * x + inverse.b * y + inverse.c
+            row = inverse.d * x + inverse.e * y + inverse.f
+            return col - 0.5, row - 0.5  # pixel centres at integers
 
         nodata = ds.nodata
 

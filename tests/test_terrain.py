@@ -1,0 +1,409 @@
+"""Terrain and altitude (SPEC §6): exact segment bands against independent references, DEM
+readers against known surfaces, hostile DEMs, the exact profile, the 3-D audit and bound."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.interpolate import RegularGridInterpolator
+
+import hybrid_planner as hp
+from hybrid_planner.errors import InputError
+from hybrid_planner.frame import Origin, to_geodetic
+from hybrid_planner.terrain import Terrain
+from hybrid_planner.terrain.dem import load_terrain
+
+ROOT = Path(__file__).resolve().parents[1]
+ORIGIN = Origin(46.5, 7.5, 0.0)
+
+
+def dense_band(terrain: Terrain, p, q, samples: int = 200_001):
+    """Lowest and highest height above the terrain of p -> q by brute force, with scipy's own
+    bilinear interpolation (an independent evaluation of the same surface)."""
+    ny, nx = terrain.shape
+    x0, y0, x1, y1 = terrain.extent
+    f = RegularGridInterpolator((np.linspace(y0, y1, ny), np.linspace(x0, x1, nx)),
+                                terrain.heights, method="linear")
+    t = np.linspace(0, 1, samples)
+    pts = np.asarray(p)[None] + t[:, None] * (np.asarray(q) - np.asarray(p))[None]
+    agl = pts[:, 2] - f(np.column_stack([pts[:, 1], pts[:, 0]]))
+    return agl.min(), agl.max()
+
+
+def random_terrain(rng, ny=9, nx=11, relief=300.0) -> Terrain:
+    return Terrain(x0=-1.0, y0=-2.0, dx=0.25, dy=0.4, heights=rng.uniform(0, relief, (ny, nx)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), ends=st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
+       z=st.lists(st.floats(-100.0, 600.0), min_size=2, max_size=2))
+def test_band_is_exact_against_dense_sampling(seed, ends, z):
+    rng = np.random.default_rng(seed)
+    terrain = random_terrain(rng)
+    x0, y0, x1, y1 = terrain.extent
+    p = np.array([x0 + ends[0] * (x1 - x0), y0 + ends[1] * (y1 - y0), z[0]])
+    q = np.array([x0 + ends[2] * (x1 - x0), y0 + ends[3] * (y1 - y0), z[1]])
+    band = terrain.band(p, q)
+    lo, hi = dense_band(terrain, p, q)
+    # The exact extremes bound every sample, and samples 1/200,000 apart come within the
+    # surface's slope times half that spacing of them.
+    slack = 2 * 300.0 * (abs(x1 - x0) + abs(y1 - y0)) / min(terrain.dx, terrain.dy) / 200_000 + 1e-9
+    assert band.lowest <= lo + 1e-9 and band.lowest >= lo - slack
+    assert band.highest >= hi - 1e-9 and band.highest <= hi + slack
+    # ... and where it says the extreme is, the surface has that height.
+    at = p + band.lowest_at * (q - p)
+    assert math.isclose(at[2] - float(terrain.height(at[:2])), band.lowest, abs_tol=1e-6)
+
+
+def test_band_on_a_plane_is_linear_and_hand_computed():
+    # h = 100 + 20 x - 10 y (m, x y km): bilinear interpolation reproduces a plane exactly.
+    xs, ys = np.arange(5) * 0.5, np.arange(4) * 0.5
+    gx, gy = np.meshgrid(xs, ys)
+    terrain = Terrain(0.0, 0.0, 0.5, 0.5, 100 + 20 * gx - 10 * gy)
+    band = terrain.band(np.array([0.1, 0.2, 150.0]), np.array([1.9, 1.3, 180.0]))
+    # AGL(t) = 150 + 30 t - (100 + 20 (0.1 + 1.8 t) - 10 (0.2 + 1.1 t)) = 50 + 5 t
+    assert band.lowest == pytest.approx(50.0) and band.lowest_at == pytest.approx(0.0)
+    assert band.highest == pytest.approx(55.0) and band.highest_at == pytest.approx(1.0)
+
+
+def test_band_finds_the_saddle_top_inside_one_cell():
+    # One cell, h = 400 u v (u, v in [0, 1]): along the diagonal h = 400 t^2 ... and along the
+    # anti-diagonal u = t, v = 1 - t, h = 400 t (1 - t), a ridge of 100 m at t = 1/2 that
+    # neither end sees.
+    terrain = Terrain(0.0, 0.0, 1.0, 1.0, np.array([[0.0, 0.0], [0.0, 400.0]]))
+    band = terrain.band(np.array([0.0, 1.0, 150.0]), np.array([1.0, 0.0, 150.0]))
+    assert band.lowest == pytest.approx(50.0) and band.lowest_at == pytest.approx(0.5)
+
+
+def test_a_ridge_between_qgc_samples_fails_the_exact_audit_only():
+    """QGroundControl samples the terrain every 30 m: a 5 m wide ridge between two samples
+    is invisible to it, never to the exact band."""
+    from hybrid_planner.altitude import segment_altitudes
+
+    xs = np.arange(0, 0.3001, 0.005)  # 5 m cells along 300 m
+    h = np.zeros((2, len(xs)))
+    h[:, 3] = 200.0  # a 200 m spike at x = 15 m, between the samples at 0 and 30 m
+    terrain = Terrain(0.0, 0.0, 0.005, 0.01, h)
+    row = segment_altitudes(terrain, np.array([[0.0, 0.005, 100.0], [0.3, 0.005, 100.0]]))[0]
+    assert row.qgc_lowest_agl == pytest.approx(100.0)  # what QGC sees: clear
+    assert row.lowest_agl == pytest.approx(-100.0)  # what it flies into
+    assert row.lowest_at_km == pytest.approx(0.015)
+
+
+def test_gradient_is_the_surface_derivative():
+    rng = np.random.default_rng(3)
+    terrain = random_terrain(rng)
+    pts = rng.uniform([-0.9, -1.9], [1.4, 1.1], size=(50, 2))
+    g = terrain.gradient(pts)
+    e = 1e-7
+    num = np.column_stack([(terrain.height(pts + [e, 0]) - terrain.height(pts - [e, 0])) / (2 * e),
+                           (terrain.height(pts + [0, e]) - terrain.height(pts - [0, e])) / (2 * e)])
+    assert np.allclose(g, num, atol=1e-4)
+
+
+# --- DEM readers -----------------------------------------------------------------------------
+
+
+def _geotiff(path: Path, heights, transform, crs="EPSG:4326", nodata=None, units="m"):
+    import rasterio
+
+    with rasterio.open(path, "w", driver="GTiff", height=heights.shape[0],
+                       width=heights.shape[1], count=1, dtype=str(heights.dtype), crs=crs,
+                       transform=transform, nodata=nodata) as dst:
+        dst.write(heights, 1)
+        if units:
+            dst.set_band_unit(1, units)
+    return path
+
+
+def _plane_lonlat(lon, lat):
+    return 500.0 + 2000.0 * (lon - 7.5) + 3000.0 * (lat - 46.5)
+
+
+def test_geotiff_lonlat_plane_resamples_exactly(tmp_path):
+    from rasterio.transform import from_origin
+
+    step = 1 / 1200  # 3 arc-seconds
+    lons = 7.4 + step / 2 + step * np.arange(240)
+    lats = 46.6 - step / 2 - step * np.arange(240)
+    glon, glat = np.meshgrid(lons, lats)
+    p = _geotiff(tmp_path / "plane.tif", _plane_lonlat(glon, glat).astype("float32"),
+                 from_origin(7.4, 46.6, step, step))
+    terrain = load_terrain(p, [[-3, -3], [3, 3]], ORIGIN)
+    pts = np.random.default_rng(0).uniform(-3, 3, size=(200, 2))
+    lat, lon = to_geodetic(pts, ORIGIN)
+    # Bilinear between nodes of a plane in lon/lat: exact up to the local frame's curvature.
+    assert np.allclose(terrain.height(pts), _plane_lonlat(lon, lat), atol=0.05)
+
+
+def test_geotiff_projected_crs_places_the_raster(tmp_path):
+    """A GeoTIFF in UTM (EPSG:32632): a plane in easting; local points map through lon/lat
+    into UTM (pyproj) and must land on the plane."""
+    from pyproj import Transformer
+    from rasterio.transform import from_origin
+
+    to_utm = Transformer.from_crs(4326, 32632, always_xy=True)
+    e0, n0 = to_utm.transform(7.5, 46.5)
+    size = 30.0
+    cols = rows = 300
+    west, north = e0 - cols * size / 2, n0 + rows * size / 2
+    east = west + size / 2 + size * np.arange(cols)
+    heights = np.tile(800.0 + 0.05 * (east - e0), (rows, 1)).astype("float32")
+    p = _geotiff(tmp_path / "utm.tif", heights, from_origin(west, north, size, size),
+                 crs="EPSG:32632")
+    terrain = load_terrain(p, [[-3, -3], [3, 3]], ORIGIN)
+    pts = np.random.default_rng(1).uniform(-3, 3, size=(200, 2))
+    lat, lon = to_geodetic(pts, ORIGIN)
+    e, _ = to_utm.transform(lon, lat)
+    assert np.allclose(terrain.height(pts), 800.0 + 0.05 * (e - e0), atol=0.05)
+
+
+def test_srtm_hgt_tile_reads_its_window(tmp_path):
+    side = 1201
+    step = 1 / 1200
+    lats = 47 - step * np.arange(side)
+    lons = 7 + step * np.arange(side)
+    glon, glat = np.meshgrid(lons, lats)
+    h = np.round(_plane_lonlat(glon, glat)).astype(">i2")
+    p = tmp_path / "N46E007.hgt"
+    h.tofile(p)
+    terrain = load_terrain(p, [[-2, -2], [2, 2]], ORIGIN)
+    pts = np.random.default_rng(2).uniform(-2, 2, size=(100, 2))
+    lat, lon = to_geodetic(pts, ORIGIN)
+    assert np.allclose(terrain.height(pts), _plane_lonlat(lon, lat), atol=1.0)  # int16 rounding
+
+
+def test_npz_row_order_is_settled_by_the_edges(tmp_path):
+    """Row 0 at ymin (the Jacksboro sample's layout, ymin north of ymax) and the flipped
+    layout give the same terrain."""
+    rows, cols = 120, 140
+    step = 1 / 1200
+    west, north = 7.44, 46.55
+    lons = west + step / 2 + step * np.arange(cols)
+    lats = north - step / 2 - step * np.arange(rows)
+    glon, glat = np.meshgrid(lons, lats)
+    z = _plane_lonlat(glon, glat)
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    np.savez(a, elevation=z, xmin=west, xmax=west + cols * step, ymin=north,
+             ymax=north - rows * step, dx=step, dy=step)
+    np.savez(b, elevation=z[::-1], xmin=west, xmax=west + cols * step, ymin=north - rows * step,
+             ymax=north)
+    ta, tb = (load_terrain(f, [[-1.5, -1.5], [1.5, 1.5]], ORIGIN) for f in (a, b))
+    pts = np.random.default_rng(4).uniform(-1.5, 1.5, size=(100, 2))
+    lat, lon = to_geodetic(pts, ORIGIN)
+    assert np.allclose(ta.height(pts), _plane_lonlat(lon, lat), atol=0.05)
+    assert np.allclose(tb.height(pts), ta.height(pts), atol=1e-9)
+
+
+def test_jacksboro_geotiff_matches_matplotlibs_sample():
+    """The committed conversion gives back the sample's heights at its pixel centres."""
+    from matplotlib.cbook import get_sample_data
+
+    dem = get_sample_data("jacksboro_fault_dem.npz")
+    z = dem["elevation"]
+    origin = Origin(36.5896, -84.2458, 0.0)
+    terrain = load_terrain(ROOT / "scenarios/terrain/jacksboro.tif", [[-5, -5], [5, 5]], origin)
+    step = float(dem["dx"])
+    rng = np.random.default_rng(5)
+    i, j = rng.integers(150, 190, 20), rng.integers(180, 220, 20)
+    lat = float(dem["ymin"]) - (i + 0.5) * step
+    lon = float(dem["xmin"]) + (j + 0.5) * step
+    from hybrid_planner.frame import to_local
+
+    pts = to_local(lat, lon, origin)
+    # The local grid resamples at ~70 m: at a pixel centre it interpolates between its
+    # neighbours, within the local relief.
+    assert np.abs(terrain.height(pts) - z[i, j]).max() < 25.0
+    assert np.corrcoef(terrain.height(pts), z[i, j])[0, 1] > 0.98
+
+
+@pytest.mark.parametrize("case, reason", [
+    ("outside", "does not cover the scenario's bounds"),
+    ("voids", "has voids"),
+    ("nocrs", "has no CRS"),
+    ("feet", "heights are in 'ft'"),
+    ("huge", "cannot be metres"),
+    ("garbage", "not a readable GeoTIFF"),
+    ("badhgt", "neither a 1\""),
+    ("hgtname", "named by its south-west corner"),
+    ("npzkeys", "missing"),
+])
+def test_hostile_dems_are_refused_with_one_line(tmp_path, case, reason):
+    from rasterio.transform import from_origin
+
+    step = 1 / 1200
+    good = np.full((240, 240), 500.0, "float32")
+    t = from_origin(7.4, 46.6, step, step)
+    if case == "outside":
+        p = _geotiff(tmp_path / "x.tif", good, from_origin(8.4, 46.6, step, step))
+    elif case == "voids":
+        bad = good.copy()
+        bad[100:110, 100:110] = -9999
+        p = _geotiff(tmp_path / "x.tif", bad, t, nodata=-9999)
+    elif case == "nocrs":
+        p = _geotiff(tmp_path / "x.tif", good, t, crs=None)
+    elif case == "feet":
+        p = _geotiff(tmp_path / "x.tif", good, t, units="ft")
+    elif case == "huge":
+        p = _geotiff(tmp_path / "x.tif", good * 100, t)
+    elif case == "garbage":
+        p = tmp_path / "x.tif"
+        p.write_bytes(b"II*\x00not really a tiff")
+    elif case == "badhgt":
+        p = tmp_path / "N46E007.hgt"
+        p.write_bytes(b"\x00" * 1000)
+    elif case == "hgtname":
+        p = tmp_path / "alps.hgt"
+        p.write_bytes(b"\x00" * (1201 * 1201 * 2))
+    else:
+        p = tmp_path / "x.npz"
+        np.savez(p, elevation=good)
+    with pytest.raises(InputError) as err:
+        load_terrain(p, [[-3, -3], [3, 3]], ORIGIN)
+    assert reason in err.value.line() and "\n" not in err.value.line()
+
+
+# --- scenarios, the profile, the audit, the bound -------------------------------------------
+
+
+def hill_scenario(tmp_path: Path, extra: str = "", altitude: str | None = None) -> Path:
+    """A Gaussian hill (800 m over a 300 m plain) between S and T, a radar beside it."""
+    from rasterio.transform import from_origin
+
+    step = 1 / 1200
+    west, north = 7.39, 46.58
+    lons = west + step / 2 + step * np.arange(264)
+    lats = north - step / 2 - step * np.arange(200)
+    glon, glat = np.meshgrid(lons, lats)
+    dx = (glon - 7.5) * 76.6
+    dy = (glat - 46.5) * 111.2
+    h = 300.0 + 500.0 * np.exp(-(dx ** 2 + dy ** 2) / 2.0)
+    _geotiff(tmp_path / "hill.tif", h.astype("float32"), from_origin(west, north, step, step))
+    alt = altitude or "min_agl = 30.0\nmax_agl = 150.0\nmax_climb_deg = 12.0\nmax_descent_deg = 12.0"
+    text = f"""name = "hill"
+start = [-6.0, -1.0]
+goal = [6.0, 1.5]
+bounds = [[-7.0, -6.0], [7.0, 6.0]]
+{extra}
+[[threats]]
+name = "Radar"
+kind = "radar"
+center = [0.0, -4.0]
+radius = 1.5
+strength = 10.0
+
+[constraints]
+min_segment_length = 0.2
+max_track_length = 40.0
+clearance_margin = 0.1
+
+[planner]
+segments = 12
+swarm = 40
+iterations = 40
+
+[geo]
+origin = [46.5, 7.5, 0.0]
+
+[terrain]
+dem = "hill.tif"
+
+[altitude]
+{alt}
+"""
+    path = tmp_path / "hill.toml"
+    path.write_text(text)
+    return path
+
+
+def test_scenario_terrain_section_errors(tmp_path):
+    path = hill_scenario(tmp_path)
+    text = path.read_text()
+    for old, new, reason in [
+        ('dem = "hill.tif"', 'dem = "none.tif"', "no such file"),
+        ("max_agl = 150.0", "max_agl = 20.0", "must exceed min_agl"),
+        ("[geo]\norigin = [46.5, 7.5, 0.0]", "", "needs [geo] origin"),
+        ("[terrain]\ndem = \"hill.tif\"", "", "needs a [terrain] section"),
+        ("max_climb_deg = 12.0", "max_climb_deg = 0.0", "must be > 0"),
+    ]:
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text.replace(old, new))
+        with pytest.raises(InputError) as err:
+            hp.load_scenario(bad)
+        assert reason in err.value.line()
+
+
+def test_profile_over_the_hill_holds_the_band_exactly(tmp_path):
+    from hybrid_planner.refine.profile import lift
+    from hybrid_planner.terrain import terrain_of
+
+    sc = hp.load_scenario(hill_scenario(tmp_path, altitude="min_agl = 30.0\nmax_agl = 600.0"))
+    terrain = terrain_of(sc)
+    xy = np.linspace(sc.start, sc.goal, 13)
+    prof = lift(sc, terrain, xy)
+    assert prof.status is hp.Status.OPTIMAL
+    bands = terrain.bands(prof.nodes)
+    assert min(b.lowest for b in bands) >= 30.0 - 1e-6
+    # The band's floor binds somewhere (it is the optimum, not merely feasible): a line over
+    # the hill at the lowest admissible height touches the terrain + 30 m.
+    assert min(b.lowest for b in bands) == pytest.approx(30.0, abs=0.05)
+    audit = hp.audit_track(sc, prof.nodes)
+    assert not [c for c in audit.failures() if c.constraint in ("min_agl", "max_agl")]
+
+
+def test_audit_names_the_segment_that_dips_below_the_band(tmp_path):
+    sc = hp.load_scenario(hill_scenario(tmp_path))
+    from hybrid_planner.refine.profile import end_heights
+    from hybrid_planner.terrain import terrain_of
+
+    zs, zt = end_heights(sc, terrain_of(sc))
+    nodes = np.column_stack([np.linspace(sc.start, sc.goal, 13), np.linspace(zs, zt, 13)])
+    audit = hp.audit_track(sc, nodes)  # a level line through an 800 m hill
+    bad = [c for c in audit.failures() if c.constraint == "min_agl"]
+    assert bad and not audit.passed
+    assert bad[0].value < 0  # inside the hill
+    with pytest.raises(ValueError, match=r"\(k, 3\)"):
+        hp.audit_track(sc, nodes[:, :2])
+
+
+def test_plan_over_the_hill_passes_and_is_reproducible(tmp_path):
+    sc = hp.load_scenario(hill_scenario(tmp_path))
+    a, b = hp.plan(sc, seed=3), hp.plan(sc, seed=3)
+    assert a.final.audit.passed
+    # The search is bit for bit; cvxpy's first solve of a shape and its cached re-solves
+    # differ in the last bits, which the refinement may carry to a micrometre.
+    assert np.array_equal(a.stages[0].nodes, b.stages[0].nodes)
+    assert np.allclose(a.final.nodes, b.final.nodes, rtol=0, atol=1e-6)
+    assert a.final.nodes.shape[1] == 3
+    rows = a.final.audit.altitudes
+    assert min(r.lowest_agl for r in rows) >= 30.0 - 1e-3
+    assert max(r.highest_agl for r in rows) <= 150.0 + 1e-3
+    assert max(abs(r.climb_deg) for r in rows) <= 12.0 + 1e-4
+    # The bound: no track is shorter than sqrt(L*^2 + dz^2), and J is not below its bound.
+    lb = a.lower_bound
+    assert lb.track_length <= a.final.audit.track_length + 1e-9
+    assert 0.0 <= a.gap < 1.0
+
+
+def test_plan_command_writes_a_3d_report(tmp_path):
+    from hybrid_planner.cli import main
+
+    path = hill_scenario(tmp_path)
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out), "--seed", "2"]) == 0
+    data = json.loads((out / "result.json").read_text())
+    assert len(data["stages"][-1]["nodes"][0]) == 3
+    assert data["lower_bound_length"] <= data["stages"][-1]["audit"]["track_length"]
+    report = (out / "report.md").read_text()
+    assert "Elevation profile" in report and "QGC 30 m" in report
+    assert (out / "profile.svg").exists()
+    header = (out / "waypoints.csv").read_text().splitlines()[0]
+    assert header.endswith("amsl_m,agl_m,climb_deg")
+    # The result audits again from its file, altitudes and all.
+    assert main(["audit", str(out / "result.json"), "--quiet"]) == 0
