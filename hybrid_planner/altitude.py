@@ -15,6 +15,9 @@ import numpy as np
 
 #: QGroundControl samples the terrain under a leg this often (m) in its collision check.
 QGC_SPACING_M = 30.0
+#: S and T must sit this close (m) to their stated heights: a mission file rounds altitudes
+#: (the band and climb checks keep the audit's own tolerance).
+END_HEIGHT_TOLERANCE_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,7 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
     for item, z, want in (("start", nodes[0, 2], zs), ("goal", nodes[-1, 2], zt)):
         off = abs(float(z) - want)
         add(item, f"node {0 if item == 'start' else len(nodes) - 1} altitude (m)", off, 0.0,
-            -off, tol_m)
+            -off, max(tol_m, END_HEIGHT_TOLERANCE_M))
     rows = segment_altitudes(terrain, nodes)
     tol_deg = math.degrees(tolerance)
     for r in rows:

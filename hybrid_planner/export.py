@@ -48,7 +48,7 @@ def merge_repeated(nodes: np.ndarray) -> np.ndarray:
     nodes = np.asarray(nodes, float)
     out = [nodes[0]]
     for p in nodes[1:]:
-        if np.linalg.norm(p - out[-1]) > REPEATED_NODE_KM:
+        if np.linalg.norm(p[:2] - out[-1][:2]) > REPEATED_NODE_KM:
             out.append(p)
     if len(out) == 1:
         out.append(nodes[-1])
@@ -133,7 +133,12 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     if fmt == "kml":
         return kml.write(scenario, nodes, origin, meta, altitude)
     if fmt == "wpl":
-        return wpl.write(nodes, origin, altitude)
+        ground = None
+        if np.asarray(nodes).shape[1] == 3:
+            from .terrain import terrain_of
+
+            ground = float(terrain_of(scenario).height(np.asarray(nodes)[0, :2]))
+        return wpl.write(nodes, origin, altitude, ground)
     raise InputError("--format", "", f"unknown format {fmt!r}")
 
 
@@ -150,6 +155,14 @@ def run_export_cli(args) -> int:
     data = read_result(args.result)
     nodes = stage_nodes(data, args.result, args.stage)
     scenario = load_scenario(args.scenario) if args.scenario else scenario_from_result(data, args.result)
+    if scenario.three_d != (nodes.shape[1] == 3):
+        raise InputError(args.result, f"stage {args.stage}", "has 3-D nodes but the scenario has "
+                         "no terrain" if nodes.shape[1] == 3 else "has no altitudes but the "
+                         "scenario has terrain (plan it again)")
+    if scenario.three_d and (args.altitude is not None or args.fillet or args.simplify):
+        raise InputError("--altitude" if args.altitude is not None else
+                         "--fillet" if args.fillet else "--simplify", "",
+                         "does not apply to a 3-D track (it carries its own altitudes)")
     nodes, history = whole_flight(data, args.result, nodes)
     if history is not None:
         # A re-plan goes out as the whole flight from the real home (the vehicle's RTL home),
@@ -170,7 +183,7 @@ def run_export_cli(args) -> int:
                          "no origin: add a [geo] section to the scenario or pass --origin LAT,LON,ALT")
     (x0, y0), (x1, y1) = scenario.bounds
     corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
-    check_frame(np.vstack([corners, nodes]), origin, scenario.source or args.result)
+    check_frame(np.vstack([corners, nodes[:, :2]]), origin, scenario.source or args.result)
     nodes = merge_repeated(nodes)
     audit = audit_track(scenario, nodes)
     if args.simplify and audit.flyable:

@@ -219,18 +219,41 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
         what = {"qgc": "no mission (plannedHomePosition and items)",
                 "geojson": "no LineString track", "kml": "no track (a Placemark with a LineString)"}
         raise InputError(source, "", f"has {what.get(air.kind, 'no track')}")
-    lat = np.array([w.lat for w in air.path])
-    lon = np.array([w.lon for w in air.path])
+    path = list(air.path)
+    if sc.three_d and len(path) > 2 and (path[0].lat, path[0].lon) == (path[1].lat, path[1].lon):
+        path = path[1:]  # home on the ground under S, then the take-off to S's altitude
+    lat = np.array([w.lat for w in path])
+    lon = np.array([w.lon for w in path])
     nodes = _from_lonlat(lon, lat, sc, source, "path")
+    if sc.three_d:
+        nodes = np.column_stack([nodes, _altitudes(path, nodes, sc, source)])
     runs, differences = judged(sc, air)
     checks = [Check("shown_waypoints", what, d, 0.0, -d, False) for what, d in air.disagreements]
     if air.endless:
         checks.append(Check("mission_end", f"{air.endless} repeats forever", math.inf, 0.0,
                             -math.inf, False))
-    loiters = tuple((k, w.loiter_m / 1000.0) for k, w in enumerate(air.path) if w.loiter_m > 0)
+    loiters = tuple((k, w.loiter_m / 1000.0) for k, w in enumerate(path) if w.loiter_m > 0)
     return TrackFile(nodes, sc, air.kind, stage, carried, judged=tuple(runs),
                      differences=tuple(differences), loiters=loiters, file_checks=tuple(checks),
                      notes=(air.summary(),))
+
+
+def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.ndarray:
+    """AMSL altitude (m) of every waypoint of a 3-D path: as the file gives it, or its height
+    above the terrain plus the terrain; a waypoint with neither is refused by name."""
+    from .terrain import terrain_of
+
+    out = np.empty(len(path))
+    for k, w in enumerate(path):
+        if w.alt is not None:
+            out[k] = w.alt
+        elif w.agl is not None:
+            out[k] = float(terrain_of(scenario).height(nodes[k])) + w.agl
+        else:
+            raise InputError(source, w.label, "has no altitude above mean sea level (the "
+                             "scenario has terrain: give absolute altitudes, or heights above "
+                             "home with its altitude, or above the terrain)")
+    return out
 
 
 def audit_file(track: TrackFile, scenario: Scenario | None = None):

@@ -407,3 +407,84 @@ def test_plan_command_writes_a_3d_report(tmp_path):
     assert header.endswith("amsl_m,agl_m,climb_deg")
     # The result audits again from its file, altitudes and all.
     assert main(["audit", str(out / "result.json"), "--quiet"]) == 0
+
+
+# --- exports with altitudes -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hill_result(tmp_path_factory):
+    from hybrid_planner.cli import main
+
+    d = tmp_path_factory.mktemp("hill")
+    path = hill_scenario(d)
+    assert main(["plan", str(path), "--out", str(d / "out"), "--seed", "1"]) == 0
+    return d, path, json.loads((d / "out" / "result.json").read_text())
+
+
+@pytest.mark.parametrize("fmt, ext", [("qgc", "plan"), ("geojson", "geojson"), ("kml", "kml"),
+                                      ("wpl", "waypoints")])
+def test_3d_exports_read_back_within_a_decimetre(hill_result, fmt, ext):
+    from hybrid_planner.cli import main
+    from hybrid_planner.trackio import audit_file, read_track
+
+    d, path, data = hill_result
+    out = d / f"track.{ext}"
+    assert main(["export", str(d / "out" / "result.json"), "--format", fmt, "--out", str(out)]) == 0
+    sc = hp.load_scenario(path)
+    track = read_track(out, sc if fmt == "wpl" else None)
+    planned = np.array(data["stages"][-1]["nodes"])
+    assert track.nodes.shape == planned.shape
+    assert np.abs(track.nodes[:, :2] - planned[:, :2]).max() < 1e-6  # km
+    assert np.abs(track.nodes[:, 2] - planned[:, 2]).max() <= 0.1  # m
+    assert audit_file(track, sc if fmt == "wpl" else None).passed
+
+
+def test_qgc_3d_items_are_in_terrain_altitude_mode(hill_result):
+    from hybrid_planner.cli import main
+    from hybrid_planner.terrain import terrain_of
+
+    d, path, data = hill_result
+    out = d / "modes.plan"
+    assert main(["export", str(d / "out" / "result.json"), "--format", "qgc", "--out", str(out)]) == 0
+    plan = json.loads(out.read_text())
+    items = plan["mission"]["items"]
+    terrain = terrain_of(hp.load_scenario(path))
+    planned = np.array(data["stages"][-1]["nodes"])
+    assert items[0]["command"] == 22  # take-off at S to its altitude
+    for item, node in zip(items, planned):
+        assert item["AltitudeMode"] == 3 and item["frame"] == 0
+        assert item["params"][6] == pytest.approx(node[2], abs=1e-3)
+        assert item["AMSLAltAboveTerrain"] == item["params"][6]
+        assert item["Altitude"] == pytest.approx(node[2] - float(terrain.height(node[:2])), abs=2e-3)
+
+
+def test_a_waypoint_lowered_in_the_file_fails_the_band(hill_result):
+    """A planner edits the exported .plan and lowers WP 5 by 200 m: the audit reads the
+    file's altitudes, so it fails, naming the segments that dip."""
+    from hybrid_planner.cli import main
+    from hybrid_planner.trackio import audit_file, read_track
+
+    d, path, data = hill_result
+    out = d / "edited.plan"
+    assert main(["export", str(d / "out" / "result.json"), "--format", "qgc", "--out", str(out)]) == 0
+    plan = json.loads(out.read_text())
+    item = plan["mission"]["items"][5]
+    item["params"][6] -= 200.0
+    item["AMSLAltAboveTerrain"] = item["params"][6]
+    out.write_text(json.dumps(plan))
+    audit = audit_file(read_track(out))
+    assert not audit.passed
+    assert {c.constraint for c in audit.failures()} & {"min_agl", "max_descent_angle",
+                                                       "max_climb_angle"}
+
+
+def test_a_2d_track_against_a_3d_scenario_is_refused(hill_result, tmp_path, capsys):
+    from hybrid_planner.cli import main
+
+    d, path, data = hill_result
+    csv = tmp_path / "flat.csv"
+    csv.write_text("x,y\n" + "\n".join(f"{x},{y}" for x, y, _ in data["stages"][-1]["nodes"]))
+    assert main(["audit", str(csv), "--scenario", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs altitudes" in err[0]

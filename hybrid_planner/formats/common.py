@@ -53,6 +53,10 @@ class Waypoint:
     """Where it comes from: 'home', 'mission.items[3] (WAYPOINT)', 'RTL of items[9]'."""
     loiter_m: float = 0.0
     """Radius of a loiter flown round this point (0: none)."""
+    alt: float | None = None
+    """Altitude, m above mean sea level, where the file gives one (None: it does not)."""
+    agl: float | None = None
+    """Height above the terrain, where the file gives the altitude that way (QGC frame 10)."""
 
 
 @dataclass

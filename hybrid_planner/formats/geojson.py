@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from .common import (META_KEY, GeoFile, Shape, Waypoint, count, flag, lonlat, name_text,
-                     radius_m, rd, ring, strength)
+                     number, radius_m, rd, ring, strength)
 
 
 def is_geojson(data: dict) -> bool:
@@ -125,7 +125,8 @@ def _track(out: GeoFile, lines: list, points: list, source: str) -> None:
     out.path = []
     for j, c in enumerate(coords):
         lat, lon = lonlat(c, source, f"{field}[{j}]")
-        out.path.append(Waypoint(lat, lon, f"LineString vertex {j}"))
+        alt = c[2] if len(c) > 2 and number(c[2]) and math.isfinite(c[2]) else None
+        out.path.append(Waypoint(lat, lon, f"LineString vertex {j}", alt=alt))
     out.took.append(f"the track LineString ({count(len(coords), 'position')})")
     if len(lines) > 1:
         out.ignored.append(f"{count(len(lines) - 1, 'other LineString')} (one track is judged)")
@@ -180,9 +181,15 @@ def closed_ccw(polygon) -> np.ndarray:
 def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
     from ..frame import ground_radius_m, to_geodetic
 
-    lat, lon = to_geodetic(nodes, origin)
+    nodes = np.asarray(nodes, float)
+    heights = nodes[:, 2] if nodes.shape[1] == 3 else None
+    lat, lon = to_geodetic(nodes[:, :2], origin)
     margin = scenario.constraints.clearance_margin
     stage, ok = meta["stage"], meta["audit"]["passed"]
+
+    def position(i: int) -> list:  # 3-D: [lon, lat, m AMSL] (RFC 7946's optional altitude)
+        p = [rd(lon[i]), rd(lat[i])]
+        return p if heights is None else p + [round(float(heights[i]), 3)]
 
     def positions(ring_km) -> list:
         rlat, rlon = to_geodetic(ring_km, origin)
@@ -190,16 +197,18 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> d
 
     feats = [{"type": "Feature",
               "geometry": {"type": "LineString",
-                           "coordinates": [[rd(a), rd(b)] for a, b in zip(lon, lat)]},
+                           "coordinates": [position(i) for i in range(len(lat))]},
               "properties": {"name": f"{scenario.name} track", "kind": "track", "stage": stage,
-                             "altitude_m": altitude, "audit_passed": ok,
+                             "altitude_m": altitude if heights is None else "AMSL, per position",
+                             "audit_passed": ok,
                              "audit_first_failure": meta["audit"]["first_failure"]}}]
     for i, (a, b) in enumerate(zip(lon, lat)):
         feats.append({"type": "Feature",
-                      "geometry": {"type": "Point", "coordinates": [rd(a), rd(b)]},
+                      "geometry": {"type": "Point", "coordinates": position(i)},
                       "properties": {"name": "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}",
                                      "kind": "waypoint", "index": i, "stage": stage,
-                                     "altitude_m": altitude}})
+                                     "altitude_m": altitude if heights is None
+                                     else round(float(heights[i]), 3)}})
     for t in scenario.threats:
         feats.append({"type": "Feature",
                       "geometry": {"type": "Polygon",

@@ -54,8 +54,10 @@ def parse(text: str, source: str) -> ET.Element:
     return root
 
 
-def coordinates(text: str | None, source: str, where: str) -> list[tuple[float, float]]:
-    """KML coordinate tuples 'lon,lat[,alt]' separated by whitespace, as (lat, lon)."""
+def coordinates(text: str | None, source: str, where: str, altitudes: list | None = None
+                ) -> list[tuple[float, float]]:
+    """KML coordinate tuples 'lon,lat[,alt]' separated by whitespace, as (lat, lon); each
+    altitude (or None) is appended to `altitudes` when given."""
     if text is None or not text.strip():
         raise InputError(source, where, "has no coordinates")
     out = []
@@ -65,11 +67,14 @@ def coordinates(text: str | None, source: str, where: str) -> list[tuple[float, 
             if len(parts) not in (2, 3):
                 raise ValueError
             lon, lat = float(parts[0]), float(parts[1])
-            if len(parts) == 3:
-                float(parts[2])
+            alt = float(parts[2]) if len(parts) == 3 else None
+            if alt is not None and not math.isfinite(alt):
+                raise ValueError
         except ValueError:
             raise InputError(source, f"{where}[{j}]", f"must be lon,lat[,alt], got {tup[:40]!r}") from None
         out.append(check_latlon(lat, lon, source, f"{where}[{j}] (lon,lat)"))
+        if altitudes is not None:
+            altitudes.append(alt)
     return out
 
 
@@ -90,6 +95,7 @@ def read(text: str, source: str) -> GeoFile:
                 raise InputError(source, f"ExtendedData {META_KEY}", "is not valid JSON") from None
             out.meta = meta if isinstance(meta, dict) else None
     tracks, points, ignored = [], [], {}
+    track_modes: dict[str, str] = {}
     for i, pm in enumerate(_descendants(root, "Placemark")):
         where = f"Placemark[{i}]"
         name = name_text(_text(_child(pm, "name")), f"Zone {i + 1}")
@@ -116,6 +122,8 @@ def read(text: str, source: str) -> GeoFile:
         for line in _descendants(pm, "LineString"):
             coords = _child(line, "coordinates")
             tracks.append((name == "track", where, coords.text if coords is not None else None))
+            mode = _child(line, "altitudeMode")
+            track_modes[where] = (_text(mode) or "").strip() if mode is not None else ""
         if not polys:
             for point in _descendants(pm, "Point"):
                 pos = coordinates(_text(_child(point, "coordinates")), source, f"{where} Point")
@@ -142,10 +150,15 @@ def read(text: str, source: str) -> GeoFile:
     if tracks:
         tracks.sort(key=lambda t: not t[0])
         _, where, text = tracks[0]
-        pos = coordinates(text, source, f"{where} LineString coordinates")
+        alts: list = []
+        pos = coordinates(text, source, f"{where} LineString coordinates", alts)
         if len(pos) < 2:
             raise InputError(source, f"{where} LineString", "needs at least two positions")
-        out.path = [Waypoint(a, b, f"LineString vertex {j}") for j, (a, b) in enumerate(pos)]
+        # Altitudes count as AMSL only where the LineString says altitudeMode absolute (KML's
+        # default, clampToGround, and relativeToGround give none).
+        absolute = track_modes.get(where) == "absolute"
+        out.path = [Waypoint(a, b, f"LineString vertex {j}", alt=alts[j] if absolute else None)
+                    for j, (a, b) in enumerate(pos)]
         out.took.append(f"the track LineString ({count(len(pos), 'position')})")
         if len(tracks) > 1:
             out.ignored.append(f"{count(len(tracks) - 1, 'other LineString')} (one track is judged)")
@@ -213,14 +226,21 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
                        (META_KEY, json.dumps(meta, allow_nan=False))):
         data = ET.SubElement(extended, f"{{{ns}}}Data", name=key)
         ET.SubElement(data, f"{{{ns}}}value").text = value
-    lat, lon = to_geodetic(nodes, origin)
+    nodes = np.asarray(nodes, float)
+    heights = nodes[:, 2] if nodes.shape[1] == 3 else None
+    lat, lon = to_geodetic(nodes[:, :2], origin)
 
     def placemark(name: str) -> ET.Element:
         pm = ET.SubElement(doc, f"{{{ns}}}Placemark")
         ET.SubElement(pm, f"{{{ns}}}name").text = name
         return pm
 
-    def coords(parent: ET.Element, la, lo, alt: float) -> None:
+    def coords(parent: ET.Element, la, lo, alt) -> None:
+        if np.ndim(alt):  # 3-D: absolute altitudes, m AMSL, per position
+            ET.SubElement(parent, f"{{{ns}}}altitudeMode").text = "absolute"
+            ET.SubElement(parent, f"{{{ns}}}coordinates").text = " ".join(
+                f"{rd(b)},{rd(a)},{float(z):.3f}" for a, b, z in zip(la, lo, alt))
+            return
         ET.SubElement(parent, f"{{{ns}}}altitudeMode").text = "relativeToGround"
         ET.SubElement(parent, f"{{{ns}}}coordinates").text = " ".join(
             f"{rd(b)},{rd(a)},{alt:g}" for a, b in zip(la, lo))
@@ -232,10 +252,11 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
         coords(lr, rlat, rlon, 0.0)
 
     line = ET.SubElement(placemark("track"), f"{{{ns}}}LineString")
-    coords(line, lat, lon, altitude)
+    coords(line, lat, lon, altitude if heights is None else heights)
     for i, (a, b) in enumerate(zip(lat, lon)):
         name = "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}"
-        coords(ET.SubElement(placemark(name), f"{{{ns}}}Point"), [a], [b], altitude)
+        coords(ET.SubElement(placemark(name), f"{{{ns}}}Point"), [a], [b],
+               altitude if heights is None else heights[i:i + 1])
     margin = scenario.constraints.clearance_margin
     for t in scenario.threats:
         pm = placemark(t.name)

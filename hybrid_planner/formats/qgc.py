@@ -62,6 +62,8 @@ FIXED_WING = frozenset({1, 19, 20, 21, 22, 23, 24, 25})
 #: A DO_JUMP may not unroll the path beyond this many waypoints.
 MAX_FLOWN = 20_000
 FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT = 0, 3
+#: QGC's AltitudeMode "calculated above terrain": AMSL altitudes computed from a terrain height.
+ALTITUDE_MODE_TERRAIN = 3
 #: MAV_FRAMEs whose x, y are latitude and longitude: global (AMSL, relative to home, above
 #: terrain) in their float and int forms. A local frame's x, y are metres, not degrees.
 GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
@@ -214,6 +216,20 @@ def _position(params: list, source: str, where: str, cmd: int = TAKEOFF
     return latlon([lat, lon], source, f"{where}.params[4:6]")
 
 
+def _altitude(item: dict, params: list, home_alt: float | None) -> tuple[float | None, float | None]:
+    """(AMSL m, AGL m) of a position item by its frame: 0 gives AMSL, 3 and 6 the height
+    above home, 10 and 11 the height above the terrain; None where the file does not say."""
+    value = params[6] if len(params) > 6 else None
+    if not number(value):
+        return None, None
+    frame = item.get("frame", FRAME_GLOBAL_RELATIVE_ALT)
+    if frame in (FRAME_GLOBAL, 5):
+        return float(value), None
+    if frame in (FRAME_GLOBAL_RELATIVE_ALT, 6):
+        return (None if home_alt is None else home_alt + float(value)), None
+    return None, float(value)
+
+
 def _global_frame(item: dict, source: str, where: str) -> None:
     frame = item.get("frame", FRAME_GLOBAL_RELATIVE_ALT)
     if frame not in GLOBAL_FRAMES:
@@ -231,7 +247,7 @@ def _command(item: dict, source: str, where: str) -> int:
 def _flown(items: list, home: tuple[float, float], rally: list, source: str,
            out: GeoFile, vehicle: object = None) -> list[Waypoint]:
     """The path the vehicle flies through the mission, home first."""
-    path = [Waypoint(home[0], home[1], "home")]
+    path = [Waypoint(home[0], home[1], "home", alt=out.home_alt)]
     rtl_home = home
     by_jump_id = {}
     for i, item in enumerate(items):
@@ -272,7 +288,8 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                                      "fixed-wing flies the autopilot's own radius, which the file "
                                      "does not give: set the radius (m)")
             if pos is not None:
-                path.append(Waypoint(pos[0], pos[1], label, loiter))
+                amsl, agl = _altitude(item, params, out.home_alt)
+                path.append(Waypoint(pos[0], pos[1], label, loiter, amsl, agl))
             elif loiter and len(path):
                 path[-1] = Waypoint(path[-1].lat, path[-1].lon, path[-1].label, loiter)
             if cmd in ENDS:
@@ -284,7 +301,8 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
             here = (path[-1].lat, path[-1].lon)
             dest = min([rtl_home, *rally], key=lambda p: _flat_distance(here, p))
             back = 'home' if dest == rtl_home else 'the nearest rally point'
-            path.append(Waypoint(dest[0], dest[1], f"{label} back to {back}"))
+            path.append(Waypoint(dest[0], dest[1], f"{label} back to {back}",
+                                 alt=out.home_alt if dest == rtl_home else None))
             out.took.append(f"RETURN_TO_LAUNCH at {where}: a leg straight back to {back}")
             if i + 1 < len(items):
                 out.ignored.append(f"mission.items[{i + 1}:] (never flown: RTL at {where} ends "
@@ -368,6 +386,16 @@ def _last_position(items: list, source: str) -> tuple[float, float] | None:
 # --- writing -------------------------------------------------------------------------------------
 
 
+def _waypoint3d(lat: float, lon: float, amsl: float, agl: float) -> dict:
+    """A NAV_WAYPOINT over terrain, as QGC writes its "calculated above terrain" mode
+    (AltitudeMode 3): frame 0 with the AMSL altitude in params[6], the height above the
+    terrain in Altitude and the AMSL altitude again in AMSLAltAboveTerrain."""
+    return {"type": "SimpleItem", "autoContinue": True, "command": WAYPOINT, "doJumpId": 0,
+            "frame": FRAME_GLOBAL, "params": [0, 0, 0, None, rd(lat), rd(lon), round(amsl, 3)],
+            "Altitude": round(agl, 3), "AltitudeMode": ALTITUDE_MODE_TERRAIN,
+            "AMSLAltAboveTerrain": round(amsl, 3)}
+
+
 def _waypoint(lat: float, lon: float, altitude: float, like: dict | None = None) -> dict:
     """A NAV_WAYPOINT item; `like` (the mission item the leg flies to) lends its frame and
     altitude mode."""
@@ -438,13 +466,35 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
 
     from ..frame import ground_radius_m, to_geodetic
 
+    nodes = np.asarray(nodes, float)
+    heights, nodes = (nodes[:, 2], nodes[:, :2]) if nodes.shape[1] == 3 else (None, nodes)
     lat, lon = to_geodetic(nodes, origin)
     source = json.loads(scenario.mission) if scenario.mission else None
-    items = _mission_items(scenario, nodes, origin, altitude, source) if source else None
     meta = dict(meta)
-    if source and items is None:
+    if heights is not None and source:
+        # The source's own items carry altitudes of a flat plan; over terrain every altitude
+        # is the plan's, so the mission is written anew (its settings are kept below).
+        meta["mission_note"] = ("over terrain the mission is written anew with the planned "
+                                "altitudes: the source mission's items are not kept")
+        items = None
+    else:
+        items = _mission_items(scenario, nodes, origin, altitude, source) if source else None
+    if source and items is None and heights is None:
         meta["mission_note"] = ("the scenario's source mission does not fit this track (its "
                                 "waypoints are not the via points): written without it")
+    home_alt = origin.alt
+    if items is None and heights is not None:
+        from ..terrain import terrain_of
+
+        ground = terrain_of(scenario).height(nodes)
+        home_alt = round(float(ground[0]), 3)
+        # Take off at S to its altitude, then every node in QGC's terrain altitude mode.
+        takeoff = _waypoint3d(lat[0], lon[0], heights[0], heights[0] - ground[0])
+        takeoff["command"] = TAKEOFF
+        items = [takeoff] + [_waypoint3d(a, b, z, z - g) for a, b, z, g in
+                             zip(lat[1:], lon[1:], heights[1:], ground[1:])]
+        for n, item in enumerate(items, start=1):
+            item["doJumpId"] = n
     if items is None:
         source = None
         alt = 100.0 if altitude is None else altitude
@@ -471,11 +521,14 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
                              "inclusion": z.inclusion, "version": 1})
     mission = {"version": 2, "firmwareType": 0, "vehicleType": 1,
                "cruiseSpeed": scenario.vehicle.cruise_speed or DEFAULT_CRUISE,
-               "hoverSpeed": 5, "globalPlanAltitudeMode": 1,
-               "plannedHomePosition": [rd(lat[0]), rd(lon[0]), origin.alt], "items": items}
+               "hoverSpeed": 5,
+               "globalPlanAltitudeMode": 1 if heights is None else ALTITUDE_MODE_TERRAIN,
+               "plannedHomePosition": [rd(lat[0]), rd(lon[0]), home_alt], "items": items}
     rally = {"version": 2, "points": []}
     if source:
-        for key in ("firmwareType", "vehicleType", "hoverSpeed", "globalPlanAltitudeMode"):
+        keys = ("firmwareType", "vehicleType", "hoverSpeed") + \
+            (("globalPlanAltitudeMode",) if heights is None else ())
+        for key in keys:
             if key in source:
                 mission[key] = source[key]
         if scenario.vehicle.cruise_speed is None and "cruiseSpeed" in source:
@@ -484,7 +537,8 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
         if isinstance(home, list) and len(home) >= 2 and number(home[0]) and number(home[1]):
             from ..frame import to_local
 
-            if np.linalg.norm(to_local([home[0]], [home[1]], origin)[0] - nodes[0]) <= 1e-6:
+            if heights is None and \
+                    np.linalg.norm(to_local([home[0]], [home[1]], origin)[0] - nodes[0]) <= 1e-6:
                 mission["plannedHomePosition"] = home  # the real home, as it was written
         if isinstance(source.get("rallyPoints"), dict):
             rally = source["rallyPoints"]
