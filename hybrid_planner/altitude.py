@@ -60,8 +60,7 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
                     ) -> tuple[np.ndarray, tuple[SegmentAltitude, ...]]:
     """Adds the altitude checks of a 3-D track through `add`; returns its 3-D segment lengths
     and the per-segment altitudes. Heights are judged within tolerance km as metres."""
-    from .refine.profile import end_heights
-    from .terrain import terrain_of
+    from .terrain import end_heights, terrain_of
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude

@@ -123,7 +123,7 @@ def random_scenario(rng: np.random.Generator, name: str, zones: tuple[int, int] 
 def certify(s: Scenario) -> np.ndarray | None:
     """A track that passes the audit, or None: refine the shortest path around the obstacles."""
     from .audit import audit_track
-    from .pipeline import resample
+    from .track import resample
     from .refine.bound import lower_bound
     from .refine.common import RefineProblem
     from .refine.convex import refine_convex

@@ -19,6 +19,7 @@ from .geometry import winding_numbers
 from .scenario import Scenario
 from .search import SearchResult, SearchSettings, run_search, settings_for
 from .status import Status
+from .track import resample
 
 if TYPE_CHECKING:  # the refinement backends load only when a plan refines
     from .refine.bound import LowerBound
@@ -320,19 +321,20 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
         sig = signature(track)
         if sig not in {s[1] for s in seeds}:
             seeds.append(("initial", sig, track))
-    if (settings.graph_seed or not seeds) and np.isfinite(bound.length):
+    laid = None
+    if scenario.three_d:  # over terrain the graph seed is laid through the terrain's flyable
+        from .refine.terrain_seed import terrain_seed  # states instead (terrain_seed.py)
+
+        laid = terrain_seed(work, problem.terrain, problem.pieces, problem.clearance)
+        if laid is not None and (settings.graph_seed or not seeds):
+            seeds.append(("terrain", signature(laid), laid))
+    if laid is None and (settings.graph_seed or not seeds) and np.isfinite(bound.length):
         nodes = resample(bound.path, scenario.planner.segments)
         sig = signature(nodes)
         # Only the swarm's classes stand in for it: a warm start (an old remainder) may cross
         # a new obstacle's centre, where its winding number says nothing.
         if sig not in {s[1] for s in seeds if s[0] == "swarm"}:
             seeds.append(("graph", sig, nodes))
-    if scenario.three_d:  # a track laid through the terrain's flyable states (terrain_seed.py)
-        from .refine.terrain_seed import terrain_seed
-
-        nodes = terrain_seed(work, problem.terrain, problem.pieces, problem.clearance)
-        if nodes is not None:
-            seeds.append(("terrain", signature(nodes), nodes))
     if not seeds:  # nothing to refine (no way round the obstacles): the coarse track itself
         seeds.append(("initial", signature(search.nodes), search.nodes))
     candidates: list[Candidate] = []
@@ -457,14 +459,6 @@ def _guarded(stage, problem, nodes: np.ndarray, settings):
         return StageResult(nodes=np.asarray(nodes, float), status=Status.FAILED, iterations=0,
                            seconds=time.perf_counter() - t0,
                            message=f"{type(exc).__name__}: {exc}".splitlines()[0][:200])
-
-
-def resample(path: np.ndarray, segments: int) -> np.ndarray:
-    """n+1 points at equal arc length along a polyline."""
-    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(step)])
-    t = np.linspace(0.0, s[-1], segments + 1)
-    return np.column_stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])])
 
 
 def result_json(result: PlanResult) -> dict:

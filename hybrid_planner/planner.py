@@ -149,6 +149,10 @@ class Planner:
     def _replan_track(self, scenario: Scenario, nodes, at: int, add: Iterable[dict] = (),
                       remove: Iterable[str] = (), seed: int = 1) -> PlanResult:
         t0 = time.perf_counter()
+        if scenario.three_d:
+            raise InputError(scenario.source or scenario.name, "terrain",
+                             "re-planning over terrain is not built yet: plan the remaining "
+                             "flight as a new scenario from the UAV's position")
         old = np.asarray(nodes, float)
         if not (isinstance(at, (int, np.integer)) and 1 <= at <= len(old) - 2):
             raise InputError("at", str(at), f"must be a node index from 1 to {len(old) - 2}")
@@ -162,7 +166,7 @@ class Planner:
             judged = _next_scenario(base, old, at, flown_length, add, remove, check=False)
             return _infeasible(judged, old[at:], flown, str(exc), seed, time.perf_counter() - t0)
         from .cost import CostModel
-        from .pipeline import resample
+        from .track import resample
         from .refine.bound import bound_cost, lower_bound
 
         # The remainder as it is, first: a pop-up that does not reach it leaves it unchanged.
@@ -218,7 +222,7 @@ def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
                  settings: PlanSettings, solvers, bound) -> PlanResult | None:
     """NLP straight from the bound's shortest path round the new obstacles and from the old
     remainder (no convex stage, no swarm); the best that passes the audit, or None."""
-    from .pipeline import resample
+    from .track import resample
     from .refine.common import RefineProblem
     from .refine.nlp import refine_nlp
 

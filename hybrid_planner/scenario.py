@@ -549,6 +549,10 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
                         bounds=bounds, threats=threats, zones=zones, constraints=constraints, cost=cost,
                         planner=planner, geo=geo, vehicle=vehicle, terrain=terrain,
                         altitude=altitude, source=source)
+    if terrain is not None and via:
+        raise InputError(source, "via", "via points over terrain are not supported yet (each "
+                                        "leg would need its altitude there): plan the legs as "
+                                        "separate scenarios")
     if cost.w_agl and terrain is None:
         raise InputError(source, "cost.w_agl", "needs a [terrain] section (it weighs the "
                                                "height above the terrain)")

@@ -144,8 +144,7 @@ class AltitudeEncoding:
 
     @classmethod
     def from_scenario(cls, s: Scenario, flat: LateralEncoding | FreeEncoding) -> AltitudeEncoding:
-        from .refine.profile import end_heights
-        from .terrain import terrain_of
+        from .terrain import end_heights, terrain_of
 
         terrain = terrain_of(s)
         per = flat.dimension // (flat.segments - 1)
@@ -220,3 +219,11 @@ def straight_track(s: Scenario, segments: int | None = None) -> np.ndarray:
     n = segments or s.planner.segments
     t = np.linspace(0.0, 1.0, n + 1)[:, None]
     return np.array(s.start) + t * (np.array(s.goal) - np.array(s.start))
+
+
+def resample(path: np.ndarray, segments: int) -> np.ndarray:
+    """n+1 points at equal arc length along a polyline."""
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    t = np.linspace(0.0, s[-1], segments + 1)
+    return np.column_stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])])

@@ -359,7 +359,7 @@ def test_profile_over_the_hill_holds_the_band_exactly(tmp_path):
 
 def test_audit_names_the_segment_that_dips_below_the_band(tmp_path):
     sc = hp.load_scenario(hill_scenario(tmp_path))
-    from hybrid_planner.refine.profile import end_heights
+    from hybrid_planner.terrain import end_heights
     from hybrid_planner.terrain import terrain_of
 
     zs, zt = end_heights(sc, terrain_of(sc))
@@ -432,7 +432,7 @@ def test_3d_exports_read_back_within_a_decimetre(hill_result, fmt, ext):
     out = d / f"track.{ext}"
     assert main(["export", str(d / "out" / "result.json"), "--format", fmt, "--out", str(out)]) == 0
     sc = hp.load_scenario(path)
-    track = read_track(out, sc if fmt == "wpl" else None)
+    track = read_track(out, scenario=sc if fmt == "wpl" else None)
     planned = np.array(data["stages"][-1]["nodes"])
     assert track.nodes.shape == planned.shape
     assert np.abs(track.nodes[:, :2] - planned[:, :2]).max() < 1e-6  # km

@@ -401,7 +401,7 @@ def _climb_km(scenario) -> float:
     if not scenario.three_d:
         return 0.0
     from ..terrain import terrain_of
-    from .profile import end_heights
+    from ..terrain import end_heights
 
     zs, zt = end_heights(scenario, terrain_of(scenario))
     return abs(zt - zs) / 1000.0

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..status import Status
+from ..terrain import end_heights
 
 #: The band is tightened by this (m) so that the solver's tolerance stays inside the audit's.
 INFLATE_M = 1e-3
@@ -37,13 +38,6 @@ class Profile:
     message: str
     seconds: float
     rounds: int
-
-
-def end_heights(scenario, terrain) -> tuple[float, float]:
-    """z of S and T (m AMSL): their terrain plus start_agl / goal_agl."""
-    alt = scenario.altitude
-    hs, ht = terrain.height(np.array([scenario.start, scenario.goal], float))
-    return float(hs) + alt.start_height, float(ht) + alt.goal_height
 
 
 def _hull(t: np.ndarray, h: np.ndarray, upper: bool) -> np.ndarray:

@@ -29,8 +29,8 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     from scipy.sparse.csgraph import dijkstra
 
     from ..geometry.shapes import segment_pieces
-    from ..pipeline import resample
-    from .profile import end_heights
+    from ..terrain import end_heights
+    from ..track import resample
 
     alt = scenario.altitude
     start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)

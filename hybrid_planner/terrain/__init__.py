@@ -5,9 +5,11 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
+
 from .surface import Band, Terrain
 
-__all__ = ["Band", "Terrain", "terrain_of"]
+__all__ = ["Band", "Terrain", "end_heights", "terrain_of"]
 
 
 def terrain_of(scenario) -> Terrain:
@@ -26,3 +28,10 @@ def _load(path: str, stamp, bounds, origin) -> Terrain:
     from .dem import load_terrain
 
     return load_terrain(path, bounds, Origin(*origin))
+
+
+def end_heights(scenario, terrain) -> tuple[float, float]:
+    """z of S and T (m AMSL): their terrain plus start_agl / goal_agl."""
+    alt = scenario.altitude
+    hs, ht = terrain.height(np.array([scenario.start, scenario.goal], float))
+    return float(hs) + alt.start_height, float(ht) + alt.goal_height

@@ -1,0 +1,121 @@
+"""Terrain (issue 18): exact band checks, DEM loading, 3-D plans.
+
+    python benchmarks/bench_terrain.py [--seeds N] [--no-convex]
+
+1. The exact band check of 30 segments on a 1,000 x 1,000 DEM (median), beside QGC's 30 m
+   sampling of the same segments (its peer, which can miss a ridge) in the same process.
+2. Loading the window of a 3601 x 3601 SRTM tile (synthetic, written to a temp folder) and of
+   the SPSO repository's Christmas Island GeoTIFF (EPSG:28348).
+3. `hp.plan` of scenarios/jacksboro.toml (24 segments, 30-150 m band, 12 deg) over N seeds:
+   pass rate, median seconds, J and the certified gap; the whole `plan` command beside the
+   2-D paper `plan` command. `--no-convex` runs the plans with the 2-D convex stage passing its
+   input through (does the convex stage earn its place over terrain?).
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import machine, median_time  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def band_check() -> None:
+    from hybrid_planner.altitude import QGC_SPACING_M
+    from hybrid_planner.terrain import Terrain
+
+    rng = np.random.default_rng(0)
+    h = np.cumsum(np.cumsum(rng.normal(0, 1, (1000, 1000)), axis=0), axis=1)
+    h = 300 + 500 * (h - h.min()) / (h.max() - h.min())
+    terrain = Terrain(0.0, 0.0, 0.03, 0.03, h)  # 30 m cells, 30 km square
+    nodes = np.column_stack([np.linspace(1, 29, 31), 15 + 10 * np.sin(np.linspace(0, 6, 31)),
+                             np.full(31, 900.0)])
+    exact = median_time(lambda: terrain.bands(nodes), repeat=15)
+
+    def qgc():
+        for p, q in zip(nodes[:-1], nodes[1:]):
+            n = int(np.ceil(np.hypot(*(q[:2] - p[:2])) * 1000 / QGC_SPACING_M))
+            t = np.linspace(0, 1, n + 1)
+            terrain.height(p[:2] + t[:, None] * (q[:2] - p[:2]))
+
+    sampled = median_time(qgc, repeat=15)
+    print(f"exact band, 30 segments on 1000x1000: {exact * 1e3:.2f} ms "
+          f"(QGC 30 m sampling {sampled * 1e3:.2f} ms, ratio {exact / sampled:.2f})")
+
+
+def loading() -> None:
+    from hybrid_planner.frame import Origin
+    from hybrid_planner.terrain.dem import load_terrain
+
+    with tempfile.TemporaryDirectory() as d:
+        tile = Path(d) / "N46E007.hgt"
+        rng = np.random.default_rng(1)
+        (rng.integers(400, 3000, (3601, 3601)).astype(">i2")).tofile(tile)
+        origin = Origin(46.5, 7.5, 0.0)
+        t = median_time(lambda: load_terrain(tile, [[-10, -10], [10, 10]], origin), repeat=5)
+        print(f"SRTM 1\" tile 3601x3601, 20 km window: {t:.3f} s")
+    tif = ROOT.parent / "shared" / "terrain" / "ChrismasTerrain.tif"
+    if tif.exists():
+        origin = Origin(-10.489080, 105.633489, 0.0)
+        t = median_time(lambda: load_terrain(tif, [[-2.4, -2.0], [2.4, 2.0]], origin), repeat=5)
+        print(f"Christmas Island GeoTIFF (EPSG:28348), 4.8 x 4.0 km: {t:.3f} s")
+
+
+def plans(seeds: int, no_convex: bool) -> None:
+    import hybrid_planner as hp
+
+    if no_convex:
+        from hybrid_planner.refine import common, convex
+
+        def passthrough(problem, nodes, settings=None):
+            return common.StageResult(np.asarray(nodes, float), hp.Status.SKIPPED, 0, 0.0,
+                                      "convex stage off (bench --no-convex)")
+
+        convex.refine_convex = passthrough
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    hp.plan(sc, seed=0)  # builds the solvers once, as a Planner would
+    rows = []
+    for seed in range(1, seeds + 1):
+        t = time.perf_counter()
+        r = hp.plan(sc, seed=seed)
+        rows.append((time.perf_counter() - t, r.final.audit.passed, r.final.cost,
+                     r.gap if r.gap is not None else float("nan")))
+    secs = [r[0] for r in rows]
+    passed = sum(r[1] for r in rows)
+    gaps = [r[3] for r in rows if r[1]]
+    print(f"jacksboro 3-D plan{' (convex off)' if no_convex else ''}: {passed}/{seeds} pass, "
+          f"median {statistics.median(secs):.2f} s, J median "
+          f"{statistics.median(r[2] for r in rows):.2f}, best {min(r[2] for r in rows):.2f}, "
+          f"gap median {statistics.median(gaps) if gaps else float('nan'):.2%}")
+
+    def command(*args) -> float:
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", *args, "--out",
+                        tempfile.mkdtemp()], check=False, capture_output=True)
+        return time.perf_counter() - t
+
+    flat = statistics.median(command() for _ in range(3))
+    three = statistics.median(command(str(ROOT / "scenarios" / "jacksboro.toml")) for _ in range(3))
+    print(f"plan command: 2-D paper {flat:.2f} s, 3-D jacksboro {three:.2f} s "
+          f"(ratio {three / flat:.2f})")
+
+
+def main() -> None:
+    seeds = int(sys.argv[sys.argv.index("--seeds") + 1]) if "--seeds" in sys.argv else 10
+    print(machine())
+    band_check()
+    loading()
+    plans(seeds, "--no-convex" in sys.argv)
+
+
+if __name__ == "__main__":
+    main()
