@@ -64,8 +64,12 @@ def _segment_points(terrain, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, 
     return ts[order], hs[order]
 
 
-def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None) -> Profile:
-    """The best altitudes for the horizontal track `nodes` (n+1, 2 or 3) over `terrain`."""
+def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
+         objective=None) -> Profile:
+    """The best altitudes for the horizontal track `nodes` (n+1, 2 or 3) over `terrain`.
+
+    `objective(cp, z)`, when given, is the convex cvxpy expression minimised instead of J's
+    altitude terms (z: the n+1 altitudes, m AMSL), under the same exact band and limits."""
     import cvxpy as cp
     import scipy.sparse as sp
 
@@ -120,10 +124,11 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None) -> Pr
                           <= c.max_track_length - 2e-6)
         # J's altitude terms times 1e6 (metres squared), so that the solver's tolerance is
         # millimetres, not the 0.3 m it would be on km^2.
-        objective = w_len * cp.sum_squares(z[1:] - z[:-1])
-        if w_agl:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
-            objective += w_agl * 1000.0 * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means))
-        prob = cp.Problem(cp.Minimize(objective), [*flight, A @ z >= b])
+        cost = objective(cp, z) if objective is not None else None
+        objective_ = w_len * cp.sum_squares(z[1:] - z[:-1]) if cost is None else cost
+        if w_agl and cost is None:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
+            objective_ += w_agl * 1000.0 * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means))
+        prob = cp.Problem(cp.Minimize(objective_), [*flight, A @ z >= b])
         try:
             prob.solve(solver=cp.CLARABEL)
             if prob.status == "infeasible":

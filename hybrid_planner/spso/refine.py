@@ -1,0 +1,36 @@
+"""A planned 3-D track scored and re-profiled on the SPSO benchmark's own cost.
+
+With the horizontal track fixed, MyCost's altitude terms are convex in the node altitudes:
+5 sum_i |(dx_i, dy_i, dz_i)| (pixels and metres, as MyCost mixes them) is a sum of norms and
+10 sum |z_i - H(node) - 150| an l1 norm; J2 does not depend on z, and the climb limits of the
+scenario (22.5 deg each way) keep every change of climb angle within MyCost's 45 deg, so its
+J4 climb term is 0. `mycost_profile` minimises that exactly under the scenario's band for
+every point of every segment (refine/profile.py), so the track stays what the audit passes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cost import B1, B3
+from .frame import local_to_pixels, track_cost
+
+
+def mycost_profile(model, scenario, terrain, nodes: np.ndarray, origin):
+    """(profile, MyCost): the track's altitudes re-chosen for MyCost within the exact band."""
+    from ..refine.profile import lift
+
+    x, y = local_to_pixels(nodes, origin)
+    ground = model.ground(x, y)
+    dxy = np.hypot(np.diff(x), np.diff(y))
+    mid = (model.zmax + model.zmin) / 2
+
+    def objective(cp, z):
+        # MyCost sees S and T at its own ends (H(round) + 150): only the free nodes' z count
+        # in J3, and J1's first and last legs run to its ends.
+        ends = cp.hstack([ground[0] + model.start[2], z[1:-1], ground[-1] + model.end[2]])
+        legs = cp.norm(cp.vstack([dxy, ends[1:] - ends[:-1]]), 2, axis=0)
+        return B1 * cp.sum(legs) + B3 * cp.sum(cp.abs(z[1:-1] - ground[1:-1] - mid))
+
+    prof = lift(scenario, terrain, nodes, objective=objective)
+    return prof, track_cost(model, prof.nodes, origin)

@@ -1,0 +1,133 @@
+"""The SPSO benchmark's cost against a plain transcription of the repository's MyCost.m loops,
+and the spherical-vector PSO's contract."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybrid_planner.spso import SpsoModel, load_model, my_cost, spso
+from hybrid_planner.spso.algorithm import bounds, to_cartesian
+
+DEM = Path(__file__).resolve().parents[2] / "shared" / "terrain" / "ChrismasTerrain.tif"
+
+
+def matlab_round(v: float) -> int:
+    return int(math.floor(v + 0.5)) if v >= 0 else -int(math.floor(-v + 0.5))
+
+
+def dist_p2s(x, a, b) -> float:
+    """DistP2S.m, line by line."""
+    x, a, b = (np.asarray(v, float) for v in (x, a, b))
+    d_ab, d_ax, d_bx = np.linalg.norm(a - b), np.linalg.norm(a - x), np.linalg.norm(b - x)
+    if d_ab != 0:
+        if np.dot(a - b, x - b) * np.dot(b - a, x - a) >= 0:
+            return abs(np.linalg.det(np.array([b - a, x - a]))) / d_ab
+        return min(d_ax, d_bx)
+    return d_ax
+
+
+def my_cost_loops(model: SpsoModel, x, y, z) -> float:
+    """MyCost.m transcribed loop for loop (1-based indices kept in the comments' sense)."""
+    H = model.heights
+    xs, ys, zs = model.start
+    xf, yf, zf = model.end
+    x_all, y_all, z_all = [xs, *x, xf], [ys, *y, yf], [zs, *z, zf]
+    N = len(x_all)
+    z_abs = [z_all[i] + H[matlab_round(y_all[i]) - 1, matlab_round(x_all[i]) - 1] for i in range(N)]
+    J1 = 0.0
+    for i in range(N - 1):
+        J1 += math.sqrt((x_all[i + 1] - x_all[i]) ** 2 + (y_all[i + 1] - y_all[i]) ** 2
+                        + (z_abs[i + 1] - z_abs[i]) ** 2)
+    J2 = 0.0
+    drone, danger = 1.0, 10.0
+    for tx, ty, _, R in model.threats:
+        for j in range(N - 1):
+            d = dist_p2s([tx, ty], [x_all[j], y_all[j]], [x_all[j + 1], y_all[j + 1]])
+            if d > R + drone + danger:
+                c = 0.0
+            elif d < R + drone:
+                c = math.inf
+            else:
+                c = R + drone + danger - d
+            J2 += c
+    J3 = 0.0
+    for i in range(model.n):
+        J3 += math.inf if z[i] < 0 else abs(z[i] - (model.zmax + model.zmin) / 2)
+    J4 = 0.0
+    for i in range(1, N - 1):  # MATLAB i = 1 .. N-2
+        for j in range(i, 0, -1):
+            s1 = np.array([x_all[j] - x_all[j - 1], y_all[j] - y_all[j - 1], 0.0])
+            if np.count_nonzero(s1):
+                break
+        for j in range(i, N - 1):
+            s2 = np.array([x_all[j + 1] - x_all[j], y_all[j + 1] - y_all[j], 0.0])
+            if np.count_nonzero(s2):
+                break
+        climb1 = math.degrees(math.atan2(z_abs[i] - z_abs[i - 1], np.linalg.norm(s1)))
+        climb2 = math.degrees(math.atan2(z_abs[i + 1] - z_abs[i], np.linalg.norm(s2)))
+        turn = math.degrees(math.atan2(np.linalg.norm(np.cross(s1, s2)), np.dot(s1, s2)))
+        if abs(turn) > 45:
+            J4 += abs(turn)
+        if abs(climb2 - climb1) > 45:
+            J4 += abs(climb2 - climb1)
+    return 5 * J1 + 1 * J2 + 10 * J3 + 1 * J4
+
+
+@pytest.fixture(scope="module")
+def model() -> SpsoModel:
+    if DEM.exists():
+        return load_model(DEM)
+    rng = np.random.default_rng(0)  # a stand-in of the same size where the DEM is absent
+    return SpsoModel(heights=rng.uniform(50, 300, (879, 1045)))
+
+
+def random_paths(model, rng, count):
+    lo, hi = bounds(model)
+    pos = rng.uniform(lo[:, None], hi[:, None], size=(count, 3, model.n))
+    x, y, z = to_cartesian(model, pos[:, 0], pos[:, 1], pos[:, 2])
+    # Edge cases the loops treat specially: repeated nodes (zero-length projections, also at
+    # the ends), z below the ground, nodes straight on a threat, halves for round().
+    x[0, 3:5], y[0, 3:5] = x[0, 2], y[0, 2]
+    x[1, :2], y[1, :2] = model.start[0], model.start[1]
+    z[2, 4] = -1.0
+    x[3, 5], y[3, 5] = 400.0, 500.0
+    x[4, :], y[4, :] = np.floor(x[4]) + 0.5, np.floor(y[4]) + 0.5
+    return x, y, z
+
+
+def test_vectorised_mycost_equals_the_transcribed_loops(model):
+    rng = np.random.default_rng(7)
+    x, y, z = random_paths(model, rng, 300)
+    fast = my_cost(model, x, y, z)
+    for k in range(len(x)):
+        slow = my_cost_loops(model, x[k], y[k], z[k])
+        if math.isinf(slow):
+            assert math.isinf(fast[k]), k
+        else:
+            assert fast[k] == pytest.approx(slow, rel=1e-12, abs=1e-9), k
+    assert np.isinf(fast).any() and np.isfinite(fast).any()  # both kinds were exercised
+
+
+def test_hand_computed_cost_of_a_straight_low_path():
+    """Flat ground at 0, no threats near, nodes on the diagonal at 150 m: J1 is the length,
+    J2 = J3 = J4 = 0, so MyCost = 5 |end - start|."""
+    flat = SpsoModel(heights=np.zeros((900, 1100)), threats=np.array([[50.0, 850.0, 0.0, 10.0]]))
+    t = np.arange(1, 11) / 11
+    x = 200 + 600 * t
+    y = 100 + 700 * t
+    cost = my_cost(flat, x[None], y[None], np.full((1, 10), 150.0))
+    assert cost[0] == pytest.approx(5 * math.hypot(600, 700))
+
+
+def test_spso_is_reproducible_and_improves(model):
+    a = spso(model, np.random.default_rng(3), particles=40, iterations=15)
+    b = spso(model, np.random.default_rng(3), particles=40, iterations=15)
+    assert a.cost == b.cost and np.array_equal(a.x, b.x)
+    assert a.history[-1] <= a.history[0] and math.isfinite(a.cost)
+    assert a.evaluations == 40 * 16 or a.evaluations % 40 == 0
+    # The best path's cost is what MyCost says of it.
+    assert my_cost(model, a.x[None], a.y[None], a.z[None])[0] == pytest.approx(a.cost)
