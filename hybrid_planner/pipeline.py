@@ -260,7 +260,6 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     True
     """
     from .geometry.simplify import simplified
-    from .track import make_encoding
 
     seed = checked_call(scenario, seed, settings)
     if scenario.via:  # one leg per pair of fixed points (via.py), each planned as below
@@ -274,12 +273,34 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     # scenario as given, the bound an inner simplification (geometry/simplify.py).
     work = simplified(scenario, "plan")
     model = CostModel.from_scenario(work)
-    search_settings = settings.search or settings_for(scenario)
-    settings = replace(settings, search=search_settings,
+    settings = replace(settings, search=settings.search or settings_for(scenario),
                        candidates=settings.candidates or scenario.planner.candidates)
     n = scenario.planner.segments
     warm = [np.asarray(t, float) if len(t) == n + 1 else resample(np.asarray(t, float), n)
             for t in initial_tracks]
+    search, coarse = run_coarse(scenario, work, model, settings, seed, warm)
+    if not settings.refine:
+        return PlanResult(scenario, seed, (coarse,), None, search, (), 0, settings,
+                          time.perf_counter() - t0)
+
+    from .refine.bound import lower_bound
+    from .refine.common import RefineProblem
+
+    t_bound = time.perf_counter()
+    bound = lower_bound(simplified(scenario, "bound"))
+    bound_seconds = time.perf_counter() - t_bound
+    problem = RefineProblem.from_scenario(work, solvers)
+    seeds = gather_candidates(scenario, work, settings, search, model, problem, bound, warm)
+    candidates = run_stages(scenario, model, problem, settings, seeds)
+    winner, stages, notes = choose_final(candidates, coarse)
+    notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
+    return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
+                      time.perf_counter() - t0, tuple(notes))
+
+
+def run_coarse(scenario: Scenario, work: Scenario, model: CostModel, settings: PlanSettings,
+               seed: int, warm: list[np.ndarray]) -> tuple[SearchResult, Stage]:
+    """The coarse search (or, with global_search 'none', the best warm start) and its stage."""
     if settings.global_search == "none":
         search = _no_search(work, model, warm)
         status = Status.OPTIMAL if search.feasible else Status.INFEASIBLE
@@ -287,57 +308,65 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
                         "no search: the best initial track" if warm else
                         "no search: the straight line S-T")
     else:
-        search = run_search(work, settings.algorithm, seed, search_settings)
+        search = run_search(work, settings.algorithm, seed, settings.search)
         status = Status.OPTIMAL if search.feasible else Status.INFEASIBLE
         coarse = _stage("coarse", scenario, model, search.nodes, search.seconds, status,
                         f"{search.algorithm}: {search.generations} generations"
                         + ("" if search.feasible else "; no track meets the flight constraints"),
                         search.generations, search.evaluations)
-    if not settings.refine:
-        return PlanResult(scenario, seed, (coarse,), None, search, (), 0, settings,
-                          time.perf_counter() - t0)
+    return search, coarse
 
-    from importlib import import_module
 
-    from .refine.bound import lower_bound
-    from .refine.common import RefineProblem
-    from .registry import REFINE_STAGES
-
-    t_bound = time.perf_counter()
-    bound = lower_bound(simplified(scenario, "bound"))
-    bound_seconds = time.perf_counter() - t_bound
-    problem = RefineProblem.from_scenario(work, solvers)
-    k = settings.candidates
-    encoding = make_encoding(work)
+def _signature(model: CostModel, nodes: np.ndarray) -> tuple[int, ...]:
+    """The homotopy class of a track: its winding number round each threat and zone."""
     points = model.signature_points
+    return tuple(int(v) for v in winding_numbers(np.ascontiguousarray(nodes[:, :2]), points)) \
+        if len(points) else ()
 
-    def signature(nodes: np.ndarray) -> tuple[int, ...]:
-        return tuple(int(v) for v in winding_numbers(np.ascontiguousarray(nodes[:, :2]), points)) \
-            if len(points) else ()
+
+def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings,
+                      search: SearchResult, model: CostModel, problem, bound, warm
+                      ) -> list[tuple[str, tuple[int, ...], np.ndarray]]:
+    """(source, homotopy class, track) of every candidate to refine: the search's best of each
+    of its k best classes, the warm starts, and the graph seed (over terrain, the track laid
+    through the terrain's flyable states instead)."""
+    from .track import make_encoding
 
     seeds = [] if settings.global_search == "none" else \
-        [("swarm", sig, nodes) for sig, nodes in pick_candidates(search, encoding, model, k)]
+        [("swarm", sig, nodes)
+         for sig, nodes in pick_candidates(search, make_encoding(work), model, settings.candidates)]
     for track in warm:  # warm starts: each of its own class, unless a seed already has it
-        sig = signature(track)
+        sig = _signature(model, track)
         if sig not in {s[1] for s in seeds}:
             seeds.append(("initial", sig, track))
     laid = None
-    if scenario.three_d:  # over terrain the graph seed is laid through the terrain's flyable
-        from .refine.terrain_seed import terrain_seed  # states instead (terrain_seed.py)
+    if scenario.three_d:
+        from .refine.terrain_seed import terrain_seed
 
         laid = terrain_seed(work, problem.terrain, problem.pieces, problem.clearance)
         if laid is not None and (settings.graph_seed or not seeds):
-            seeds.append(("terrain", signature(laid), laid))
+            seeds.append(("terrain", _signature(model, laid), laid))
     if laid is None and (settings.graph_seed or not seeds) and np.isfinite(bound.length):
         nodes = resample(bound.path, scenario.planner.segments)
-        sig = signature(nodes)
+        sig = _signature(model, nodes)
         # Only the swarm's classes stand in for it: a warm start (an old remainder) may cross
         # a new obstacle's centre, where its winding number says nothing.
         if sig not in {s[1] for s in seeds if s[0] == "swarm"}:
             seeds.append(("graph", sig, nodes))
     if not seeds:  # nothing to refine (no way round the obstacles): the coarse track itself
-        seeds.append(("initial", signature(search.nodes), search.nodes))
-    candidates: list[Candidate] = []
+        seeds.append(("initial", _signature(model, search.nodes), search.nodes))
+    return seeds
+
+
+def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSettings,
+               seeds) -> list[Candidate]:
+    """Every refinement stage (registry.REFINE_STAGES, in order) on every candidate, each
+    from the candidate's latest flyable track; the last stage skips a candidate already
+    clearly worse than the best one it polished."""
+    from importlib import import_module
+
+    from .registry import REFINE_STAGES
+
     names = list(REFINE_STAGES)
     inputs = [(source, sig, _stage("coarse", scenario, model, nodes, 0.0, Status.OPTIMAL))
               for source, sig, nodes in seeds]
@@ -377,9 +406,19 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
             done[i][name] = st
             if st.audit.flyable and out.status.has_solution:
                 best = min(best, st.cost)
-    for (source, sig, c_stage), stages in zip(inputs, done):
-        candidates.append(Candidate(sig, source, c_stage, stages))
+    return [Candidate(sig, source, c_stage, stages)
+            for (source, sig, c_stage), stages in zip(inputs, done)]
 
+
+def choose_final(candidates: list[Candidate], coarse: Stage
+                 ) -> tuple[int, tuple[Stage, ...], list[str]]:
+    """The winning candidate, the plan's stages (coarse, then each refinement stage of the
+    winner, seconds summed over all candidates) and the notes. The final stage falls back to
+    the best earlier passing track when its own does not pass, and keeps its start when the
+    solver converged to a worse local optimum."""
+    from .registry import REFINE_STAGES
+
+    names = list(REFINE_STAGES)
     final_name = names[-1]
 
     def rank(st: Stage | None) -> tuple[int, float]:
@@ -420,9 +459,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
                          "passes the audit, but its solver did not certify it as a local optimum.")
         else:
             notes.append(f"No stage passes the audit: {reason}.")
-    notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
-    return PlanResult(scenario, seed, (coarse, *earlier, final), bound, search,
-                      tuple(candidates), winner, settings, time.perf_counter() - t0, tuple(notes))
+    return winner, (coarse, *earlier, final), notes
 
 
 def _excess(stage: Stage) -> float:

@@ -558,6 +558,10 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
                                                "height above the terrain)")
     if check:
         check_geometry(scenario)
+        if scenario.three_d:  # the DEM is read now (and kept), so a bad one costs no search
+            from .terrain import terrain_of
+
+            terrain_of(scenario)
     return scenario
 
 

@@ -488,3 +488,16 @@ def test_a_2d_track_against_a_3d_scenario_is_refused(hill_result, tmp_path, caps
     assert main(["audit", str(csv), "--scenario", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs altitudes" in err[0]
+
+
+def test_a_window_beyond_the_limit_is_refused_not_read(tmp_path, monkeypatch):
+    from hybrid_planner.terrain import dem
+
+    monkeypatch.setattr(dem, "MAX_WINDOW", 1000)
+    from rasterio.transform import from_origin
+
+    step = 1 / 1200
+    p = _geotiff(tmp_path / "big.tif", np.full((240, 240), 500.0, "float32"),
+                 from_origin(7.4, 46.6, step, step))
+    with pytest.raises(InputError, match="more than 1,000"):
+        load_terrain(p, [[-3, -3], [3, 3]], ORIGIN)

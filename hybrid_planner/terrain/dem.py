@@ -26,6 +26,8 @@ from .surface import Terrain
 HEIGHT_RANGE = (-500.0, 9000.0)
 #: Largest local grid side (nodes): a finer source is sampled at this many nodes a side.
 MAX_SIDE = 2400
+#: Source pixels read at most (a float64 window of 320 MB).
+MAX_WINDOW = 40_000_000
 #: Local grid nodes between exactly projected ones (see _pixel_grid).
 STRIDE = 16
 SUFFIXES = (".tif", ".tiff", ".hgt", ".npz")
@@ -76,6 +78,10 @@ def _resample(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) 
                                                 "pixel round them): give a DEM that does")
     r0, c0 = int(np.floor(row.min())), int(np.floor(col.min()))
     r1, c1 = min(int(np.floor(row.max())) + 2, rows), min(int(np.floor(col.max())) + 2, cols)
+    if (r1 - r0) * (c1 - c0) > MAX_WINDOW:
+        raise InputError(source, "terrain.dem", f"the window under the bounds is {r1 - r0:,} x "
+                                                f"{c1 - c0:,} pixels, more than {MAX_WINDOW:,}: "
+                                                "give a coarser DEM or smaller bounds")
     window = raster.read(slice(r0, r1), slice(c0, c1))
     if np.isnan(window).any():
         i, j = np.argwhere(np.isnan(window))[0]
