@@ -185,6 +185,9 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--zones", default=None, metavar="MIN-MAX",
                      help="also draw MIN to MAX polygon and circle zones per scenario, with "
                           "2-5 threats (default: threats only)")
+    gen.add_argument("--terrain", action="store_true",
+                     help="3-D scenarios over generated hills (a GeoTIFF beside each), 30-150 m "
+                          "band, 12 deg climb limits")
     return p
 
 
@@ -410,6 +413,14 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         zones = (lo, hi)
     if args.count > MAX_COUNT:
         raise InputError("--count", "", f"at most {MAX_COUNT:,} scenarios, got {args.count:,}")
+    if args.terrain:
+        if args.zones:
+            raise InputError("--terrain", "", "cannot be combined with --zones yet")
+        from .generate_terrain import write_terrain_suite
+
+        paths = write_terrain_suite(args.out, args.count, args.seed)
+        print(f"wrote {len(paths)} terrain scenarios (each with its DEM) to {args.out}")
+        return 0
     paths = write_suite(args.out, args.count, args.seed, zones)
     print(f"wrote {len(paths)} scenarios to {args.out}")
     return 0

@@ -501,3 +501,16 @@ def test_a_window_beyond_the_limit_is_refused_not_read(tmp_path, monkeypatch):
                  from_origin(7.4, 46.6, step, step))
     with pytest.raises(InputError, match="more than 1,000"):
         load_terrain(p, [[-3, -3], [3, 3]], ORIGIN)
+
+
+def test_generate_terrain_writes_certified_scenarios_that_plan(tmp_path):
+    from hybrid_planner.cli import main
+
+    out = tmp_path / "suite"
+    assert main(["generate", "--terrain", "--count", "2", "--seed", "5", "--out", str(out)]) == 0
+    files = sorted(out.glob("*.toml"))
+    assert len(files) == 2 and all(f.with_suffix(".tif").exists() for f in files)
+    for f in files:
+        sc = hp.load_scenario(f)  # the DEM is named relative to the scenario
+        assert sc.three_d and sc.altitude.max_climb_deg == 12.0
+        assert hp.plan(sc, seed=1).final.audit.passed
