@@ -4,6 +4,8 @@
 
 - `spso`: the spherical-vector PSO of SPSO_MAIN.m (500 particles x 200 iterations) over N
   seeds: mean, std and best MyCost, median seconds.
+- `gpso`, `pso`: the planner's own swarms on MyCost (x, y, z genes per node, the same
+  500 x 200 budget).
 - the hybrid: `hp.plan` of scenarios/spso-christmas.toml (our J, the exact band 100-200 m
   above the terrain for every point of every segment), then the MyCost-optimal altitudes for
   its horizontal track under the same band (spso/refine.py); its MyCost per seed, whether
@@ -44,6 +46,15 @@ def main() -> None:
     print(f"spso, {runs} runs: mean {statistics.mean(finite):.2f}, std "
           f"{statistics.stdev(finite) if len(finite) > 1 else 0.0:.2f}, best {min(finite):.2f}, "
           f"worst {max(finite):.2f}, {len(finite)}/{runs} finite, median {statistics.median(secs):.2f} s")
+
+    from hybrid_planner.spso.search import search
+
+    for name in ("gpso", "pso"):  # the planner's swarms on MyCost, Cartesian genes, same budget
+        vals = [search(model, name, seed).cost for seed in range(1, runs + 1)]
+        ok = [v for v in vals if np.isfinite(v)]
+        print(f"{name} on MyCost, {runs} runs (500 x 200): mean {statistics.mean(ok):.2f}, std "
+              f"{statistics.stdev(ok) if len(ok) > 1 else 0.0:.2f}, best {min(ok):.2f}, "
+              f"{len(ok)}/{runs} finite")
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
     origin, terrain = Origin(*sc.geo.origin), terrain_of(sc)

@@ -131,3 +131,13 @@ def test_spso_is_reproducible_and_improves(model):
     assert a.evaluations == 40 * 16 or a.evaluations % 40 == 0
     # The best path's cost is what MyCost says of it.
     assert my_cost(model, a.x[None], a.y[None], a.z[None])[0] == pytest.approx(a.cost)
+
+
+def test_the_planners_swarms_run_on_mycost(model):
+    from hybrid_planner.spso.search import MyCostProblem, search
+
+    r = search(model, "gpso", seed=2, swarm=30, iterations=10)
+    assert math.isfinite(r.cost) and r.nodes.shape == (model.n + 2, 3)
+    genes = r.nodes[1:-1].ravel()
+    assert MyCostProblem(model).fitness(genes)[0] == pytest.approx(r.cost)
+    assert r.evaluations <= 30 * 10

@@ -216,7 +216,7 @@ def finish(name: str, problem: Problem, best_x: np.ndarray, history: list[float]
            mean_history: list[float], generations: int, seconds: float,
            population: np.ndarray, population_fitness: np.ndarray) -> SearchResult:
     nodes = problem.encoding.decode(best_x)[0]
-    ev = problem.model.evaluate(nodes[:, :2])
+    ev = problem.model.evaluate(nodes[:, :2] if problem.scenario.three_d else nodes)
     fitness, cost, feasible = float(ev.fitness[0]), float(ev.cost[0]), bool(ev.feasible[0])
     if problem.scenario.three_d:
         from ..altitude import search_terms
