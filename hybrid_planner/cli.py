@@ -163,6 +163,13 @@ def _parser() -> argparse.ArgumentParser:
     imp.add_argument("--segments", type=_int_at_least(2), default=None,
                      help="track segments (default: 20)")
     imp.add_argument("--name", default=None, help="scenario name (default: the file name)")
+    imp.add_argument("--dem", default=None, metavar="FILE",
+                     help="plan in 3-D over this DEM (GeoTIFF, SRTM .hgt, .npz): adds [terrain] "
+                          "and [altitude] (the mission's via points are then dropped)")
+    imp.add_argument("--band", default="30-150", metavar="MIN-MAX",
+                     help="with --dem: heights above the terrain, m (default 30-150)")
+    imp.add_argument("--climb", type=float, default=None, metavar="DEG",
+                     help="with --dem: climb and descent limit, degrees (default: none)")
     imp.add_argument("--no-via", action="store_true",
                      help="a .plan's intermediate waypoints are not via points: only the last "
                           "one is taken, as the goal (default: the track passes through them)")
@@ -436,13 +443,51 @@ def _cmd_import(args: argparse.Namespace) -> int:
     goal = parse_latlon(args.goal, "--goal") if args.goal else None
     check_not_input(args.out, [args.file])
     scenario = read_airspace(args.file, start, goal, args.margin, args.segments, args.name,
-                             report=print, via=not args.no_via)
-    write_text(args.out, scenario_to_toml(scenario))
+                             report=print, via=not args.no_via and not args.dem)
+    text = scenario_to_toml(scenario)
+    if args.dem:
+        text = _with_terrain(scenario, args, text)
+    write_text(args.out, text)
     fences = len(scenario.fences)
     print(f"wrote {args.out}: {len(scenario.zones) - fences} no-fly zones, {fences} geofences, "
           f"{len(scenario.threats)} threats; origin {scenario.geo.origin[0]:.6f}, "
           f"{scenario.geo.origin[1]:.6f}")
     return 0
+
+
+def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
+    """The imported scenario over the DEM of --dem, checked (the DEM read) before it is
+    written; the TOML names the DEM relative to the scenario file."""
+    import math
+    import os
+    from dataclasses import replace
+    from pathlib import Path
+
+    from .scenario import Altitude, TerrainSpec, check_geometry, scenario_to_toml
+    from .terrain import terrain_of
+
+    try:
+        lo, hi = (float(v) for v in args.band.split("-"))
+    except ValueError:
+        raise InputError("--band", "", f"must be MIN-MAX metres, e.g. 30-150, got {args.band!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi <= 20000):
+        raise InputError("--band", "", f"needs 0 <= MIN < MAX <= 20000, got {args.band!r}")
+    climb = 90.0 if args.climb is None else args.climb
+    if not 0 < climb <= 90:
+        raise InputError("--climb", "", f"must be in (0, 90] degrees, got {args.climb!r}")
+    dem = Path(args.dem).resolve()
+    if not dem.is_file():
+        raise InputError(args.dem, "--dem", "no such DEM file")
+    s = replace(scenario, via=(), terrain=TerrainSpec(dem=str(dem)),
+                altitude=Altitude(min_agl=lo, max_agl=hi, max_climb_deg=climb,
+                                  max_descent_deg=climb))
+    if scenario.via:
+        print(f"--dem: the mission's {len(scenario.via)} via points are not kept (via points "
+              "over terrain are not supported yet); its start and goal are")
+    check_geometry(s)
+    terrain_of(s)  # a DEM that does not cover the airspace is refused here, nothing written
+    rel = os.path.relpath(dem, Path(args.out).resolve().parent)
+    return scenario_to_toml(replace(s, terrain=TerrainSpec(dem=rel)))
 
 
 def _history(data: dict, source: str, nodes):

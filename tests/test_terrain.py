@@ -514,3 +514,43 @@ def test_generate_terrain_writes_certified_scenarios_that_plan(tmp_path):
         sc = hp.load_scenario(f)  # the DEM is named relative to the scenario
         assert sc.three_d and sc.altitude.max_climb_deg == 12.0
         assert hp.plan(sc, seed=1).final.audit.passed
+
+
+def test_import_with_a_dem_makes_a_3d_scenario_or_refuses_one_that_does_not_cover(
+        hill_result, tmp_path, capsys):
+    from hybrid_planner.cli import main
+
+    d, path, data = hill_result
+    plan = d / "for-import.plan"
+    assert main(["export", str(d / "out" / "result.json"), "--format", "qgc", "--out", str(plan)]) == 0
+    # A flat mission (its carried scenario stripped, as another tool would write it) over the DEM.
+    flat = json.loads(plan.read_text())
+    flat.pop("hybrid_planner")
+    for item in flat["mission"]["items"]:
+        item["frame"], item["params"][6], item["AltitudeMode"] = 3, 100.0, 1
+    src = tmp_path / "flat.plan"
+    src.write_text(json.dumps(flat))
+    out = tmp_path / "imported.toml"
+    assert main(["import", str(src), "--out", str(out), "--dem", str(d / "hill.tif"),
+                 "--band", "30-150", "--climb", "12"]) == 0
+    sc = hp.load_scenario(out)
+    assert sc.three_d and sc.altitude.min_agl == 30.0 and not sc.via
+    assert "hill.tif" in out.read_text() and not Path(out.read_text().split('dem = "')[1].split('"')[0]).is_absolute()
+    # A DEM that does not cover the airspace: one line, exit 2, nothing written.
+    from rasterio.transform import from_origin
+
+    far = _geotiff(tmp_path / "far.tif", np.full((50, 50), 400.0, "float32"),
+                   from_origin(20.0, 10.0, 1 / 1200, 1 / 1200))
+    bad = tmp_path / "bad.toml"
+    capsys.readouterr()
+    assert main(["import", str(src), "--out", str(bad), "--dem", str(far)]) == 2
+    assert not bad.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not cover" in err[0]
+
+
+def test_the_html_profile_names_each_node_on_hover(hill_result):
+    d, path, data = hill_result
+    html = (d / "out" / "report.html").read_text()
+    assert html.count('<g id="node-') == len(data["stages"][-1]["nodes"])
+    assert "m above the terrain" in html

@@ -159,9 +159,10 @@ def _terrain_cmap():
     return colormaps["gist_earth"]
 
 
-def elevation_profile(scenario, stage) -> str:
+def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str:
     """The terrain along the final track, the track, the band above the terrain, the lowest
-    clearance marked (x: distance along the horizontal track)."""
+    clearance marked (x: distance along the horizontal track); with tooltips (one per node)
+    each node shows its line on hover in the HTML report."""
     from ..terrain import terrain_of
 
     terrain = terrain_of(scenario)
@@ -175,6 +176,8 @@ def elevation_profile(scenario, stage) -> str:
     nodes = stage.nodes
     legs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes[:, :2], axis=0).T))])
     ax.plot(legs, nodes[:, 2], "o", color="#d62728", ms=3)
+    for i, (d, z) in enumerate(zip(legs, nodes[:, 2]) if tooltips else ()):
+        ax.plot([d], [z], "o", ms=8, mfc="none", mec="none", gid=f"node-{i}")
     rows = stage.audit.altitudes
     if rows:
         low = min(rows, key=lambda r: r.lowest_agl)
@@ -188,7 +191,13 @@ def elevation_profile(scenario, stage) -> str:
     ax.set_xlabel("distance along the track (horizontal), km")
     ax.set_ylabel("altitude, m AMSL")
     ax.legend(fontsize=8, ncol=4, loc="upper left")
-    return _svg(fig)
+    svg = _svg(fig)
+    for i, text in enumerate(tooltips or ()):
+        import html
+
+        svg = svg.replace(f'<g id="node-{i}">',
+                          f'<g id="node-{i}" class="wp"><title>{html.escape(text)}</title>', 1)
+    return svg
 
 
 def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:

@@ -104,10 +104,14 @@ def build(result) -> Document:
                    interactive=True))
     if sc.three_d:
         doc.add(Heading("Elevation profile of the final track"))
-        doc.add(Figure("profile", figures.elevation_profile(sc, final),
+        heights = [f"{w.name}  {w.amsl:.1f} m AMSL, {w.agl:.1f} m above the terrain"
+                   + ("" if w.climb is None else f", climb {w.climb:+.2f}°")
+                   + f", to go {w.to_go:.2f} km" for w in wps]
+        doc.add(Figure("profile", figures.elevation_profile(sc, final, heights),
                        "Terrain under the final track (the DEM's bilinear surface), the track and "
                        "the altitude band above the terrain; the lowest height above the terrain "
-                       "is marked. Heights are exact for every point of every segment."))
+                       "is marked. Heights are exact for every point of every segment.",
+                       interactive=True))
         doc.add(_altitude_table(sc, final))
     doc.add(Heading("Waypoints of the final track"))
     geo = "true bearing (WGS84)" if sc.geo is not None else "grid bearing"
