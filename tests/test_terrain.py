@@ -554,3 +554,19 @@ def test_the_html_profile_names_each_node_on_hover(hill_result):
     html = (d / "out" / "report.html").read_text()
     assert html.count('<g id="node-') == len(data["stages"][-1]["nodes"])
     assert "m above the terrain" in html
+
+
+def test_altitude_genes_keep_every_node_in_the_band_and_round_trip(tmp_path):
+    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.track import make_encoding
+
+    sc = hp.load_scenario(hill_scenario(tmp_path))
+    enc = make_encoding(sc)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(enc.lower, enc.upper, size=(50, enc.dimension))
+    nodes = enc.decode(x)
+    agl = nodes[:, 1:-1, 2] - terrain_of(sc).height(nodes[:, 1:-1, :2])
+    assert (agl >= 30.0 - 1e-9).all() and (agl <= 150.0 + 1e-9).all()
+    assert np.allclose(enc.encode(nodes), x, atol=1e-9)
+    xs, ys = enc.decode_xy(x)
+    assert np.array_equal(xs, nodes[..., 0]) and np.array_equal(ys, nodes[..., 1])

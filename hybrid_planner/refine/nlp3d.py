@@ -35,11 +35,11 @@ MARGIN_M = 3.0
 
 @dataclass(frozen=True)
 class Terrain3dSettings:
-    samples: int = 16
+    samples: int = 12
     """Band sample points per segment (doubled while the exact profile still fails)."""
-    rounds: int = 8
+    rounds: int = 6
     """Re-linearisations of the terrain."""
-    trust: float = 3.0
+    trust: float = 4.0
     """Trust region: horizontal moves of at most this many DEM cells a round."""
 
 
