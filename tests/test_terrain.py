@@ -570,3 +570,18 @@ def test_altitude_genes_keep_every_node_in_the_band_and_round_trip(tmp_path):
     assert np.allclose(enc.encode(nodes), x, atol=1e-9)
     xs, ys = enc.decode_xy(x)
     assert np.array_equal(xs, nodes[..., 0]) and np.array_equal(ys, nodes[..., 1])
+
+
+def test_a_3d_mission_item_without_an_altitude_is_refused_by_name(hill_result, tmp_path, capsys):
+    from hybrid_planner.cli import main
+
+    d, path, data = hill_result
+    out = tmp_path / "noalt.plan"
+    assert main(["export", str(d / "out" / "result.json"), "--format", "qgc", "--out", str(out)]) == 0
+    plan = json.loads(out.read_text())
+    plan["mission"]["items"][3]["params"][6] = None
+    out.write_text(json.dumps(plan))
+    capsys.readouterr()
+    assert main(["audit", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mission.items[3]" in err[0] and "no altitude" in err[0]
