@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..status import Status, from_ipopt
-from .common import RefineProblem, StageResult, slot_count
+from .common import INFLATE_KM, RefineProblem, StageResult, slot_count
 
 
 @dataclass(frozen=True)
@@ -31,8 +31,9 @@ class NlpSettings:
     reach: float = 0.05
     """Pairs within this fraction of |T - S| of the warm start get a slot (the warm start is
     close to the optimum; a pair it misses and the solution crosses gets a slot and a re-solve)."""
-    rounds: int = 3
-    """Re-solves with more slots when an unmodelled pair ends up violated."""
+    rounds: int = 4
+    """Re-solves with more slots when an unmodelled pair ends up violated (or a slotted piece
+    through a vertex left out, LAZY_VERTICES)."""
 
 
 class _Solver:
@@ -134,13 +135,28 @@ class _Solver:
                           "jac_g": ca.Function("jac_g", [x, p], [ca.jacobian(g, x)])}
 
 
+#: A slotted piece closer than its clearance by more than this (km) was crossed through a
+#: vertex the solve left out: more than the inflation the stages add to the margin, which
+#: covers the solver's own tolerance (1e-10 in unit coordinates, 1e-7 km on the paper's scale).
+LAZY_TOLERANCE = INFLATE_KM
 #: Added to a masked-out vertex constraint (unit coordinates): far beyond any track.
 _VOID = 10.0
 
 
+#: Vertices of a piece a slot constrains at most: the ones nearest its separating line. A
+#: piece crossed through a vertex left out is caught by the exact check after the solve and
+#: solved again with the vertices chosen round the new line (a lazy constraint); the solver's
+#: size then no longer grows with the polygons' vertex counts.
+LAZY_VERTICES = 4
+
+
+def _vertex_slots(problem: RefineProblem) -> int:
+    return min(problem.pieces.vertices.shape[1], LAZY_VERTICES)
+
+
 def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) -> _Solver:
     """The built Ipopt solver for n segments and k slots per segment, from the problem's cache."""
-    K = problem.pieces.vertices.shape[1]
+    K = _vertex_slots(problem)
     corners = problem.turn_radius > 0
     return problem.solvers.get(("nlp", n, k, K, settings, corners),
                                lambda: _Solver(n, k, K, settings, corners))
@@ -152,15 +168,19 @@ def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
     n = len(track) - 1
     scale = problem.scale
     k = slot_count(slots)
-    K = problem.pieces.vertices.shape[1]
+    K = _vertex_slots(problem)
     sol = solver_for(problem, n, k, settings)
-    normals, offsets, verts, grown = problem.separating_lines(track, slots, k)
+    normals, offsets, all_verts, grown = problem.separating_lines(track, slots, k)
     a = normals.reshape(-1, 2)
+    # Per slot the K vertices nearest its separating line (largest a.v); padding repeats a
+    # real vertex, which constrains nothing new.
+    near = np.argsort(-np.einsum("nkvd,nkd->nkv", all_verts, normals), axis=-1, kind="stable")
+    verts = np.take_along_axis(all_verts, near[..., :K, None], axis=2)
     mask = np.zeros((n, k, K))
     mask[..., 0] = 1.0  # an unused slot keeps one (void) vertex
     for i, pieces in enumerate(slots):
         for s_idx, j in enumerate(pieces):
-            mask[i, s_idx, :problem.pieces.count[j]] = 1.0
+            mask[i, s_idx, :min(problem.pieces.count[j], K)] = 1.0
     par = np.concatenate([
         problem.to_unit(problem.goal),
         problem.to_unit(verts.reshape(-1, 2)).ravel(),  # column-major 2 x nk*K
@@ -209,10 +229,14 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
         result = problem.track_from_unit(np.vstack([z[:1], inner, z[-1:]]))
         if not status.has_solution:
             break
-        # A pair without a slot may have been crossed: give it one and solve again.
+        # A pair without a slot may have been crossed: give it one and solve again; a slotted
+        # piece crossed through a vertex it left out: solve again with the vertices chosen
+        # round the new separating line.
+        clear = problem.clearances(result)
         missing = [[j for j in np.nonzero(row < 0)[0] if j not in slots[i]]
-                   for i, row in enumerate(problem.clearances(result))]
-        if not any(missing):
+                   for i, row in enumerate(clear)]
+        lazy = any((clear[i, s] < -LAZY_TOLERANCE).any() for i, s in enumerate(slots) if s)
+        if not any(missing) and not lazy:
             break
         slots = [sorted(set(s) | set(m)) for s, m in zip(slots, missing)]
         track = result
