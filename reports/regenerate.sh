@@ -10,6 +10,9 @@ hybrid-planner plan scenarios/generated-zones/zones-7-01.toml --out reports/zone
 hybrid-planner plan scenarios/zurich.toml --out reports/zurich
 hybrid-planner export reports/zurich/result.json --format qgc --out reports/zurich/mission.plan
 hybrid-planner plan scenarios/external/pyvisgraph-readme.toml --out reports/pyvisgraph-readme
+hybrid-planner plan scenarios/jacksboro.toml --out reports/jacksboro
+hybrid-planner export reports/jacksboro/result.json --format qgc --out reports/jacksboro/mission.plan
+hybrid-planner plan scenarios/spso-christmas.toml --out reports/spso-christmas
 hybrid-planner replan reports/paper/result.json --at 5 --add scenarios/popup-fragment.toml --out reports/replan
 python examples/simulated_flight.py --seed 2 --out reports/flight
 hybrid-planner compare --runs 50 --jobs 2 --out reports/compare

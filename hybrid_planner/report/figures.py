@@ -136,14 +136,20 @@ def _hillshade(ax, scenario) -> None:
 
     terrain = terrain_of(scenario)
     h = terrain.heights
-    stride = max(1, max(h.shape) // 600)  # an SVG raster need not be finer than the figure
+    # The raster goes into the SVG as it is (interpolation "none"); ~500 px is as fine as the
+    # map shows it.
+    stride = max(1, math.ceil(max(h.shape) / 500))
     h = h[::stride, ::stride]
     x0, y0, x1, y1 = terrain.extent
     ls = LightSource(azdeg=315, altdeg=45)
     rgb = ls.shade(h, cmap=_terrain_cmap(), vert_exag=1.0, dx=terrain.dx * 1000 * stride,
                    dy=terrain.dy * 1000 * stride, blend_mode="soft")
-    ax.imshow(rgb, origin="lower", extent=(x0, x1, y0, y1), interpolation="bilinear",
+    ax.imshow(rgb, origin="lower", extent=(x0, x1, y0, y1), interpolation="none",
               zorder=0, alpha=0.85)
+    # Contours from a coarser grid still (~200 nodes a side): their paths are most of the
+    # SVG's size, and at this scale the finer wiggles are not legible anyway.
+    c = max(1, math.ceil(max(h.shape) / 200))
+    h = h[::c, ::c]
     xs = np.linspace(x0, x1, h.shape[1])
     ys = np.linspace(y0, y1, h.shape[0])
     span = float(h.max() - h.min())
@@ -167,7 +173,8 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
-    dist, ground, track = terrain.profile(stage.nodes)
+    flat = np.hypot(*np.diff(stage.nodes[:, :2], axis=0).T).sum()
+    dist, ground, track = terrain.profile(stage.nodes, step_km=max(flat / 1500, 1e-6))
     fig, ax = _figure(height=3.8)
     ax.fill_between(dist, ground.min() - 20, ground, color="#c9b79c", lw=0, label="terrain")
     ax.fill_between(dist, ground + alt.min_agl, ground + alt.max_agl, color="#9ecae1",

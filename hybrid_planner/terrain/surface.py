@@ -134,17 +134,19 @@ class Terrain:
         return [self.band(nodes[i], nodes[i + 1]) for i in range(len(nodes) - 1)]
 
     def profile(self, nodes: np.ndarray, step_km: float | None = None) -> tuple[np.ndarray, ...]:
-        """Distance along the track (km), terrain and track heights (m) at every grid-line
-        crossing and at least every `step_km` (default: a tenth of a cell): for figures."""
+        """Distance along the track (km), terrain and track heights (m) at least every
+        `step_km` (default: a tenth of a cell; then at every grid-line crossing too): for
+        figures."""
         nodes = np.asarray(nodes, float)
         step = step_km or min(self.dx, self.dy) / 10
         dist, ground, track = [], [], []
         offset = 0.0
         for p, q in zip(nodes[:-1], nodes[1:]):
             length = float(np.hypot(*(q[:2] - p[:2])))
-            t, _ = self.pieces(p, q)
             fine = np.linspace(0, 1, max(int(length / step), 1) + 1)
-            t = np.unique(np.concatenate([t, fine]))
+            # Grid-line crossings too, unless they are far denser than the figure needs.
+            t = np.unique(np.concatenate([self.pieces(p, q)[0], fine])) \
+                if step <= min(self.dx, self.dy) else fine
             xy = p[:2] + t[:, None] * (q[:2] - p[:2])
             dist.append(offset + t * length)
             ground.append(self.height(xy))
