@@ -146,6 +146,8 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     # lines must be free to move it out), then the region applies.
     radius = BOUNDLESS if (problem.clearances(track[:, :2]) < 0).any() else terrain_settings.trust * cell
     current = (_violation(terrain, alt, track), _cost(track))
+    if current[0] == 0.0 and not (problem.clearances(track[:, :2]) < -1e-9).any():
+        best, best_cost = track, current[1]  # a start that already holds: kept unless bettered
     rounds = 0
     for rounds in range(1, terrain_settings.rounds + 1):
         slots = problem.near_pairs(track[:, :2], settings.reach * L0)
