@@ -95,6 +95,9 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--update", choices=("printed", "standard"), default=None,
                          help="Gradient PSO's position update (default: printed)")
     compare.add_argument("--jobs", type=_positive_int, default=1, help="worker processes")
+    compare.add_argument("--objective", choices=("j", "spso"), default="j",
+                         help="j: the paper's J (default); spso: the SPSO benchmark's MyCost "
+                              "(algorithms spso, gpso, pso, ga, hybrid; its scenario only)")
 
     batch = command("batch", "many scenarios x algorithms x seeds, resumable, with summaries")
     batch.add_argument("scenarios", nargs="+", help="scenario files")

@@ -173,6 +173,30 @@ def build_document(scenario: Scenario, records: list[dict], settings: SearchSett
     return doc, summary, tests, rel
 
 
+def _run_spso_compare(scenario: Scenario, args) -> int:
+    from .io import check_output_dir, write_json, write_text
+    from .spso import compare as spso_compare
+
+    algorithms = spso_compare.parse(args.algorithms)
+    spso_compare.model_of(scenario)  # a scenario that is not the benchmark's: refused first
+    check_output_dir(args.out)
+    records = spso_compare.run(scenario, algorithms, args.runs, args.seed)
+    doc, summary, tests = spso_compare.document(scenario, records)
+    out = Path(args.out)
+    for fig in doc.figures():
+        write_text(out / f"{fig.name}.svg", fig.svg)
+    write_text(out / "compare.md", doc.markdown())
+    write_text(out / "compare.html", doc.html())
+    write_json(out / "compare.json", {"scenario": scenario.name, "objective": "spso",
+                                      "runs": args.runs, "summary": summary, "tests": tests,
+                                      "records": records})
+    for alg, s in summary.items():
+        print(f"{alg:>6}: mean MyCost {s['mean']:,.2f} ± {s['std']:,.2f}  best {s['best']:,.2f}  "
+              f"{s['seconds']:.2f} s/run")
+    print(f"wrote {out / 'compare.html'}, compare.md, compare.json")
+    return 0
+
+
 def _p(p: float | None) -> str:
     """Every p-value the same way: significant at 5% or marked 'not significant'."""
     if p is None:
@@ -205,6 +229,8 @@ def run_compare(args) -> int:
     from .search import parse_algorithms
 
     scenario = load_scenario(args.scenario)
+    if getattr(args, "objective", "j") == "spso":
+        return _run_spso_compare(scenario, args)
     algorithms = parse_algorithms(args.algorithms)
     check_output_dir(args.out)
     overrides = {"update": args.update} if args.update else {}

@@ -141,3 +141,35 @@ def test_the_planners_swarms_run_on_mycost(model):
     genes = r.nodes[1:-1].ravel()
     assert MyCostProblem(model).fitness(genes)[0] == pytest.approx(r.cost)
     assert r.evaluations <= 30 * 10
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_compare_on_mycost_puts_spso_the_swarms_and_the_hybrid_in_one_table():
+    import hybrid_planner as hp
+    from hybrid_planner.spso import compare as spso_compare
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    records = spso_compare.run(sc, ["spso", "gpso", "hybrid"], 1, 1, particles=30, iterations=8)
+    by = {r["algorithm"]: r for r in records}
+    assert set(by) == {"spso", "gpso", "hybrid"}
+    model = spso_compare.model_of(sc)
+    for r in records:
+        assert math.isfinite(r["best_cost"])
+    assert by["hybrid"]["audit_passed"] and by["hybrid"]["feasible"]
+    doc, summary, _ = spso_compare.document(sc, records)
+    assert "MyCost" in doc.markdown() and summary["spso"]["runs"] == 1
+    assert model.heights.shape == (879, 1045)
+
+
+def test_compare_objective_spso_refuses_another_scenario_and_unknown_algorithms(capsys):
+    from hybrid_planner.cli import main
+
+    assert main(["compare", str(ROOT / "scenarios" / "jacksboro.toml"), "--objective", "spso",
+                 "--runs", "1", "--out", "/tmp/never-written-spso"]) == 2
+    assert "1045 x 879" in capsys.readouterr().err
+    assert main(["compare", str(ROOT / "scenarios" / "spso-christmas.toml"), "--objective",
+                 "spso", "--algorithms", "spso,de", "--out", "/tmp/never-written-spso"]) == 2
+    assert "de" in capsys.readouterr().err
+    assert not Path("/tmp/never-written-spso").exists()
