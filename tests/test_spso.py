@@ -128,7 +128,9 @@ def test_spso_is_reproducible_and_improves(model):
     b = spso(model, np.random.default_rng(3), particles=40, iterations=15)
     assert a.cost == b.cost and np.array_equal(a.x, b.x)
     assert a.history[-1] <= a.history[0] and math.isfinite(a.cost)
-    assert a.evaluations == 40 * 16 or a.evaluations % 40 == 0
+    # Whole swarms drawn until one path is finite, then 15 iterations of the 40 particles,
+    # each counted once (a particle redone after an improvement of the global best is not).
+    assert a.evaluations >= 40 * 16 and (a.evaluations - 15 * 40) % 40 == 0
     # The best path's cost is what MyCost says of it.
     assert my_cost(model, a.x[None], a.y[None], a.z[None])[0] == pytest.approx(a.cost)
 

@@ -201,26 +201,26 @@ def test_npz_row_order_is_settled_by_the_edges(tmp_path):
     assert np.allclose(tb.height(pts), ta.height(pts), atol=1e-9)
 
 
-def test_jacksboro_geotiff_matches_matplotlibs_sample():
-    """The committed conversion gives back the sample's heights at its pixel centres."""
+def test_jacksboro_geotiff_matches_matplotlibs_sample(tmp_path):
+    """The committed conversion holds the sample's heights, north-up at its edges, and reads
+    like the sample read as an .npz directly (the reader's own row-order rule)."""
+    import rasterio
     from matplotlib.cbook import get_sample_data
 
     dem = get_sample_data("jacksboro_fault_dem.npz")
-    z = dem["elevation"]
+    tif = ROOT / "scenarios/terrain/jacksboro.tif"
+    with rasterio.open(tif) as ds:
+        assert np.array_equal(ds.read(1), dem["elevation"])
+        assert ds.bounds.top == pytest.approx(float(dem["ymin"]))
+        assert ds.bounds.left == pytest.approx(float(dem["xmin"]))
+    npz = tmp_path / "j.npz"
+    np.savez(npz, **{k: dem[k] for k in dem.files})
     origin = Origin(36.5896, -84.2458, 0.0)
-    terrain = load_terrain(ROOT / "scenarios/terrain/jacksboro.tif", [[-5, -5], [5, 5]], origin)
-    step = float(dem["dx"])
-    rng = np.random.default_rng(5)
-    i, j = rng.integers(150, 190, 20), rng.integers(180, 220, 20)
-    lat = float(dem["ymin"]) - (i + 0.5) * step
-    lon = float(dem["xmin"]) + (j + 0.5) * step
-    from hybrid_planner.frame import to_local
-
-    pts = to_local(lat, lon, origin)
-    # The local grid resamples at ~70 m: at a pixel centre it interpolates between its
-    # neighbours, within the local relief.
-    assert np.abs(terrain.height(pts) - z[i, j]).max() < 25.0
-    assert np.corrcoef(terrain.height(pts), z[i, j])[0, 1] > 0.98
+    a = load_terrain(tif, [[-5, -5], [5, 5]], origin)
+    b = load_terrain(npz, [[-5, -5], [5, 5]], origin)
+    # The .npz's pixel size comes from its edges, the GeoTIFF's from its stored transform:
+    # they differ in the last digits, a third of a millimetre of height here.
+    assert np.abs(a.heights - b.heights).max() < 1e-3
 
 
 @pytest.mark.parametrize("case, reason", [

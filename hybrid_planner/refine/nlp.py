@@ -72,16 +72,7 @@ class _Solver:
         length = ca.sqrt(l2)
         # Objective scaled to O(1): n sum |u|^2 in unit coordinates.
         f = n * ca.sum2(l2)
-        # Slot s of segment i is column i*k + s: its segment's start node is column i of Z.
-        start_col = np.repeat(np.arange(n), k)
-        Z0, Z1 = Z[:, list(start_col)], Z[:, list(start_col + 1)]
-        g_end0 = (ca.sum1(normals * Z0) - offs.T).T
-        g_end1 = (ca.sum1(normals * Z1) - offs.T).T
-        slot_of_vertex = list(np.repeat(np.arange(nk), K))
-        a_v = normals[:, slot_of_vertex]
-        g_vert = offs[slot_of_vertex] - ca.sum1(a_v * verts).T - rho[slot_of_vertex] \
-            + (1 - mask) * _VOID
-        g_norm = ca.sum1(normals * normals).T
+        g_end0, g_end1, g_vert, g_norm = separation(Z, normals, offs, verts, mask, rho, n, k, K)
         dots = ca.sum1(U[:, :-1] * U[:, 1:])
         g_turn = dots - cos_t * length[:-1] * length[1:]
         total = ca.sum2(length)
@@ -133,6 +124,21 @@ class _Solver:
                           "grad_f": ca.Function("grad_f", [x, p], [ca.gradient(f, x)]),
                           "g": ca.Function("g", [x, p], [g]),
                           "jac_g": ca.Function("jac_g", [x, p], [ca.jacobian(g, x)])}
+
+
+def separation(Z, normals, offs, verts, mask, rho, n: int, k: int, K: int) -> tuple:
+    """The separating-line constraints of every (segment, slot) for nodes Z (2 x n+1): both
+    segment ends on the free side (>= 0), every unmasked vertex of the slot's piece at least
+    its radius plus the clearance on the other (>= 0), |a|^2 (<= 1)."""
+    # Slot s of segment i is column i*k + s: its segment's start node is column i of Z.
+    start_col = np.repeat(np.arange(n), k)
+    Z0, Z1 = Z[:, list(start_col)], Z[:, list(start_col + 1)]
+    g_end0 = (ca.sum1(normals * Z0) - offs.T).T
+    g_end1 = (ca.sum1(normals * Z1) - offs.T).T
+    slot_of_vertex = list(np.repeat(np.arange(n * k), K))
+    g_vert = offs[slot_of_vertex] - ca.sum1(normals[:, slot_of_vertex] * verts).T \
+        - rho[slot_of_vertex] + (1 - mask) * _VOID
+    return g_end0, g_end1, g_vert, ca.sum1(normals * normals).T
 
 
 #: A slotted piece closer than its clearance by more than this (km) was crossed through a

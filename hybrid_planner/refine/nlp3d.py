@@ -23,7 +23,7 @@ import numpy as np
 
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
-from .nlp import _VOID, NlpSettings
+from .nlp import NlpSettings, separation
 
 
 #: Price of a unit of band slack (unit heights) against J's O(1) scaled length term.
@@ -44,15 +44,14 @@ class Terrain3dSettings:
 
 
 class _Solver3d:
-    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings,
-                 surface=None) -> None:
+    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings) -> None:
         nk, ns = n * k, n * m
         nz = 2 * (n - 1) + (n - 1) + 3 * nk + 2 * ns
         x = ca.SX.sym("x", nz)
         # goal(2), z ends(2), vertices, mask, rho, cos theta, lmin^2, lmax, then per sample
         # h0, gx, gy, px, py (terrain plane, unit coordinates), then band lo, hi, tan climb,
         # tan descent.
-        npar = 2 + 2 + 3 * nk * K + nk + 3 + 5 * ns + 5 + 4
+        npar = 2 + 2 + 3 * nk * K + nk + 3 + 5 * ns + 5
         p = ca.SX.sym("p", npar)
         goal, zends = p[0:2], p[2:4]
         o = 4
@@ -67,7 +66,6 @@ class _Solver3d:
         plane = ca.reshape(p[o:o + 5 * ns], 5, ns)
         o += 5 * ns
         lo, hi, tan_c, tan_d, weight = p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4]
-        sx, sy, scale, z_start = p[o + 5], p[o + 6], p[o + 7], p[o + 8]
         inner = ca.reshape(x[:2 * (n - 1)], 2, n - 1)
         heights = x[2 * (n - 1):3 * (n - 1)]
         normals = ca.reshape(x[3 * (n - 1):3 * (n - 1) + 2 * nk], 2, nk)
@@ -83,14 +81,7 @@ class _Solver3d:
         l2 = ca.sum1(U * U)
         length = ca.sqrt(l2)
         f = n * (ca.sum2(l2) + ca.sum2(dW * dW)) + weight * (ca.sum1(s_lo) + ca.sum1(s_hi))
-        start_col = np.repeat(np.arange(n), k)
-        Z0, Z1 = Z[:, list(start_col)], Z[:, list(start_col + 1)]
-        g_end0 = (ca.sum1(normals * Z0) - offs.T).T
-        g_end1 = (ca.sum1(normals * Z1) - offs.T).T
-        slot_of_vertex = list(np.repeat(np.arange(nk), K))
-        g_vert = offs[slot_of_vertex] - ca.sum1(normals[:, slot_of_vertex] * verts).T \
-            - rho[slot_of_vertex] + (1 - mask) * _VOID
-        g_norm = ca.sum1(normals * normals).T
+        g_end0, g_end1, g_vert, g_norm = separation(Z, normals, offs, verts, mask, rho, n, k, K)
         dots = ca.sum1(U[:, :-1] * U[:, 1:])
         g_turn = dots - cos_t * length[:-1] * length[1:]
         total = ca.sum2(ca.sqrt(l2 + dW * dW))
@@ -99,12 +90,8 @@ class _Solver3d:
         t = np.tile(np.arange(m) / m, n)
         P = Z[:, list(seg)] + ca.repmat(ca.DM(t).T, 2, 1) * U[:, list(seg)]
         zs = W[:, list(seg)] + ca.DM(t).T * dW[:, list(seg)]
-        if surface is None:
-            ground = plane[0, :] + plane[1, :] * (P[0, :] - plane[3, :]) \
-                + plane[2, :] * (P[1, :] - plane[4, :])
-        else:  # the DEM's own bilinear surface (km in, m out), in unit heights
-            km = ca.vertcat(sx + scale * P[0, :], sy + scale * P[1, :])
-            ground = (surface.map(ns)(km) - z_start) / 1000 / scale
+        ground = plane[0, :] + plane[1, :] * (P[0, :] - plane[3, :]) \
+            + plane[2, :] * (P[1, :] - plane[4, :])
         agl = zs - ground
         g_climb_up = tan_c * length - dW
         g_climb_dn = tan_d * length + dW
@@ -153,12 +140,8 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         slots = problem.near_pairs(track[:, :2], settings.reach * L0)
         k = slot_count(slots)
         K = problem.pieces.vertices.shape[1]
-        if EXACT:
-            sol = problem.solvers.get(("nlp3d-exact", id(terrain), n, k, K, m, settings),
-                                      lambda: _Solver3d(n, k, K, m, settings, _surface(terrain)))
-        else:
-            sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
-                                      lambda: _Solver3d(n, k, K, m, settings))
+        sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
+                                  lambda: _Solver3d(n, k, K, m, settings))
         out = sol.solver(**_instance(problem, sol, track, slots, radius))
         stats = sol.solver.stats()
         status = from_ipopt(stats.get("return_status", ""))
@@ -212,16 +195,8 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
 
 
-EXACT = False
 #: A trust radius (km) that bounds nothing.
 BOUNDLESS = 1e9
-
-
-def _surface(terrain):
-    ny, nx = terrain.shape
-    x0, y0, x1, y1 = terrain.extent
-    xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
-    return ca.interpolant("terrain", "linear", [xs, ys], terrain.heights.ravel())
 
 
 def _violation(terrain, alt, track: np.ndarray) -> float:
@@ -267,8 +242,7 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
         # The band (unit heights), tightened by MARGIN_M.
         [(alt.min_agl + MARGIN_M) / 1000 / L0, (alt.max_agl - MARGIN_M) / 1000 / L0,
          math.tan(math.radians(min(alt.max_climb_deg, 89.999))),
-         math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT,
-         problem.start[0], problem.start[1], L0, zs],
+         math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT],
     ])
     z_unit = problem.to_unit(xy)
     b0 = (offsets.ravel() - a @ problem.start) / L0

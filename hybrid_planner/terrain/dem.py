@@ -141,10 +141,13 @@ def _lonlat_raster(shape, west: float, north: float, dlon: float, dlat: float, r
     def pixels(lon, lat):
         return (np.asarray(lon) - west) / dlon, (north - np.asarray(lat)) / dlat
 
-    lat_mid = north - dlat * shape[0] / 2
+    return _Raster(shape, pixels, read, _degree_pixel_m(dlon, dlat, north - dlat * shape[0] / 2))
+
+
+def _degree_pixel_m(dlon: float, dlat: float, lat: float) -> float:
+    """The smaller ground side (m) of a dlon x dlat degree pixel at latitude `lat`."""
     metres = 6371008.8 * math.radians(1.0)
-    pixel_m = min(dlat * metres, dlon * metres * math.cos(math.radians(lat_mid)))
-    return _Raster(shape, pixels, read, pixel_m)
+    return min(dlat * metres, dlon * metres * math.cos(math.radians(lat)))
 
 
 def _geotiff(p: Path) -> _Open:
@@ -199,9 +202,7 @@ def _geotiff(p: Path) -> _Open:
 
         res_x, res_y = abs(ds.transform.a), abs(ds.transform.e)
         if ds.crs.is_geographic:
-            lat_mid = ds.bounds.bottom / 2 + ds.bounds.top / 2
-            metres = 6371008.8 * math.radians(1.0)
-            pixel_m = min(res_y * metres, res_x * metres * math.cos(math.radians(lat_mid)))
+            pixel_m = _degree_pixel_m(res_x, res_y, ds.bounds.bottom / 2 + ds.bounds.top / 2)
         else:
             pixel_m = min(res_x, res_y) * float(ds.crs.linear_units_factor[1])
         return _Open(_Raster((ds.height, ds.width), pixels, read, pixel_m), ds.close)
