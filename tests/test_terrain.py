@@ -585,3 +585,34 @@ def test_a_3d_mission_item_without_an_altitude_is_refused_by_name(hill_result, t
     assert main(["audit", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "mission.items[3]" in err[0] and "no altitude" in err[0]
+
+
+@pytest.mark.parametrize("fmt, ext", [("geojson", "geojson"), ("kml", "kml")])
+def test_a_waypoint_lowered_only_where_it_is_shown_fails(hill_result, fmt, ext):
+    """QGIS or Google Earth moves a waypoint's Point 150 m down and leaves the LineString: the
+    audit judges what is shown too (issue 17's class, in altitude)."""
+    import re
+
+    from hybrid_planner.cli import main
+    from hybrid_planner.trackio import audit_file, read_track
+
+    d, path, data = hill_result
+    out = d / f"shown-low.{ext}"
+    assert main(["export", str(d / "out" / "result.json"), "--format", fmt, "--out", str(out)]) == 0
+    if fmt == "geojson":
+        doc = json.loads(out.read_text())
+        wp = next(f for f in doc["features"] if f["properties"].get("name") == "WP4")
+        wp["geometry"]["coordinates"][2] -= 150.0
+        out.write_text(json.dumps(doc))
+    else:
+        text = out.read_text()
+        m = re.search(r"<name>WP4</name><Point><altitudeMode>absolute</altitudeMode>"
+                      r"<coordinates>([^,]+),([^,]+),([^<]+)</coordinates>", text)
+        assert m
+        low = f"{m.group(1)},{m.group(2)},{float(m.group(3)) - 150.0:.3f}"
+        out.write_text(text.replace(m.group(0), m.group(0).replace(
+            f"{m.group(1)},{m.group(2)},{m.group(3)}", low)))
+    audit = audit_file(read_track(out))
+    assert not audit.passed
+    bad = [c for c in audit.failures() if c.constraint == "shown_waypoints"]
+    assert bad and "-150.000 m" in bad[0].item

@@ -182,3 +182,17 @@ def name_text(value: object, fallback: str, source: str = "", where: str = "") -
 
 def count(n: int, what: str) -> str:
     return f"{n} {what}" if n == 1 else f"{n} {what}s"
+
+
+def agree_altitude(out: GeoFile, label: str, shown: float | None, track: float | None,
+                   index: int) -> None:
+    """A waypoint shown at another altitude than the track's vertex is a disagreement: either
+    may be what gets flown. Where one side gives no altitude it shows nothing to compare (a
+    3-D audit refuses a track vertex without one)."""
+    if shown is not None and track is not None and abs(shown - track) > ALTITUDE_AGREE_M:
+        out.disagreements.append((f"{label} is {shown - track:+.3f} m off the altitude of the "
+                                  f"track's vertex {index}", abs(shown - track)))
+
+
+#: Shown and flown altitudes agree within this (m): both are written to a millimetre.
+ALTITUDE_AGREE_M = 1e-3

@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .common import (META_KEY, GeoFile, Shape, Waypoint, count, flag, lonlat, name_text,
-                     number, radius_m, rd, ring, strength)
+from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, count, flag, lonlat,
+                     name_text, number, radius_m, rd, ring, strength)
 
 
 def is_geojson(data: dict) -> bool:
@@ -88,10 +88,11 @@ def _polygons(out: GeoFile, geom: dict, props: dict, name: str, source: str, whe
 
 def _point(out: GeoFile, points: list, geom: dict, props: dict, name: str, source: str,
            where: str) -> None:
-    pos = lonlat(geom.get("coordinates"), source, f"{where}.geometry.coordinates")
+    coords = geom.get("coordinates")
+    pos = lonlat(coords, source, f"{where}.geometry.coordinates")
     role = props.get("role")
     if role is None and props.get("kind") == "waypoint":  # our exports: S, T and the waypoints
-        points.append((where, props, pos))
+        points.append((where, props, pos, _altitude_of(coords)))
         role = {"S": "start", "T": "goal"}.get(props.get("name"))
         if role is None:
             return
@@ -125,8 +126,7 @@ def _track(out: GeoFile, lines: list, points: list, source: str) -> None:
     out.path = []
     for j, c in enumerate(coords):
         lat, lon = lonlat(c, source, f"{field}[{j}]")
-        alt = c[2] if len(c) > 2 and number(c[2]) and math.isfinite(c[2]) else None
-        out.path.append(Waypoint(lat, lon, f"LineString vertex {j}", alt=alt))
+        out.path.append(Waypoint(lat, lon, f"LineString vertex {j}", alt=_altitude_of(c)))
     out.took.append(f"the track LineString ({count(len(coords), 'position')})")
     if len(lines) > 1:
         out.ignored.append(f"{count(len(lines) - 1, 'other LineString')} (one track is judged)")
@@ -134,13 +134,20 @@ def _track(out: GeoFile, lines: list, points: list, source: str) -> None:
         _agree(out, points, source)
 
 
+def _altitude_of(position: list) -> float | None:
+    """A position's third coordinate (m), where it has a finite one."""
+    return float(position[2]) if len(position) > 2 and number(position[2]) \
+        and math.isfinite(position[2]) else None
+
+
 def _agree(out: GeoFile, points: list, source: str) -> None:
-    """Waypoint Points against the LineString: the same positions, one per vertex."""
+    """Waypoint Points against the LineString: the same positions (and altitudes, where
+    either has one), one per vertex."""
     from pyproj import Geod
 
     geod = Geod(ellps="WGS84")
     seen = set()
-    for where, props, (lat, lon) in points:
+    for where, props, (lat, lon), alt in points:
         index = props.get("index")
         label = f"{where} ({name_text(props.get('name'), 'waypoint', source, where)})"
         if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(out.path):
@@ -152,6 +159,7 @@ def _agree(out: GeoFile, points: list, source: str) -> None:
         d = geod.inv(lon, lat, wp.lon, wp.lat)[2]
         if d > 0:
             out.disagreements.append((f"{label} lies {d:.3f} m from the track's vertex {index}", d))
+        agree_altitude(out, label, alt, wp.alt, index)
     missing = [k for k in range(len(out.path)) if k not in seen]
     if missing:
         out.disagreements.append((f"track vertices {missing[:5]} have no waypoint Point", math.inf))

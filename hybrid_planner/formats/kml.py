@@ -16,8 +16,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import InputError
-from .common import (META_KEY, GeoFile, Shape, Waypoint, check_latlon, count, name_text, rd,
-                     ring)
+from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, check_latlon, count,
+                     name_text, rd, ring)
 
 NS = "http://www.opengis.net/kml/2.2"
 #: Elements read as airspace or track; everything else shown is named as ignored.
@@ -126,14 +126,18 @@ def read(text: str, source: str) -> GeoFile:
             track_modes[where] = (_text(mode) or "").strip() if mode is not None else ""
         if not polys:
             for point in _descendants(pm, "Point"):
-                pos = coordinates(_text(_child(point, "coordinates")), source, f"{where} Point")
+                alts: list = []
+                pos = coordinates(_text(_child(point, "coordinates")), source, f"{where} Point",
+                                  alts)
+                mode = _child(point, "altitudeMode")
+                absolute = mode is not None and (_text(mode) or "").strip() == "absolute"
                 if len(pos) != 1:
                     raise InputError(source, f"{where} Point", "must have one position")
                 role = data.get("role") or {"S": "start", "T": "goal"}.get(name)
                 if role in ("start", "goal"):
                     setattr(out, role, pos[0])
                 if role in ("start", "goal") or name.startswith("WP"):
-                    points.append((where, name, pos[0]))
+                    points.append((where, name, pos[0], alts[0] if absolute else None))
                 else:
                     ignored["Point without a role"] = ignored.get("Point without a role", 0) + 1
         for el in pm.iter():
@@ -183,7 +187,7 @@ def _agree(out: GeoFile, points: list) -> None:
     geod = Geod(ellps="WGS84")
     n = len(out.path)
     seen = set()
-    for where, name, (lat, lon) in points:
+    for where, name, (lat, lon), alt in points:
         index = 0 if name == "S" else n - 1 if name == "T" else None
         if index is None:
             try:
@@ -198,6 +202,7 @@ def _agree(out: GeoFile, points: list) -> None:
         if d > 0:
             out.disagreements.append((f"{where} ({name}) lies {d:.3f} m from the track's vertex "
                                       f"{index}", d))
+        agree_altitude(out, f"{where} ({name})", alt, out.path[index].alt, index)
     if len(points) >= n:
         missing = [k for k in range(n) if k not in seen]
         if missing:
