@@ -289,6 +289,7 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         reached = (fixed_nodes(base, old) or [])[:len(base.via)]
         ahead = [list(v) for k, v in enumerate(base.via) if k >= len(reached) or reached[k] > at]
         data["via"] = ahead
+        data.pop("via_nodes", None)  # the segments left are shared out afresh
         if not ahead:
             data.pop("via")
     if not data["zones"]:

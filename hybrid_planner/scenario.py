@@ -174,6 +174,8 @@ class Scenario:
     vehicle: Vehicle = field(default_factory=Vehicle)
     via: tuple[tuple[float, float], ...] = ()
     """Points the track passes through, in order, between S and T (SPEC §7), km."""
+    via_nodes: tuple[int, ...] = ()
+    """The node index of each via point (empty: the planner shares the segments out)."""
     mission: str | None = None
     """The mission software's own mission this scenario was imported from (QGC items and
     settings, as JSON text), so that an export can give it back whole."""
@@ -192,7 +194,7 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data.pop("source")
-        for key in ("via", "mission", "terrain", "altitude"):  # absent keys keep older
+        for key in ("via", "via_nodes", "mission", "terrain", "altitude"):  # absent keys keep older
             if not data[key]:                                 # scenarios' hashes as they were
                 data.pop(key)
         if not self.cost.w_agl:
@@ -372,7 +374,7 @@ def _point(r: _Reader, key: str) -> tuple[float, float]:
 
 
 THREAT_KEYS = ("name", "kind", "center", "radius", "strength")
-TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "bounds", "threats",
+TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "via_nodes", "bounds", "threats",
             "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission", "terrain",
             "altitude")
 ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
@@ -456,6 +458,23 @@ def _via(r: "_Reader") -> tuple[tuple[float, float], ...]:
         raise r.fail("via", f"has {len(raw)} points; at most {MAX_VIA} are planned")
     pts = _Reader(r.source, {str(i): v for i, v in enumerate(raw)}, r.path("via"))
     return tuple(_point(pts, str(i)) for i in range(len(raw)))
+
+
+def _via_nodes(r: "_Reader", via: tuple, segments: int) -> tuple[int, ...]:
+    if not r.has("via_nodes"):
+        return ()
+    raw = r.raw("via_nodes")
+    if not via:
+        raise r.fail("via_nodes", "needs via points")
+    if not isinstance(raw, list) or any(isinstance(k, bool) or not isinstance(k, int) for k in raw):
+        raise r.fail("via_nodes", "must be a list of node indices (integers)")
+    if len(raw) != len(via):
+        raise r.fail("via_nodes", f"has {len(raw)} indices for {len(via)} via points")
+    if any(b - a < 2 for a, b in zip([0, *raw], [*raw, segments])):
+        # A leg is planned as a track of its own, whose search needs an interior node.
+        raise r.fail("via_nodes", f"must rise by at least 2 from 0 to planner.segments = "
+                                  f"{segments} (each leg at least two segments), got {raw}")
+    return tuple(raw)
 
 
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool = True) -> Scenario:
@@ -542,10 +561,11 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
                           cruise_speed=speed)
         v.close()
     terrain, altitude = _terrain(r, geo)
+    via_nodes = _via_nodes(r, via, planner.segments)
     r.close()
 
     scenario = Scenario(name=name, description=description, start=start, goal=goal, heading=heading,
-                        via=via, mission=mission,
+                        via=via, via_nodes=via_nodes, mission=mission,
                         bounds=bounds, threats=threats, zones=zones, constraints=constraints, cost=cost,
                         planner=planner, geo=geo, vehicle=vehicle, terrain=terrain,
                         altitude=altitude, source=source)
@@ -735,6 +755,7 @@ def scenario_to_toml(s: Scenario) -> str:
              f"start = {vec(s.start)}", f"goal = {vec(s.goal)}",
              *([f"heading = {vec(s.heading)}"] if s.heading is not None else []),
              *([f"via = [{', '.join(vec(v) for v in s.via)}]"] if s.via else []),
+             *([f"via_nodes = {list(s.via_nodes)}"] if s.via_nodes else []),
              *([f"mission = {json.dumps(s.mission, ensure_ascii=False)}"] if s.mission else []),
              f"bounds = [{vec(s.bounds[0])}, {vec(s.bounds[1])}]", ""]
     for t in s.threats:

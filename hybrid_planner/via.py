@@ -10,7 +10,11 @@ via points in order is at least that long.
 
 Legs are planned one after another, each given the heading its predecessor chose, so a leg
 whose best start turns too sharply from that heading is planned within the limit rather than
-the two being chosen together: the result is flyable and certified, not jointly optimal.
+the two being chosen together. The joined track then starts one NLP over the whole track with
+the via nodes held fixed (`joint`): the headings at the via points, the share of the length
+budget and the turns there are chosen together, so the result is a local optimum of the
+whole problem, not of each leg given the one before. It replaces the joined legs only when
+it passes the audit and costs less.
 """
 
 from __future__ import annotations
@@ -82,7 +86,10 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
     parts = legs(scenario)
     shortest = [lower_bound(simplified(leg, "bound")).length for leg in parts]
     finite = all(math.isfinite(x) for x in shortest)
-    segments = share(scenario.planner.segments, shortest if finite else [1.0] * len(parts))
+    if scenario.via_nodes:  # the user's node indices settle each leg's segments
+        segments = np.diff([0, *scenario.via_nodes, scenario.planner.segments]).tolist()
+    else:
+        segments = share(scenario.planner.segments, shortest if finite else [1.0] * len(parts))
     c = scenario.constraints
     total = sum(shortest) if finite else math.inf
     warm: list[list[np.ndarray]] = [[] for _ in parts]
@@ -119,6 +126,9 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
         stages.append(_stage(first.name, whole, model, nodes, sum(p.seconds for p in pieces),
                              worst, message, sum(p.iterations for p in pieces),
                              sum(p.evaluations for p in pieces)))
+    joint, note = _joint(whole, model, stages[-1], settings)
+    if joint is not None:
+        stages[-1] = joint
     bounds = [r.lower_bound for r in results]
     bound = None
     if all(b is not None for b in bounds):
@@ -130,6 +140,37 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
     notes = (f"Planned as {len(parts)} legs through {len(scenario.via)} via points "
              f"(segments {', '.join(map(str, segments))}); each leg's search, convex and NLP "
              "stages keep its ends fixed; the bound is the sum of the legs' shortest paths.",
+             *([note] if note else []),
              *(f"Leg {i + 1}: {note}" for i, r in enumerate(results) for note in r.notes))
     return PlanResult(whole, seed, tuple(stages), bound, search, (), 0, settings,
                       time.perf_counter() - t0, notes)
+
+
+def _joint(whole: Scenario, model, final, settings):
+    """The NLP over the whole joined track with its via nodes fixed, as the final stage when it
+    passes the audit and the joined legs do not, or costs less (and the note that says which)."""
+    from .pipeline import _stage
+    from .refine.common import RefineProblem
+    from .refine.nlp import NlpSettings, refine_nlp
+    from .geometry.simplify import simplified
+
+    if whole.three_d:
+        return None, ""
+    cut = fixed_nodes(whole, final.nodes)
+    if cut is None:
+        return None, ""
+    problem = RefineProblem.from_scenario(simplified(whole, "plan"))
+    res = refine_nlp(problem, final.nodes, settings.nlp or NlpSettings(), fixed=tuple(cut[:-1]))
+    stage = _stage(final.name, whole, model, res.nodes, final.seconds + res.seconds, res.status,
+                   f"joint NLP over all legs from the joined legs ({res.message})",
+                   final.iterations + res.iterations, final.evaluations)
+    if res.success and stage.audit.flyable and not final.audit.flyable:
+        # A leg that cannot turn from the heading its predecessor left it: together they can.
+        return stage, ("The joined legs fail the audit; an NLP over the whole track with the "
+                       "via nodes fixed passes (the legs chosen together).")
+    if res.success and stage.audit.flyable and stage.cost < final.cost:
+        return stage, (f"An NLP over the whole track with the via nodes fixed lowered J from "
+                       f"{final.cost:.6g} to {stage.cost:.6g} (the legs chosen together).")
+    return None, (f"An NLP over the whole track with the via nodes fixed did not improve on "
+                  f"the joined legs ({res.status.value}"
+                  + ("" if stage.audit.flyable else ", fails the audit") + "): kept them.")

@@ -651,6 +651,91 @@ def test_via_points_are_passed_in_order_and_certified():
     assert any(c.constraint == "via" and not c.passed for c in audit_track(sc, skip).checks)
 
 
+_CORNER = """name = "corner"
+start = [0.0, 0.0]
+goal = [10.0, 10.0]
+via = [[10.0, 0.0]]
+via_nodes = [4]
+bounds = [[-5.0, -5.0], [15.0, 15.0]]
+threats = []
+[constraints]
+min_segment_length = 0.1
+max_turn_angle_deg = 40.0
+max_track_length = 100.0
+clearance_margin = 0.0
+[planner]
+segments = 8
+"""
+
+
+def _slsqp_corner_optimum(sc) -> float:
+    """An independent optimum of the obstacle-free corner: scipy's SLSQP on sum l_i^2 with the
+    via node fixed and every turn (the via node's too) within the limit, best of many starts."""
+    from scipy.optimize import minimize
+
+    S, V, T = (np.array(p) for p in (sc.start, sc.via[0], sc.goal))
+    k, n = sc.via_nodes[0], sc.planner.segments
+    cos_t = math.cos(sc.constraints.max_turn_angle)
+
+    def nodes(x):
+        inner = x.reshape(-1, 2)
+        return np.vstack([S, inner[:k - 1], V, inner[k - 1:], T])
+
+    def turns(x):
+        u = np.diff(nodes(x), axis=0)
+        lu = np.linalg.norm(u, axis=1)
+        return (u[:-1] * u[1:]).sum(1) - cos_t * lu[:-1] * lu[1:]
+
+    rng = np.random.default_rng(0)
+    best = math.inf
+    for _ in range(20):
+        line = np.vstack([np.linspace(S, V, k + 1)[1:-1], np.linspace(V, T, n - k + 1)[1:-1]])
+        x0 = (line + rng.normal(0, 0.5, line.shape)).ravel()
+        r = minimize(lambda x: (np.diff(nodes(x), axis=0) ** 2).sum(), x0, method="SLSQP",
+                     constraints=[{"type": "ineq", "fun": turns}],
+                     options={"ftol": 1e-14, "maxiter": 1000})
+        if r.success and turns(r.x).min() > -1e-9:
+            best = min(best, r.fun)
+    return best * sc.cost.w_length
+
+
+def test_via_legs_are_refined_together_to_the_joint_optimum(tmp_path):
+    # A 90-degree corner at the via point with a 40-degree turn limit: leg by leg, the first
+    # leg flies straight at it and the second must turn away within the limit; together, the
+    # first leg bends early so that the turns are shared. SLSQP on the same problem is the
+    # independent reference.
+    (tmp_path / "c.toml").write_text(_CORNER)
+    sc = hp.load_scenario(tmp_path / "c.toml")
+    res = hp.plan(sc, seed=3)
+    a = res.final.audit
+    assert a.passed and np.array_equal(res.final.nodes[4], [10.0, 0.0])
+    assert any("lowered J" in note for note in res.notes)
+    reference = _slsqp_corner_optimum(sc)
+    assert math.isfinite(reference)
+    assert res.final.cost == pytest.approx(reference, rel=1e-6)
+    assert res.lower_bound.cost <= res.final.cost
+
+
+def test_via_nodes_are_where_the_scenario_puts_them_and_bad_ones_are_refused(tmp_path):
+    import tomllib
+
+    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.via import fixed_nodes
+
+    base = tomllib.loads(_CORNER)
+    for via_nodes in ([2], [6]):
+        sc = parse_scenario(dict(base, via_nodes=via_nodes))
+        res = hp.plan(sc, seed=1)
+        assert res.final.audit.passed and fixed_nodes(sc, res.final.nodes)[0] == via_nodes[0]
+    for bad, reason in (([1], "at least two segments"), ([7], "at least two segments"),
+                        ([4, 5], "2 indices for 1 via points"), (["4"], "integers"),
+                        ([True], "integers")):
+        with pytest.raises(hp.InputError, match=reason):
+            parse_scenario(dict(base, via_nodes=bad))
+    with pytest.raises(hp.InputError, match="needs via points"):
+        parse_scenario({k: v for k, v in dict(base, via_nodes=[4]).items() if k != "via"})
+
+
 def _mission_plan(extra_items=()):
     def item(cmd, params, jump, frame=3, alt=None):
         out = {"type": "SimpleItem", "command": cmd, "doJumpId": jump, "frame": frame,

@@ -169,8 +169,10 @@ def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) ->
 
 
 def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
-             settings: NlpSettings) -> tuple[_Solver, dict]:
-    """The cached solver for this shape and its numeric data (x0, p, lbx, ubx)."""
+             settings: NlpSettings, fixed: tuple[int, ...] = ()) -> tuple[_Solver, dict]:
+    """The cached solver for this shape and its numeric data (x0, p, lbx, ubx); the interior
+    nodes in `fixed` (via points) are held where the track has them by equal bounds, which
+    Ipopt treats as parameters, so the same built solver serves tracks with and without them."""
     n = len(track) - 1
     scale = problem.scale
     k = slot_count(slots)
@@ -206,12 +208,19 @@ def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
     nk = n * k
     lbx = np.concatenate([np.tile(lo_u, n - 1), np.full(2 * nk, -1.0), np.full(nk, -ca.inf)])
     ubx = np.concatenate([np.tile(hi_u, n - 1), np.full(2 * nk, 1.0), np.full(nk, ca.inf)])
+    for i in fixed:
+        lbx[2 * (i - 1):2 * i] = ubx[2 * (i - 1):2 * i] = z[i]
     return sol, {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx}
 
 
 def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
-               settings: NlpSettings = NlpSettings()) -> StageResult:
+               settings: NlpSettings = NlpSettings(), fixed: tuple[int, ...] = ()) -> StageResult:
+    """The NLP from `nodes`; the interior nodes in `fixed` stay where they are (via points)."""
+    if fixed and not all(0 < i < len(nodes) - 1 for i in fixed):
+        raise ValueError(f"fixed nodes {fixed} must be interior nodes of a {len(nodes) - 1}-segment track")
     if problem.terrain is not None:  # over terrain: x, y and z at once
+        if fixed:
+            raise ValueError("fixed nodes over terrain are not supported")
         from .nlp3d import refine_nlp3d
 
         return refine_nlp3d(problem, nodes, settings)
@@ -224,7 +233,7 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     status, message, iterations = Status.FAILED, "", 0
     result = track
     for round_ in range(settings.rounds):
-        sol, data = instance(problem, track, slots, settings)
+        sol, data = instance(problem, track, slots, settings, fixed)
         z = problem.to_unit(track)
         out = sol.solver(**data, lbg=sol.lbg, ubg=sol.ubg)
         stats = sol.solver.stats()
@@ -233,6 +242,7 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
         iterations += int(stats.get("iter_count", 0))
         inner = np.array(out["x"]).ravel()[:2 * (n - 1)].reshape(n - 1, 2)
         result = problem.track_from_unit(np.vstack([z[:1], inner, z[-1:]]))
+        result[list(fixed)] = track[list(fixed)]  # exactly, not through the unit round trip
         if not status.has_solution:
             break
         # A pair without a slot may have been crossed: give it one and solve again; a slotted
