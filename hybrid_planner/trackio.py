@@ -42,6 +42,9 @@ class TrackFile:
     """Where the airspace the file shows and the scenario it carries differ, in words."""
     loiters: tuple[tuple[int, float], ...] = ()
     """(node, radius km) of loiters flown round a node."""
+    rtl_alternatives: tuple = ()
+    """(label, (2, 2) local km) RTL legs to the destinations an autopilot may fly instead of
+    the nearest (formats.common.GeoFile.rtl_alternatives): each must clear the airspace."""
     file_checks: tuple = ()
     """audit.Check entries the file itself fails or passes (shown waypoints agreeing, a
     mission that ends)."""
@@ -233,7 +236,11 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
         checks.append(Check("mission_end", f"{air.endless} repeats forever", math.inf, 0.0,
                             -math.inf, False))
     loiters = tuple((k, w.loiter_m / 1000.0) for k, w in enumerate(path) if w.loiter_m > 0)
+    alternatives = tuple(
+        (label, _from_lonlat(np.array([a[1], b[1]]), np.array([a[0], b[0]]), sc, source, label))
+        for label, a, b in air.rtl_alternatives)
     return TrackFile(nodes, sc, air.kind, stage, carried, judged=tuple(runs),
+                     rtl_alternatives=alternatives,
                      differences=tuple(differences), loiters=loiters, file_checks=tuple(checks),
                      notes=(air.summary(),))
 
@@ -275,9 +282,31 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
     others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), nodes,
                                                loiters=track.loiters))
               for r in runs[1:]]
-    if not others and not track.file_checks:
+    extra = list(track.file_checks)
+    for label, leg in track.rtl_alternatives:
+        extra += _leg_clearances(label, leg, [r.scenario for r in runs] or [scenario])
+    if not others and not extra:
         return main
-    return main.combined(others, list(track.file_checks))
+    return main.combined(others, extra)
+
+
+def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:
+    """The clearance checks of one straight leg (an RTL to another destination) against each
+    judged scenario's airspace, labelled with the leg (the ground track: over terrain, the
+    heights an RTL climbs to are the autopilot's, not the file's)."""
+    from dataclasses import replace
+
+    from .audit import CLEARANCES, Check, audit_track
+
+    out = []
+    for sc in scenarios:
+        flat = replace(sc, terrain=None, altitude=None, start=tuple(leg[0]), goal=tuple(leg[1]),
+                       via=(), via_nodes=(), vehicle=replace(sc.vehicle, min_turn_radius=0.0))
+        for c in audit_track(flat, leg).checks:
+            if c.constraint in CLEARANCES:
+                item = c.item.replace("segment 1", f"RTL {label}", 1)
+                out.append(Check(c.constraint, item, c.value, c.limit, c.margin, c.passed))
+    return out
 
 
 def _with_vehicle(judged: Scenario, given: Scenario) -> Scenario:

@@ -804,6 +804,32 @@ def test_a_mission_whose_rtl_crosses_a_fence_is_refused_at_export(tmp_path, caps
     assert not (tmp_path / "out.plan").exists()
 
 
+def test_an_rtl_is_judged_to_every_destination_an_autopilot_may_choose(tmp_path, capsys):
+    # RTL at T with a rally point just beyond T: the nearest destination, and its leg is clear.
+    # Home is the destination when PX4's RTL_TYPE or ArduPilot's RALLY_INCL_HOME say so (not
+    # in the file), and the leg T -> home runs through the fence circle's centre: FAIL.
+    src = tmp_path / "m.plan"
+    src.write_text(json.dumps(_mission_plan()))
+    assert main(["import", str(src), "--out", str(tmp_path / "m.toml")]) == 0
+    assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "p")]) == 0
+    assert main(["export", str(tmp_path / "p" / "result.json"), "--format", "qgc",
+                 "--out", str(tmp_path / "out.plan")]) == 0
+    capsys.readouterr()
+    plan = json.loads((tmp_path / "out.plan").read_text())
+    plan["rallyPoints"]["points"] = [[47.401, 8.701, 30]]
+    plan["mission"]["items"].append({"type": "SimpleItem", "command": 20, "doJumpId": 50,
+                                     "frame": 2, "params": [0] * 7, "autoContinue": True})
+    (tmp_path / "rtl.plan").write_text(json.dumps(plan))
+    code, out, err = audit(capsys, tmp_path / "rtl.plan")
+    assert code == 1 and "to home" in out and "back to the nearest rally point" in err
+    failed = [line for line in out.splitlines() if "FAIL" in line or "to home" in line]
+    assert any("RTL mission.items" in line for line in failed)
+    # Without the RTL the same mission passes: the failure is the other destination's leg.
+    plan["mission"]["items"].pop()
+    (tmp_path / "ok.plan").write_text(json.dumps(plan))
+    assert audit(capsys, tmp_path / "ok.plan")[0] == 0
+
+
 def test_no_via_takes_only_the_last_waypoint(tmp_path, capsys):
     src = tmp_path / "m.plan"
     src.write_text(json.dumps(_mission_plan()))

@@ -79,6 +79,11 @@ class GeoFile:
     against the LineString): the audit fails on each."""
     endless: str | None = None
     """Set when the mission never ends (a DO_JUMP repeated forever): which item."""
+    rtl_alternatives: list[tuple[str, tuple[float, float], tuple[float, float]]] = \
+        field(default_factory=list)
+    """(label, from, to) lat/lon: the RTL legs to the destinations other than the nearest.
+    Which one an autopilot flies to depends on parameters the file does not hold (PX4's
+    RTL_TYPE, ArduPilot's RALLY_INCL_HOME), so every one is judged."""
     not_airspace: list[tuple[str, str]] = field(default_factory=list)
     """(field, geometry type) of features that are neither airspace nor one of our tracks:
     an import refuses them (they could be zones in a form not read), an audit notes them."""

@@ -303,7 +303,13 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
             back = 'home' if dest == rtl_home else 'the nearest rally point'
             path.append(Waypoint(dest[0], dest[1], f"{label} back to {back}",
                                  alt=out.home_alt if dest == rtl_home else None))
-            out.took.append(f"RETURN_TO_LAUNCH at {where}: a leg straight back to {back}")
+            others = [(f"rally point {k}", p) for k, p in enumerate(rally)]
+            others = [(w, p) for w, p in [("home", rtl_home), *others] if p != dest]
+            out.rtl_alternatives += [(f"{where} to {w}", here, p) for w, p in others]
+            out.took.append(f"RETURN_TO_LAUNCH at {where}: a leg straight back to {back}"
+                            + (f" (and the legs to the {count(len(others), 'other destination')}"
+                               ", judged as well: which one is flown is an autopilot parameter)"
+                               if others else ""))
             if i + 1 < len(items):
                 out.ignored.append(f"mission.items[{i + 1}:] (never flown: RTL at {where} ends "
                                    "the mission)")
