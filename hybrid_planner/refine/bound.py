@@ -285,7 +285,7 @@ class _Free:
     """Visibility tests against the grown pieces: discs exactly, polygons through shapely
     polygons that lie inside their true dilation (vertices on the arcs, less a tolerance), so
     that a test can only err towards "free". Both go through STRtrees, so only the pairs whose
-    boxes meet are tested."""
+    boxes meet are tested exactly."""
 
     def __init__(self, pieces: Pieces, grow: float, scale: float, box=None) -> None:
         import shapely
@@ -300,12 +300,13 @@ class _Free:
             r = self.disc_r
             self.disc_tree = shapely.STRtree(shapely.box(self.disc_c[:, 0] - r, self.disc_c[:, 1] - r,
                                                          self.disc_c[:, 0] + r, self.disc_c[:, 1] + r))
-        self.tree = None
+        self.union = None
         polys = pieces.select(np.nonzero(~disc)[0])
         if len(polys):
             shapes = [g.buffer(-self.tol) if g.area > 0 else g
                       for g in polys.shapes(grow - self.tol, quad_segs=8)]
-            self.tree = shapely.STRtree(np.array(shapes, dtype=object))
+            self.union = shapely.union_all(shapes)
+            shapely.prepare(self.union)
 
     def segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         import shapely
@@ -323,10 +324,12 @@ class _Free:
             t = np.clip(((c - a) * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-300), 0.0, 1.0)
             dist = np.linalg.norm(a + t[:, None] * d - c, axis=1)
             ok[e[dist < self.disc_r[j] - self.tol]] = False
-        if self.tree is not None and ok.any():
+        if self.union is not None and ok.any():
             idx = np.nonzero(ok)[0]
-            hit, _ = self.tree.query(geoms[idx], predicate="intersects")
-            ok[idx[np.unique(hit)]] = False
+            # One prepared union of the grown pieces against all segments: the same verdict
+            # as a test per piece (a segment meets the union iff it meets one of them), with
+            # each vertex indexed once (measured in reports/benchmarks.md).
+            ok[idx[shapely.intersects(self.union, geoms[idx])]] = False
         return ok
 
     def points(self, q: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ are parameters, so one solver serves every problem of the same shape (segments, 
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -119,11 +120,17 @@ class _Solver:
                 # terminal; Ipopt's return status carries them into the stage message instead.
                 "show_eval_warnings": False}
         self.solver = ca.nlpsol("refine", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
-        # The same problem as plain functions, for peers (benchmarks run SLSQP on it).
-        self.functions = {"f": ca.Function("f", [x, p], [f]),
-                          "grad_f": ca.Function("grad_f", [x, p], [ca.gradient(f, x)]),
-                          "g": ca.Function("g", [x, p], [g]),
-                          "jac_g": ca.Function("jac_g", [x, p], [ca.jacobian(g, x)])}
+        self._expressions = (x, p, f, g)
+
+    @functools.cached_property
+    def functions(self) -> dict:
+        """The same problem as plain functions, for peers (benchmarks run SLSQP on it); built
+        on demand, since the Jacobian's function costs a third of the solver's build."""
+        x, p, f, g = self._expressions
+        return {"f": ca.Function("f", [x, p], [f]),
+                "grad_f": ca.Function("grad_f", [x, p], [ca.gradient(f, x)]),
+                "g": ca.Function("g", [x, p], [g]),
+                "jac_g": ca.Function("jac_g", [x, p], [ca.jacobian(g, x)])}
 
 
 def separation(Z, normals, offs, verts, mask, rho, n: int, k: int, K: int) -> tuple:
