@@ -830,6 +830,47 @@ def test_an_rtl_is_judged_to_every_destination_an_autopilot_may_choose(tmp_path,
     assert audit(capsys, tmp_path / "ok.plan")[0] == 0
 
 
+def _loop_plan():
+    """_mission_plan with a loop: WP A, camera, WP B, DO_JUMP back to A once, then T."""
+    plan = _mission_plan()
+    items = plan["mission"]["items"]
+    wp_b = {"type": "SimpleItem", "command": 16, "doJumpId": 10, "frame": 3, "autoContinue": True,
+            "params": [0, 0, 0, None, 47.36, 8.56, 120], "Altitude": 120, "AltitudeMode": 1}
+    jump = {"type": "SimpleItem", "command": 177, "doJumpId": 11, "frame": 2,
+            "autoContinue": True, "params": [3, 1, 0, 0, 0, 0, 0]}
+    items[4:4] = [wp_b, jump]
+    return plan
+
+
+def test_a_do_jump_loop_mission_is_exported_pass_by_pass(tmp_path, capsys):
+    src = tmp_path / "loop.plan"
+    src.write_text(json.dumps(_loop_plan()))
+    assert main(["import", str(src), "--out", str(tmp_path / "m.toml"), "--segments", "40"]) == 0
+    sc = hp.load_scenario(tmp_path / "m.toml")
+    assert len(sc.via) == 4  # A, B, A, B: the loop as flown
+    # A reversal at B within the turn limit needs room the default 60 degrees does not give
+    # in 40 segments shared by length: this test is about the export, so the limit is eased.
+    text = (tmp_path / "m.toml").read_text().replace("max_turn_angle_deg = 60.0",
+                                                     "max_turn_angle_deg = 170.0")
+    (tmp_path / "m.toml").write_text(text)
+    assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "p")]) == 0
+    assert main(["export", str(tmp_path / "p" / "result.json"), "--format", "qgc",
+                 "--out", str(tmp_path / "out.plan")]) == 0
+    out = json.loads((tmp_path / "out.plan").read_text())
+    items = out["mission"]["items"]
+    cmds = [it["command"] for it in items]
+    assert 177 not in cmds and "written out pass by pass" in out["hybrid_planner"]["mission_note"]
+    fixed = [tuple(it["params"][4:6]) for it in items
+             if it["command"] == 16 and tuple(it["params"][4:6]) in ((47.33, 8.58), (47.36, 8.56))]
+    assert fixed == [(47.33, 8.58), (47.36, 8.56)] * 2
+    # The camera item after A is in its place on both passes; the takeoff and speed once.
+    after_a = [cmds[i + 1] for i, it in enumerate(items) if tuple(it["params"][4:6]) == (47.33, 8.58)]
+    assert after_a == [206, 206] and cmds[:2] == [22, 178] and cmds.count(22) == 1
+    capsys.readouterr()
+    code, text, _ = audit(capsys, tmp_path / "out.plan")
+    assert code == 0 and "audit PASSED" in text
+
+
 def test_no_via_takes_only_the_last_waypoint(tmp_path, capsys):
     src = tmp_path / "m.plan"
     src.write_text(json.dumps(_mission_plan()))

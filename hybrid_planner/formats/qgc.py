@@ -249,10 +249,7 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
     """The path the vehicle flies through the mission, home first."""
     path = [Waypoint(home[0], home[1], "home", alt=out.home_alt)]
     rtl_home = home
-    by_jump_id = {}
-    for i, item in enumerate(items):
-        if isinstance(item, dict) and isinstance(item.get("doJumpId"), int):
-            by_jump_id.setdefault(item["doJumpId"], i)
+    by_jump_id = _jump_ids(items)
     jumps_left: dict[int, int] = {}
     passive: dict[str, int] = {}
     i = 0
@@ -320,9 +317,7 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                     and float(target).is_integer() and float(repeat).is_integer()):
                 raise InputError(source, f"{where}.params", "DO_JUMP needs a whole item number "
                                  "and a whole repeat count")
-            goto = by_jump_id.get(int(target))
-            if goto is None and 1 <= int(target) <= len(items):
-                goto = int(target) - 1  # no doJumpId: the mission sequence, home being 0
+            goto = _jump_target(items, by_jump_id, int(target))
             if goto is None:
                 raise InputError(source, f"{where}.params[0]", f"DO_JUMP to item {int(target)}, "
                                  "which the mission does not have")
@@ -361,6 +356,56 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
         out.took.append("in place, not moving the vehicle: " + ", ".join(
             f"{n}x {k}" for k, n in sorted(passive.items())))
     return path
+
+
+def _jump_ids(items: list) -> dict[int, int]:
+    """doJumpId -> index of the first item that carries it."""
+    out: dict[int, int] = {}
+    for i, item in enumerate(items):
+        if isinstance(item, dict) and isinstance(item.get("doJumpId"), int):
+            out.setdefault(item["doJumpId"], i)
+    return out
+
+
+def _jump_target(items: list, by_jump_id: dict[int, int], target: int) -> int | None:
+    """The index of the item a DO_JUMP to `target` flies to: the item with that doJumpId, or,
+    in files without them, that place in the mission sequence (home being 0)."""
+    goto = by_jump_id.get(target)
+    if goto is None and 1 <= target <= len(items):
+        goto = target - 1
+    return goto
+
+
+def _unrolled(items: list) -> list[dict] | None:
+    """The items in the order they are flown, every DO_JUMP repeat written out and the DO_JUMP
+    items themselves left out (as `_flown` follows them); None when a jump repeats for ever or
+    cannot be followed (then no finite list flies the same)."""
+    by_jump_id = _jump_ids(items)
+    left: dict[int, int] = {}
+    out, i = [], 0
+    while i < len(items):
+        item = items[i]
+        if item.get("command") != DO_JUMP:
+            out.append(dict(item))
+            i += 1
+            continue
+        params = item.get("params")
+        if not (isinstance(params, list) and len(params) >= 2 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer()
+                for v in params[:2])):
+            return None
+        goto = _jump_target(items, by_jump_id, int(params[0]))
+        n = left.setdefault(i, int(params[1]))
+        if goto is None or n < 0:
+            return None
+        if n > 0:
+            left[i] = n - 1
+            i = goto
+        else:
+            i += 1
+        if len(out) > MAX_FLOWN:
+            return None
+    return out
 
 
 def _flat_distance(a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -425,6 +470,13 @@ def _mission_items(scenario, nodes: np.ndarray, origin, altitude: float | None,
     items = source.get("items")
     if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
         return None
+    if any(it.get("command") == DO_JUMP for it in items):
+        # The track flies each pass of a loop its own way (the legs into a loop's first
+        # waypoint differ on the first pass and on the repeats), which one copy of the loop's
+        # items cannot say: the loops are written out, every item in its place on each pass.
+        items = _unrolled(items)
+        if items is None:
+            return None
     lat, lon = to_geodetic(nodes, origin)
     # Every item that flies to a position is a fixed point of the track (its via points and
     # T, and, for a re-plan's whole flight, the ones already passed): found on the track in
@@ -487,7 +539,12 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
         items = _mission_items(scenario, nodes, origin, altitude, source) if source else None
     if source and items is None and heights is None:
         meta["mission_note"] = ("the scenario's source mission does not fit this track (its "
-                                "waypoints are not the via points): written without it")
+                                "waypoints are not the via points, or a DO_JUMP repeats for "
+                                "ever): written without it")
+    elif items is not None and source and any(it.get("command") == DO_JUMP
+                                               for it in source.get("items", [])):
+        meta["mission_note"] = ("the source mission's DO_JUMP loops are written out pass by "
+                                "pass, each pass flying its own planned legs")
     home_alt = origin.alt
     if items is None and heights is not None:
         from ..terrain import terrain_of
