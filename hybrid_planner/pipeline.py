@@ -353,6 +353,18 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
         # a new obstacle's centre, where its winding number says nothing.
         if sig not in {s[1] for s in seeds if s[0] == "swarm"}:
             seeds.append(("graph", sig, nodes))
+    if scenario.heading is not None and not scenario.three_d:
+        from .refine.turn_seed import first_turn, turn_seed
+
+        limit = scenario.constraints.max_turn_angle
+        if all(first_turn(nodes, scenario.heading) > limit for _, _, nodes in seeds):
+            # Every start turns too sharply off the heading (T behind it): one that turns
+            # first, within the limit (refine/turn_seed.py).
+            c = scenario.constraints
+            turned = turn_seed(scenario.start, scenario.goal, scenario.heading, limit,
+                               scenario.planner.segments, c.min_segment_length)
+            if turned is not None:
+                seeds.append(("turn", _signature(model, turned), turned))
     if not seeds:  # nothing to refine (no way round the obstacles): the coarse track itself
         seeds.append(("initial", _signature(model, search.nodes), search.nodes))
     return seeds

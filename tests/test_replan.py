@@ -1,6 +1,7 @@
 """Re-planning (SPEC §5): the front door, the semantics of replan, clear answers for hopeless
 pop-ups, the CLI, and the simulated flight of examples/."""
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -200,3 +201,33 @@ def test_solver_cache_keeps_the_most_recent_shapes():
     # dropped).
     assert made == ["a", "b", "c", "b"] and cache.hits == 2 and len(cache) == 2
     assert "a" in cache and "b" in cache and "c" not in cache
+
+
+def test_a_start_whose_goal_lies_behind_its_heading_turns_first(monkeypatch):
+    from hybrid_planner.scenario import parse_scenario
+
+    from hybrid_planner.refine.turn_seed import turn_seed
+
+    # Hand-checked construction: every turn of the seed within the limit (the first from the
+    # heading), segments no shorter than asked, S and T exact.
+    limit = math.radians(60.0)
+    seed = turn_seed((0.0, 0.0), (-4.0, 0.0), (1.0, 0.0), limit, 6, 0.2)
+    d = np.diff(seed, axis=0)
+    headings = np.vstack([[1.0, 0.0], d])
+    turns = [math.atan2(abs(u[0] * v[1] - u[1] * v[0]), u @ v) for u, v in zip(headings, headings[1:])]
+    assert max(turns) <= limit and np.linalg.norm(d, axis=1).min() >= 0.2
+    assert np.array_equal(seed[0], [0, 0]) and np.array_equal(seed[-1], [-4, 0])
+    assert turn_seed((0.0, 0.0), (-4.0, 0.0), (1.0, 0.0), limit, 2, 0.2) is None  # no room
+    # A leg that must reverse (the loop of a mission flown out and back, B to A): every other
+    # start turns too sharply off the heading, and the plan failed (0 of 3 seeds) before.
+    leg = parse_scenario({
+        "name": "reverse", "start": [-1.9405, 1.2693], "goal": [-0.4299, -2.0663],
+        "heading": [-1.5106, 3.3356], "bounds": [[-7.99, -6.91], [10.14, 7.23]], "threats": [],
+        "zones": [{"name": "fence", "center": [2.592, 1.2696], "radius": 1.5}],
+        "constraints": {"min_segment_length": 0.0, "max_turn_angle_deg": 60.0,
+                        "max_track_length": 40.0, "clearance_margin": 0.1},
+        "planner": {"segments": 6}})
+    res = hp.plan(leg, seed=0)
+    assert res.final.audit.passed and any(c.source == "turn" for c in res.candidates)
+    monkeypatch.setattr("hybrid_planner.refine.turn_seed.turn_seed", lambda *a, **k: None)
+    assert not hp.plan(leg, seed=0).final.audit.passed
