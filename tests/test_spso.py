@@ -175,3 +175,36 @@ def test_compare_objective_spso_refuses_another_scenario_and_unknown_algorithms(
                  "spso", "--algorithms", "spso,de", "--out", "/tmp/never-written-spso"]) == 2
     assert "de" in capsys.readouterr().err
     assert not Path("/tmp/never-written-spso").exists()
+
+
+def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate(model):
+    import hybrid_planner as hp
+    from hybrid_planner.frame import Origin
+    from hybrid_planner.spso.cost import terms
+    from hybrid_planner.spso.frame import local_to_pixels, track_cost
+    from hybrid_planner.spso.nlp import (MyCostSettings, judged_scenario, mycost_lower_bound,
+                                         refine_mycost, starts)
+    from hybrid_planner.spso.refine import mycost_profile
+    from hybrid_planner.terrain import terrain_of
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    origin = Origin(*sc.geo.origin)
+    res = hp.plan(sc, seed=1)
+    planned = track_cost(model, mycost_profile(model, sc, terrain_of(sc), res.final.nodes,
+                                               origin)[0].nodes, origin)
+    best = refine_mycost(model, sc, starts(sc, res, 1, spacings=3), MyCostSettings(polish=1))
+    # Judged apart from the search: MyCost from the nodes, the exact audit of the band for
+    # every point of every segment against MyCost's own no-go discs.
+    assert track_cost(model, best.nodes, origin) == pytest.approx(best.cost, rel=1e-12)
+    audit = hp.audit_track(judged_scenario(sc), best.nodes)
+    assert audit.passed and min(a.lowest_agl for a in audit.altitudes) >= 100.0 - 1e-6
+    x, y = local_to_pixels(best.nodes, origin)
+    z = best.nodes[:, 2] - model.ground(x, y)
+    j1, j2, j3, j4 = (float(v[0]) for v in terms(model, x[None, 1:-1], y[None, 1:-1], z[None, 1:-1]))
+    assert j4 == 0.0 and j2 < 30.0
+    # Lower than the planned track's own MyCost, and above the certificate: no path can beat
+    # 5 x the shortest way round the discs, which is itself above 5 x the straight line.
+    bound = mycost_lower_bound(model, sc)
+    straight = 5 * math.hypot(*(model.end[:2] - model.start[:2]))
+    assert straight < bound <= best.cost < planned
+    assert best.cost <= bound * 1.015

@@ -4,8 +4,8 @@ the SPSO benchmark's own cost, MyCost, in one table (SPEC §6).
 The scenario must be the benchmark's: its DEM is the repository's 1045 x 879 px
 ChrismasTerrain.tif (threats, start and end are CreateModel.m's). `spso` is SPSO_MAIN.m;
 `gpso`, `pso` and `ga` are the planner's searches on MyCost with x, y, z genes; `hybrid` is
-`plan` of the scenario (its own J, the band held for every point of every segment) with the
-MyCost-optimal altitudes under the same band. Every `best_cost` is a MyCost.
+`plan` of the scenario followed by the NLP on MyCost itself (spso/nlp.py), the band held for
+every point of every segment. Every `best_cost` is a MyCost.
 """
 
 from __future__ import annotations
@@ -60,14 +60,30 @@ def one_run(scenario, model, algorithm: str, seed: int, particles: int, iteratio
         from ..terrain import terrain_of
         from .refine import mycost_profile
 
+        from .frame import track_cost
+        from .nlp import judged_scenario, refine_mycost, starts
+
         res = hp.plan(scenario, seed=seed)
-        prof, cost = mycost_profile(model, scenario, terrain_of(scenario), res.final.nodes,
-                                    Origin(*scenario.geo.origin))
-        passed = hp.audit_track(scenario, prof.nodes).passed
+        planned = track_cost(model, mycost_profile(model, scenario, terrain_of(scenario),
+                                                   res.final.nodes,
+                                                   Origin(*scenario.geo.origin))[0].nodes,
+                             Origin(*scenario.geo.origin))
+        best = refine_mycost(model, scenario, starts(scenario, res, seed), seed=seed)
+        if best is None:
+            return {"algorithm": algorithm, "seed": seed, "best_cost": float("inf"),
+                    "feasible": False, "convergence_generation": 1, "generations": 0,
+                    "evaluations": res.search.evaluations, "seconds": time.perf_counter() - t0,
+                    "history": [planned], "audit_passed": False}
+        # Judged again here, apart from the search for it: MyCost from the track alone, and
+        # the exact audit against the benchmark's discs.
+        cost = track_cost(model, best.nodes, Origin(*scenario.geo.origin))
+        passed = hp.audit_track(judged_scenario(scenario), best.nodes).passed
         return {"algorithm": algorithm, "seed": seed, "best_cost": cost,
                 "feasible": bool(np.isfinite(cost)) and passed, "convergence_generation": 1,
                 "generations": res.search.generations, "evaluations": res.search.evaluations,
-                "seconds": time.perf_counter() - t0, "history": [cost], "audit_passed": passed}
+                "seconds": time.perf_counter() - t0, "history": [planned, cost],
+                "audit_passed": passed, "start": best.start,
+                "nodes": best.nodes.tolist()}
     else:
         r = search(model, algorithm, seed, particles, iterations)
         cost, history, evaluations, generations = r.cost, r.history, r.evaluations, r.generations
@@ -104,10 +120,20 @@ def document(scenario, records: list[dict]):
                     f"{s['worst']:,.2f}", f"{s['feasible']:.0%}", f"{s['evaluations']:,.0f}",
                     f"{s['seconds']:.2f}"] for a, s in summary.items()]))
     if "hybrid" in summary:
-        doc.add(Para("`hybrid`: the planner's own plan (its J, clearance and the band held for "
-                     "every point of every segment, which SPSO checks at the nodes only), then "
-                     "the MyCost-optimal altitudes under the same exact band; 'finite' counts "
-                     "runs whose track also passes the exact audit."))
+        doc.add(Para("`hybrid`: the planner's own plan, then the NLP on MyCost itself "
+                     "(spso/nlp.py): x, y and z of the free nodes, MyCost's danger band through "
+                     "slack variables, turns and changes of its climb angle held at 45° so that "
+                     "J4 = 0, each step judged by the exact profile that holds the band for "
+                     "every point of every segment (SPSO checks the nodes only); 'finite' "
+                     "counts runs whose track also passes the exact audit against MyCost's own "
+                     "no-go discs."))
+    from .nlp import mycost_lower_bound
+
+    bound = mycost_lower_bound(model_of(scenario), scenario)
+    doc.add(Para(f"**Certificate:** no path has a MyCost below {bound:,.2f} (5 × the shortest "
+                 "way from start to end round the discs where MyCost is infinite). Above it: "
+                 + ", ".join(f"{a} best {s['best'] / bound - 1:.3%}" for a, s in summary.items()
+                             if np.isfinite(s["best"])) + "."))
     doc.add(Heading("Rank-sum tests (Mann-Whitney U, two-sided; significant: p < 0.05)"))
     doc.add(Table(["pair", "p (best MyCost)"],
                   [[f"{t['a']} – {t['b']}", _p(t["best_cost_p"])] for t in tests]))

@@ -3,6 +3,8 @@ the scenario's local frame, through the GeoTIFF's EPSG:28348 (MGA zone 48) trans
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 #: The GeoTIFF's top-left corner (m, EPSG:28348) and pixel size (m).
@@ -10,7 +12,9 @@ EASTING0, NORTHING0, PIXEL = 566710.0, 8842640.0, 5.0
 CRS = 28348
 
 
+@functools.lru_cache(maxsize=1)
 def _transformers():
+    """Both transformers, built once: pyproj's from_crs costs ~60 ms each."""
     from pyproj import Transformer
 
     return (Transformer.from_crs(CRS, 4326, always_xy=True),

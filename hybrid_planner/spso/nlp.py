@@ -1,0 +1,315 @@
+"""The NLP on MyCost itself (SPEC §6, `--objective spso`): the hybrid's last stage.
+
+MyCost splits. For a fixed horizontal track its altitude terms (5 J1 through dz, 10 J3) are
+convex in the node altitudes, and `spso/refine.mycost_profile` minimises them exactly under
+the scenario's band for every point of every segment. What is left is the horizontal track:
+5 sum_i |(dx_i, dy_i, dz_i)| + J2, with J4 = 0 held by constraints (turns at most 45 deg; the
+scenario's climb limits of 22.5 deg each way keep every change of climb angle within 45).
+
+Horizontal NLP (Ipopt, pixels): the free nodes' x, y; per (segment, threat) a separating line
+(normal a, |a| <= 1, and distance delta with a.(P - c) >= delta at both ends, so the segment
+is at least delta from the centre c) and a slack s >= 0, s >= R + 11 - delta: at the optimum
+s is MyCost's danger cost R + 11 - d of that pair (0 beyond the band), and delta >= R + 1 +
+INFLATE_PX keeps it finite. dz_i are the last exact profile's, held fixed for one solve;
+solve and profile alternate until MyCost stops falling.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cost import B1, B2, B3, CLIMB_MAX, DANGER, DRONE_SIZE, TURN_MAX
+
+#: The threats' no-go radius R + 1 px is kept by this much more (px): the scenario's circles
+#: are the same discs carried into the local frame, whose scale differs from the DEM's grid by
+#: a few parts in 10^4 (0.03 px at these radii).
+INFLATE_PX = 0.1
+#: Turns are held this far (deg) inside MyCost's 45 so that the audit's tolerance is not needed.
+TURN_MARGIN_DEG = 1e-4
+
+
+#: The terrain's slope under a node is taken over this many pixels each way.
+SLOPE_REACH_PX = 3.0
+
+
+@dataclass(frozen=True)
+class MyCostSettings:
+    rounds: int = 12
+    """Subproblems at most per start, each judged by the exact profile and MyCost."""
+    trust: float = 16.0
+    """First trust region (px each way): halved when a step does not lower MyCost."""
+    min_trust: float = 0.25
+    """Stop when the trust region is this small (px)."""
+    max_iter: int = 300
+    polish: int = 2
+    """Screened tracks polished by trust-region rounds (the best few by MyCost)."""
+    hops: int = 10
+    """Times the best track's nodes are slid along it and polished again."""
+    jitter: float = 0.3
+    """How far a hop slides them: each segment's share scaled by 1 +- jitter."""
+
+
+#: The screening solve's trust region (px): the whole map.
+WIDE_OPEN_PX = 2000.0
+
+
+def _initial_lines(P: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per (segment, threat) the unit normal from the centre to the segment's closest point
+    and that distance: a feasible separating line when the segment clears the centre."""
+    a0, a1 = P[:-1, None, :], P[1:, None, :]
+    d = a1 - a0
+    t = np.clip(((centres[None] - a0) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0, 1)
+    closest = a0 + t[..., None] * d
+    off = closest - centres[None]
+    dist = np.linalg.norm(off, axis=-1)
+    normal = np.where(dist[..., None] > 1e-9, off / np.maximum(dist, 1e-9)[..., None],
+                      np.array([1.0, 0.0]))
+    return normal, dist
+
+
+def terrain_plane(model, P: np.ndarray, reach: float = SLOPE_REACH_PX) -> tuple[np.ndarray, np.ndarray]:
+    """MyCost's terrain at each node (H at the rounded pixel, as it reads it) and its slope
+    (m/px) there, by central differences of the bilinear surface over +-reach px: the trend
+    a node can follow, not the step between two pixels."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    rows, cols = model.heights.shape
+    surf = RegularGridInterpolator((np.arange(1.0, rows + 1), np.arange(1.0, cols + 1)),
+                                   model.heights, bounds_error=False, fill_value=None)
+    x, y = P[:, 0], P[:, 1]
+    gx = (surf(np.column_stack([y, x + reach])) - surf(np.column_stack([y, x - reach]))) / (2 * reach)
+    gy = (surf(np.column_stack([y + reach, x])) - surf(np.column_stack([y - reach, x]))) / (2 * reach)
+    return model.ground(x, y), np.column_stack([gx, gy])
+
+
+def solve(model, P0: np.ndarray, z0: np.ndarray, trust: float,
+          settings: MyCostSettings = MyCostSettings(), min_segment_px: float = 0.0
+          ) -> tuple[np.ndarray, np.ndarray, str]:
+    """One subproblem: the free nodes' x, y (px) within `trust` px of P0's, and altitudes z
+    (m AMSL), minimising 5 J1 + J2 + 10 J3 with the terrain under each node taken as its
+    plane at P0 (terrain_plane), MyCost's J4 held at 0 (turns and changes of its climb angle
+    at most 45 deg), its band at the nodes and every segment clear of R + 1 px. Smooth, so
+    Ipopt converges; the caller judges the answer by the exact profile and MyCost itself.
+    Returns (P, z, Ipopt's return status)."""
+    import casadi as ca
+
+    n_seg = len(P0) - 1
+    centres = model.threats[:, :2]
+    radii = model.threats[:, 3]
+    T = len(radii)
+    h0, slope = terrain_plane(model, P0[1:-1])
+    opti = ca.Opti()
+    inner = opti.variable(2, n_seg - 1)
+    zi = opti.variable(1, n_seg - 1)
+    P = ca.horzcat(ca.DM(P0[0]), inner, ca.DM(P0[-1]))
+    Z = ca.horzcat(float(z0[0]), zi, float(z0[-1]))
+    U = P[:, 1:] - P[:, :-1]
+    dz = Z[1:] - Z[:-1]
+    lu = ca.sqrt(ca.sum1(U * U))
+    a = opti.variable(2, n_seg * T)
+    delta = opti.variable(1, n_seg * T)
+    s = opti.variable(1, n_seg * T)
+    above = opti.variable(1, n_seg - 1)  # |z - H - mid| at the free nodes, by its slack
+    seg = np.repeat(np.arange(n_seg), T)
+    thr = np.tile(np.arange(T), n_seg)
+    C = ca.DM(centres[thr].T)
+    opti.subject_to(ca.sum1(a * (P[:, list(seg)] - C)) >= delta)
+    opti.subject_to(ca.sum1(a * (P[:, list(seg + 1)] - C)) >= delta)
+    opti.subject_to(ca.sum1(a * a) <= 1)
+    opti.subject_to(delta >= ca.DM(radii[thr] + DRONE_SIZE + INFLATE_PX).T)
+    opti.subject_to(s >= 0)
+    opti.subject_to(s >= ca.DM(radii[thr] + DRONE_SIZE + DANGER).T - delta)
+    ground = ca.DM(h0).T + ca.sum1(ca.DM(slope.T) * (inner - ca.DM(P0[1:-1].T)))
+    mid = (model.zmin + model.zmax) / 2
+    agl = zi - ground
+    opti.subject_to(above >= agl - mid)
+    opti.subject_to(above >= mid - agl)
+    opti.subject_to(opti.bounded(model.zmin, agl, model.zmax))
+    cos_t = math.cos(math.radians(TURN_MAX - TURN_MARGIN_DEG))
+    opti.subject_to(ca.sum1(U[:, :-1] * U[:, 1:]) >= cos_t * lu[:-1] * lu[1:])
+    climb = ca.atan2(dz, lu)  # MyCost's climb angle: metres over pixels, as it mixes them
+    change = math.radians(CLIMB_MAX - TURN_MARGIN_DEG)
+    opti.subject_to(opti.bounded(-change, climb[1:] - climb[:-1], change))
+    if min_segment_px > 0:
+        opti.subject_to(ca.sum1(U * U) >= min_segment_px ** 2)
+    lo = np.maximum(P0[1:-1] - trust, 1.0)
+    hi = np.minimum(P0[1:-1] + trust, [float(model.xmax), float(model.ymax)])
+    opti.subject_to(opti.bounded(ca.DM(lo.T), inner, ca.DM(hi.T)))
+    opti.minimize(B1 * ca.sum2(ca.sqrt(ca.sum1(U * U) + dz * dz)) + B2 * ca.sum2(s)
+                  + B3 * ca.sum2(above))
+    normal, dist = _initial_lines(P0, centres)
+    opti.set_initial(inner, P0[1:-1].T)
+    opti.set_initial(zi, np.asarray(z0[1:-1], float)[None])
+    opti.set_initial(above, np.abs(z0[1:-1] - h0 - mid)[None])
+    opti.set_initial(a, normal.reshape(-1, 2).T)
+    opti.set_initial(delta, dist.reshape(1, -1))
+    opti.set_initial(s, np.maximum(0.0, (radii + DRONE_SIZE + DANGER)[None] - dist).reshape(1, -1))
+    opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"},
+                {"print_level": 0, "max_iter": settings.max_iter, "tol": 1e-8})
+    P_out, z_out = np.array(P0, float), np.array(z0, float)
+    try:
+        opti.solve()
+    except RuntimeError:  # Opti raises where Ipopt stops short: its last iterate is judged
+        pass               # by the caller (exact profile and MyCost), like any other track
+    P_out[1:-1] = np.array(opti.debug.value(inner)).reshape(2, -1).T
+    z_out[1:-1] = np.array(opti.debug.value(zi)).ravel()
+    return P_out, z_out, opti.stats().get("return_status", "failed")
+
+
+@dataclass(frozen=True, eq=False)
+class MyCostResult:
+    nodes: np.ndarray
+    """(n+2, 3) the best track: x, y km, z m AMSL, its altitudes the exact profile's."""
+    cost: float
+    """Its MyCost."""
+    start: str
+    """Which start it came from."""
+    rounds: int
+    status: str
+    """Ipopt's return status of the solve that gave it ('' for a start kept as it was)."""
+
+
+def judged_scenario(scenario):
+    """The scenario a MyCost track is judged against: the benchmark's threat discs (MyCost's
+    R + 1 px, where it is infinite) with no margin, since MyCost prices its 10 px danger band
+    instead of forbidding it; the band for every point of every segment, turns and climbs
+    as they are."""
+    from dataclasses import replace
+
+    return replace(scenario, constraints=replace(scenario.constraints, clearance_margin=0.0))
+
+
+def _respaced(nodes: np.ndarray, rng: np.random.Generator, jitter: float) -> np.ndarray:
+    """The same polyline with its inner nodes slid along it: each segment's share of the
+    length scaled by a factor drawn from 1 +- jitter."""
+    path = np.asarray(nodes, float)[:, :2]
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    w = np.diff(arc) * rng.uniform(1 - jitter, 1 + jitter, len(arc) - 1)
+    t = np.r_[0.0, np.cumsum(w)] / w.sum() * arc[-1]
+    out = np.column_stack([np.interp(t, arc, path[:, 0]), np.interp(t, arc, path[:, 1])])
+    out[0], out[-1] = path[0], path[-1]
+    return out
+
+
+def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSettings(),
+                  seed: int = 0) -> MyCostResult | None:
+    """The lowest-MyCost track that passes the exact audit, from (label, nodes) starts.
+
+    Screening: from each start one solve with the trust region wide open (the terrain's
+    planes then hold only near the start, but the way round the threats and the nodes'
+    places along it are settled), judged by the exact profile and MyCost. Polishing: from the
+    `settings.polish` best screened tracks, trust-region rounds (`solve`, then the exact
+    profile), a step taken only when MyCost itself falls, the region halved when it does
+    not. Hopping: the best track's nodes slid along it (`_respaced`, drawn from `seed`) and
+    polished again, `settings.hops` times, kept when MyCost falls (where a node sits on the way
+    round decides the segments MyCost charges). None when no start gives a passing track."""
+    from ..audit import audit_track
+    from ..frame import Origin
+    from ..terrain import terrain_of
+    from .frame import local_to_pixels, pixels_to_local
+    from .refine import mycost_profile
+
+    origin = Origin(*scenario.geo.origin)
+    terrain = terrain_of(scenario)
+    judge = judged_scenario(scenario)
+    min_px = scenario.constraints.min_segment_length * PX_PER_KM_AT_LEAST
+
+    def profiled(xy):
+        prof, cost = mycost_profile(model, scenario, terrain, xy, origin)
+        ok = np.isfinite(cost) and audit_track(judge, prof.nodes).passed
+        return prof.nodes, (cost if ok else math.inf)
+
+    def step(cur, trust):
+        x, y = local_to_pixels(cur, origin)
+        P, _, status = solve(model, np.column_stack([x, y]), cur[:, 2], trust, settings, min_px)
+        xy = pixels_to_local(P[:, 0], P[:, 1], origin)
+        xy[0], xy[-1] = scenario.start, scenario.goal
+        return (*profiled(xy), status)
+
+    screened = []
+    for label, nodes in starts:
+        cur, cost = profiled(np.asarray(nodes, float)[:, :2])
+        nxt, c, status = step(cur, WIDE_OPEN_PX)
+        screened.append(MyCostResult(nxt, c, label, 1, status) if c < cost
+                        else MyCostResult(cur, cost, label, 0, ""))
+    screened = sorted((r for r in screened if np.isfinite(r.cost)), key=lambda r: r.cost)
+
+    def polished(here: MyCostResult) -> MyCostResult:
+        trust = settings.trust
+        for _ in range(settings.rounds):
+            if trust < settings.min_trust:
+                break
+            nxt, c, status = step(here.nodes, trust)
+            if c < here.cost - 1e-9:  # a step is taken only when MyCost itself falls
+                here = MyCostResult(nxt, c, here.start, here.rounds + 1, status)
+            else:
+                trust /= 2
+        return here
+
+    best = min((polished(r) for r in screened[:settings.polish]), key=lambda r: r.cost,
+               default=None)
+    rng = np.random.default_rng(seed)
+    for hop in range(settings.hops if best is not None else 0):
+        cur, cost = profiled(_respaced(best.nodes, rng, settings.jitter))
+        if not np.isfinite(cost):
+            continue
+        here = polished(MyCostResult(cur, cost, f"{best.start}, hop {hop + 1}", best.rounds, ""))
+        if here.cost < best.cost - 1e-9:
+            best = here
+    return best
+
+
+#: Starts along the shortest path besides the evenly spaced one: MyCost charges its danger
+#: band per segment, so where the nodes fall on the way round the threats decides which local
+#: optimum the NLP reaches (measured: 4,661-4,672 from 12 spacings polished alike).
+SPACINGS = 20
+
+
+def starts(scenario, result, seed: int, spacings: int = SPACINGS) -> list[tuple[str, np.ndarray]]:
+    """(label, track) starts for refine_mycost: the shortest path round MyCost's no-go discs
+    with its nodes evenly spaced and at `spacings` random spacings drawn from `seed`, then the
+    plan's candidates (each homotopy class the plan refined)."""
+    from ..refine.bound import lower_bound
+
+    path = lower_bound(judged_scenario(scenario)).path
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    n = scenario.planner.segments
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(spacings + 1):
+        w = np.ones(n) if k == 0 else rng.uniform(0.6, 1.4, n)
+        t = np.r_[0.0, np.cumsum(w)] / w.sum() * arc[-1]
+        nodes = np.column_stack([np.interp(t, arc, path[:, 0]), np.interp(t, arc, path[:, 1])])
+        nodes[0], nodes[-1] = scenario.start, scenario.goal
+        out.append(("shortest path" + (f", spacing {k}" if k else ""), nodes))
+    out += [(f"candidate {i} ({c.source})", c.stages[list(c.stages)[-1]].nodes)
+            for i, c in enumerate(result.candidates)]
+    return out
+
+
+#: Pixels per local km, at least, anywhere on the benchmark's map (measured over 2,000 random
+#: pairs through frame.py's transforms: 199.931-199.933; the last digits given away).
+PX_PER_KM_AT_LEAST = 199.9
+
+
+def mycost_lower_bound(model, scenario) -> float:
+    """A certificate: no path has a lower MyCost. A finite MyCost keeps every segment R + 1 px
+    from each threat's centre, and its J1 is at least the horizontal length, its J2, J3 and J4
+    at least 0; so MyCost >= 5 L*, L* the shortest way from start to end round those discs
+    anywhere on the map (the scenario's discs are MyCost's, carried into the local frame, and
+    its box is widened to hold the whole map, which can only shorten L*)."""
+    from dataclasses import replace
+
+    from ..frame import Origin
+    from ..refine.bound import lower_bound
+    from .frame import pixels_to_local
+
+    corners = pixels_to_local(np.array([0.5, model.xmax + 0.5] * 2),
+                              np.array([0.5, 0.5, model.ymax + 0.5, model.ymax + 0.5]),
+                              Origin(*scenario.geo.origin))
+    box = (tuple(corners.min(axis=0) - 1e-3), tuple(corners.max(axis=0) + 1e-3))
+    wide = replace(judged_scenario(scenario), bounds=box, terrain=None, altitude=None)
+    return B1 * lower_bound(wide).length * PX_PER_KM_AT_LEAST
