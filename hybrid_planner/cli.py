@@ -75,6 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--out", default="out/plan", help="output folder")
     plan.add_argument("--seed", type=_seed, default=1, help="random seed; the same seed gives "
                       "the same plan")
+    plan.add_argument("--objective", choices=("j", "spso"), default="j",
+                      help="j: the paper's J (default); spso: finish on the SPSO benchmark's "
+                           "MyCost, every stage's cost its MyCost (its scenario only)")
     plan.add_argument("--algorithm", choices=tuple(ALGORITHMS), default=None,
                       help="global search (default: the scenario's, gpso)")
     plan.add_argument("--update", choices=("printed", "standard"), default=None,
@@ -297,12 +300,21 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from .search import settings_for
 
     scenario = load_scenario(args.scenario)
+    model = None
+    if args.objective == "spso":  # another scenario is refused before anything is planned
+        from .spso.compare import model_of
+
+        model = model_of(scenario)
     check_output_dir(args.out)
     overrides = {"update": args.update} if args.update else {}
     settings = PlanSettings(algorithm=args.algorithm,
                             search=settings_for(scenario, **overrides),
                             candidates=args.candidates, graph_seed=not args.no_graph_seed)
     result = plan(scenario, args.seed, settings)
+    if model is not None:
+        from .spso.plan import mycost_plan
+
+        result = mycost_plan(result, model, args.seed)
     write_plan_report(result, args.out)
     final = result.final
     gap = f"{result.gap:.3%}" if result.gap is not None else "n/a"
@@ -310,7 +322,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     length = final.audit.track_length
     flight = (f"{length / (speed * 3.6):.2f} h at {speed:g} m/s" if speed
               else "flight time n/a (no cruise speed)")
-    print(f"{scenario.name}: {length:,.1f} km, {flight}, J = {final.cost:,.1f}  status "
+    label = "MyCost" if result.objective == "spso" else "J"
+    print(f"{scenario.name}: {length:,.1f} km, {flight}, {label} = {final.cost:,.1f}  status "
           f"{final.status.value}  audit {'passed' if final.audit.passed else 'FAILED'}  "
           f"certified gap {gap}  ({result.seconds:.2f} s)")
     print(f"wrote {Path(args.out) / 'report.html'}, report.md, result.json")

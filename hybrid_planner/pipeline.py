@@ -140,6 +140,9 @@ class PlanResult:
     history: np.ndarray | None = None
     """A re-plan: the whole flight so far, from the first plan's S (every re-plan's flown
     part in turn) to the UAV's position."""
+    objective: str = "j"
+    """What every stage's cost is: 'j', the paper's J; 'spso', the SPSO benchmark's MyCost
+    (`plan --objective spso`, spso/plan.py)."""
 
     def __repr__(self) -> str:
         gap = "–" if self.gap is None else f"{self.gap:.3%}"
@@ -525,6 +528,7 @@ def result_json(result: PlanResult) -> dict:
     s = result.search
     return {
         "scenario": result.scenario.name, "seed": result.seed,
+        **({"objective": result.objective} if result.objective != "j" else {}),
         "stages": [st.to_json() for st in result.stages],
         "lower_bound": lb.cost if lb is not None else None,
         "lower_bound_length": lb.track_length if lb is not None else None,

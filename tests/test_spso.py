@@ -208,3 +208,34 @@ def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate(model):
     straight = 5 * math.hypot(*(model.end[:2] - model.start[:2]))
     assert straight < bound <= best.cost < planned
     assert best.cost <= bound * 1.015
+
+
+def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys, model):
+    import json
+
+    import hybrid_planner as hp
+    from hybrid_planner.cli import main
+    from hybrid_planner.frame import Origin
+    from hybrid_planner.spso.frame import track_cost
+
+    assert main(["plan", str(ROOT / "scenarios" / "jacksboro.toml"), "--objective", "spso",
+                 "--out", str(tmp_path / "no")]) == 2
+    assert "1045 x 879" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    assert main(["plan", str(ROOT / "scenarios" / "spso-christmas.toml"), "--objective", "spso",
+                 "--out", str(tmp_path / "p")]) == 0
+    assert "MyCost = " in capsys.readouterr().out
+    data = json.loads((tmp_path / "p" / "result.json").read_text())
+    assert data["objective"] == "spso"
+    assert [s["name"] for s in data["stages"]] == ["coarse", "convex", "refined-j", "refined"]
+    sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    origin = Origin(*sc.geo.origin)
+    for s in data["stages"]:
+        mine = track_cost(model, np.array(s["nodes"]), origin)
+        # Strict JSON: an infinite MyCost (a track through a threat) is written as null.
+        assert (s["cost"] is None and math.isinf(mine)) or s["cost"] == pytest.approx(mine)
+    final = data["stages"][-1]
+    assert final["audit"]["passed"] and final["cost"] < data["stages"][2]["cost"]
+    assert 0 <= data["gap"] and data["lower_bound"] <= final["cost"]
+    # What result.json carries is what `audit` judges: MyCost's no-go discs, no margin.
+    assert main(["audit", str(tmp_path / "p" / "result.json"), "--quiet"]) == 0
+    assert "MyCost" in (tmp_path / "p" / "report.md").read_text()

@@ -79,14 +79,16 @@ def build(result) -> Document:
     fly = flight_time(sc, final.audit.track_length)
     speed = sc.vehicle.cruise_speed
     # Who flies it reads length and time first; J and the bound are the planner's measures.
-    doc.add(Table(["track length", "flight time", "refined J", "lower bound", "certified gap",
+    J = "MyCost" if result.objective == "spso" else "J"
+    doc.add(Table(["track length", "flight time", "refined J" if J == "J" else "final MyCost",
+                   "lower bound", "certified gap",
                    "final status", "best passing stage", "scenario", "seed", "planning time"],
                   [[f"{final.audit.track_length:,.1f} km",
                     f"{fly} at {speed:g} m/s ({speed_source(sc)})" if fly
                     else "– (no cruise speed: [vehicle] cruise_speed, or QGC cruiseSpeed)",
                     _f(final.cost), _f(lb.cost) if lb else "–",
                     f"{gap:.3%}" if gap is not None else "–", final.status.value,
-                    f"{best.name} (J {best.cost:,.1f})" if best else "none",
+                    f"{best.name} ({J} {best.cost:,.1f})" if best else "none",
                     sc.name, str(result.seed), f"{result.seconds:.2f} s"]]))
     for note in result.notes:
         doc.add(Para(note))
@@ -134,12 +136,15 @@ def build(result) -> Document:
                      str(s.evaluations or s.iterations), s.status.value])
         if not a.passed:
             bad.add(i)
-    doc.add(Table(["stage", "J", "length part", "threat part (eq. 4)", "exact exposure",
+    doc.add(Table(["stage", J, "length part", "threat part (eq. 4)" if J == "J" else "threat part (J2)",
+                   "exact exposure",
                    "track length", "min segment", "max turn °", "min clearance", "g(γ)=0",
                    "audit passed", "seconds", "evals / iters", "status"], rows, bad))
     doc.add(Para("Refined from: " + "; ".join(f"{s.name} — {s.message}" for s in result.stages[1:])
                  + ". Seconds of the convex and refined stages add up all candidates."))
-    doc.add(Para("J is the paper's cost (eqs 2–4); the threat part samples each segment at "
+    doc.add(Para(("MyCost is the SPSO benchmark's cost (5 J1 + J2 + 10 J3 + J4); its length "
+                  "part is 5 J1, its threat part J2. " if J != "J" else "")
+                 + "J is the paper's cost (eqs 2–4); the threat part samples each segment at "
                  "three points, the exact exposure integrates K/d⁴ along it. `g(γ)=0` is the "
                  "paper's flight-constraint test; 'audit passed' adds the clearance margin, "
                  "everything checked to 1e-6 from the nodes alone."))
