@@ -348,7 +348,12 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
 
         laid = terrain_seed(work, problem.terrain, problem.pieces, problem.clearance)
         if laid is not None and (settings.graph_seed or not seeds):
-            seeds.append(("terrain", _signature(model, laid), laid))
+            sig = _signature(model, laid)
+            # In its own homotopy class the terrain seed, laid through flyable states, is the
+            # start that passes; the swarm's track of that class ends failing the band after
+            # the 3-D NLP (measured on Jacksboro, 10 of 10 seeds): refine only the seed.
+            seeds = [s for s in seeds if not (s[0] == "swarm" and s[1] == sig)]
+            seeds.append(("terrain", sig, laid))
     if laid is None and (settings.graph_seed or not seeds) and np.isfinite(bound.length):
         nodes = resample(bound.path, scenario.planner.segments)
         sig = _signature(model, nodes)

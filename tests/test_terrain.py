@@ -616,3 +616,23 @@ def test_a_waypoint_lowered_only_where_it_is_shown_fails(hill_result, fmt, ext):
     assert not audit.passed
     bad = [c for c in audit.failures() if c.constraint == "shown_waypoints"]
     assert bad and "-150.000 m" in bad[0].item
+
+
+def test_the_profile_straight_to_clarabel_is_the_cvxpy_profile(monkeypatch):
+    # Two statements of one convex problem (the triplets handed to Clarabel, and cvxpy's):
+    # the same altitudes, on tracks that hold the band and on ones that cannot (then both
+    # give cvxpy's least excess).
+    import hybrid_planner.refine.profile as profile
+    from hybrid_planner.terrain import terrain_of
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    terrain = terrain_of(sc)
+    res = hp.plan(sc, seed=2)
+    tracks = [st.nodes for c in res.candidates for st in c.stages.values()]
+    direct = [profile.lift(sc, terrain, t) for t in tracks]
+    monkeypatch.setattr(profile, "_direct", lambda *a, **k: None)
+    stated = [profile.lift(sc, terrain, t) for t in tracks]
+    assert {p.status for p in direct} >= {hp.Status.OPTIMAL}
+    for a, b in zip(direct, stated):
+        assert a.status == b.status
+        assert np.abs(a.nodes[:, 2] - b.nodes[:, 2]).max() < 1e-4  # m

@@ -70,7 +70,6 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
 
     `objective(cp, z)`, when given, is the convex cvxpy expression minimised instead of J's
     altitude terms (z: the n+1 altitudes, m AMSL), under the same exact band and limits."""
-    import cvxpy as cp
     import scipy.sparse as sp
 
     t0 = time.perf_counter()
@@ -116,44 +115,18 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         point_rows(above, -1.0)   # -(z(t) - H) >= -max
         A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
         b = np.array(lo_rhs)
-        z = cp.Variable(n + 1)
-        dz = (z[1:] - z[:-1]) / 1000.0  # km
-        flight = [z[0] == zs, z[n] == zt, z[1:] - z[:-1] <= rise, z[:-1] - z[1:] <= fall]
-        if c.max_track_length < math.inf:
-            flight.append(cp.sum(cp.norm(cp.vstack([lh, dz]), 2, axis=0))
-                          <= c.max_track_length - 2e-6)
-        # J's altitude terms times 1e6 (metres squared), so that the solver's tolerance is
-        # millimetres, not the 0.3 m it would be on km^2.
-        cost = objective(cp, z) if objective is not None else None
-        objective_ = w_len * cp.sum_squares(z[1:] - z[:-1]) if cost is None else cost
-        if w_agl and cost is None:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
-            objective_ += w_agl * 1000.0 * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means))
-        prob = cp.Problem(cp.Minimize(objective_), [*flight, A @ z >= b])
-        try:
-            prob.solve(solver=cp.CLARABEL)
-            if prob.status == "infeasible":
-                # No profile holds the band over this track: the least total excess instead,
-                # so that the audit says where and by how much.
-                slack = cp.Variable(len(b), nonneg=True)
-                least = cp.Problem(cp.Minimize(cp.sum(slack)), [*flight, A @ z + slack >= b])
-                least.solve(solver=cp.CLARABEL)
-                if least.status in ("optimal", "optimal_inaccurate") and z.value is not None:
-                    worst = int(kinds[int(np.argmax(slack.value))])
-                    z_val = np.array(z.value, float)
-                    z_val[0], z_val[-1] = zs, zt
-                    return Profile(_with_z(xy, z_val), Status.INFEASIBLE,
-                                   f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m "
-                                   f"cannot be held over segment {worst + 1} within the climb "
-                                   "limits (least excess kept)", time.perf_counter() - t0, rounds)
-        except cp.error.SolverError as exc:
-            return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.FAILED,
-                           f"profile: {exc}"[:200], time.perf_counter() - t0, rounds)
-        if prob.status not in ("optimal", "optimal_inaccurate") or z.value is None:
-            return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.INFEASIBLE,
-                           f"profile: no altitudes meet the climb limits and the length "
-                           f"budget over this track ({prob.status})", time.perf_counter() - t0,
-                           rounds)
-        z_val = np.array(z.value, float)
+        direct = None if objective is not None else _direct(
+            A, b, lh, zs, zt, rise, fall, c.max_track_length, w_len, w_agl, means)
+        if direct is not None:
+            z_val = direct
+        else:
+            from .cvxpy_import import load_cvxpy
+
+            outcome = _with_cvxpy(load_cvxpy(), A, b, lh, zs, zt, rise, fall, c, w_len, w_agl, means,
+                                  objective, kinds, xy, terrain, alt, t0, rounds)
+            if isinstance(outcome, Profile):
+                return outcome
+            z_val = outcome
         z_val[0], z_val[-1] = zs, zt
         # The exact check: where a segment still dips out of the band inside a piece, add
         # that point and solve again.
@@ -175,6 +148,119 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     else:
         status, message = Status.FAILED, f"profile: the band still fails after {ROUNDS} rounds"
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
+
+
+def _direct(A, b, lh, zs, zt, rise, fall, max_length, w_len, w_agl, means) -> np.ndarray | None:
+    """J's profile QP straight to Clarabel (the same problem `_with_cvxpy` states, without
+    cvxpy's compile, which a 3-D plan pays some forty times): the altitudes, or None when
+    Clarabel does not report it solved (cvxpy then states it again, and says why, or finds
+    the least excess). Matrices are laid out as triplets: scipy's block stacking of small
+    pieces costs more than the solve."""
+    import clarabel
+    import scipy.sparse as sp
+
+    n = len(lh)
+    m = n + 1
+    soc = max_length < math.inf
+    k = m + (n if soc else 0)  # z (m AMSL), then t_i >= |(lh_i, dz_i)| (km) per segment
+    seg = np.arange(n)
+    # Objective 1/2 x'Px + q'x with P = 2 w_len D'D (upper triangle), D the differences.
+    diag = np.full(m, 4.0 * w_len)
+    diag[[0, -1]] = 2.0 * w_len
+    P = sp.csc_matrix((np.r_[diag, np.full(n, -2.0 * w_len)],
+                       (np.r_[np.arange(m), seg], np.r_[np.arange(m), seg + 1])), shape=(k, k))
+    q = np.zeros(k)
+    if w_agl:
+        q[:m] += 1000.0 * w_agl * (np.r_[lh, 0.0] + np.r_[0.0, lh]) / 2
+    # Clarabel: A x + s = b, s in the cones: the fixed ends (zero cone); climbs, descents,
+    # the band points and the length budget (s >= 0); one second-order cone per segment.
+    band = A.tocoo()
+    rows, cols, vals, rhs = [0, 1], [0, n], [1.0, 1.0], [zs, zt]
+    r = 2
+    rows += [*(r + seg), *(r + seg)]
+    cols += [*(seg + 1), *seg]
+    vals += [1.0] * n + [-1.0] * n
+    r += n
+    rows += [*(r + seg), *(r + seg)]
+    cols += [*seg, *(seg + 1)]
+    vals += [1.0] * n + [-1.0] * n
+    r += n
+    rhs += [*rise, *fall]
+    rows += list(r + band.row)
+    cols += list(band.col)
+    vals += list(-band.data)
+    rhs += list(-b)
+    r += A.shape[0]
+    nonneg = r - 2
+    cones = [clarabel.ZeroConeT(2)]
+    if soc:
+        rows += [r] * n
+        cols += list(m + seg)
+        vals += [1.0] * n
+        rhs.append(max_length - 2e-6)
+        r += 1
+        nonneg += 1
+    cones.append(clarabel.NonnegativeConeT(nonneg))
+    if soc:
+        for i in range(n):  # s = (t_i, lh_i, (z_{i+1} - z_i) / 1000)
+            rows += [r, r + 2, r + 2]
+            cols += [m + i, i, i + 1]
+            vals += [-1.0, 1e-3, -1e-3]
+            rhs += [0.0, lh[i], 0.0]
+            r += 3
+            cones.append(clarabel.SecondOrderConeT(3))
+    M = sp.csc_matrix((vals, (rows, cols)), shape=(r, k))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(P, q, M, np.array(rhs, float), cones, settings).solve()
+    if sol.status != clarabel.SolverStatus.Solved:
+        return None
+    return np.array(sol.x[:m], float)
+
+
+def _with_cvxpy(cp, A, b, lh, zs, zt, rise, fall, c, w_len, w_agl, means, objective, kinds,
+                xy, terrain, alt, t0, rounds):
+    """The profile problem through cvxpy (a given objective, or what Clarabel alone did not
+    solve): its altitudes, or the Profile that says why there are none."""
+    n = len(lh)
+    z = cp.Variable(n + 1)
+    dz = (z[1:] - z[:-1]) / 1000.0  # km
+    flight = [z[0] == zs, z[n] == zt, z[1:] - z[:-1] <= rise, z[:-1] - z[1:] <= fall]
+    if c.max_track_length < math.inf:
+        flight.append(cp.sum(cp.norm(cp.vstack([lh, dz]), 2, axis=0))
+                      <= c.max_track_length - 2e-6)
+    # J's altitude terms in metres squared, so that the solver's tolerance is millimetres,
+    # not the 0.3 m it would be on km^2.
+    cost = objective(cp, z) if objective is not None else None
+    objective_ = w_len * cp.sum_squares(z[1:] - z[:-1]) if cost is None else cost
+    if w_agl and cost is None:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
+        objective_ += w_agl * 1000.0 * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means))
+    prob = cp.Problem(cp.Minimize(objective_), [*flight, A @ z >= b])
+    try:
+        prob.solve(solver=cp.CLARABEL)
+        if prob.status == "infeasible":
+            # No profile holds the band over this track: the least total excess instead,
+            # so that the audit says where and by how much.
+            slack = cp.Variable(len(b), nonneg=True)
+            least = cp.Problem(cp.Minimize(cp.sum(slack)), [*flight, A @ z + slack >= b])
+            least.solve(solver=cp.CLARABEL)
+            if least.status in ("optimal", "optimal_inaccurate") and z.value is not None:
+                worst = int(kinds[int(np.argmax(slack.value))])
+                z_val = np.array(z.value, float)
+                z_val[0], z_val[-1] = zs, zt
+                return Profile(_with_z(xy, z_val), Status.INFEASIBLE,
+                               f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m "
+                               f"cannot be held over segment {worst + 1} within the climb "
+                               "limits (least excess kept)", time.perf_counter() - t0, rounds)
+    except cp.error.SolverError as exc:
+        return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.FAILED,
+                       f"profile: {exc}"[:200], time.perf_counter() - t0, rounds)
+    if prob.status not in ("optimal", "optimal_inaccurate") or z.value is None:
+        return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.INFEASIBLE,
+                       f"profile: no altitudes meet the climb limits and the length "
+                       f"budget over this track ({prob.status})", time.perf_counter() - t0,
+                       rounds)
+    return np.array(z.value, float)
 
 
 def _with_z(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
