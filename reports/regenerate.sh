@@ -13,6 +13,7 @@ hybrid-planner plan scenarios/external/pyvisgraph-readme.toml --out reports/pyvi
 hybrid-planner plan scenarios/jacksboro.toml --out reports/jacksboro
 hybrid-planner export reports/jacksboro/result.json --format qgc --out reports/jacksboro/mission.plan
 hybrid-planner plan scenarios/spso-christmas.toml --out reports/spso-christmas
+hybrid-planner plan scenarios/spso-christmas.toml --objective spso --out reports/spso-christmas-mycost
 hybrid-planner replan reports/paper/result.json --at 5 --add scenarios/popup-fragment.toml --out reports/replan
 python examples/simulated_flight.py --seed 2 --out reports/flight
 hybrid-planner compare --runs 50 --jobs 2 --out reports/compare
