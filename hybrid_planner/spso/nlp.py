@@ -1,17 +1,22 @@
 """The NLP on MyCost itself (SPEC §6, `--objective spso`): the hybrid's last stage.
 
-MyCost splits. For a fixed horizontal track its altitude terms (5 J1 through dz, 10 J3) are
-convex in the node altitudes, and `spso/refine.mycost_profile` minimises them exactly under
-the scenario's band for every point of every segment. What is left is the horizontal track:
-5 sum_i |(dx_i, dy_i, dz_i)| + J2, with J4 = 0 held by constraints (turns at most 45 deg; the
-scenario's climb limits of 22.5 deg each way keep every change of climb angle within 45).
+Variables (pixels and metres, as MyCost counts them): the free nodes' x, y and altitude z;
+per (segment, threat) a separating line (normal a, |a| <= 1, distance delta with
+a.(P - c) >= delta at both ends, so the segment stays delta from the centre c) and a slack
+s >= 0, s >= R + 11 - delta, which at the optimum is MyCost's danger cost of the pair (0 beyond
+its band), with delta >= R + 1 + INFLATE_PX keeping MyCost finite; per free node a slack for
+|z - H - 150| (J3). Turns and changes of MyCost's own climb angle (metres over pixels) are held
+at 45 deg, so J4 = 0 at the solution. The terrain H under each node is its plane at the
+current node (`terrain_plane`), valid inside a trust region of a few pixels: MyCost reads H at
+the rounded pixel, whose gradient is zero, and an exact bilinear surface leaves Ipopt with a
+kink at every pixel line (measured: it stops at its iteration limit).
 
-Horizontal NLP (Ipopt, pixels): the free nodes' x, y; per (segment, threat) a separating line
-(normal a, |a| <= 1, and distance delta with a.(P - c) >= delta at both ends, so the segment
-is at least delta from the centre c) and a slack s >= 0, s >= R + 11 - delta: at the optimum
-s is MyCost's danger cost R + 11 - d of that pair (0 beyond the band), and delta >= R + 1 +
-INFLATE_PX keeps it finite. dz_i are the last exact profile's, held fixed for one solve;
-solve and profile alternate until MyCost stops falling.
+Every solve is judged apart from it: its horizontal track gets the exact profile
+(`spso/refine.mycost_profile`: the altitudes minimising MyCost's altitude terms with the band
+held for every point of every segment) and is scored by MyCost itself (J4 included, whatever
+the profile made of it), against the exact audit; a step is taken only when that MyCost falls,
+and the trust region is halved when it does not. `refine_mycost` screens many starts, polishes
+the best and hops (module functions below); `mycost_lower_bound` is the certificate.
 """
 
 from __future__ import annotations

@@ -2,10 +2,11 @@
 
 With the horizontal track fixed, MyCost's altitude terms are convex in the node altitudes:
 5 sum_i |(dx_i, dy_i, dz_i)| (pixels and metres, as MyCost mixes them) is a sum of norms and
-10 sum |z_i - H(node) - 150| an l1 norm; J2 does not depend on z, and the climb limits of the
-scenario (22.5 deg each way) keep every change of climb angle within MyCost's 45 deg, so its
-J4 climb term is 0. `mycost_profile` minimises that exactly under the scenario's band for
-every point of every segment (refine/profile.py), so the track stays what the audit passes.
+10 sum |z_i - H(node) - 150| an l1 norm; J2 does not depend on z. MyCost's J4 climb term
+(changes over 45 deg of its climb angle, metres over pixels) is not in this convex problem: the
+track's MyCost counts it, whatever it is (0 in every measured run). `mycost_profile` minimises
+the rest exactly under the scenario's band for every point of every segment
+(refine/profile.py), so the track stays what the audit passes.
 """
 
 from __future__ import annotations
