@@ -51,19 +51,38 @@ def legs(scenario: Scenario) -> list[Scenario]:
             for i, (a, b) in enumerate(zip(points, points[1:]))]
 
 
-def share(total: int, weights: list[float], least: int = 2) -> list[int]:
-    """Whole shares of `total`, each at least `least`, in proportion to the weights (largest
-    remainders take the rest)."""
+def share(total: int, weights: list[float], least=2) -> list[int]:
+    """Whole shares of `total`, each at least `least` (a number, or one per share), the rest
+    in proportion to the weights (largest remainders take what is left)."""
     k = len(weights)
-    total = max(total, least * k)
+    floor = np.broadcast_to(np.asarray(least, int), (k,))
+    total = max(total, int(floor.sum()))
     w = np.asarray(weights, float)
     w = np.ones(k) if not np.isfinite(w).all() or w.sum() <= 0 else w
-    spare = total - least * k
+    spare = total - int(floor.sum())
     raw = spare * w / w.sum()
-    out = least + np.floor(raw).astype(int)
+    out = floor + np.floor(raw).astype(int)
     for i in np.argsort(-(raw - np.floor(raw)), kind="stable")[: total - int(out.sum())]:
         out[i] += 1
     return out.tolist()
+
+
+def turning_needs(scenario: Scenario) -> list[int]:
+    """Per leg, the fewest segments it is given: 2, or, when its chord turns more than the
+    limit from the way it is entered (the chord of the leg before it, or the scenario's
+    heading), one per limit's worth of that turn and one more. A leg that must reverse (a loop
+    flown out and back) otherwise gets a length share too short to turn round in."""
+    points = [np.asarray(p, float) for _, p in scenario.fixed_points()]
+    limit = max(scenario.constraints.max_turn_angle, 1e-6)
+    out = []
+    for i in range(len(points) - 1):
+        chord = points[i + 1] - points[i]
+        into = (points[i] - points[i - 1] if i else
+                None if scenario.heading is None else np.asarray(scenario.heading, float))
+        turn = 0.0 if into is None or not np.linalg.norm(into) or not np.linalg.norm(chord) \
+            else math.atan2(abs(into[0] * chord[1] - into[1] * chord[0]), float(into @ chord))
+        out.append(2 if turn <= limit else int(math.ceil(turn / limit)) + 1)
+    return out
 
 
 def _exit_heading(nodes: np.ndarray) -> tuple[float, float] | None:
@@ -89,7 +108,8 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
     if scenario.via_nodes:  # the user's node indices settle each leg's segments
         segments = np.diff([0, *scenario.via_nodes, scenario.planner.segments]).tolist()
     else:
-        segments = share(scenario.planner.segments, shortest if finite else [1.0] * len(parts))
+        segments = share(scenario.planner.segments, shortest if finite else [1.0] * len(parts),
+                         least=turning_needs(scenario))
     c = scenario.constraints
     total = sum(shortest) if finite else math.inf
     warm: list[list[np.ndarray]] = [[] for _ in parts]

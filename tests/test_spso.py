@@ -177,7 +177,7 @@ def test_compare_objective_spso_refuses_another_scenario_and_unknown_algorithms(
     assert not Path("/tmp/never-written-spso").exists()
 
 
-def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate(model):
+def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate():
     import hybrid_planner as hp
     from hybrid_planner.frame import Origin
     from hybrid_planner.spso.cost import terms
@@ -188,6 +188,7 @@ def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate(model):
     from hybrid_planner.terrain import terrain_of
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    model = load_model(sc.terrain.dem)  # the scenario's own DEM (the fixture may stand in)
     origin = Origin(*sc.geo.origin)
     res = hp.plan(sc, seed=1)
     planned = track_cost(model, mycost_profile(model, sc, terrain_of(sc), res.final.nodes,
@@ -210,7 +211,7 @@ def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate(model):
     assert best.cost <= bound * 1.015
 
 
-def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys, model):
+def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys):
     import json
 
     import hybrid_planner as hp
@@ -228,6 +229,7 @@ def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys, mode
     assert data["objective"] == "spso"
     assert [s["name"] for s in data["stages"]] == ["coarse", "convex", "refined-j", "refined"]
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    model = load_model(sc.terrain.dem)
     origin = Origin(*sc.geo.origin)
     for s in data["stages"]:
         mine = track_cost(model, np.array(s["nodes"]), origin)

@@ -716,6 +716,24 @@ def test_via_legs_are_refined_together_to_the_joint_optimum(tmp_path):
     assert res.lower_bound.cost <= res.final.cost
 
 
+def test_a_leg_that_must_turn_round_gets_the_segments_to_turn_in():
+    import dataclasses
+
+    from hybrid_planner.via import share, turning_needs
+
+    # Out to A and back past S: the leg A -> B turns 179.4 deg off the way it is entered, three
+    # 60-degree limits' worth, so it needs 4 segments; the others 2 (hand-computed).
+    sc = dataclasses.replace(hp.load_scenario(), start=(100.0, 100.0), via=((110.0, 100.0),
+                             (100.0, 100.1)), goal=(90.0, 100.1), heading=None)
+    assert turning_needs(sc) == [2, 4, 2]
+    # Shared by length above those floors: 4 spare, 4/3 each, the last one to the first of
+    # the equal remainders.
+    assert share(12, [10.0, 10.0, 10.0], least=[2, 4, 2]) == [4, 5, 3]
+    out = share(12, [10.0, 1.0, 10.0], least=[2, 4, 2])
+    assert sum(out) == 12 and out[1] >= 4 and min(out) >= 2
+    assert share(5, [1.0, 1.0], least=[4, 4]) == [4, 4]  # too few: each gets its floor
+
+
 def test_via_nodes_are_where_the_scenario_puts_them_and_bad_ones_are_refused(tmp_path):
     import tomllib
 
