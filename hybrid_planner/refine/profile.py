@@ -40,6 +40,24 @@ class Profile:
     rounds: int
 
 
+@dataclass(frozen=True, eq=False)
+class _Limits:
+    """What both statements of the profile problem share (altitudes in m, lengths in km)."""
+
+    lh: np.ndarray
+    """(n,) horizontal segment lengths."""
+    zs: float
+    zt: float
+    rise: np.ndarray
+    """(n,) largest climb of each segment (m), tightened by INFLATE_M."""
+    fall: np.ndarray
+    max_length: float
+    w_len: float
+    w_agl: float
+    means: np.ndarray
+    """(n,) mean terrain height under each segment (for w_agl)."""
+
+
 def _hull(t: np.ndarray, h: np.ndarray, upper: bool) -> np.ndarray:
     """Indices of the upper (or lower) convex hull of points sorted by t (monotone chain)."""
     sign = 1.0 if upper else -1.0
@@ -97,6 +115,7 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         below.append(keep(up))
         above.append(keep(dn))
         means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
+    limits = _Limits(lh, zs, zt, rise, fall, c.max_track_length, w_len, w_agl, means)
     status, message, z_val, rounds = Status.FAILED, "", None, 0
     for rounds in range(1, ROUNDS + 1):
         rows, cols, vals, lo_rhs, kinds = [], [], [], [], []
@@ -115,18 +134,16 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         point_rows(above, -1.0)   # -(z(t) - H) >= -max
         A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
         b = np.array(lo_rhs)
-        direct = None if objective is not None else _direct(
-            A, b, lh, zs, zt, rise, fall, c.max_track_length, w_len, w_agl, means)
-        if direct is not None:
-            z_val = direct
-        else:
+        z_val = None if objective is not None else _direct(limits, A, b)
+        if z_val is None:
             from .cvxpy_import import load_cvxpy
 
-            outcome = _with_cvxpy(load_cvxpy(), A, b, lh, zs, zt, rise, fall, c, w_len, w_agl, means,
-                                  objective, kinds, xy, terrain, alt, t0, rounds)
-            if isinstance(outcome, Profile):
-                return outcome
-            z_val = outcome
+            z_val, failed, why = _with_cvxpy(load_cvxpy(), limits, A, b, objective, kinds, alt)
+            if failed is not None:
+                if z_val is None:
+                    z_val = _fallback(xy, terrain, zs, zt, alt)
+                z_val[0], z_val[-1] = zs, zt
+                return Profile(_with_z(xy, z_val), failed, why, time.perf_counter() - t0, rounds)
         z_val[0], z_val[-1] = zs, zt
         # The exact check: where a segment still dips out of the band inside a piece, add
         # that point and solve again.
@@ -150,7 +167,7 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
 
 
-def _direct(A, b, lh, zs, zt, rise, fall, max_length, w_len, w_agl, means) -> np.ndarray | None:
+def _direct(d: _Limits, A, b) -> np.ndarray | None:
     """J's profile QP straight to Clarabel (the same problem `_with_cvxpy` states, without
     cvxpy's compile, which a 3-D plan pays some forty times): the altitudes, or None when
     Clarabel does not report it solved (cvxpy then states it again, and says why, or finds
@@ -159,6 +176,7 @@ def _direct(A, b, lh, zs, zt, rise, fall, max_length, w_len, w_agl, means) -> np
     import clarabel
     import scipy.sparse as sp
 
+    lh, w_len, max_length = d.lh, d.w_len, d.max_length
     n = len(lh)
     m = n + 1
     soc = max_length < math.inf
@@ -170,12 +188,12 @@ def _direct(A, b, lh, zs, zt, rise, fall, max_length, w_len, w_agl, means) -> np
     P = sp.csc_matrix((np.r_[diag, np.full(n, -2.0 * w_len)],
                        (np.r_[np.arange(m), seg], np.r_[np.arange(m), seg + 1])), shape=(k, k))
     q = np.zeros(k)
-    if w_agl:
-        q[:m] += 1000.0 * w_agl * (np.r_[lh, 0.0] + np.r_[0.0, lh]) / 2
+    if d.w_agl:
+        q[:m] += 1000.0 * d.w_agl * (np.r_[lh, 0.0] + np.r_[0.0, lh]) / 2
     # Clarabel: A x + s = b, s in the cones: the fixed ends (zero cone); climbs, descents,
     # the band points and the length budget (s >= 0); one second-order cone per segment.
     band = A.tocoo()
-    rows, cols, vals, rhs = [0, 1], [0, n], [1.0, 1.0], [zs, zt]
+    rows, cols, vals, rhs = [0, 1], [0, n], [1.0, 1.0], [d.zs, d.zt]
     r = 2
     rows += [*(r + seg), *(r + seg)]
     cols += [*(seg + 1), *seg]
@@ -185,7 +203,7 @@ def _direct(A, b, lh, zs, zt, rise, fall, max_length, w_len, w_agl, means) -> np
     cols += [*seg, *(seg + 1)]
     vals += [1.0] * n + [-1.0] * n
     r += n
-    rhs += [*rise, *fall]
+    rhs += [*d.rise, *d.fall]
     rows += list(r + band.row)
     cols += list(band.col)
     vals += list(-band.data)
@@ -218,24 +236,25 @@ def _direct(A, b, lh, zs, zt, rise, fall, max_length, w_len, w_agl, means) -> np
     return np.array(sol.x[:m], float)
 
 
-def _with_cvxpy(cp, A, b, lh, zs, zt, rise, fall, c, w_len, w_agl, means, objective, kinds,
-                xy, terrain, alt, t0, rounds):
+def _with_cvxpy(cp, d: _Limits, A, b, objective, kinds, alt):
     """The profile problem through cvxpy (a given objective, or what Clarabel alone did not
-    solve): its altitudes, or the Profile that says why there are none."""
-    n = len(lh)
+    solve): (altitudes, None, "") when solved; else (the least-excess altitudes or None, the
+    status, the reason)."""
+    n = len(d.lh)
     z = cp.Variable(n + 1)
     dz = (z[1:] - z[:-1]) / 1000.0  # km
-    flight = [z[0] == zs, z[n] == zt, z[1:] - z[:-1] <= rise, z[:-1] - z[1:] <= fall]
-    if c.max_track_length < math.inf:
-        flight.append(cp.sum(cp.norm(cp.vstack([lh, dz]), 2, axis=0))
-                      <= c.max_track_length - 2e-6)
+    flight = [z[0] == d.zs, z[n] == d.zt, z[1:] - z[:-1] <= d.rise, z[:-1] - z[1:] <= d.fall]
+    if d.max_length < math.inf:
+        flight.append(cp.sum(cp.norm(cp.vstack([d.lh, dz]), 2, axis=0)) <= d.max_length - 2e-6)
     # J's altitude terms in metres squared, so that the solver's tolerance is millimetres,
     # not the 0.3 m it would be on km^2.
-    cost = objective(cp, z) if objective is not None else None
-    objective_ = w_len * cp.sum_squares(z[1:] - z[:-1]) if cost is None else cost
-    if w_agl and cost is None:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
-        objective_ += w_agl * 1000.0 * cp.sum(cp.multiply(lh, (z[1:] + z[:-1]) / 2 - means))
-    prob = cp.Problem(cp.Minimize(objective_), [*flight, A @ z >= b])
+    if objective is not None:
+        cost = objective(cp, z)
+    else:
+        cost = d.w_len * cp.sum_squares(z[1:] - z[:-1])
+        if d.w_agl:  # flying low: w_agl sum lh_i (mean z_i - mean H_i) / 1000 (lh for l_i)
+            cost += d.w_agl * 1000.0 * cp.sum(cp.multiply(d.lh, (z[1:] + z[:-1]) / 2 - d.means))
+    prob = cp.Problem(cp.Minimize(cost), [*flight, A @ z >= b])
     try:
         prob.solve(solver=cp.CLARABEL)
         if prob.status == "infeasible":
@@ -246,21 +265,15 @@ def _with_cvxpy(cp, A, b, lh, zs, zt, rise, fall, c, w_len, w_agl, means, object
             least.solve(solver=cp.CLARABEL)
             if least.status in ("optimal", "optimal_inaccurate") and z.value is not None:
                 worst = int(kinds[int(np.argmax(slack.value))])
-                z_val = np.array(z.value, float)
-                z_val[0], z_val[-1] = zs, zt
-                return Profile(_with_z(xy, z_val), Status.INFEASIBLE,
-                               f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m "
-                               f"cannot be held over segment {worst + 1} within the climb "
-                               "limits (least excess kept)", time.perf_counter() - t0, rounds)
+                return (np.array(z.value, float), Status.INFEASIBLE,
+                        f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held "
+                        f"over segment {worst + 1} within the climb limits (least excess kept)")
     except cp.error.SolverError as exc:
-        return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.FAILED,
-                       f"profile: {exc}"[:200], time.perf_counter() - t0, rounds)
+        return None, Status.FAILED, f"profile: {exc}"[:200]
     if prob.status not in ("optimal", "optimal_inaccurate") or z.value is None:
-        return Profile(_with_z(xy, _fallback(xy, terrain, zs, zt, alt)), Status.INFEASIBLE,
-                       f"profile: no altitudes meet the climb limits and the length "
-                       f"budget over this track ({prob.status})", time.perf_counter() - t0,
-                       rounds)
-    return np.array(z.value, float)
+        return None, Status.INFEASIBLE, (f"profile: no altitudes meet the climb limits and the "
+                                         f"length budget over this track ({prob.status})")
+    return np.array(z.value, float), None, ""
 
 
 def _with_z(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
