@@ -221,9 +221,17 @@ def straight_track(s: Scenario, segments: int | None = None) -> np.ndarray:
     return np.array(s.start) + t * (np.array(s.goal) - np.array(s.start))
 
 
-def resample(path: np.ndarray, segments: int) -> np.ndarray:
-    """n+1 points at equal arc length along a polyline."""
-    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+def resample(path: np.ndarray, segments: int, shares=None) -> np.ndarray:
+    """n+1 points along a polyline (its first two columns), its ends kept: at equal arc
+    length, or with segment i taking `shares[i]` of the length relative to the others."""
+    path = np.asarray(path, float)
+    step = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
-    t = np.linspace(0.0, s[-1], segments + 1)
-    return np.column_stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])])
+    if shares is None:
+        t = np.linspace(0.0, s[-1], segments + 1)
+    else:
+        w = np.asarray(shares, float)
+        t = np.concatenate([[0.0], np.cumsum(w)]) / w.sum() * s[-1]
+    out = np.column_stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])])
+    out[0], out[-1] = path[0, :2], path[-1, :2]
+    return out

@@ -734,6 +734,17 @@ def test_a_leg_that_must_turn_round_gets_the_segments_to_turn_in():
     assert share(5, [1.0, 1.0], least=[4, 4]) == [4, 4]  # too few: each gets its floor
 
 
+def test_resample_by_shares_is_hand_checked():
+    from hybrid_planner.track import resample
+
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 6.0]])  # 10 km round a corner
+    assert np.allclose(resample(path, 2), [[0, 0], [4, 1], [4, 6]])
+    assert np.allclose(resample(path, 2, [1.0, 4.0]), [[0, 0], [2, 0], [4, 6]])
+    # A 3-D path is measured along the ground (its altitudes in m do not lengthen it).
+    high = np.column_stack([path, [0.0, 5000.0, 0.0]])
+    assert np.allclose(resample(high, 2), resample(path, 2))
+
+
 def test_via_nodes_are_where_the_scenario_puts_them_and_bad_ones_are_refused(tmp_path):
     import tomllib
 

@@ -190,13 +190,11 @@ def judged_scenario(scenario):
 def _respaced(nodes: np.ndarray, rng: np.random.Generator, jitter: float) -> np.ndarray:
     """The same polyline with its inner nodes slid along it: each segment's share of the
     length scaled by a factor drawn from 1 +- jitter."""
-    path = np.asarray(nodes, float)[:, :2]
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
-    w = np.diff(arc) * rng.uniform(1 - jitter, 1 + jitter, len(arc) - 1)
-    t = np.r_[0.0, np.cumsum(w)] / w.sum() * arc[-1]
-    out = np.column_stack([np.interp(t, arc, path[:, 0]), np.interp(t, arc, path[:, 1])])
-    out[0], out[-1] = path[0], path[-1]
-    return out
+    from ..track import resample
+
+    lengths = np.linalg.norm(np.diff(np.asarray(nodes, float)[:, :2], axis=0), axis=1)
+    return resample(nodes, len(lengths), lengths * rng.uniform(1 - jitter, 1 + jitter,
+                                                               len(lengths)))
 
 
 def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSettings(),
@@ -278,16 +276,14 @@ def starts(scenario, result, seed: int, spacings: int = SPACINGS) -> list[tuple[
     with its nodes evenly spaced and at `spacings` random spacings drawn from `seed`, then the
     plan's candidates (each homotopy class the plan refined)."""
     from ..refine.bound import lower_bound
+    from ..track import resample
 
     path = lower_bound(judged_scenario(scenario)).path
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
     n = scenario.planner.segments
     rng = np.random.default_rng(seed)
     out = []
     for k in range(spacings + 1):
-        w = np.ones(n) if k == 0 else rng.uniform(0.6, 1.4, n)
-        t = np.r_[0.0, np.cumsum(w)] / w.sum() * arc[-1]
-        nodes = np.column_stack([np.interp(t, arc, path[:, 0]), np.interp(t, arc, path[:, 1])])
+        nodes = resample(path, n, None if k == 0 else rng.uniform(0.6, 1.4, n))
         nodes[0], nodes[-1] = scenario.start, scenario.goal
         out.append(("shortest path" + (f", spacing {k}" if k else ""), nodes))
     out += [(f"candidate {i} ({c.source})", c.stages[list(c.stages)[-1]].nodes)
