@@ -312,27 +312,14 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                                    "the mission)")
             break
         elif cmd == DO_JUMP:
-            target, repeat = params[0], params[1]
-            if not (isinstance(target, (int, float)) and isinstance(repeat, (int, float))
-                    and float(target).is_integer() and float(repeat).is_integer()):
-                raise InputError(source, f"{where}.params", "DO_JUMP needs a whole item number "
-                                 "and a whole repeat count")
-            goto = _jump_target(items, by_jump_id, int(target))
-            if goto is None:
-                raise InputError(source, f"{where}.params[0]", f"DO_JUMP to item {int(target)}, "
-                                 "which the mission does not have")
-            left = jumps_left.setdefault(i, int(repeat))
-            if left == int(repeat) and left != 0:
-                out.took.append(f"DO_JUMP at {where}: back to item {int(target)}, "
-                                f"{'for ever' if left < 0 else f'{left} more times'}")
-            if left < 0 and out.endless is None:  # repeat forever: fly the loop once, mark it
+            nxt, repeat, first = _jump(i, params, items, by_jump_id, jumps_left, source, where)
+            if first and repeat != 0:
+                out.took.append(f"DO_JUMP at {where}: back to item {int(params[0])}, "
+                                f"{'for ever' if repeat < 0 else f'{repeat} more times'}")
+            if first and repeat < 0 and out.endless is None:  # flown once, the mission marked
                 out.endless = label
-                jumps_left[i] = 0
-                i = goto
-                continue
-            if left > 0:
-                jumps_left[i] = left - 1
-                i = goto
+            if nxt != i + 1:
+                i = nxt
                 continue
         elif cmd == DO_SET_HOME:
             if params[0] == 1:  # "use current position"
@@ -376,10 +363,32 @@ def _jump_target(items: list, by_jump_id: dict[int, int], target: int) -> int | 
     return goto
 
 
+def _jump(i: int, params: list, items: list, by_jump_id: dict[int, int], left: dict[int, int],
+          source: str, where: str) -> tuple[int, int, bool]:
+    """Follow the DO_JUMP at items[i], its repeats counted in `left`: (the index flown next,
+    its repeat count, whether this is its first time). A jump for ever (repeat < 0) is
+    followed once, then passed; a malformed one is refused by name."""
+    target, repeat = params[0], params[1]
+    if not (number(target) and number(repeat) and float(target).is_integer()
+            and float(repeat).is_integer()):
+        raise InputError(source, f"{where}.params", "DO_JUMP needs a whole item number and a "
+                         "whole repeat count")
+    goto = _jump_target(items, by_jump_id, int(target))
+    if goto is None:
+        raise InputError(source, f"{where}.params[0]", f"DO_JUMP to item {int(target)}, which "
+                         "the mission does not have")
+    first = i not in left
+    n = left.setdefault(i, int(repeat))
+    if n == 0:
+        return i + 1, int(repeat), first
+    left[i] = 0 if n < 0 else n - 1
+    return goto, int(repeat), first
+
+
 def _unrolled(items: list) -> list[dict] | None:
-    """The items in the order they are flown, every DO_JUMP repeat written out and the DO_JUMP
-    items themselves left out (as `_flown` follows them); None when a jump repeats for ever or
-    cannot be followed (then no finite list flies the same)."""
+    """The items in the order they are flown (`_jump`, as `_flown` follows them), every
+    DO_JUMP repeat written out and the DO_JUMP items themselves left out; None when a jump
+    repeats for ever or cannot be followed (then no finite list flies the same)."""
     by_jump_id = _jump_ids(items)
     left: dict[int, int] = {}
     out, i = [], 0
@@ -388,21 +397,16 @@ def _unrolled(items: list) -> list[dict] | None:
         if item.get("command") != DO_JUMP:
             out.append(dict(item))
             i += 1
-            continue
-        params = item.get("params")
-        if not (isinstance(params, list) and len(params) >= 2 and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer()
-                for v in params[:2])):
-            return None
-        goto = _jump_target(items, by_jump_id, int(params[0]))
-        n = left.setdefault(i, int(params[1]))
-        if goto is None or n < 0:
-            return None
-        if n > 0:
-            left[i] = n - 1
-            i = goto
         else:
-            i += 1
+            params = item.get("params")
+            if not isinstance(params, list) or len(params) < 2:
+                return None
+            try:
+                i, repeat, _ = _jump(i, params, items, by_jump_id, left, "", "")
+            except InputError:
+                return None
+            if repeat < 0:
+                return None
         if len(out) > MAX_FLOWN:
             return None
     return out
