@@ -900,6 +900,15 @@ def test_a_do_jump_loop_mission_is_exported_pass_by_pass(tmp_path, capsys):
     assert code == 0 and "audit PASSED" in text
 
 
+def test_a_do_jump_with_a_boolean_target_is_refused_by_name(tmp_path, capsys):
+    plan = _loop_plan()
+    plan["mission"]["items"][5]["params"][0] = True  # JSON true is not item 1
+    (tmp_path / "bad.plan").write_text(json.dumps(plan))
+    assert main(["import", str(tmp_path / "bad.plan"), "--out", str(tmp_path / "m.toml")]) == 2
+    assert "mission.items[5].params" in capsys.readouterr().err
+    assert not (tmp_path / "m.toml").exists()
+
+
 def test_no_via_takes_only_the_last_waypoint(tmp_path, capsys):
     src = tmp_path / "m.plan"
     src.write_text(json.dumps(_mission_plan()))
