@@ -22,7 +22,7 @@ def mycost_plan(result, model, seed: int):
     from ..frame import Origin
     from ..refine.bound import LowerBound, lower_bound
     from ..status import Status
-    from .cost import B1, B2, terms
+    from .cost import B1, B2, B3, B4, terms
     from .frame import local_to_pixels
     from .nlp import judged_scenario, mycost_lower_bound, refine_mycost, starts
 
@@ -37,7 +37,7 @@ def mycost_plan(result, model, seed: int):
         z = np.asarray(nodes, float)[:, 2] - model.ground(x, y)
         j1, j2, j3, j4 = (float(v[0]) for v in
                           terms(model, x[None, 1:-1], y[None, 1:-1], z[None, 1:-1]))
-        cost = B1 * j1 + B2 * j2 + 10.0 * j3 + j4
+        cost = B1 * j1 + B2 * j2 + B3 * j3 + B4 * j4  # MyCost, from the same terms
         return dataclasses.replace(stage, cost=cost, length_cost=B1 * j1, threat_cost=B2 * j2,
                                    audit=audit_track(judged, nodes), **changes)
 
