@@ -90,16 +90,18 @@ class Problem:
         # The compiled kernel decodes lateral offsets itself (zones need the decoded nodes).
         self._frame = (self.encoding.frame if isinstance(self.encoding, LateralEncoding)
                        and not len(self.model.zones) else None)
-        self._altitude = scenario.three_d
+        self._altitude = None  # 3-D: altitude.search_terms, looked up once, not per call
+        if scenario.three_d:
+            from ..altitude import search_terms
+
+            self._altitude = search_terms
 
     def fitness(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
         self.evaluations += x.shape[0]
-        if self._altitude:  # 3-D: the horizontal F plus the altitude terms and violations
-            from ..altitude import search_terms
-
+        if self._altitude is not None:  # 3-D: the horizontal F, the altitude terms and V
             nodes = self.encoding.decode(x)
-            cost, violation = search_terms(self.scenario, self.encoding.terrain, nodes)
+            cost, violation = self._altitude(self.scenario, self.encoding.terrain, nodes)
             flat = self.model.fitness_xy(np.ascontiguousarray(nodes[..., 0]),
                                          np.ascontiguousarray(nodes[..., 1]))
             return flat + cost + self.model.penalty * violation
