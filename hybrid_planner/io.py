@@ -64,11 +64,23 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def _refuse_controls(path: str | Path, option: str) -> None:
+    """An output path with a control or bidirectional character is refused, as names are: a
+    folder called 'bad\x01name' is made without a word, and then listed as 'badname'."""
+    from .errors import InputError
+    from .scenario import control_character
+
+    bad = control_character(str(path))
+    if bad is not None:
+        raise InputError(option, repr(str(path)), f"contains the control character {bad!r}")
+
+
 def check_output_dir(path: str | Path, option: str = "--out") -> None:
     """Refuse, before any work, an output folder that could not be written: an existing file,
     a path under a file, a place without write permission. Nothing is created."""
     from .errors import InputError
 
+    _refuse_controls(path, option)
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise InputError(option, str(path), "is an existing file, not a folder")
@@ -85,6 +97,7 @@ def check_output_file(path: str | Path, option: str = "--out") -> None:
     an existing directory is refused too: a file name is needed."""
     from .errors import InputError
 
+    _refuse_controls(path, option)
     target = Path(path)
     if target.is_dir():
         raise InputError(option, str(path), "is an existing folder; give a file name")

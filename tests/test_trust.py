@@ -909,6 +909,14 @@ def test_a_do_jump_with_a_boolean_target_is_refused_by_name(tmp_path, capsys):
     assert not (tmp_path / "m.toml").exists()
 
 
+@pytest.mark.parametrize("name", ["bad\x01name", "x\u202eyz", "tab\there"])
+def test_an_output_path_with_a_control_character_is_refused(tmp_path, capsys, name):
+    out = tmp_path / name
+    assert main(["plan", "--out", str(out)]) == 2
+    assert "control character" in capsys.readouterr().err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
 def test_no_via_takes_only_the_last_waypoint(tmp_path, capsys):
     src = tmp_path / "m.plan"
     src.write_text(json.dumps(_mission_plan()))
