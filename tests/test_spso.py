@@ -241,3 +241,30 @@ def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys):
     # What result.json carries is what `audit` judges: MyCost's no-go discs, no margin.
     assert main(["audit", str(tmp_path / "p" / "result.json"), "--quiet"]) == 0
     assert "MyCost" in (tmp_path / "p" / "report.md").read_text()
+
+
+def test_the_mycost_profile_straight_to_clarabel_is_its_cvxpy_statement(monkeypatch):
+    # MyCost's altitude terms handed to Clarabel as triplets (LegsAndTarget) against the same
+    # objective stated through cvxpy: the same altitudes and MyCost on planned tracks and on
+    # the shortest path's starts (several of which cross MyCost's no-go discs: cost inf).
+    import hybrid_planner as hp
+    import hybrid_planner.refine.profile as profile
+    from hybrid_planner.frame import Origin
+    from hybrid_planner.spso.nlp import starts
+    from hybrid_planner.spso.refine import mycost_profile
+    from hybrid_planner.terrain import terrain_of
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    model = load_model(sc.terrain.dem)
+    origin, terrain = Origin(*sc.geo.origin), terrain_of(sc)
+    res = hp.plan(sc, seed=3)
+    tracks = ([t[:, :2] for _, t in starts(sc, res, 3, spacings=4)]
+              + [st.nodes for c in res.candidates for st in c.stages.values()])
+    direct = [mycost_profile(model, sc, terrain, t, origin) for t in tracks]
+    monkeypatch.setattr(profile, "_direct", lambda *a, **k: None)
+    stated = [mycost_profile(model, sc, terrain, t, origin) for t in tracks]
+    assert any(math.isfinite(c) for _, c in direct)
+    for (a, ca), (b, cb) in zip(direct, stated):
+        assert a.status == b.status
+        assert np.abs(a.nodes[:, 2] - b.nodes[:, 2]).max() < 1e-4  # m
+        assert ca == pytest.approx(cb, rel=1e-9) or (math.isinf(ca) and math.isinf(cb))

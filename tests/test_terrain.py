@@ -636,3 +636,36 @@ def test_the_profile_straight_to_clarabel_is_the_cvxpy_profile(monkeypatch):
     for a, b in zip(direct, stated):
         assert a.status == b.status
         assert np.abs(a.nodes[:, 2] - b.nodes[:, 2]).max() < 1e-4  # m
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10**6), st.integers(3, 400), st.booleans(), st.booleans())
+def test_the_profiles_hull_is_qhulls(seed, count, upper, lattice):
+    # The profile keeps the band at the hull of each segment's terrain points; the hull's
+    # vertices (pre-filtered, then the monotone chain) against scipy's qhull. `lattice` puts
+    # the points on a coarse grid, so that many are collinear and share heights.
+    from scipy.spatial import ConvexHull
+
+    from hybrid_planner.refine.profile import _hull
+
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0, 1, count))
+    t[0], t[-1] = 0.0, 1.0
+    t = np.unique(np.round(t * 40) / 40) if lattice else np.unique(t)
+    h = np.round(rng.uniform(0, 8, len(t))) if lattice else rng.normal(0, 50, len(t))
+    got = _hull(t, h, upper)
+    sign = 1.0 if upper else -1.0
+    assert got[0] == 0 and got[-1] == len(t) - 1 and np.all(np.diff(got) > 0)
+    # Every point lies on or under (over, for the lower hull) the hull's polyline ...
+    line = np.interp(t, t[got], h[got])
+    assert np.all(sign * (h - line) <= 1e-9)
+    # ... and its inner vertices are qhull's vertices strictly inside the t range.
+    if len(t) >= 3 and np.ptp(h) > 0:
+        pts = np.column_stack([t, h])
+        try:
+            qh = set(ConvexHull(pts).vertices.tolist())
+        except Exception:  # all points collinear: no 2-D hull, so no inner vertex
+            qh = set()
+        inner = [k for k in qh if 0 < k < len(t) - 1
+                 and sign * (h[k] - np.interp(t[k], t[got], h[got])) >= -1e-9]
+        assert set(got[1:-1].tolist()) == set(inner)

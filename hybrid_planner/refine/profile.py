@@ -58,20 +58,57 @@ class _Limits:
     """(n,) mean terrain height under each segment (for w_agl)."""
 
 
+@dataclass(frozen=True, eq=False)
+class LegsAndTarget:
+    """An objective for `lift` in place of J's altitude terms, stated to Clarabel directly:
+    w_legs sum_i |(flat_i, e_{i+1} - e_i)| + w_target sum_{inner j} |z_j - target_j|, with e the
+    altitudes but its first and last entries replaced by `ends` (SPSO's MyCost counts its legs
+    in pixels beside metres, and its own ends). `cvxpy(cp, z)` states the same expression for
+    cvxpy (tests hold the two statements to each other)."""
+
+    flat: np.ndarray
+    """(n,) each leg's horizontal part, in the objective's own unit."""
+    ends: tuple[float, float]
+    target: np.ndarray
+    """(n - 1,) the inner nodes' target altitudes (m)."""
+    w_legs: float
+    w_target: float
+
+    def cvxpy(self, cp, z):
+        e = cp.hstack([self.ends[0], z[1:-1], self.ends[1]])
+        legs = cp.norm(cp.vstack([self.flat, e[1:] - e[:-1]]), 2, axis=0)
+        return (self.w_legs * cp.sum(legs)
+                + self.w_target * cp.sum(cp.abs(z[1:-1] - self.target)))
+
+
 def _hull(t: np.ndarray, h: np.ndarray, upper: bool) -> np.ndarray:
     """Indices of the upper (or lower) convex hull of points sorted by t (monotone chain)."""
     sign = 1.0 if upper else -1.0
+    # A point on or under the chord of its two neighbours is no vertex of the hull: a few
+    # vectorised passes drop most of a segment's hundreds of points before the chain.
+    idx = np.arange(len(t))
+    for _ in range(4):
+        if len(idx) < 3:
+            break
+        a, b, c = idx[:-2], idx[1:-1], idx[2:]
+        cross = (t[b] - t[a]) * (h[c] - h[a]) - (h[b] - h[a]) * (t[c] - t[a])
+        vertex = sign * cross < 0
+        if vertex.all():
+            break
+        idx = np.concatenate([idx[:1], b[vertex], idx[-1:]])
+    # Python floats: indexing numpy arrays element by element costs ten times as much.
+    ts, hs = t[idx].tolist(), h[idx].tolist()
     keep: list[int] = []
-    for k in range(len(t)):
+    for k, (tk, hk) in enumerate(zip(ts, hs)):
         while len(keep) >= 2:
             a, b = keep[-2], keep[-1]
-            cross = (t[b] - t[a]) * (h[k] - h[a]) - (h[b] - h[a]) * (t[k] - t[a])
+            cross = (ts[b] - ts[a]) * (hk - hs[a]) - (hs[b] - hs[a]) * (tk - ts[a])
             if sign * cross >= 0:  # b lies on or under the chord a-k: not on the hull
                 keep.pop()
             else:
                 break
         keep.append(k)
-    return np.array(keep, dtype=np.int64)
+    return idx[keep]
 
 
 def _segment_points(terrain, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,8 +123,9 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
          objective=None) -> Profile:
     """The best altitudes for the horizontal track `nodes` (n+1, 2 or 3) over `terrain`.
 
-    `objective(cp, z)`, when given, is the convex cvxpy expression minimised instead of J's
-    altitude terms (z: the n+1 altitudes, m AMSL), under the same exact band and limits."""
+    `objective`, when given, is minimised instead of J's altitude terms under the same exact
+    band and limits: a `LegsAndTarget` (stated to Clarabel directly), or any `objective(cp, z)`
+    returning a convex cvxpy expression of the n+1 altitudes z (m AMSL)."""
     import scipy.sparse as sp
 
     t0 = time.perf_counter()
@@ -134,16 +172,19 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         point_rows(above, -1.0)   # -(z(t) - H) >= -max
         A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
         b = np.array(lo_rhs)
-        z_val = None if objective is not None else _direct(limits, A, b)
-        if z_val is None:
+        direct = objective is None or isinstance(objective, LegsAndTarget)
+        solved = _direct(limits, A, b, kinds, alt, objective) if direct else None
+        if solved is None:
             from .cvxpy_import import load_cvxpy
 
-            z_val, failed, why = _with_cvxpy(load_cvxpy(), limits, A, b, objective, kinds, alt)
-            if failed is not None:
-                if z_val is None:
-                    z_val = _fallback(xy, terrain, zs, zt, alt)
-                z_val[0], z_val[-1] = zs, zt
-                return Profile(_with_z(xy, z_val), failed, why, time.perf_counter() - t0, rounds)
+            stated = objective.cvxpy if isinstance(objective, LegsAndTarget) else objective
+            solved = _with_cvxpy(load_cvxpy(), limits, A, b, stated, kinds, alt)
+        z_val, failed, why = solved
+        if failed is not None:
+            if z_val is None:
+                z_val = _fallback(xy, terrain, zs, zt, alt)
+            z_val[0], z_val[-1] = zs, zt
+            return Profile(_with_z(xy, z_val), failed, why, time.perf_counter() - t0, rounds)
         z_val[0], z_val[-1] = zs, zt
         # The exact check: where a segment still dips out of the band inside a piece, add
         # that point and solve again.
@@ -167,31 +208,71 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
 
 
-def _direct(d: _Limits, A, b) -> np.ndarray | None:
+def _direct(d: _Limits, A, b, kinds, alt, objective=None):
     """J's profile QP straight to Clarabel (the same problem `_with_cvxpy` states, without
-    cvxpy's compile, which a 3-D plan pays some forty times): the altitudes, or None when
-    Clarabel does not report it solved (cvxpy then states it again, and says why, or finds
-    the least excess). Matrices are laid out as triplets: scipy's block stacking of small
-    pieces costs more than the solve."""
+    cvxpy's compile, which a 3-D plan pays some forty times), and when Clarabel finds it
+    infeasible, the least total band excess under the same hard climbs and length budget:
+    `_with_cvxpy`'s (altitudes, failed, why), or None when Clarabel reports neither (cvxpy
+    then states it again and says why)."""
+    import clarabel
+
+    z = _clarabel(d, A, b, least=False, objective=objective)
+    if isinstance(z, np.ndarray):
+        return z, None, ""
+    if z != clarabel.SolverStatus.PrimalInfeasible:
+        return None
+    # No profile holds the band over this track: the least total excess instead, so that the
+    # audit says where and by how much.
+    least = _clarabel(d, A, b, least=True)
+    if not isinstance(least, tuple):
+        return None
+    z, slack = least
+    worst = int(kinds[int(np.argmax(slack))])
+    return (z, Status.INFEASIBLE,
+            f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held "
+            f"over segment {worst + 1} within the climb limits (least excess kept)")
+
+
+def _clarabel(d: _Limits, A, b, least: bool, objective: LegsAndTarget | None = None):
+    """One Clarabel solve of the profile problem: J's altitude terms (or `objective`) under
+    the band rows A z >= b (least=False: the altitudes, or Clarabel's status when not
+    solved), or the least sum of band slacks A z + s >= b (least=True: (altitudes, slacks), or
+    the status). Matrices are laid out as triplets: scipy's block stacking of small pieces
+    costs more than the solve."""
     import clarabel
     import scipy.sparse as sp
 
     lh, w_len, max_length = d.lh, d.w_len, d.max_length
     n = len(lh)
     m = n + 1
+    nb = A.shape[0]
     soc = max_length < math.inf
-    k = m + (n if soc else 0)  # z (m AMSL), then t_i >= |(lh_i, dz_i)| (km) per segment
+    legs = objective if not least else None
+    # Columns: z (m AMSL); t_i >= |(lh_i, dz_i)| (km) per segment for the length budget; then
+    # the band slacks (least), or the objective's leg epigraphs (n) and |z_j - target_j| (n - 1).
+    k0 = m + (n if soc else 0)
+    k = k0 + (nb if least else 0) + (2 * n - 1 if legs is not None else 0)
     seg = np.arange(n)
-    # Objective 1/2 x'Px + q'x with P = 2 w_len D'D (upper triangle), D the differences.
-    diag = np.full(m, 4.0 * w_len)
-    diag[[0, -1]] = 2.0 * w_len
-    P = sp.csc_matrix((np.r_[diag, np.full(n, -2.0 * w_len)],
-                       (np.r_[np.arange(m), seg], np.r_[np.arange(m), seg + 1])), shape=(k, k))
     q = np.zeros(k)
-    if d.w_agl:
-        q[:m] += 1000.0 * d.w_agl * (np.r_[lh, 0.0] + np.r_[0.0, lh]) / 2
-    # Clarabel: A x + s = b, s in the cones: the fixed ends (zero cone); climbs, descents,
-    # the band points and the length budget (s >= 0); one second-order cone per segment.
+    if least:
+        P = sp.csc_matrix((k, k))
+        q[k0:] = 1.0
+    elif legs is not None:
+        P = sp.csc_matrix((k, k))
+        q[k0:k0 + n] = legs.w_legs
+        q[k0 + n:] = legs.w_target
+    else:
+        # Objective 1/2 x'Px + q'x with P = 2 w_len D'D (upper triangle), D the differences.
+        diag = np.full(m, 4.0 * w_len)
+        diag[[0, -1]] = 2.0 * w_len
+        P = sp.csc_matrix((np.r_[diag, np.full(n, -2.0 * w_len)],
+                           (np.r_[np.arange(m), seg], np.r_[np.arange(m), seg + 1])),
+                          shape=(k, k))
+        if d.w_agl:
+            q[:m] += 1000.0 * d.w_agl * (np.r_[lh, 0.0] + np.r_[0.0, lh]) / 2
+    # Clarabel: A x + s = b, s in the cones: the fixed ends (zero cone); climbs, descents, the
+    # band points (with their slacks), the slacks' signs, the objective's |.| rows and the
+    # length budget (s >= 0); then the second-order cones.
     band = A.tocoo()
     rows, cols, vals, rhs = [0, 1], [0, n], [1.0, 1.0], [d.zs, d.zt]
     r = 2
@@ -208,7 +289,22 @@ def _direct(d: _Limits, A, b) -> np.ndarray | None:
     cols += list(band.col)
     vals += list(-band.data)
     rhs += list(-b)
-    r += A.shape[0]
+    r += nb
+    if least:
+        rows += list(r - nb + np.arange(nb)) + list(r + np.arange(nb))
+        cols += list(k0 + np.arange(nb)) * 2
+        vals += [-1.0] * (2 * nb)
+        rhs += [0.0] * nb
+        r += nb
+    if legs is not None:  # u_j >= z_j - target_j and u_j >= target_j - z_j, inner nodes j
+        inner = np.arange(1, n)
+        u = k0 + n + inner - 1
+        rows += [*(r + inner - 1), *(r + inner - 1), *(r + n - 1 + inner - 1),
+                 *(r + n - 1 + inner - 1)]
+        cols += [*inner, *u, *inner, *u]
+        vals += [1.0] * (n - 1) + [-1.0] * (n - 1) + [-1.0] * (n - 1) + [-1.0] * (n - 1)
+        rhs += [*legs.target, *(-np.asarray(legs.target, float))]
+        r += 2 * (n - 1)
     nonneg = r - 2
     cones = [clarabel.ZeroConeT(2)]
     if soc:
@@ -227,13 +323,35 @@ def _direct(d: _Limits, A, b) -> np.ndarray | None:
             rhs += [0.0, lh[i], 0.0]
             r += 3
             cones.append(clarabel.SecondOrderConeT(3))
+    if legs is not None:
+        for i in range(n):  # s = (w_i, flat_i, e_{i+1} - e_i), the ends given
+            rows.append(r)
+            cols.append(k0 + i)
+            vals.append(-1.0)
+            rise = 0.0
+            if i + 1 < n:
+                rows.append(r + 2)
+                cols.append(i + 1)
+                vals.append(-1.0)
+            else:
+                rise += legs.ends[1]
+            if i > 0:
+                rows.append(r + 2)
+                cols.append(i)
+                vals.append(1.0)
+            else:
+                rise -= legs.ends[0]
+            rhs += [0.0, float(legs.flat[i]), rise]
+            r += 3
+            cones.append(clarabel.SecondOrderConeT(3))
     M = sp.csc_matrix((vals, (rows, cols)), shape=(r, k))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     sol = clarabel.DefaultSolver(P, q, M, np.array(rhs, float), cones, settings).solve()
     if sol.status != clarabel.SolverStatus.Solved:
-        return None
-    return np.array(sol.x[:m], float)
+        return sol.status
+    x = np.array(sol.x, float)
+    return (x[:m], x[k0:]) if least else x[:m]
 
 
 def _with_cvxpy(cp, d: _Limits, A, b, objective, kinds, alt):

@@ -24,7 +24,6 @@ MOVES = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     """(n+1, 2) horizontal track from S to T through flyable (cell, altitude) states, or
     None when the grid has no such path."""
-    from scipy.ndimage import maximum_filter, minimum_filter
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
@@ -51,9 +50,11 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     fy = np.linspace(y0 - step / 2, ys[-1] + step / 2, ny * fine + 1)
     fgx, fgy = np.meshgrid(np.clip(fx, *terrain.extent[0::2]), np.clip(fy, *terrain.extent[1::2]))
     hf = terrain.height(np.stack([fgx, fgy], axis=-1))
-    size = fine + 1
-    high = maximum_filter(hf, size=size)[fine // 2::fine, fine // 2::fine][:ny, :nx].ravel()
-    low = minimum_filter(hf, size=size)[fine // 2::fine, fine // 2::fine][:ny, :nx].ravel()
+    # Cell (i, j)'s footprint is rows 4i..4i+4, columns 4j..4j+4 of the fine grid (a window
+    # view: no copy, and no scipy.ndimage import, which costs more than this whole seed).
+    windows = np.lib.stride_tricks.sliding_window_view(hf, (fine + 1, fine + 1))[::fine, ::fine]
+    high = windows.max(axis=(-1, -2))[:ny, :nx].ravel()
+    low = windows.min(axis=(-1, -2))[:ny, :nx].ravel()
     lo_z, hi_z = high + alt.min_agl, low + alt.max_agl
     level = min(alt.max_agl - alt.min_agl, 400.0) / 4  # several levels across the band
     base = float(lo_z[free].min()) if free.any() else 0.0
@@ -66,17 +67,18 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     down = math.tan(math.radians(min(alt.max_descent_deg, 89.0)))
     index = np.arange(len(pts)).reshape(ny, nx)
     rows, cols, costs = [], [], []
+    flyable = valid.any(axis=1)  # cells with at least one state: the only ones with edges
     for di, dj in MOVES:
         a = index[max(0, -di):ny - max(0, di), max(0, -dj):nx - max(0, dj)].ravel()
         b = a + di * nx + dj
-        keep = free[a] & free[b]
-        a, b = a[keep], b[keep]
+        keep = flyable[a] & flyable[b]
+        ids_a, ids_b = ids[a[keep]], ids[b[keep]]
         length = step * math.hypot(di, dj)
         reach_up = int(math.floor(up * length * 1000.0 / level))
         reach_down = int(math.floor(down * length * 1000.0 / level))
         for dk in range(-reach_down, reach_up + 1):
-            k0 = np.arange(max(0, -dk), count - max(0, dk))
-            src, dst = ids[a][:, k0], ids[b][:, k0 + dk]
+            lo, hi = max(0, -dk), count - max(0, dk)
+            src, dst = ids_a[:, lo:hi], ids_b[:, lo + dk:hi + dk]
             ok = (src >= 0) & (dst >= 0)
             rows.append(src[ok])
             cols.append(dst[ok])

@@ -19,19 +19,17 @@ from .frame import local_to_pixels, track_cost
 
 def mycost_profile(model, scenario, terrain, nodes: np.ndarray, origin):
     """(profile, MyCost): the track's altitudes re-chosen for MyCost within the exact band."""
-    from ..refine.profile import lift
+    from ..refine.profile import LegsAndTarget, lift
 
     x, y = local_to_pixels(nodes, origin)
     ground = model.ground(x, y)
     dxy = np.hypot(np.diff(x), np.diff(y))
     mid = (model.zmax + model.zmin) / 2
 
-    def objective(cp, z):
-        # MyCost sees S and T at its own ends (H(round) + 150): only the free nodes' z count
-        # in J3, and J1's first and last legs run to its ends.
-        ends = cp.hstack([ground[0] + model.start[2], z[1:-1], ground[-1] + model.end[2]])
-        legs = cp.norm(cp.vstack([dxy, ends[1:] - ends[:-1]]), 2, axis=0)
-        return B1 * cp.sum(legs) + B3 * cp.sum(cp.abs(z[1:-1] - ground[1:-1] - mid))
-
+    # MyCost sees S and T at its own ends (H(round) + 150): only the free nodes' z count in J3,
+    # and J1's first and last legs run to its ends.
+    objective = LegsAndTarget(flat=dxy, ends=(float(ground[0] + model.start[2]),
+                                              float(ground[-1] + model.end[2])),
+                              target=ground[1:-1] + mid, w_legs=B1, w_target=B3)
     prof = lift(scenario, terrain, nodes, objective=objective)
     return prof, track_cost(model, prof.nodes, origin)

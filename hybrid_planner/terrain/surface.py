@@ -68,9 +68,13 @@ class Terrain:
         """Terrain height (m AMSL) at local points (..., 2) km."""
         xy = np.asarray(xy, float)
         i, j, fu, fv = self._cell(xy)
-        h = self.heights
-        return (h[i, j] * (1 - fu) * (1 - fv) + h[i, j + 1] * fu * (1 - fv)
-                + h[i + 1, j] * (1 - fu) * fv + h[i + 1, j + 1] * fu * fv)
+        # Corners gathered by flat index (the searches ask this for every particle's samples:
+        # `take` costs about half of 2-D fancy indexing; the same values to the last bit).
+        nx = self.heights.shape[1]
+        k = i * nx + j
+        h = self.heights.ravel()
+        return (h.take(k) * (1 - fu) * (1 - fv) + h.take(k + 1) * fu * (1 - fv)
+                + h.take(k + nx) * (1 - fu) * fv + h.take(k + nx + 1) * fu * fv)
 
     def gradient(self, xy: np.ndarray) -> np.ndarray:
         """dH/dx, dH/dy (m per km) at local points (..., 2): the surface's own derivative
