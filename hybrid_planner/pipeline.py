@@ -270,7 +270,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
 
         return plan_via(scenario, seed, settings,
                         lambda leg, s, st, warm: plan(leg, s, st, warm, solvers=solvers),
-                        initial_tracks)
+                        initial_tracks, solvers)
     t0 = time.perf_counter()
     # The stages plan round outer simplifications of large polygons; audits judge the
     # scenario as given, the bound an inner simplification (geometry/simplify.py).

@@ -91,10 +91,12 @@ def _exit_heading(nodes: np.ndarray) -> tuple[float, float] | None:
     return None if not len(moving) else (float(d[moving[-1], 0]), float(d[moving[-1], 1]))
 
 
-def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=()):
+def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(),
+             solvers=None):
     """The PlanResult of a scenario with via points; `plan_leg(leg, seed, settings, warm)`
     plans one leg (pipeline.plan), `warm` its pieces of the initial tracks that pass through
-    every via point (the others cannot be split into legs and are left out)."""
+    every via point (the others cannot be split into legs and are left out); the joint NLP
+    keeps its built solver in `solvers` (a Planner's own; default: the shared cache)."""
     from .cost import CostModel
     from .geometry.simplify import simplified
     from .pipeline import PlanResult, _stage
@@ -146,7 +148,7 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
         stages.append(_stage(first.name, whole, model, nodes, sum(p.seconds for p in pieces),
                              worst, message, sum(p.iterations for p in pieces),
                              sum(p.evaluations for p in pieces)))
-    joint, note = _joint(whole, model, stages[-1], settings)
+    joint, note = _joint(whole, model, stages[-1], settings, solvers)
     if joint is not None:
         stages[-1] = joint
     bounds = [r.lower_bound for r in results]
@@ -166,7 +168,7 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
                       time.perf_counter() - t0, notes)
 
 
-def _joint(whole: Scenario, model, final, settings):
+def _joint(whole: Scenario, model, final, settings, solvers=None):
     """The NLP over the whole joined track with its via nodes fixed, as the final stage when it
     passes the audit and the joined legs do not, or costs less (and the note that says which)."""
     from .pipeline import _stage
@@ -179,7 +181,7 @@ def _joint(whole: Scenario, model, final, settings):
     cut = fixed_nodes(whole, final.nodes)
     if cut is None:
         return None, ""
-    problem = RefineProblem.from_scenario(simplified(whole, "plan"))
+    problem = RefineProblem.from_scenario(simplified(whole, "plan"), solvers)
     res = refine_nlp(problem, final.nodes, settings.nlp or NlpSettings(), fixed=tuple(cut[:-1]))
     stage = _stage(final.name, whole, model, res.nodes, final.seconds + res.seconds, res.status,
                    f"joint NLP over all legs from the joined legs ({res.message})",

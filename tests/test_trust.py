@@ -651,6 +651,23 @@ def test_via_points_are_passed_in_order_and_certified():
     assert any(c.constraint == "via" and not c.passed for c in audit_track(sc, skip).checks)
 
 
+
+def test_a_planners_via_plan_builds_into_its_own_solver_cache():
+    # A Planner's solvers are its own: the legs' and the joint NLP's builds land in its cache,
+    # none in the process-wide one (whose entries another scenario's plans would evict).
+    import dataclasses
+
+    from hybrid_planner.refine.solvers import SHARED
+
+    sc = dataclasses.replace(hp.load_scenario(), via=((300.0, 700.0), (700.0, 850.0)))
+    planner = hp.Planner(sc)
+    shared_before = SHARED.builds
+    res = planner.plan(seed=1)
+    assert res.final.audit.passed
+    assert any("whole track with the via nodes fixed" in note for note in res.notes)
+    assert planner.solvers.builds > 0 and SHARED.builds == shared_before
+
+
 _CORNER = """name = "corner"
 start = [0.0, 0.0]
 goal = [10.0, 10.0]
