@@ -1,6 +1,6 @@
 """Terrain (issue 18): exact band checks, DEM loading, 3-D plans.
 
-    python benchmarks/bench_terrain.py [--seeds N] [--no-convex]
+    python benchmarks/bench_terrain.py [--seeds N] [--against REV] [--convex-ablation]
 
 1. The exact band check of 30 segments on a 1,000 x 1,000 DEM (median), beside QGC's 30 m
    sampling of the same segments (its peer, which can miss a ridge) in the same process.
@@ -8,8 +8,12 @@
    the SPSO repository's Christmas Island GeoTIFF (EPSG:28348).
 3. `hp.plan` of scenarios/jacksboro.toml (24 segments, 30-150 m band, 12 deg) over N seeds:
    pass rate, median seconds, J and the certified gap; the whole `plan` command beside the
-   2-D paper `plan` command. `--no-convex` runs the plans with the 2-D convex stage passing its
-   input through (does the convex stage earn its place over terrain?).
+   2-D paper `plan` command, and with `--against REV` beside REV's 2-D paper `plan` command too
+   (a git worktree of REV, run in the same command: the issue's "today's 2-D plan command" is
+   the one before terrain, 8f5fb15).
+4. `--convex-ablation` instead: J and the audit of every plan with the 2-D convex stage and
+   with it passing its input through, on jacksboro and on 6 generated terrain scenarios (does
+   the convex stage earn its place over terrain?).
 """
 
 from __future__ import annotations
@@ -70,17 +74,9 @@ def loading() -> None:
         print(f"Christmas Island GeoTIFF (EPSG:28348), 4.8 x 4.0 km: {t:.3f} s")
 
 
-def plans(seeds: int, no_convex: bool) -> None:
+def plans(seeds: int, against: str | None) -> None:
     import hybrid_planner as hp
 
-    if no_convex:
-        from hybrid_planner.refine import common, convex
-
-        def passthrough(problem, nodes, settings=None):
-            return common.StageResult(np.asarray(nodes, float), hp.Status.SKIPPED, 0, 0.0,
-                                      "convex stage off (bench --no-convex)")
-
-        convex.refine_convex = passthrough
     sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
     hp.plan(sc, seed=0)  # builds the solvers once, as a Planner would
     rows = []
@@ -92,21 +88,72 @@ def plans(seeds: int, no_convex: bool) -> None:
     secs = [r[0] for r in rows]
     passed = sum(r[1] for r in rows)
     gaps = [r[3] for r in rows if r[1]]
-    print(f"jacksboro 3-D plan{' (convex off)' if no_convex else ''}: {passed}/{seeds} pass, "
+    print(f"jacksboro 3-D plan: {passed}/{seeds} pass, "
           f"median {statistics.median(secs):.2f} s, J median "
           f"{statistics.median(r[2] for r in rows):.2f}, best {min(r[2] for r in rows):.2f}, "
           f"gap median {statistics.median(gaps) if gaps else float('nan'):.2%}")
 
-    def command(*args) -> float:
+    def command(*args, cwd=ROOT) -> float:
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", *args, "--out",
-                        tempfile.mkdtemp()], check=False, capture_output=True)
+                        tempfile.mkdtemp()], check=False, capture_output=True, cwd=cwd)
         return time.perf_counter() - t
 
-    flat = statistics.median(command() for _ in range(3))
-    three = statistics.median(command(str(ROOT / "scenarios" / "jacksboro.toml")) for _ in range(3))
-    print(f"plan command: 2-D paper {flat:.2f} s, 3-D jacksboro {three:.2f} s "
-          f"(ratio {three / flat:.2f})")
+    with tempfile.TemporaryDirectory() as d:
+        old = None
+        if against:  # `python -m` from the worktree imports its package, not this one
+            old = Path(d) / "old"
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old),
+                            against], check=True, capture_output=True)
+        try:
+            flat, three, before = [], [], []
+            for _ in range(3):  # interleaved, so that a slow spell of the machine hits all
+                flat.append(command())
+                three.append(command(str(ROOT / "scenarios" / "jacksboro.toml")))
+                if old:
+                    before.append(command(cwd=old))
+        finally:
+            if old:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                                str(old)], check=False, capture_output=True)
+    f, t3 = statistics.median(flat), statistics.median(three)
+    print(f"plan command (median of 3): 2-D paper {f:.2f} s, 3-D jacksboro {t3:.2f} s "
+          f"(ratio {t3 / f:.2f})")
+    if before:
+        b = statistics.median(before)
+        print(f"  {against}'s 2-D paper plan command {b:.2f} s: 3-D jacksboro / it = {t3 / b:.2f}")
+
+
+def convex_ablation(seeds: int) -> None:
+    """J with the convex stage and with it passed through, plan by plan."""
+    import hybrid_planner as hp
+    from hybrid_planner.generate_terrain import write_terrain_suite
+    from hybrid_planner.refine import common, convex
+
+    real = convex.refine_convex
+
+    def passthrough(problem, nodes, settings=None):
+        return common.StageResult(np.asarray(nodes, float), hp.Status.SKIPPED, 0, 0.0,
+                                  "convex stage off (bench --convex-ablation)")
+
+    with tempfile.TemporaryDirectory() as d:
+        write_terrain_suite(d, count=6, seed=5)
+        paths = [ROOT / "scenarios" / "jacksboro.toml", *sorted(Path(d).glob("*.toml"))]
+        print(f"{'scenario':<16} {'seed':>4} {'J with convex':>14} {'J without':>12} {'change':>8}")
+        worse = 0
+        for path in paths:
+            sc = hp.load_scenario(path)
+            for seed in range(1, (seeds if path.name == "jacksboro.toml" else 3) + 1):
+                out = []
+                for stage in (real, passthrough):
+                    convex.refine_convex = stage
+                    r = hp.plan(sc, seed=seed)
+                    out.append(r.final.cost if r.final.audit.passed else float("inf"))
+                convex.refine_convex = real
+                change = out[1] / out[0] - 1
+                worse += change > 1e-6
+                print(f"{path.stem:<16} {seed:>4} {out[0]:>14.4f} {out[1]:>12.4f} {change:>+8.2%}")
+        print(f"without the convex stage J is worse on {worse} plans")
 
 
 def main() -> None:
@@ -114,7 +161,11 @@ def main() -> None:
     print(machine())
     band_check()
     loading()
-    plans(seeds, "--no-convex" in sys.argv)
+    if "--convex-ablation" in sys.argv:
+        convex_ablation(seeds)
+        return
+    against = sys.argv[sys.argv.index("--against") + 1] if "--against" in sys.argv else None
+    plans(seeds, against)
 
 
 if __name__ == "__main__":
