@@ -60,8 +60,10 @@ class Terrain:
         ny, nx = self.heights.shape
         u = (xy[..., 0] - self.x0) / self.dx
         v = (xy[..., 1] - self.y0) / self.dy
-        j = np.clip(np.floor(u).astype(np.int64), 0, nx - 2)
-        i = np.clip(np.floor(v).astype(np.int64), 0, ny - 2)
+        # minimum/maximum rather than np.clip, whose Python wrapper costs more than the work
+        # on the searches' small arrays.
+        j = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), nx - 2)
+        i = np.minimum(np.maximum(np.floor(v).astype(np.int64), 0), ny - 2)
         return i, j, u - j, v - i
 
     def height(self, xy: np.ndarray) -> np.ndarray:
