@@ -14,6 +14,7 @@ import math
 import tomllib
 import unicodedata
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -122,6 +123,24 @@ class Geo:
 class TerrainSpec:
     dem: str
     """Path of the DEM (GeoTIFF, SRTM .hgt, .npz), resolved against the scenario's folder."""
+    sha256: str | None = None
+    """The DEM's SHA-256 as the scenario was planned over it (carried scenarios: result.json
+    and exports hold it, so that an audit elsewhere is judged over the same terrain)."""
+
+
+@lru_cache(maxsize=16)
+def _digest(path: str, stamp: tuple[int, int]) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def dem_digest(path: str | Path) -> str:
+    """SHA-256 of a DEM file's bytes (cached while the file is unchanged)."""
+    st = Path(path).stat()
+    return _digest(str(path), (st.st_mtime_ns, st.st_size))
 
 
 @dataclass(frozen=True)
@@ -199,6 +218,8 @@ class Scenario:
                 data.pop(key)
         if not self.cost.w_agl:
             data["cost"].pop("w_agl")
+        if self.terrain is not None:  # the bytes planned over travel with the definition
+            data["terrain"]["sha256"] = self.terrain.sha256 or dem_digest(self.terrain.dem)
         if self.altitude is not None:
             data["altitude"] = {k: v for k, v in data["altitude"].items() if v is not None}
         if not self.zones:  # keeps the content hash of zone-free scenarios as it was
@@ -225,8 +246,12 @@ class Scenario:
         return tuple(z for z in self.zones if z.inclusion)
 
     def content_hash(self) -> str:
-        """Stable hash of everything that changes a plan (used as a batch key)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, default=list)
+        """Stable hash of everything that changes a plan (used as a batch key): a DEM counts
+        by its bytes, wherever it lies."""
+        data = self.to_dict()
+        if "terrain" in data:
+            data["terrain"].pop("dem")
+        blob = json.dumps(data, sort_keys=True, default=list)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -381,7 +406,7 @@ ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
 CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
                    "min_track_length", "clearance_margin")
 COST_KEYS = ("w_length", "w_threat", "w_agl")
-TERRAIN_KEYS = ("dem",)
+TERRAIN_KEYS = ("dem", "sha256")
 ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "start_agl",
                  "goal_agl")
 #: Heights above the terrain a band may ask for (m): beyond it is not low-altitude flight.
@@ -595,14 +620,27 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     if t is None:
         raise r.fail("altitude", "needs a [terrain] section with the DEM it is measured over")
     dem = t.text("dem")
+    planned = t.text("sha256") if t.has("sha256") else None
+    if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
+                                                                for c in planned)):
+        raise t.fail("sha256", "must be a SHA-256 digest (64 lower-case hex digits)")
     t.close()
     if geo is None:
         raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
     path = Path(dem)
-    if not path.is_absolute() and r.source and not r.source.startswith("<"):
-        path = Path(r.source).parent / path
+    folder = Path(r.source).parent if r.source and not r.source.startswith("<") else None
+    if not path.is_absolute() and folder is not None:
+        path = folder / path
+    if not path.is_file() and folder is not None and (folder / path.name).is_file():
+        # A report folder handed on with its DEM beside result.json: the DEM travels by name.
+        path = folder / path.name
     if not path.is_file():
-        raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file")
+        beside = f" (nor {path.name!r} beside it)" if folder is not None else ""
+        raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{beside}")
+    if planned is not None and dem_digest(path) != planned:
+        raise InputError(r.source, "terrain.sha256",
+                         f"{str(path)!r} is not the DEM this was planned over (its SHA-256 "
+                         f"differs); give --scenario to judge it over another")
     if a is None:
         raise r.fail("altitude", "is required with [terrain]: min_agl and max_agl at least")
     altitude = Altitude(
@@ -621,7 +659,7 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
         if v is not None and not altitude.min_agl <= v <= altitude.max_agl:
             raise InputError(r.source, f"altitude.{key}", f"{v:g} lies outside the band "
                                                           f"[{altitude.min_agl:g}, {altitude.max_agl:g}]")
-    return TerrainSpec(dem=str(path.resolve())), altitude
+    return TerrainSpec(dem=str(path.resolve()), sha256=planned), altitude
 
 
 def check_geometry(s: Scenario) -> None:

@@ -669,3 +669,73 @@ def test_the_profiles_hull_is_qhulls(seed, count, upper, lattice):
         inner = [k for k in qh if 0 < k < len(t) - 1
                  and sign * (h[k] - np.interp(t[k], t[got], h[got])) >= -1e-9]
         assert set(got[1:-1].tolist()) == set(inner)
+
+
+def _own_jacksboro(folder: Path) -> Path:
+    """jacksboro.toml with its DEM copied beside it, named relatively."""
+    import shutil
+
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(ROOT / "scenarios" / "terrain" / "jacksboro.tif", folder / "jacksboro.tif")
+    text = (ROOT / "scenarios" / "jacksboro.toml").read_text()
+    (folder / "jacksboro.toml").write_text(text.replace('dem = "terrain/jacksboro.tif"',
+                                                        'dem = "jacksboro.tif"'))
+    return folder / "jacksboro.toml"
+
+
+def test_a_report_handed_on_with_its_dem_is_judged_over_the_terrain_it_was_planned_over(
+        tmp_path, capsys):
+    # result.json names the DEM by its absolute path and carries its SHA-256: moved to another
+    # folder (another machine) with the DEM beside it, it audits as before; with another DEM
+    # of that name beside it (the same file, every height 1 m up), or none, exit 2 naming why.
+    import shutil
+
+    import rasterio
+
+    from hybrid_planner.cli import main
+
+    scenario = _own_jacksboro(tmp_path / "a")
+    assert main(["plan", str(scenario), "--out", str(tmp_path / "a" / "out")]) == 0
+    carried = json.loads((tmp_path / "a" / "out" / "result.json").read_text())
+    digest = carried["scenario_definition"]["terrain"]["sha256"]
+    assert len(digest) == 64
+    moved = tmp_path / "b"
+    moved.mkdir()
+    shutil.copy(tmp_path / "a" / "out" / "result.json", moved / "result.json")
+    (tmp_path / "a" / "jacksboro.tif").rename(moved / "jacksboro.tif")
+    capsys.readouterr()
+    assert main(["audit", str(moved / "result.json")]) == 0
+    assert "audit PASSED" in capsys.readouterr().out
+    with rasterio.open(moved / "jacksboro.tif") as src:
+        profile, heights = src.profile, src.read(1)
+    with rasterio.open(moved / "jacksboro.tif", "w", **profile) as dst:
+        dst.write(heights + 1, 1)
+    assert main(["audit", str(moved / "result.json")]) == 2
+    err = capsys.readouterr().err
+    assert "terrain.sha256" in err and "not the DEM this was planned over" in err
+    (moved / "jacksboro.tif").unlink()
+    assert main(["audit", str(moved / "result.json")]) == 2
+    err = capsys.readouterr().err
+    assert "terrain.dem" in err and "no such file (nor 'jacksboro.tif' beside it)" in err
+
+
+def test_the_content_hash_counts_a_dem_by_its_bytes_not_its_path(tmp_path):
+    one = hp.load_scenario(_own_jacksboro(tmp_path / "one"))
+    two = hp.load_scenario(_own_jacksboro(tmp_path / "two"))
+    assert one.terrain.dem != two.terrain.dem
+    assert one.content_hash() == two.content_hash()
+    import rasterio
+
+    with rasterio.open(ROOT / "scenarios" / "terrain" / "jacksboro.tif") as src:
+        profile, heights = src.profile, src.read(1)
+    heights[0, 0] += 1  # one height of one corner
+    with rasterio.open(tmp_path / "other.tif", "w", **profile) as dst:
+        dst.write(heights, 1)
+    text = (tmp_path / "two" / "jacksboro.toml").read_text()
+    (tmp_path / "two" / "jacksboro.toml").write_text(
+        text.replace('dem = "jacksboro.tif"', f'dem = "{tmp_path / "other.tif"}"'))
+    assert hp.load_scenario(tmp_path / "two" / "jacksboro.toml").content_hash() != one.content_hash()
+    bad = text.replace('dem = "jacksboro.tif"', 'dem = "jacksboro.tif"\nsha256 = "abc"')
+    (tmp_path / "two" / "jacksboro.toml").write_text(bad)
+    with pytest.raises(InputError, match="terrain.sha256"):
+        hp.load_scenario(tmp_path / "two" / "jacksboro.toml")
