@@ -268,3 +268,51 @@ def test_the_mycost_profile_straight_to_clarabel_is_its_cvxpy_statement(monkeypa
         assert a.status == b.status
         assert np.abs(a.nodes[:, 2] - b.nodes[:, 2]).max() < 1e-4  # m
         assert ca == pytest.approx(cb, rel=1e-9) or (math.isinf(ca) and math.isinf(cb))
+
+
+def test_structural_moves_straighten_a_run_in_a_band_and_free_straight_nodes():
+    # Hand-built: a threat at the origin (R 10 px: MyCost's band reaches 21 px) skirted by four
+    # segments, then a straight run. Every moved track keeps the node count and the ends; one
+    # straightens the run (its three inner nodes dropped, parked beside the nodes left); one
+    # frees the node at (60, 12), which does not turn.
+    from hybrid_planner.spso.nlp import PARK_PX, structural_moves
+
+    model = SpsoModel(heights=np.zeros((200, 200)), threats=np.array([[0.0, 0.0, 0.0, 10.0]]))
+    P = np.array([[-60, 12], [-12, 12], [0, 13], [12, 12], [60, 12], [90, 12], [120, 12.0]])
+    moved = structural_moves(model, P)
+    assert moved and all(len(Q) == len(P) and np.array_equal(Q[0], P[0])
+                         and np.array_equal(Q[-1], P[-1]) for Q in moved)
+
+    def has(Q, p):
+        return any(np.allclose(q, p) for q in Q)
+
+    straight = [Q for Q in moved if not any(has(Q, p) for p in P[1:4])]
+    assert straight and all(has(Q, P[4]) and has(Q, P[5]) for Q in straight)
+    # Its three freed nodes are parked PARK_PX apart along the segments leaving the nodes left.
+    Q = straight[0]
+    steps = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+    assert np.isclose(steps, PARK_PX).sum() == 3
+    assert any(not has(Q, [60, 12]) and has(Q, P[2]) for Q in moved)
+
+
+def test_structural_moves_leave_the_basin_the_hops_stay_in():
+    # A track a 1x run ended on (seed 11 of bench_spso: it skirts the threat at (350, 200)
+    # px with three segments). Polished alone it stays within 0.1 of its MyCost; with the
+    # structural moves it drops by more than 3 (to the best tracks' 4,660-4,661).
+    import hybrid_planner as hp
+    from hybrid_planner.spso.nlp import MyCostSettings, judged_scenario, refine_mycost
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
+    model = load_model(sc.terrain.dem)
+    skirting = np.array([[-1.619, 1.6973], [-1.2087, 0.9788], [-1.1845, 0.9454],
+                         [-1.0012, 0.7373], [-0.9947, 0.7297], [-0.7726, 0.4834],
+                         [0.4248, -0.6714], [0.432, -0.6782], [0.5598, -0.7996],
+                         [0.7461, -0.975], [1.2088, -1.5292], [1.3891, -1.7978]])
+    skirting[0], skirting[-1] = sc.start, sc.goal
+    alone = refine_mycost(model, sc, [("skirting", skirting)],
+                          MyCostSettings(polish=1, hops=0, moves=0))
+    moved = refine_mycost(model, sc, [("skirting", skirting)],
+                          MyCostSettings(polish=1, hops=0, moves=8))
+    assert math.isfinite(alone.cost) and moved.cost < alone.cost - 3.0
+    assert hp.audit_track(judged_scenario(sc), moved.nodes).passed
+    assert "move" in moved.start

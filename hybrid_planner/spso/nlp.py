@@ -16,7 +16,9 @@ Every solve is judged apart from it: its horizontal track gets the exact profile
 held for every point of every segment) and is scored by MyCost itself (J4 included, whatever
 the profile made of it), against the exact audit; a step is taken only when that MyCost falls,
 and the trust region is halved when it does not. `refine_mycost` screens many starts, polishes
-the best and hops (module functions below); `mycost_lower_bound` is the certificate.
+the best, hops, and then makes structural moves that no continuous step makes (MyCost charges
+its danger band per segment, so the node count near each threat decides the basin:
+`structural_moves`); `mycost_lower_bound` is the certificate.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cost import B1, B2, B3, CLIMB_MAX, DANGER, DRONE_SIZE, TURN_MAX
+from .cost import B1, B2, B3, CLIMB_MAX, DANGER, DRONE_SIZE, TURN_MAX, my_cost
 
 #: The threats' no-go radius R + 1 px is kept by this much more (px): the scenario's circles
 #: are the same discs carried into the local frame, whose scale differs from the DEM's grid by
@@ -55,6 +57,12 @@ class MyCostSettings:
     """Times the best track's nodes are slid along it and polished again."""
     jitter: float = 0.3
     """How far a hop slides them: each segment's share scaled by 1 +- jitter."""
+    moves: int = 4
+    """Rounds of structural moves on the best track (`structural_moves`), while they lower it."""
+    move_screen: int = 12
+    """Moved tracks per round given the exact profile (the best by MyCost at mid-band)."""
+    move_polish: int = 4
+    """... of which the best few by their exact MyCost are polished."""
 
 
 #: The screening solve's trust region (px): the whole map.
@@ -197,6 +205,55 @@ def _respaced(nodes: np.ndarray, rng: np.random.Generator, jitter: float) -> np.
                                                                len(lengths)))
 
 
+#: A node freed by a move is parked this far (px) along the segment leaving another node: a
+#: spare node beside a corner costs MyCost almost nothing (the best tracks park theirs so).
+PARK_PX = 2.5
+#: A node whose turn is below this (deg) lies on a straight run: a move may free it.
+STRAIGHT_DEG = 10.0
+
+
+def _parked(P: np.ndarray, beside: list[int]) -> np.ndarray:
+    """P (pixels) with one node more for each entry of `beside`: the k-th parked beside node j
+    lies k PARK_PX along the segment leaving it."""
+    out = list(P)
+    for j in sorted(set(beside), reverse=True):
+        u = P[j + 1] - P[j]
+        u = u / max(float(np.linalg.norm(u)), 1e-9)
+        for k in range(beside.count(j), 0, -1):
+            out.insert(j + 1, P[j] + k * PARK_PX * u)
+    return np.array(out)
+
+
+def structural_moves(model, P: np.ndarray) -> list[np.ndarray]:
+    """Tracks (pixels, the same node count) one move away from P that no continuous step
+    reaches. MyCost charges its danger band per segment, so a track that skirts a threat with
+    several segments pays for cutting in once per segment and stays out, where one long
+    segment would cut in for less; and a node on a straight run is wasted. The moves:
+    - straighten each run of segments in one threat's band (its inner nodes dropped);
+    - drop a node that turns less than STRAIGHT_DEG;
+    each freed node parked beside another node (every choice of them)."""
+    from itertools import combinations_with_replacement
+
+    from .cost import _point_segment
+
+    moved = []
+    for tx, ty, _, radius in model.threats:
+        d = _point_segment(np.array([tx, ty]), P[:-1], P[1:])
+        near = np.nonzero(d < radius + DRONE_SIZE + DANGER)[0]
+        if len(near) < 2 or near[-1] - near[0] < 1:
+            continue
+        kept = np.delete(P, np.arange(near[0] + 1, near[-1] + 1), axis=0)
+        freed = len(P) - len(kept)
+        spots = combinations_with_replacement(range(1, len(kept) - 1), freed)
+        moved += [_parked(kept, list(beside)) for beside in spots]
+    u, v = P[1:-1] - P[:-2], P[2:] - P[1:-1]
+    turn = np.degrees(np.abs(np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], (u * v).sum(1))))
+    for i in np.nonzero(turn < STRAIGHT_DEG)[0] + 1:
+        kept = np.delete(P, i, axis=0)
+        moved += [_parked(kept, [j]) for j in range(1, len(kept) - 1)]
+    return moved
+
+
 def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSettings(),
                   seed: int = 0) -> MyCostResult | None:
     """The lowest-MyCost track that passes the exact audit, from (label, nodes) starts.
@@ -208,7 +265,10 @@ def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSett
     profile), a step taken only when MyCost itself falls, the region halved when it does
     not. Hopping: the best track's nodes slid along it (`_respaced`, drawn from `seed`) and
     polished again, `settings.hops` times, kept when MyCost falls (where a node sits on the way
-    round decides the segments MyCost charges). None when no start gives a passing track."""
+    round decides the segments MyCost charges). Moving: from the hopped best and from each
+    other polished track, rounds of `structural_moves`, screened by MyCost at mid-band, the
+    best few profiled exactly and polished, while MyCost falls. None when no start gives a
+    passing track."""
     from ..audit import audit_track
     from ..frame import Origin
     from ..terrain import terrain_of
@@ -252,8 +312,8 @@ def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSett
                 trust /= 2
         return here
 
-    best = min((polished(r) for r in screened[:settings.polish]), key=lambda r: r.cost,
-               default=None)
+    basins = [polished(r) for r in screened[:settings.polish]]
+    best = min(basins, key=lambda r: r.cost, default=None)
     rng = np.random.default_rng(seed)
     for hop in range(settings.hops if best is not None else 0):
         cur, cost = profiled(_respaced(best.nodes, rng, settings.jitter))
@@ -262,7 +322,39 @@ def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSett
         here = polished(MyCostResult(cur, cost, f"{best.start}, hop {hop + 1}", best.rounds, ""))
         if here.cost < best.cost - 1e-9:
             best = here
-    return best
+    mid = (model.zmax + model.zmin) / 2
+
+    def moved(here: MyCostResult) -> MyCostResult:
+        for move in range(settings.moves):
+            x, y = local_to_pixels(here.nodes, origin)
+            tracks = structural_moves(model, np.column_stack([x, y]))
+            if not tracks:
+                break
+            Q = np.stack(tracks)
+            rough = my_cost(model, Q[:, 1:-1, 0], Q[:, 1:-1, 1], np.full(Q[:, 1:-1, 0].shape, mid))
+            exact = []
+            for k in np.argsort(rough, kind="stable")[:settings.move_screen]:
+                xy = pixels_to_local(Q[k, :, 0], Q[k, :, 1], origin)
+                xy[0], xy[-1] = scenario.start, scenario.goal
+                cur, cost = profiled(xy)
+                if np.isfinite(cost):
+                    exact.append(MyCostResult(cur, cost, f"{here.start}, move {move + 1}",
+                                              here.rounds, ""))
+            exact.sort(key=lambda r: r.cost)
+            better = min((polished(r) for r in exact[:settings.move_polish]),
+                         key=lambda r: r.cost, default=None)
+            if better is None or better.cost >= here.cost - 1e-9:
+                break
+            here = better
+        return here
+
+    # The moves start from the hopped best and from every other polished start: a basin the
+    # best's moves cannot leave may be one move from another's.
+    if best is None:
+        return None
+    first = min(range(len(basins)), key=lambda i: basins[i].cost)
+    others = [b for i, b in enumerate(basins) if i != first]
+    return min((moved(b) for b in [best, *others]), key=lambda r: r.cost)
 
 
 #: Starts along the shortest path besides the evenly spaced one: MyCost charges its danger
