@@ -620,10 +620,10 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     if t is None:
         raise r.fail("altitude", "needs a [terrain] section with the DEM it is measured over")
     dem = t.text("dem")
-    planned = t.text("sha256") if t.has("sha256") else None
+    planned = t.text("sha256").lower() if t.has("sha256") else None
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):
-        raise t.fail("sha256", "must be a SHA-256 digest (64 lower-case hex digits)")
+        raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
     t.close()
     if geo is None:
         raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
@@ -631,11 +631,12 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     folder = Path(r.source).parent if r.source and not r.source.startswith("<") else None
     if not path.is_absolute() and folder is not None:
         path = folder / path
-    if not path.is_file() and folder is not None and (folder / path.name).is_file():
+    beside = folder / path.name if folder is not None and path.name else None
+    if not path.is_file() and beside is not None and beside.is_file():
         # A report folder handed on with its DEM beside result.json: the DEM travels by name.
-        path = folder / path.name
+        path = beside
     if not path.is_file():
-        beside = f" (nor {path.name!r} beside it)" if folder is not None else ""
+        beside = f" (nor {path.name!r} beside it)" if beside not in (None, path) else ""
         raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{beside}")
     if planned is not None and dem_digest(path) != planned:
         raise InputError(r.source, "terrain.sha256",
