@@ -12,8 +12,9 @@
   for every point of every segment); its MyCost per seed, whether the exact audit passes,
   and the comparison with SPSO's best run and with the certificate (no path below 5 L*).
 - `--budget10`: the best MyCost any method finds with 10x the budget (SPSO at 2,000
-  iterations on 3 seeds, the hybrid with 10x search iterations and spacings on 2), and how
-  many of the hybrid's 1x runs come within 0.05% of it.
+  iterations on 3 seeds; the hybrid on 2 with 10x the search iterations and the starts'
+  spacings, 20 polished, 100 hops and up to 40 rounds of structural moves), and how many of
+  the hybrid's 1x runs come within 0.05% of it.
 """
 
 from __future__ import annotations
@@ -90,7 +91,8 @@ def main() -> None:
             sc10 = dataclasses.replace(sc10, planner=dataclasses.replace(
                 sc10.planner, iterations=sc10.planner.iterations * 10))
             res = hp.plan(sc10, seed=seed)
-            r = refine_mycost(model, sc, starts(sc, res, seed, 200), MyCostSettings(polish=30, hops=60),
+            r = refine_mycost(model, sc, starts(sc, res, seed, 200),
+                              MyCostSettings(polish=20, hops=100, moves=40),
                               seed=seed)
             ref.append(("hybrid x10", seed, r.cost))
         for name, seed, cost in ref:
