@@ -57,8 +57,9 @@ class MyCostSettings:
     """Times the best track's nodes are slid along it and polished again."""
     jitter: float = 0.3
     """How far a hop slides them: each segment's share scaled by 1 +- jitter."""
-    moves: int = 4
-    """Rounds of structural moves on the best track (`structural_moves`), while they lower it."""
+    moves: int = 8
+    """Rounds of structural moves (`structural_moves`) from the best track and from each other
+    polished one, while they lower MyCost."""
     move_screen: int = 12
     """Moved tracks per round given the exact profile (the best by MyCost at mid-band)."""
     move_polish: int = 4
@@ -240,7 +241,7 @@ def structural_moves(model, P: np.ndarray) -> list[np.ndarray]:
     for tx, ty, _, radius in model.threats:
         d = _point_segment(np.array([tx, ty]), P[:-1], P[1:])
         near = np.nonzero(d < radius + DRONE_SIZE + DANGER)[0]
-        if len(near) < 2 or near[-1] - near[0] < 1:
+        if len(near) < 2:
             continue
         kept = np.delete(P, np.arange(near[0] + 1, near[-1] + 1), axis=0)
         freed = len(P) - len(kept)
