@@ -314,6 +314,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if model is not None:
         from .spso.plan import mycost_plan
 
+        # Tens of seconds more without a word otherwise: say what is running.
+        print(f"{scenario.name}: planned in {result.seconds:.1f} s; now the NLP on MyCost itself "
+              "(many starts, hops and structural moves: this takes longer)", file=sys.stderr,
+              flush=True)
         result = mycost_plan(result, model, args.seed)
     write_plan_report(result, args.out)
     final = result.final

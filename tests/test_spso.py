@@ -224,7 +224,9 @@ def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys):
     assert "1045 x 879" in capsys.readouterr().err and not (tmp_path / "no").exists()
     assert main(["plan", str(ROOT / "scenarios" / "spso-christmas.toml"), "--objective", "spso",
                  "--out", str(tmp_path / "p")]) == 0
-    assert "MyCost = " in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "MyCost = " in said.out
+    assert "now the NLP on MyCost itself" in said.err  # the long part is announced
     data = json.loads((tmp_path / "p" / "result.json").read_text())
     assert data["objective"] == "spso"
     assert [s["name"] for s in data["stages"]] == ["coarse", "convex", "refined-j", "refined"]
