@@ -62,7 +62,7 @@ class MyCostSettings:
     polished one, while they lower MyCost."""
     move_screen: int = 12
     """Moved tracks per round given the exact profile (the best by MyCost at mid-band)."""
-    move_polish: int = 4
+    move_polish: int = 2
     """... of which the best few by their exact MyCost are polished."""
 
 
