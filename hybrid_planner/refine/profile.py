@@ -208,12 +208,17 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
 
 
+def _unflyable(alt, segment: int) -> str:
+    return (f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held over "
+            f"segment {segment} within the climb limits (least excess kept)")
+
+
 def _direct(d: _Limits, A, b, kinds, alt, objective=None):
-    """J's profile QP straight to Clarabel (the same problem `_with_cvxpy` states, without
-    cvxpy's compile, which a 3-D plan pays some forty times), and when Clarabel finds it
-    infeasible, the least total band excess under the same hard climbs and length budget:
-    `_with_cvxpy`'s (altitudes, failed, why), or None when Clarabel reports neither (cvxpy
-    then states it again and says why)."""
+    """The profile problem (J's altitude terms, or a LegsAndTarget) straight to Clarabel: the
+    problem `_with_cvxpy` states, without cvxpy's compile, which a 3-D plan pays some forty
+    times; when Clarabel finds it infeasible, the least total band excess under the same hard
+    climbs and length budget. `_with_cvxpy`'s (altitudes, failed, why), or None when Clarabel
+    reports neither (cvxpy then states it again and says why)."""
     import clarabel
 
     z = _clarabel(d, A, b, least=False, objective=objective)
@@ -227,10 +232,7 @@ def _direct(d: _Limits, A, b, kinds, alt, objective=None):
     if not isinstance(least, tuple):
         return None
     z, slack = least
-    worst = int(kinds[int(np.argmax(slack))])
-    return (z, Status.INFEASIBLE,
-            f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held "
-            f"over segment {worst + 1} within the climb limits (least excess kept)")
+    return z, Status.INFEASIBLE, _unflyable(alt, int(kinds[int(np.argmax(slack))]) + 1)
 
 
 def _clarabel(d: _Limits, A, b, least: bool, objective: LegsAndTarget | None = None):
@@ -383,9 +385,7 @@ def _with_cvxpy(cp, d: _Limits, A, b, objective, kinds, alt):
             least.solve(solver=cp.CLARABEL)
             if least.status in ("optimal", "optimal_inaccurate") and z.value is not None:
                 worst = int(kinds[int(np.argmax(slack.value))])
-                return (np.array(z.value, float), Status.INFEASIBLE,
-                        f"profile: the band [{alt.min_agl:g}, {alt.max_agl:g}] m cannot be held "
-                        f"over segment {worst + 1} within the climb limits (least excess kept)")
+                return np.array(z.value, float), Status.INFEASIBLE, _unflyable(alt, worst + 1)
     except cp.error.SolverError as exc:
         return None, Status.FAILED, f"profile: {exc}"[:200]
     if prob.status not in ("optimal", "optimal_inaccurate") or z.value is None:
