@@ -255,6 +255,83 @@ def structural_moves(model, P: np.ndarray) -> list[np.ndarray]:
     return moved
 
 
+class _Trials:
+    """What every stage of `refine_mycost` asks: a horizontal track's exact profile and its
+    MyCost (inf unless the exact audit passes), one trust-region step, a polish."""
+
+    def __init__(self, model, scenario, settings: MyCostSettings) -> None:
+        from ..frame import Origin
+        from ..terrain import terrain_of
+
+        self.model, self.scenario, self.settings = model, scenario, settings
+        self.origin = Origin(*scenario.geo.origin)
+        self.terrain = terrain_of(scenario)
+        self.judge = judged_scenario(scenario)
+        self.min_px = scenario.constraints.min_segment_length * PX_PER_KM_AT_LEAST
+
+    def profiled(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
+        from ..audit import audit_track
+        from .refine import mycost_profile
+
+        prof, cost = mycost_profile(self.model, self.scenario, self.terrain, xy, self.origin)
+        ok = np.isfinite(cost) and audit_track(self.judge, prof.nodes).passed
+        return prof.nodes, (cost if ok else math.inf)
+
+    def from_pixels(self, P: np.ndarray) -> tuple[np.ndarray, float]:
+        """`profiled` of a track given in pixels (its ends put back on S and T exactly)."""
+        from .frame import pixels_to_local
+
+        xy = pixels_to_local(P[:, 0], P[:, 1], self.origin)
+        xy[0], xy[-1] = self.scenario.start, self.scenario.goal
+        return self.profiled(xy)
+
+    def pixels(self, nodes: np.ndarray) -> np.ndarray:
+        from .frame import local_to_pixels
+
+        return np.column_stack(local_to_pixels(nodes, self.origin))
+
+    def step(self, cur: np.ndarray, trust: float) -> tuple[np.ndarray, float, str]:
+        P, _, status = solve(self.model, self.pixels(cur), cur[:, 2], trust, self.settings,
+                             self.min_px)
+        return (*self.from_pixels(P), status)
+
+    def polished(self, here: MyCostResult) -> MyCostResult:
+        trust = self.settings.trust
+        for _ in range(self.settings.rounds):
+            if trust < self.settings.min_trust:
+                break
+            nxt, c, status = self.step(here.nodes, trust)
+            if c < here.cost - 1e-9:  # a step is taken only when MyCost itself falls
+                here = MyCostResult(nxt, c, here.start, here.rounds + 1, status)
+            else:
+                trust /= 2
+        return here
+
+    def moved(self, here: MyCostResult) -> MyCostResult:
+        """Rounds of `structural_moves` from `here`, while one lowers MyCost."""
+        model, settings = self.model, self.settings
+        mid = (model.zmax + model.zmin) / 2
+        for move in range(settings.moves):
+            tracks = structural_moves(model, self.pixels(here.nodes))
+            if not tracks:
+                break
+            Q = np.stack(tracks)
+            rough = my_cost(model, Q[:, 1:-1, 0], Q[:, 1:-1, 1], np.full(Q[:, 1:-1, 0].shape, mid))
+            exact = []
+            for k in np.argsort(rough, kind="stable")[:settings.move_screen]:
+                cur, cost = self.from_pixels(Q[k])
+                if np.isfinite(cost):
+                    exact.append(MyCostResult(cur, cost, f"{here.start}, move {move + 1}",
+                                              here.rounds, ""))
+            exact.sort(key=lambda r: r.cost)
+            better = min((self.polished(r) for r in exact[:settings.move_polish]),
+                         key=lambda r: r.cost, default=None)
+            if better is None or better.cost >= here.cost - 1e-9:
+                break
+            here = better
+        return here
+
+
 def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSettings(),
                   seed: int = 0) -> MyCostResult | None:
     """The lowest-MyCost track that passes the exact audit, from (label, nodes) starts.
@@ -270,92 +347,32 @@ def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSett
     other polished track, rounds of `structural_moves`, screened by MyCost at mid-band, the
     best few profiled exactly and polished, while MyCost falls. None when no start gives a
     passing track."""
-    from ..audit import audit_track
-    from ..frame import Origin
-    from ..terrain import terrain_of
-    from .frame import local_to_pixels, pixels_to_local
-    from .refine import mycost_profile
-
-    origin = Origin(*scenario.geo.origin)
-    terrain = terrain_of(scenario)
-    judge = judged_scenario(scenario)
-    min_px = scenario.constraints.min_segment_length * PX_PER_KM_AT_LEAST
-
-    def profiled(xy):
-        prof, cost = mycost_profile(model, scenario, terrain, xy, origin)
-        ok = np.isfinite(cost) and audit_track(judge, prof.nodes).passed
-        return prof.nodes, (cost if ok else math.inf)
-
-    def step(cur, trust):
-        x, y = local_to_pixels(cur, origin)
-        P, _, status = solve(model, np.column_stack([x, y]), cur[:, 2], trust, settings, min_px)
-        xy = pixels_to_local(P[:, 0], P[:, 1], origin)
-        xy[0], xy[-1] = scenario.start, scenario.goal
-        return (*profiled(xy), status)
-
+    trials = _Trials(model, scenario, settings)
     screened = []
     for label, nodes in starts:
-        cur, cost = profiled(np.asarray(nodes, float)[:, :2])
-        nxt, c, status = step(cur, WIDE_OPEN_PX)
+        cur, cost = trials.profiled(np.asarray(nodes, float)[:, :2])
+        nxt, c, status = trials.step(cur, WIDE_OPEN_PX)
         screened.append(MyCostResult(nxt, c, label, 1, status) if c < cost
                         else MyCostResult(cur, cost, label, 0, ""))
     screened = sorted((r for r in screened if np.isfinite(r.cost)), key=lambda r: r.cost)
-
-    def polished(here: MyCostResult) -> MyCostResult:
-        trust = settings.trust
-        for _ in range(settings.rounds):
-            if trust < settings.min_trust:
-                break
-            nxt, c, status = step(here.nodes, trust)
-            if c < here.cost - 1e-9:  # a step is taken only when MyCost itself falls
-                here = MyCostResult(nxt, c, here.start, here.rounds + 1, status)
-            else:
-                trust /= 2
-        return here
-
-    basins = [polished(r) for r in screened[:settings.polish]]
-    best = min(basins, key=lambda r: r.cost, default=None)
-    rng = np.random.default_rng(seed)
-    for hop in range(settings.hops if best is not None else 0):
-        cur, cost = profiled(_respaced(best.nodes, rng, settings.jitter))
-        if not np.isfinite(cost):
-            continue
-        here = polished(MyCostResult(cur, cost, f"{best.start}, hop {hop + 1}", best.rounds, ""))
-        if here.cost < best.cost - 1e-9:
-            best = here
-    mid = (model.zmax + model.zmin) / 2
-
-    def moved(here: MyCostResult) -> MyCostResult:
-        for move in range(settings.moves):
-            x, y = local_to_pixels(here.nodes, origin)
-            tracks = structural_moves(model, np.column_stack([x, y]))
-            if not tracks:
-                break
-            Q = np.stack(tracks)
-            rough = my_cost(model, Q[:, 1:-1, 0], Q[:, 1:-1, 1], np.full(Q[:, 1:-1, 0].shape, mid))
-            exact = []
-            for k in np.argsort(rough, kind="stable")[:settings.move_screen]:
-                xy = pixels_to_local(Q[k, :, 0], Q[k, :, 1], origin)
-                xy[0], xy[-1] = scenario.start, scenario.goal
-                cur, cost = profiled(xy)
-                if np.isfinite(cost):
-                    exact.append(MyCostResult(cur, cost, f"{here.start}, move {move + 1}",
-                                              here.rounds, ""))
-            exact.sort(key=lambda r: r.cost)
-            better = min((polished(r) for r in exact[:settings.move_polish]),
-                         key=lambda r: r.cost, default=None)
-            if better is None or better.cost >= here.cost - 1e-9:
-                break
-            here = better
-        return here
-
-    # The moves start from the hopped best and from every other polished start: a basin the
-    # best's moves cannot leave may be one move from another's.
-    if best is None:
+    basins = [trials.polished(r) for r in screened[:settings.polish]]
+    if not basins:
         return None
     first = min(range(len(basins)), key=lambda i: basins[i].cost)
+    best = basins[first]
+    rng = np.random.default_rng(seed)
+    for hop in range(settings.hops):
+        cur, cost = trials.profiled(_respaced(best.nodes, rng, settings.jitter))
+        if not np.isfinite(cost):
+            continue
+        here = trials.polished(MyCostResult(cur, cost, f"{best.start}, hop {hop + 1}",
+                                            best.rounds, ""))
+        if here.cost < best.cost - 1e-9:
+            best = here
+    # The moves start from the hopped best and from every other polished start: a basin the
+    # best's moves cannot leave may be one move from another's.
     others = [b for i, b in enumerate(basins) if i != first]
-    return min((moved(b) for b in [best, *others]), key=lambda r: r.cost)
+    return min((trials.moved(b) for b in [best, *others]), key=lambda r: r.cost)
 
 
 #: Starts along the shortest path besides the evenly spaced one: MyCost charges its danger
