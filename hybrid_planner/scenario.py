@@ -636,8 +636,8 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
         # A report folder handed on with its DEM beside result.json: the DEM travels by name.
         path = beside
     if not path.is_file():
-        beside = f" (nor {path.name!r} beside it)" if beside not in (None, path) else ""
-        raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{beside}")
+        hint = f" (nor {path.name!r} beside it)" if beside not in (None, path) else ""
+        raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{hint}")
     if planned is not None and dem_digest(path) != planned:
         raise InputError(r.source, "terrain.sha256",
                          f"{str(path)!r} is not the DEM this was planned over (its SHA-256 "
