@@ -631,9 +631,11 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     folder = Path(r.source).parent if r.source and not r.source.startswith("<") else None
     if not path.is_absolute() and folder is not None:
         path = folder / path
-    beside = folder / path.name if folder is not None and path.name else None
+    # A report folder handed on with its DEM beside result.json: the DEM travels by name, but
+    # only where the file carries its digest, so that a stranger of that name is not judged.
+    beside = (folder / path.name if folder is not None and path.name and planned is not None
+              else None)
     if not path.is_file() and beside is not None and beside.is_file():
-        # A report folder handed on with its DEM beside result.json: the DEM travels by name.
         path = beside
     if not path.is_file():
         hint = f" (nor {path.name!r} beside it)" if beside not in (None, path) else ""

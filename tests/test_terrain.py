@@ -717,6 +717,14 @@ def test_a_report_handed_on_with_its_dem_is_judged_over_the_terrain_it_was_plann
     assert main(["audit", str(moved / "result.json")]) == 2
     err = capsys.readouterr().err
     assert "terrain.dem" in err and "no such file (nor 'jacksboro.tif' beside it)" in err
+    # A result.json without the digest (written before it was carried) names only its path:
+    # a DEM of that name beside it is not taken on trust.
+    shutil.copy(ROOT / "scenarios" / "terrain" / "jacksboro.tif", moved / "jacksboro.tif")
+    del carried["scenario_definition"]["terrain"]["sha256"]
+    (moved / "result.json").write_text(json.dumps(carried))
+    assert main(["audit", str(moved / "result.json")]) == 2
+    err = capsys.readouterr().err
+    assert "terrain.dem" in err and "no such file" in err and "beside" not in err
 
 
 def test_the_content_hash_counts_a_dem_by_its_bytes_not_its_path(tmp_path):
