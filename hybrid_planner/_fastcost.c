@@ -431,6 +431,140 @@ done:
     return result;
 }
 
+/* Terrain (issue 18): the searches' altitude terms, as altitude.search_terms and
+ * terrain.surface.Terrain.height compute them (same operations in the same order; sums
+ * in loop order, where numpy sums pairwise: equal to rounding).
+ *   heights  float64 (ny, nx), row i at y0 + i dy, column j at x0 + j dx (m AMSL)
+ *   grid     float64 (4,): x0, y0, dx, dy (km)
+ */
+static Py_ssize_t grid_index(double f, Py_ssize_t last)
+{
+    if (!(f >= 0.0)) return 0;  /* NaN too, as numpy's clamped integer cast */
+    if (f > (double)last) return last;
+    return (Py_ssize_t)f;
+}
+
+static double bilinear(const double *h, Py_ssize_t nx, Py_ssize_t ny, const double *g,
+                       double px, double py)
+{
+    double u = (px - g[0]) / g[2], v = (py - g[1]) / g[3];
+    Py_ssize_t j = grid_index(floor(u), nx - 2), i = grid_index(floor(v), ny - 2);
+    double fu = u - (double)j, fv = v - (double)i;
+    const double *r = h + i * nx + j;
+    return r[0] * (1 - fu) * (1 - fv) + r[1] * fu * (1 - fv) + r[nx] * (1 - fu) * fv
+        + r[nx + 1] * fu * fv;
+}
+
+/* terrain_heights(count, xy, heights, nx, ny, grid, out): the height at each of count
+ * points xy (count, 2) km into out (count,). */
+static PyObject *terrain_heights(PyObject *self, PyObject *args)
+{
+    PyObject *oxy, *oh, *og, *oo;
+    Py_ssize_t count, nx, ny, k;
+    Py_buffer bufs[4];
+    (void)self;
+    if (!PyArg_ParseTuple(args, "nOOnnOO", &count, &oxy, &oh, &nx, &ny, &og, &oo)) return NULL;
+    if (nx < 2 || ny < 2) {
+        PyErr_SetString(PyExc_ValueError, "terrain_heights: the grid needs 2 x 2 heights");
+        return NULL;
+    }
+    if (get_buffer(oxy, &bufs[0], 0, "xy", 2 * count) < 0) return NULL;
+    if (get_buffer(oh, &bufs[1], 0, "heights", nx * ny) < 0) goto fail1;
+    if (get_buffer(og, &bufs[2], 0, "grid", 4) < 0) goto fail2;
+    if (get_buffer(oo, &bufs[3], 1, "out", count) < 0) goto fail3;
+    {
+        const double *xy = bufs[0].buf, *h = bufs[1].buf, *g = bufs[2].buf;
+        double *out = bufs[3].buf;
+        for (k = 0; k < count; k++) out[k] = bilinear(h, nx, ny, g, xy[2 * k], xy[2 * k + 1]);
+    }
+    PyBuffer_Release(&bufs[3]);
+    PyBuffer_Release(&bufs[2]);
+    PyBuffer_Release(&bufs[1]);
+    PyBuffer_Release(&bufs[0]);
+    Py_RETURN_NONE;
+fail3:
+    PyBuffer_Release(&bufs[2]);
+fail2:
+    PyBuffer_Release(&bufs[1]);
+fail1:
+    PyBuffer_Release(&bufs[0]);
+    return NULL;
+}
+
+/* altitude_terms(pop, nodes, tracks, heights, nx, ny, grid, params, out): per track of
+ * `nodes` nodes (pop, nodes, 3: x, y km, z m AMSL), the 3-D additions to J and the altitude
+ * violation of altitude.search_terms into out (pop, 2).
+ *   params  float64 (7,): min_agl, max_agl (m), tan of the climb and descent limits,
+ *           w_length, w_agl, samples per segment
+ */
+static PyObject *altitude_terms(PyObject *self, PyObject *args)
+{
+    PyObject *on, *oh, *og, *op, *oo;
+    Py_ssize_t pop, nodes, nx, ny, t, k, s, m;
+    Py_buffer bufs[5];
+    (void)self;
+    if (!PyArg_ParseTuple(args, "nnOOnnOOO", &pop, &nodes, &on, &oh, &nx, &ny, &og, &op, &oo))
+        return NULL;
+    if (nx < 2 || ny < 2 || nodes < 2) {
+        PyErr_SetString(PyExc_ValueError, "altitude_terms: 2 x 2 heights and 2 nodes at least");
+        return NULL;
+    }
+    if (get_buffer(on, &bufs[0], 0, "nodes", 3 * pop * nodes) < 0) return NULL;
+    if (get_buffer(oh, &bufs[1], 0, "heights", nx * ny) < 0) goto fail1;
+    if (get_buffer(og, &bufs[2], 0, "grid", 4) < 0) goto fail2;
+    if (get_buffer(op, &bufs[3], 0, "params", 7) < 0) goto fail3;
+    if (get_buffer(oo, &bufs[4], 1, "out", 2 * pop) < 0) goto fail4;
+    {
+        const double *all = bufs[0].buf, *h = bufs[1].buf, *g = bufs[2].buf, *p = bufs[3].buf;
+        double *out = bufs[4].buf;
+        double lo = p[0], hi = p[1], rise = p[2], fall = p[3], w_length = p[4], w_agl = p[5];
+        double band = hi - lo;
+        m = (Py_ssize_t)p[6];
+        for (t = 0; t < pop; t++) {
+            const double *q = all + 3 * nodes * t;
+            double climb = 0.0, under = 0.0, over = 0.0, steep = 0.0, agl_cost = 0.0;
+            for (k = 0; k + 1 < nodes; k++) {
+                const double *a = q + 3 * k, *b = a + 3;
+                double dx = b[0] - a[0], dy = b[1] - a[1], dz = b[2] - a[2];
+                double lh = hypot(dx, dy) * 1000.0, sum_agl = 0.0;
+                double dzk = dz / 1000.0;
+                climb += dzk * dzk;
+                for (s = 0; s < m; s++) {
+                    double f = ((double)s + 0.5) / (double)m;
+                    double agl = (a[2] + f * dz) - bilinear(h, nx, ny, g, a[0] + f * dx,
+                                                            a[1] + f * dy);
+                    double below = lo - agl, above = agl - hi;
+                    /* np.maximum(e, 0): a NaN (a void) stays NaN */
+                    if (below > 0.0 || below != below) under += below;
+                    if (above > 0.0 || above != above) over += above;
+                    sum_agl += agl;
+                }
+                if (dz - rise * lh > 0.0) steep += dz - rise * lh;
+                if (-dz - fall * lh > 0.0) steep += -dz - fall * lh;
+                if (w_agl != 0.0)
+                    agl_cost += sqrt(lh * lh + dz * dz) / 1000.0 * (sum_agl / (double)m);
+            }
+            out[2 * t] = w_length * climb + (w_agl != 0.0 ? w_agl * agl_cost / 1000.0 : 0.0);
+            out[2 * t + 1] = (under + over) / (band * (double)m) + steep / band;
+        }
+    }
+    PyBuffer_Release(&bufs[4]);
+    PyBuffer_Release(&bufs[3]);
+    PyBuffer_Release(&bufs[2]);
+    PyBuffer_Release(&bufs[1]);
+    PyBuffer_Release(&bufs[0]);
+    Py_RETURN_NONE;
+fail4:
+    PyBuffer_Release(&bufs[3]);
+fail3:
+    PyBuffer_Release(&bufs[2]);
+fail2:
+    PyBuffer_Release(&bufs[1]);
+fail1:
+    PyBuffer_Release(&bufs[0]);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"threat_cost_violation", threat_cost_violation, METH_VARARGS,
      "J and V (zones excluded) of a population of tracks; see _fastcost.c."},
@@ -438,6 +572,10 @@ static PyMethodDef methods[] = {
      "threat_cost_violation for tracks in the lateral encoding; see _fastcost.c."},
     {"zone_length_inside", zone_length_inside, METH_VARARGS,
      "Length of each track inside the grown zone pieces; see _fastcost.c."},
+    {"terrain_heights", terrain_heights, METH_VARARGS,
+     "Bilinear terrain heights at points; see _fastcost.c."},
+    {"altitude_terms", altitude_terms, METH_VARARGS,
+     "The searches' 3-D cost additions and altitude violation; see _fastcost.c."},
     {NULL, NULL, 0, NULL},
 };
 

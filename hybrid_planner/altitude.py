@@ -115,7 +115,17 @@ SEARCH_SAMPLES = 8
 def search_terms(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For tracks (pop, n+1, 3): the 3-D additions to J and the altitude violation for the
     searches' V: band excess at SEARCH_SAMPLES points a segment and climb/descent excess, in
-    band widths."""
+    band widths. In C where the kernel is compiled (equal to rounding: kernel.py)."""
+    from . import kernel
+
+    nodes = np.asarray(nodes, float)
+    if kernel.compiled is not None and nodes.ndim == 3:
+        return kernel.altitude_terms(scenario, terrain, nodes, SEARCH_SAMPLES)
+    return search_terms_numpy(scenario, terrain, nodes)
+
+
+def search_terms_numpy(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`search_terms` in numpy: the reference the C kernel is tested against."""
     nodes = np.asarray(nodes, float)
     alt = scenario.altitude
     band = alt.max_agl - alt.min_agl

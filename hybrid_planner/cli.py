@@ -294,6 +294,7 @@ def run() -> None:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from .pipeline import PlanSettings, plan
+    from .sidework import SideWork
     from .report.plan_report import write_plan_report
     from .scenario import load_scenario
     from .io import check_output_dir
@@ -310,16 +311,18 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     settings = PlanSettings(algorithm=args.algorithm,
                             search=settings_for(scenario, **overrides),
                             candidates=args.candidates, graph_seed=not args.no_graph_seed)
-    result = plan(scenario, args.seed, settings)
-    if model is not None:
-        from .spso.plan import mycost_plan
+    # Workers import matplotlib while the plan runs, then draw the figures (sidework.py).
+    with SideWork(scenario) as beside:
+        result = plan(scenario, args.seed, settings)
+        if model is not None:
+            from .spso.plan import mycost_plan
 
-        # Tens of seconds more without a word otherwise: say what is running.
-        print(f"{scenario.name}: planned in {result.seconds:.1f} s; now the NLP on MyCost itself "
-              "(many starts, hops and structural moves: this takes longer)", file=sys.stderr,
-              flush=True)
-        result = mycost_plan(result, model, args.seed)
-    write_plan_report(result, args.out)
+            # Tens of seconds more without a word otherwise: say what is running.
+            print(f"{scenario.name}: planned in {result.seconds:.1f} s; now the NLP on MyCost "
+                  "itself (many starts, hops and structural moves: this takes longer)",
+                  file=sys.stderr, flush=True)
+            result = mycost_plan(result, model, args.seed)
+        write_plan_report(result, args.out, beside.draw)
     final = result.final
     gap = f"{result.gap:.3%}" if result.gap is not None else "n/a"
     speed = scenario.vehicle.cruise_speed

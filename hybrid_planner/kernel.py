@@ -4,7 +4,9 @@
 `numpy` is `CostModel.evaluate_xy`, the reference the C kernel is tested against. They agree to
 rounding (about 1e-15 relative), not bit for bit, so a seed reproduces a run exactly on the same
 kernel; `NAME` is recorded in every result. `HYBRID_PLANNER_KERNEL=numpy` forces the reference.
-`Inputs` lays a cost model's numbers out as the C functions read them.
+`Inputs` lays a cost model's numbers out as the C functions read them; `heights` and
+`altitude_terms` are the 3-D searches' terrain calls (references: `Terrain.height`,
+`altitude.search_terms_numpy`).
 """
 
 from __future__ import annotations
@@ -129,3 +131,32 @@ def _zone_grid(boxes: np.ndarray, margin: float, lower: np.ndarray, upper: np.nd
     items = np.array([p for v in lists for p in v], dtype=np.int64)
     grid = np.array([lower[0], lower[1], width[0], width[1], cells, cells], float)
     return grid, start, items
+
+
+def _grid(terrain) -> np.ndarray:
+    return np.array([terrain.x0, terrain.y0, terrain.dx, terrain.dy], float)
+
+
+def heights(terrain, xy: np.ndarray) -> np.ndarray:
+    """Terrain heights (m AMSL) at local points (..., 2) km, as `Terrain.height`."""
+    xy = np.ascontiguousarray(xy, dtype=float)
+    out = np.empty(xy.shape[:-1])
+    ny, nx = terrain.heights.shape
+    compiled.terrain_heights(out.size, xy, terrain.heights, nx, ny, _grid(terrain), out)
+    return out
+
+
+def altitude_terms(scenario, terrain, nodes: np.ndarray, samples: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """`altitude.search_terms` for tracks (pop, n+1, 3), in C."""
+    alt, cost = scenario.altitude, scenario.cost
+    nodes = np.ascontiguousarray(nodes, dtype=float)
+    params = np.array([alt.min_agl, alt.max_agl,
+                       np.tan(np.radians(min(alt.max_climb_deg, 89.999))),
+                       np.tan(np.radians(min(alt.max_descent_deg, 89.999))),
+                       cost.w_length, cost.w_agl, samples], float)
+    out = np.empty((nodes.shape[0], 2))
+    ny, nx = terrain.heights.shape
+    compiled.altitude_terms(nodes.shape[0], nodes.shape[1], nodes, terrain.heights, nx, ny,
+                            _grid(terrain), params, out)
+    return out[:, 0], out[:, 1]

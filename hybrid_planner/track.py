@@ -179,12 +179,20 @@ class AltitudeEncoding:
     def decode_xy(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.flat.decode_xy(self._split(x)[0])
 
+    def _height(self, xy: np.ndarray) -> np.ndarray:
+        from . import kernel
+
+        # Asked once per fitness call: in C where compiled (the same values, kernel.py).
+        if kernel.compiled is not None:
+            return kernel.heights(self.terrain, xy)
+        return self.terrain.height(xy)
+
     def decode(self, x: np.ndarray) -> np.ndarray:
         """(pop, dim) -> (pop, n+1, 3) tracks: x, y km; z m AMSL."""
         flat_x, a = self._split(x)
         xy = self.flat.decode(flat_x)
         z = np.empty(xy.shape[:2])
-        z[:, 1:-1] = self.terrain.height(xy[:, 1:-1]) + self.floor + a * self.band
+        z[:, 1:-1] = self._height(xy[:, 1:-1]) + self.floor + a * self.band
         z[:, 0], z[:, -1] = self.ends
         return np.concatenate([xy, z[..., None]], axis=-1)
 

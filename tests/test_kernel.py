@@ -181,3 +181,119 @@ def test_lateral_offsets_decoded_in_c_give_the_same_numbers(seed, heading):
     assert np.array_equal(fused, decoded)
     assert np.allclose(fused, problem.model.evaluate_xy(*problem.encoding.decode_xy(x)).fitness,
                        rtol=1e-12, atol=1e-9)
+
+
+def _terrain_case(rng, ny, nx):
+    from types import SimpleNamespace
+
+    from hybrid_planner.terrain import Terrain
+
+    heights = 300 + 200 * rng.random((ny, nx))
+    terrain = Terrain(float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5)),
+                      float(rng.uniform(0.03, 0.5)), float(rng.uniform(0.03, 0.5)), heights)
+    lo = float(rng.uniform(0, 100))
+    scenario = SimpleNamespace(
+        altitude=SimpleNamespace(min_agl=lo, max_agl=lo + float(rng.uniform(10, 200)),
+                                 max_climb_deg=float(rng.uniform(1, 90)),
+                                 max_descent_deg=float(rng.uniform(1, 90))),
+        cost=SimpleNamespace(w_length=float(rng.uniform(0, 2)),
+                             w_agl=float(rng.choice([0.0, rng.uniform(0, 1)]))))
+    return scenario, terrain
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), ny=st.integers(2, 30), nx=st.integers(2, 30),
+       pop=st.integers(1, 12), n=st.integers(1, 25))
+def test_compiled_altitude_terms_equal_numpy_reference(seed, ny, nx, pop, n):
+    from hybrid_planner.altitude import SEARCH_SAMPLES, search_terms_numpy
+
+    rng = np.random.default_rng(seed)
+    scenario, terrain = _terrain_case(rng, ny, nx)
+    x0, y0, x1, y1 = terrain.extent
+    # Nodes inside the grid, off it (clamped cells) and on its grid lines.
+    span = np.array([x1 - x0, y1 - y0])
+    xy = np.array([x0, y0]) + rng.uniform(-0.1, 1.1, (pop, n + 1, 2)) * span
+    on_line = rng.random((pop, n + 1)) < 0.2
+    xy[..., 0] = np.where(on_line, x0 + terrain.dx * rng.integers(0, nx, (pop, n + 1)),
+                          xy[..., 0])
+    nodes = np.concatenate([xy, rng.uniform(250, 800, (pop, n + 1, 1))], axis=-1)
+    want_cost, want_v = search_terms_numpy(scenario, terrain, nodes)
+    cost, v = kernel.altitude_terms(scenario, terrain, nodes, SEARCH_SAMPLES)
+    np.testing.assert_allclose(cost, want_cost, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(v, want_v, rtol=1e-12, atol=1e-12)
+    # The heights the altitude genes stand on: the same operations, the same bits.
+    assert np.array_equal(kernel.heights(terrain, xy), terrain.height(xy))
+
+
+def test_altitude_terms_by_hand():
+    from types import SimpleNamespace
+
+    from hybrid_planner.terrain import Terrain
+
+    # A plane rising 10 m per km east; a level 1 km segment 100 m up at its start, 90 m at
+    # its end: AGL at sample t is 100 - 10 t; with a 95-150 m band only the samples past
+    # t = 0.5 are low, by 10 t - 5 m each.
+    terrain = Terrain(0.0, 0.0, 1.0, 1.0, np.array([[0.0, 10.0, 20.0], [0.0, 10.0, 20.0]]))
+    scenario = SimpleNamespace(
+        altitude=SimpleNamespace(min_agl=95.0, max_agl=150.0, max_climb_deg=10.0,
+                                 max_descent_deg=10.0),
+        cost=SimpleNamespace(w_length=2.0, w_agl=0.5))
+    nodes = np.array([[[0.0, 0.5, 100.0], [1.0, 0.5, 100.0]]])
+    t = (np.arange(8) + 0.5) / 8
+    low = np.maximum(10 * t - 5, 0).sum() / (55.0 * 8)
+    mean_agl = np.mean(100 - 10 * t)
+    cost, v = kernel.altitude_terms(scenario, terrain, nodes, 8)
+    assert math.isclose(v[0], low, rel_tol=1e-12)
+    assert math.isclose(cost[0], 0.5 * 1.0 * mean_agl / 1000, rel_tol=1e-12)
+    # Climbing 300 m over it: AGL 100 + 290 t, above the band past t = 50/290, and 300 m
+    # against the tan(10 deg) 1000 m the limit allows.
+    nodes[0, 1, 2] = 400.0
+    cost, v = kernel.altitude_terms(scenario, terrain, nodes, 8)
+    high = np.maximum(100 + 290 * t - 150, 0).sum() / (55.0 * 8)
+    steep = (300 - math.tan(math.radians(10)) * 1000) / 55.0
+    assert math.isclose(v[0], high + steep, rel_tol=1e-12)
+    length = math.hypot(1000, 300) / 1000
+    assert math.isclose(cost[0], 2.0 * 0.3 ** 2 + 0.5 * length * np.mean(100 + 290 * t) / 1000,
+                        rel_tol=1e-12)
+
+
+def test_altitude_terms_keep_a_void_as_numpy_does():
+    from hybrid_planner.altitude import search_terms_numpy
+
+    rng = np.random.default_rng(3)
+    scenario, terrain = _terrain_case(rng, 4, 4)
+    heights = terrain.heights.copy()
+    heights[1:3, 1:3] = np.nan
+    void = type(terrain)(terrain.x0, terrain.y0, terrain.dx, terrain.dy, heights)
+    x0, y0, x1, y1 = void.extent
+    nodes = np.array([[[x0, y0, 500.0], [x1, y1, 500.0]]])  # through the void
+    want = search_terms_numpy(scenario, void, nodes)
+    got = kernel.altitude_terms(scenario, void, nodes, 8)
+    assert np.isnan(want[1][0]) and np.isnan(got[1][0])
+
+
+def test_bad_terrain_buffers_are_errors_not_crashes():
+    grid = np.array([0.0, 0.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="2 x 2"):
+        fastcost.terrain_heights(1, np.zeros(2), np.zeros(3), 3, 1, grid, np.empty(1))
+    with pytest.raises(ValueError, match="heights: expected 4"):
+        fastcost.terrain_heights(1, np.zeros(2), np.zeros(3), 2, 2, grid, np.empty(1))
+    with pytest.raises(ValueError, match="nodes: expected 12"):
+        fastcost.altitude_terms(2, 2, np.zeros(11), np.zeros(4), 2, 2, grid, np.zeros(7),
+                                np.empty((2, 2)))
+    with pytest.raises(ValueError, match="params"):
+        fastcost.altitude_terms(2, 2, np.zeros(12), np.zeros(4), 2, 2, grid, np.zeros(6),
+                                np.empty((2, 2)))
+    with pytest.raises((ValueError, TypeError)):
+        fastcost.altitude_terms(2, 2, np.zeros(12), np.zeros(4), 2, 2, grid, np.zeros(7),
+                                np.empty((2, 3))[:, :2])  # not contiguous
+
+
+def test_terrain_search_on_either_kernel_lands_on_the_same_track(monkeypatch):
+    from pathlib import Path
+
+    scenario = load_scenario(Path(__file__).parents[1] / "scenarios" / "jacksboro.toml")
+    fast = run_search(scenario, "gpso", 1)
+    monkeypatch.setattr(kernel, "compiled", None)
+    slow = run_search(scenario, "gpso", 1)
+    assert math.isclose(fast.cost, slow.cost, rel_tol=1e-3)

@@ -36,6 +36,7 @@ class Figure:
     name: str
     """File name stem (the SVG is written as NAME.svg beside report.md)."""
     svg: str
+    """The SVG text (or, until `Document.settle`, a figure a worker is drawing)."""
     caption: str
     interactive: bool = False
     """HTML: zoom with the wheel, pan by dragging, double-click to reset (inline script)."""
@@ -59,6 +60,13 @@ class Document:
 
     def figures(self) -> list[Figure]:
         return [b for b in self.blocks if isinstance(b, Figure)]
+
+    def settle(self) -> Document:
+        """Wait for the figures drawn elsewhere (sidework.py) and keep their text."""
+        for fig in self.figures():
+            if not isinstance(fig.svg, str):
+                fig.svg = fig.svg.result()
+        return self
 
     def markdown(self) -> str:
         out = [f"# {self.title}", ""]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..io import write_json, write_text
 from ..status import Status
-from . import figures
+from ..sidework import draw as draw_here
 from .document import Details, Document, Figure, Heading, Para, Table
 from .waypoints import clock, csv_text, flight_time, table_rows, turn_text, waypoints
 
@@ -55,7 +55,9 @@ def _altitude_table(sc, stage) -> Table:
                  rows, bad)
 
 
-def build(result) -> Document:
+def build(result, draw=draw_here) -> Document:
+    """The report of a plan; `draw(name, *args)` draws the figure `report.figures.name`
+    (here by default, or in SideWork's workers while the tables are built)."""
     sc = result.scenario
     final = result.final
     doc = Document(f"hybrid_planner report: {sc.name} (seed {result.seed})")
@@ -98,8 +100,8 @@ def build(result) -> Document:
             + ("" if w.bearing is None else f"  bearing {w.bearing:05.1f}°")
             + f"  turn {turn_text(w.turn)}°  to go {w.to_go:.1f} km"
             + (f"  ETA {clock(w.eta)}" if w.eta is not None else "") for w in wps]
-    doc.add(Figure("map", figures.track_map(sc, result.stages,
-                                            lb.path if lb is not None else None, tips),
+    doc.add(Figure("map", draw("track_map", sc, result.stages,
+                                       lb.path if lb is not None else None, tips),
                    "Threat discs and zones (dotted: clearance margin), the track of each stage, "
                    "closest approaches of the final track (grey lines) and the bound's shortest "
                    "path; with a geographic origin, meridians and parallels in degrees.",
@@ -109,7 +111,7 @@ def build(result) -> Document:
         heights = [f"{w.name}  {w.amsl:.1f} m AMSL, {w.agl:.1f} m above the terrain"
                    + ("" if w.climb is None else f", climb {w.climb:+.2f}°")
                    + f", to go {w.to_go:.2f} km" for w in wps]
-        doc.add(Figure("profile", figures.elevation_profile(sc, final, heights),
+        doc.add(Figure("profile", draw("elevation_profile", sc, final, heights),
                        "Terrain under the final track (the DEM's bilinear surface), the track and "
                        "the altitude band above the terrain; the lowest height above the terrain "
                        "is marked. Heights are exact for every point of every segment.",
@@ -184,16 +186,16 @@ def build(result) -> Document:
         doc.add(Details(f"All {len(passing)} passing checks of the {s.name} stage",
                         Table(header, rows(passing))))
     doc.add(Heading("Figures"))
-    doc.add(Figure("turns", figures.turn_angles(sc, result.stages),
+    doc.add(Figure("turns", draw("turn_angles", sc, result.stages),
                    "Turn angle per node against the limit."),
-            Figure("segments", figures.segment_lengths(sc, result.stages),
+            Figure("segments", draw("segment_lengths", sc, result.stages),
                    "Segment lengths against l_min."),
-            Figure("clearance", figures.clearance(sc, result.stages),
+            Figure("clearance", draw("clearance", sc, result.stages),
                    "Smallest clearance to each threat and zone per stage, linear up to a few "
                    "margins (violations labelled with their value), logarithmic above."),
-            Figure("convergence", figures.convergence(result.search.history,
-                                                      result.search.convergence_generation,
-                                                      f"{result.search.algorithm} best so far"),
+            Figure("convergence", draw("convergence", result.search.history,
+                                                 result.search.convergence_generation,
+                                                 f"{result.search.algorithm} best so far"),
                    "Coarse search convergence: best fitness F so far, relative to the final best "
                    "(floored at 1e-7)."))
     doc.add(Heading("Settings and versions"))
@@ -229,7 +231,8 @@ def _first(result) -> int:
     return len(result.flown) - 1 if result.flown is not None else 0
 
 
-def write_replan_report(result, old_nodes, out_dir: str | Path, popups=()) -> list[Path]:
+def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
+                        draw=draw_here) -> list[Path]:
     """The report of a re-plan: the plan report of the new track, opened by a comparison
     of the previous and new tracks (map with both, the flown part marked)."""
     import numpy as np
@@ -237,7 +240,7 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=()) -> li
     from ..pipeline import result_json
 
     out = Path(out_dir)
-    doc = build(result)
+    doc = build(result, draw)
     old = np.asarray(old_nodes, float)
     k = len(result.flown) - 1 if result.flown is not None else 0
     old_rest = float(np.linalg.norm(np.diff(old[k:], axis=0), axis=1).sum())
@@ -253,8 +256,8 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=()) -> li
                   [["previous track", f"{old_rest:,.1f} km", verdict],
                    ["new track", f"{new_len:,.1f} km ({new_len / old_rest - 1:+.1%})",
                     "yes" if result.final.audit.passed else "**no**"]]),
-            Figure("replan", figures.replan_map(result.scenario, old, result.flown,
-                                                result.final.nodes, popups),
+            Figure("replan", draw("replan_map", result.scenario, old, result.flown,
+                                        result.final.nodes, popups),
                    "The previous track (grey), the part flown (black), the new track (red) from "
                    "the UAV's position; new obstacles in deeper pink.")]
     doc.blocks[3:3] = head  # after the headline, before the map
@@ -263,14 +266,16 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=()) -> li
     return _write(doc, result, out, data)
 
 
-def write_plan_report(result, out_dir: str | Path) -> list[Path]:
-    """Write result.json, report.md, report.html, waypoints.csv and the figures into out_dir."""
+def write_plan_report(result, out_dir: str | Path, draw=draw_here) -> list[Path]:
+    """Write result.json, report.md, report.html, waypoints.csv and the figures into out_dir
+    (`draw`: see `build`)."""
     from ..pipeline import result_json
 
-    return _write(build(result), result, Path(out_dir), result_json(result))
+    return _write(build(result, draw), result, Path(out_dir), result_json(result))
 
 
 def _write(doc: Document, result, out: Path, data: dict) -> list[Path]:
+    doc.settle()
     paths = []
     for fig in doc.figures():
         write_text(out / f"{fig.name}.svg", fig.svg)

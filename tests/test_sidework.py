@@ -1,0 +1,58 @@
+"""Figures drawn in SideWork's worker processes are the bytes drawn here; a worker that dies,
+or a machine with one core, leaves the work to this process, with the same results."""
+
+import multiprocessing
+import os
+
+import pytest
+
+import hybrid_planner as hp
+from hybrid_planner import sidework
+from hybrid_planner.report import plan_report
+from hybrid_planner.sidework import SideWork
+
+
+@pytest.fixture(scope="module")
+def paper_plan():
+    return hp.plan(hp.load_scenario(), seed=1)
+
+
+def _svgs(doc) -> dict[str, str]:
+    return {f.name: f.svg for f in doc.settle().figures()}
+
+
+def test_figures_drawn_in_workers_are_the_bytes_drawn_here(paper_plan, monkeypatch):
+    monkeypatch.setattr(sidework, "cores", lambda: 2)  # workers even on a one-core runner
+    here = _svgs(plan_report.build(paper_plan))
+    with SideWork(paper_plan.scenario) as side:
+        there = _svgs(plan_report.build(paper_plan, side.draw))
+        pids = {side.submit(os.getpid).result() for _ in range(6)}
+    assert there == here and len(here) == 5
+    assert os.getpid() not in pids  # drawn elsewhere, not here by a fallback
+
+
+def _dies_in_a_worker() -> str:
+    if multiprocessing.parent_process() is not None:
+        os._exit(1)
+    return "computed here"
+
+
+def test_a_dead_worker_leaves_its_job_and_the_later_ones_to_this_process(monkeypatch):
+    monkeypatch.setattr(sidework, "cores", lambda: 2)
+    with SideWork() as side:
+        assert side.submit(_dies_in_a_worker).result() == "computed here"
+        assert side.submit(pow, 2, 10).result() == 1024  # the pool is broken: here
+        assert side.draw("bars", {"a": [1.0]}, "x").result().startswith("<svg")
+
+
+def test_one_core_starts_no_process(monkeypatch):
+    monkeypatch.setattr(sidework, "cores", lambda: 1)
+    with SideWork() as side:
+        assert side._pool is None and side._starting is None
+        assert side.submit(os.getpid).result() == os.getpid()
+
+
+def test_a_figure_that_fails_in_a_worker_raises_its_own_error(monkeypatch):
+    monkeypatch.setattr(sidework, "cores", lambda: 2)
+    with SideWork() as side, pytest.raises(AttributeError):
+        side.draw("no_such_figure").result()
