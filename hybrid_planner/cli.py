@@ -312,7 +312,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                             search=settings_for(scenario, **overrides),
                             candidates=args.candidates, graph_seed=not args.no_graph_seed)
     # Workers import matplotlib while the plan runs, then draw the figures (sidework.py).
-    with SideWork(scenario) as beside:
+    with SideWork() as beside:
         result = plan(scenario, args.seed, settings)
         if model is not None:
             from .spso.plan import mycost_plan

@@ -3,6 +3,7 @@ or a machine with one core, leaves the work to this process, with the same resul
 
 import multiprocessing
 import os
+import sys
 
 import pytest
 
@@ -24,11 +25,15 @@ def _svgs(doc) -> dict[str, str]:
 def test_figures_drawn_in_workers_are_the_bytes_drawn_here(paper_plan, monkeypatch):
     monkeypatch.setattr(sidework, "cores", lambda: 2)  # workers even on a one-core runner
     here = _svgs(plan_report.build(paper_plan))
-    with SideWork(paper_plan.scenario) as side:
+    with SideWork() as side:
         there = _svgs(plan_report.build(paper_plan, side.draw))
         pids = {side.submit(os.getpid).result() for _ in range(6)}
+        # Only the warm-up gives way to the plan (a thread's nice value, on Linux).
+        niceness = side.submit(os.nice, 0).result()
     assert there == here and len(here) == 5
     assert os.getpid() not in pids  # drawn elsewhere, not here by a fallback
+    if sys.platform.startswith("linux"):
+        assert niceness == os.nice(0)
 
 
 def _dies_in_a_worker() -> str:
@@ -48,7 +53,7 @@ def test_a_dead_worker_leaves_its_job_and_the_later_ones_to_this_process(monkeyp
 def test_one_core_starts_no_process(monkeypatch):
     monkeypatch.setattr(sidework, "cores", lambda: 1)
     with SideWork() as side:
-        assert side._pool is None and side._starting is None
+        assert side._pool is None
         assert side.submit(os.getpid).result() == os.getpid()
 
 
@@ -56,3 +61,34 @@ def test_a_figure_that_fails_in_a_worker_raises_its_own_error(monkeypatch):
     monkeypatch.setattr(sidework, "cores", lambda: 2)
     with SideWork() as side, pytest.raises(AttributeError):
         side.draw("no_such_figure").result()
+
+
+def test_workers_end_when_their_parent_is_killed():
+    if sidework.cores() < 2:
+        pytest.skip("one core: SideWork starts no workers")
+    import signal
+    import subprocess
+    import time
+
+    code = ("import os, signal\n"
+            "from hybrid_planner.sidework import SideWork\n"
+            "side = SideWork()\n"
+            "print(*sorted({side.submit(os.getpid).result() for _ in range(8)}), flush=True)\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    workers = [int(p) for p in proc.stdout.split()]
+    assert workers
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in workers)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
