@@ -7,10 +7,10 @@
 2. Loading the window of a 3601 x 3601 SRTM tile (synthetic, written to a temp folder) and of
    the SPSO repository's Christmas Island GeoTIFF (EPSG:28348).
 3. `hp.plan` of scenarios/jacksboro.toml (24 segments, 30-150 m band, 12 deg) over N seeds:
-   pass rate, median seconds, J and the certified gap; the whole `plan` command beside the
-   2-D paper `plan` command, and with `--against REV` beside REV's 2-D paper `plan` command too
-   (a git worktree of REV, run in the same command: the issue's "today's 2-D plan command" is
-   the one before terrain, 8f5fb15).
+   pass rate, median seconds, J and the certified gap; the whole `plan` command (5 runs each,
+   interleaved) beside the 2-D paper `plan` command, and with `--against REV` beside REV's
+   2-D paper `plan` command too (a git worktree of REV, run in the same command: the issue's
+   "today's 2-D plan command" is the one before terrain, 8f5fb15).
 4. `--convex-ablation` instead: J and the audit of every plan with the 2-D convex stage and
    with it passing its input through, on jacksboro and on 6 generated terrain scenarios (does
    the convex stage earn its place over terrain?).
@@ -107,7 +107,7 @@ def plans(seeds: int, against: str | None) -> None:
                             against], check=True, capture_output=True)
         try:
             flat, three, before = [], [], []
-            for _ in range(3):  # interleaved, so that a slow spell of the machine hits all
+            for _ in range(5):  # interleaved, so that a slow spell of the machine hits all
                 flat.append(command())
                 three.append(command(str(ROOT / "scenarios" / "jacksboro.toml")))
                 if old:
@@ -117,7 +117,7 @@ def plans(seeds: int, against: str | None) -> None:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
                                 str(old)], check=False, capture_output=True)
     f, t3 = statistics.median(flat), statistics.median(three)
-    print(f"plan command (median of 3): 2-D paper {f:.2f} s, 3-D jacksboro {t3:.2f} s "
+    print(f"plan command (median of 5): 2-D paper {f:.2f} s, 3-D jacksboro {t3:.2f} s "
           f"(ratio {t3 / f:.2f})")
     if before:
         b = statistics.median(before)
