@@ -11,9 +11,10 @@
    interleaved) beside the 2-D paper `plan` command, and with `--against REV` beside REV's
    2-D paper `plan` command too (a git worktree of REV, run in the same command: the issue's
    "today's 2-D plan command" is the one before terrain, 8f5fb15).
-4. `--convex-ablation` instead: J and the audit of every plan with the 2-D convex stage and
-   with it passing its input through, on jacksboro and on 6 generated terrain scenarios (does
-   the convex stage earn its place over terrain?).
+4. `--convex-ablation` instead: J, the audit and the seconds of every plan with the 2-D
+   convex stage, with it passing its input through, and with the 3-D convex stage (terrain
+   linearised) in its place, on jacksboro and on 6 generated terrain scenarios (does a
+   convex stage earn its place over terrain, and which?).
 """
 
 from __future__ import annotations
@@ -125,10 +126,12 @@ def plans(seeds: int, against: str | None) -> None:
 
 
 def convex_ablation(seeds: int) -> None:
-    """J with the convex stage and with it passed through, plan by plan."""
+    """J (and seconds) of each plan with the 2-D convex stage, with it passing its input
+    through, and with the 3-D convex stage (terrain linearised, refine/convex3d.py) in its
+    place."""
     import hybrid_planner as hp
     from hybrid_planner.generate_terrain import write_terrain_suite
-    from hybrid_planner.refine import common, convex
+    from hybrid_planner.refine import common, convex, convex3d
 
     real = convex.refine_convex
 
@@ -136,24 +139,38 @@ def convex_ablation(seeds: int) -> None:
         return common.StageResult(np.asarray(nodes, float), hp.Status.SKIPPED, 0, 0.0,
                                   "convex stage off (bench --convex-ablation)")
 
+    def terrain_linearised(problem, nodes, settings=None):
+        return convex3d.refine_convex3d(problem, nodes)
+
+    arms = {"2-D convex": real, "none": passthrough, "3-D convex": terrain_linearised}
     with tempfile.TemporaryDirectory() as d:
         write_terrain_suite(d, count=6, seed=5)
         paths = [ROOT / "scenarios" / "jacksboro.toml", *sorted(Path(d).glob("*.toml"))]
-        print(f"{'scenario':<16} {'seed':>4} {'J with convex':>14} {'J without':>12} {'change':>8}")
-        worse = 0
+        print(f"{'scenario':<16} {'seed':>4} " + " ".join(f"{a:>18}" for a in arms)
+              + "   (J, seconds; inf: the plan fails the audit)")
+        worse = {a: 0 for a in arms}
+        better = {a: 0 for a in arms}
+        secs = {a: [] for a in arms}
         for path in paths:
             sc = hp.load_scenario(path)
+            hp.plan(sc, seed=0)  # solver builds out of the timings
             for seed in range(1, (seeds if path.name == "jacksboro.toml" else 3) + 1):
-                out = []
-                for stage in (real, passthrough):
+                out = {}
+                for name, stage in arms.items():
                     convex.refine_convex = stage
+                    t = time.perf_counter()
                     r = hp.plan(sc, seed=seed)
-                    out.append(r.final.cost if r.final.audit.passed else float("inf"))
+                    secs[name].append(time.perf_counter() - t)
+                    out[name] = r.final.cost if r.final.audit.passed else float("inf")
                 convex.refine_convex = real
-                change = out[1] / out[0] - 1
-                worse += change > 1e-6
-                print(f"{path.stem:<16} {seed:>4} {out[0]:>14.4f} {out[1]:>12.4f} {change:>+8.2%}")
-        print(f"without the convex stage J is worse on {worse} plans")
+                for name in arms:
+                    worse[name] += out[name] > out["2-D convex"] * (1 + 1e-6)
+                    better[name] += out[name] < out["2-D convex"] * (1 - 1e-6)
+                print(f"{path.stem:<16} {seed:>4} " + " ".join(
+                    f"{out[a]:>11.4f} {secs[a][-1]:>5.2f}s" for a in arms))
+        for name in arms:
+            print(f"{name}: worse than the 2-D convex stage on {worse[name]} plans, better on "
+                  f"{better[name]}, median {statistics.median(secs[name]):.2f} s a plan")
 
 
 def main() -> None:

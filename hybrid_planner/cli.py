@@ -87,6 +87,9 @@ def _parser() -> argparse.ArgumentParser:
                       help="search candidates refined (default: the scenario's, 2)")
     plan.add_argument("--no-graph-seed", action="store_true",
                       help="refine the search's candidates only, not the bound's shortest path")
+    plan.add_argument("--convex-terrain", action="store_true",
+                      help="over terrain, the convex stage with the terrain linearised (a "
+                           "lower J where the terrain shapes the track, about twice the time)")
 
     compare = command("compare", "Gradient PSO against PSO and GA: the paper's Table 2 and Fig. 4")
     compare.add_argument("scenario", nargs="?", help="scenario (default: the paper scenario)")
@@ -308,9 +311,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         model = model_of(scenario)
     check_output_dir(args.out)
     overrides = {"update": args.update} if args.update else {}
+    convex = None
+    if args.convex_terrain:
+        from .refine.convex import ConvexSettings
+
+        convex = ConvexSettings(terrain=True)
     settings = PlanSettings(algorithm=args.algorithm,
                             search=settings_for(scenario, **overrides),
-                            candidates=args.candidates, graph_seed=not args.no_graph_seed)
+                            candidates=args.candidates, graph_seed=not args.no_graph_seed,
+                            convex=convex)
     # Workers import matplotlib while the plan runs, then draw the figures (sidework.py).
     with SideWork() as beside:
         result = plan(scenario, args.seed, settings)

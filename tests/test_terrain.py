@@ -747,3 +747,32 @@ def test_the_content_hash_counts_a_dem_by_its_bytes_not_its_path(tmp_path):
     (tmp_path / "two" / "jacksboro.toml").write_text(bad)
     with pytest.raises(InputError, match="terrain.sha256"):
         hp.load_scenario(tmp_path / "two" / "jacksboro.toml")
+
+
+def test_terrain_linearised_convex_stage_passes_and_lowers_jacksboro_j():
+    # Measured in benchmarks (bench_terrain.py --convex-ablation): 37.1 against 39.05.
+    from hybrid_planner.refine.convex import ConvexSettings
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    default = hp.plan(sc, seed=1)
+    linearised = hp.plan(sc, seed=1, settings=hp.PlanSettings(
+        convex=ConvexSettings(terrain=True)))
+    convex = linearised.stages[1]
+    assert "terrain linearised" in convex.message
+    assert "terrain linearised" not in default.stages[1].message
+    # Its own track passes the exact audit (band at every point, climb, clearance), as does
+    # the plan's final one, at a lower J than the default chain's.
+    assert convex.audit.passed and linearised.final.audit.passed
+    assert linearised.final.cost < default.final.cost * (1 - 0.02)
+    assert linearised.lower_bound.cost < linearised.final.cost
+
+
+def test_terrain_convex_setting_leaves_a_flat_plan_as_it_is():
+    from hybrid_planner.refine.convex import ConvexSettings
+
+    sc = hp.load_scenario()
+    hp.plan(sc, seed=2)  # the first plan of a process builds its solvers (last digits differ)
+    a = hp.plan(sc, seed=2)
+    b = hp.plan(sc, seed=2, settings=hp.PlanSettings(convex=ConvexSettings(terrain=True)))
+    assert np.array_equal(a.final.nodes, b.final.nodes)
+    assert "terrain" not in b.stages[1].message

@@ -45,6 +45,10 @@ class ConvexSettings:
     min_trust_radius: float = 1e-6
     tolerance: float = 1e-5
     """Stop when the relative decrease of the objective falls below this."""
+    terrain: bool = False
+    """Over terrain, the terrain-linearised 3-D subproblem instead (refine/convex3d.py): a
+    lower J on Jacksboro (37.1 against 39.05) at about twice the plan's time, so not the
+    default (reports/benchmarks.md)."""
 
 
 class _Subproblem:
@@ -125,6 +129,10 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def refine_convex(problem: RefineProblem, nodes: np.ndarray,
                   settings: ConvexSettings = ConvexSettings()) -> StageResult:
+    if settings.terrain and problem.terrain is not None:
+        from .convex3d import refine_convex3d
+
+        return refine_convex3d(problem, nodes)
     t0 = time.perf_counter()
     nodes = np.asarray(nodes, float)[:, :2]  # horizontal (3-D tracks get their profile after)
     n = len(nodes) - 1

@@ -200,16 +200,20 @@ def build(result, draw=draw_here) -> Document:
                    "(floored at 1e-7)."))
     doc.add(Heading("Settings and versions"))
     s = result.search
+    settings = result.settings
+    terrain_convex = sc.three_d and settings.convex is not None and settings.convex.terrain
     doc.add(Para(f"Search: {s.algorithm}, {s.evaluations} evaluations, {s.generations} "
                  f"generations, converged (within 0.1% of its final best) at generation "
                  f"{s.convergence_generation}; rerun with `hybrid-planner plan "
-                 f"{'' if sc.source in ('', 'paper.toml') else sc.source + ' '}--seed {result.seed}`."))
-    settings = result.settings
+                 f"{'' if sc.source in ('', 'paper.toml') else sc.source + ' '}--seed {result.seed}"
+                 f"{' --convex-terrain' if terrain_convex else ''}`."))
     doc.add(Table(["setting", "value"],
                   [[k, str(v)] for k, v in (asdict(settings.search) if settings.search
                                             else {}).items()]
                   + [["candidates", str(settings.candidates or sc.planner.candidates)],
-                     ["graph seed", str(settings.graph_seed)]]))
+                     ["graph seed", str(settings.graph_seed)]]
+                  + ([["convex stage", "terrain linearised (refine/convex3d.py)" if terrain_convex
+                       else "2-D, its track lifted by the exact profile"]] if sc.three_d else [])))
     doc.add(Table(["package", "version"], [[k, v] for k, v in versions().items()]))
     doc.add(Para("Scenario echo: `" + json.dumps(sc.to_dict(), default=list) + "`"))
     return doc
