@@ -231,7 +231,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 #: Commands whose process may end without the interpreter's teardown (no threads, child
-#: processes or clusters of their own to wind down).
+#: processes or clusters of their own left to wind down: `plan`'s figure workers have ended
+#: before it returns).
 QUICK_EXIT = frozenset({"plan", "audit", "export", "import", "replan", "generate", "compare"})
 
 

@@ -2,8 +2,8 @@
 
 A plan runs on one core. The command also spends about 0.4 s importing matplotlib and 0.6 s
 drawing six SVGs one after the other, none of which the plan needs. `SideWork` runs them in
-worker processes instead: the workers import matplotlib and read the DEM while the plan runs,
-then draw the figures side by side. The SVGs are the same bytes either way (the figures fix
+worker processes instead: the workers import matplotlib while the plan runs, then draw the
+figures side by side. The SVGs are the same bytes either way (the figures fix
 their hash salt and drop dates), so only the wall-clock changes. (The certified bound was
 tried here too, beside the search: the workers are not up before the search ends, so the
 plan only waited longer.)

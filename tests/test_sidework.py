@@ -4,6 +4,7 @@ or a machine with one core, leaves the work to this process, with the same resul
 import multiprocessing
 import os
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -13,9 +14,22 @@ from hybrid_planner.report import plan_report
 from hybrid_planner.sidework import SideWork
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
 @pytest.fixture(scope="module")
 def paper_plan():
     return hp.plan(hp.load_scenario(), seed=1)
+
+
+def test_terrain_figures_drawn_in_workers_are_the_bytes_drawn_here(monkeypatch):
+    # The hillshaded map and the elevation profile: a 3-D scenario and stages pickled.
+    monkeypatch.setattr(sidework, "cores", lambda: 2)
+    result = hp.plan(hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml"), seed=1)
+    here = _svgs(plan_report.build(result))
+    with SideWork() as side:
+        there = _svgs(plan_report.build(result, side.draw))
+    assert there == here and {"map", "profile"} <= set(here)
 
 
 def _svgs(doc) -> dict[str, str]:
