@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -51,10 +52,17 @@ def _warm() -> None:
     # While they warm up, the plan runs: at equal priority the two workers take a third of
     # its core (the plan took 0.3 s longer on Jacksboro). On Linux a thread has its own nice
     # value, so the warm-up gives way and the jobs after it run at normal priority.
+    # Ctrl-C is the planning process's to report (one line, exit 130): a worker just ends,
+    # without a traceback, and the pool it leaves broken closes at once.
+    signal.signal(signal.SIGINT, _end)
     thread = threading.Thread(target=_warm_up)
     thread.start()
     threading.Thread(target=_leave_with, args=(os.getppid(),), daemon=True).start()
     thread.join()
+
+
+def _end(signum, frame) -> None:
+    os._exit(128 + signum)
 
 
 def _leave_with(parent: int) -> None:

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..status import Status, from_ipopt
 from .common import INFLATE_KM, RefineProblem, StageResult, slot_count
+from .solvers import interrupts_kept
 
 
 @dataclass(frozen=True)
@@ -242,7 +243,8 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     for round_ in range(settings.rounds):
         sol, data = instance(problem, track, slots, settings, fixed)
         z = problem.to_unit(track)
-        out = sol.solver(**data, lbg=sol.lbg, ubg=sol.ubg)
+        with interrupts_kept():
+            out = sol.solver(**data, lbg=sol.lbg, ubg=sol.ubg)
         stats = sol.solver.stats()
         status = from_ipopt(stats.get("return_status", ""))
         message = stats.get("return_status", "")

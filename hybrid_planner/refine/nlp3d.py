@@ -24,6 +24,7 @@ import numpy as np
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
 from .nlp import NlpSettings, separation
+from .solvers import interrupts_kept
 
 
 #: Price of a unit of band slack (unit heights) against J's O(1) scaled length term.
@@ -142,7 +143,8 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         K = problem.pieces.vertices.shape[1]
         sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
                                   lambda: _Solver3d(n, k, K, m, settings))
-        out = sol.solver(**_instance(problem, sol, track, slots, radius))
+        with interrupts_kept():
+            out = sol.solver(**_instance(problem, sol, track, slots, radius))
         stats = sol.solver.stats()
         status = from_ipopt(stats.get("return_status", ""))
         message = stats.get("return_status", "")

@@ -7,9 +7,11 @@ its scenario; calls without one share `SHARED`, bounded so a long batch does not
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 from collections import OrderedDict
+from contextlib import contextmanager
 from typing import Callable, Hashable
 
 
@@ -53,3 +55,31 @@ class SolverCache:
 
 #: For plans made without a Planner (the CLI, `hybrid_planner.plan`, batch workers).
 SHARED = SolverCache(maxsize=32)
+
+
+@contextmanager
+def interrupts_kept():
+    """Around an Ipopt solve: a Ctrl-C during it is raised when the solve returns.
+
+    CasADi catches the KeyboardInterrupt inside the solve and returns
+    'NonIpopt_Exception_Thrown', so the plan would go on from a half-solved stage and end
+    with exit 0 and a worse track. Here a SIGINT handler notes the signal first (main thread
+    only, where Python runs signal handlers; elsewhere the solve runs as it is).
+    """
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield  # off the main thread, or Ctrl-C ignored or left to the OS: nothing to keep
+        return
+    hit = []
+
+    def noted(signum, frame):
+        hit.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, noted)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if hit:  # in place of whatever the solver raised instead (Opti: RuntimeError)
+            raise KeyboardInterrupt

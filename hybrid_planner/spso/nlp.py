@@ -164,8 +164,11 @@ def solve(model, P0: np.ndarray, z0: np.ndarray, trust: float,
     opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"},
                 {"print_level": 0, "max_iter": settings.max_iter, "tol": 1e-8})
     P_out, z_out = np.array(P0, float), np.array(z0, float)
+    from ..refine.solvers import interrupts_kept
+
     try:
-        opti.solve()
+        with interrupts_kept():
+            opti.solve()
     except RuntimeError:  # Opti raises where Ipopt stops short: its last iterate is judged
         pass               # by the caller (exact profile and MyCost), like any other track
     P_out[1:-1] = np.array(opti.debug.value(inner)).reshape(2, -1).T
