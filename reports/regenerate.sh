@@ -12,6 +12,7 @@ hybrid-planner export reports/zurich/result.json --format qgc --out reports/zuri
 hybrid-planner plan scenarios/external/pyvisgraph-readme.toml --out reports/pyvisgraph-readme
 hybrid-planner plan scenarios/jacksboro.toml --out reports/jacksboro
 hybrid-planner export reports/jacksboro/result.json --format qgc --out reports/jacksboro/mission.plan
+hybrid-planner plan scenarios/jacksboro.toml --convex-terrain --out reports/jacksboro-convex-terrain
 hybrid-planner plan scenarios/spso-christmas.toml --out reports/spso-christmas
 hybrid-planner plan scenarios/spso-christmas.toml --objective spso --out reports/spso-christmas-mycost
 hybrid-planner replan reports/paper/result.json --at 5 --add scenarios/popup-fragment.toml --out reports/replan
