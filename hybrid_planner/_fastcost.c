@@ -459,36 +459,34 @@ static double bilinear(const double *h, Py_ssize_t nx, Py_ssize_t ny, const doub
  * points xy (count, 2) km into out (count,). */
 static PyObject *terrain_heights(PyObject *self, PyObject *args)
 {
-    PyObject *oxy, *oh, *og, *oo;
+    PyObject *oxy, *oh, *og, *oo, *result = NULL;
     Py_ssize_t count, nx, ny, k;
     Py_buffer bufs[4];
+    int got = 0;
     (void)self;
     if (!PyArg_ParseTuple(args, "nOOnnOO", &count, &oxy, &oh, &nx, &ny, &og, &oo)) return NULL;
     if (nx < 2 || ny < 2) {
         PyErr_SetString(PyExc_ValueError, "terrain_heights: the grid needs 2 x 2 heights");
         return NULL;
     }
-    if (get_buffer(oxy, &bufs[0], 0, "xy", 2 * count) < 0) return NULL;
-    if (get_buffer(oh, &bufs[1], 0, "heights", nx * ny) < 0) goto fail1;
-    if (get_buffer(og, &bufs[2], 0, "grid", 4) < 0) goto fail2;
-    if (get_buffer(oo, &bufs[3], 1, "out", count) < 0) goto fail3;
+    if (get_buffer(oxy, &bufs[got], 0, "xy", 2 * count) < 0) goto done;
+    got++;
+    if (get_buffer(oh, &bufs[got], 0, "heights", nx * ny) < 0) goto done;
+    got++;
+    if (get_buffer(og, &bufs[got], 0, "grid", 4) < 0) goto done;
+    got++;
+    if (get_buffer(oo, &bufs[got], 1, "out", count) < 0) goto done;
+    got++;
     {
         const double *xy = bufs[0].buf, *h = bufs[1].buf, *g = bufs[2].buf;
         double *out = bufs[3].buf;
         for (k = 0; k < count; k++) out[k] = bilinear(h, nx, ny, g, xy[2 * k], xy[2 * k + 1]);
     }
-    PyBuffer_Release(&bufs[3]);
-    PyBuffer_Release(&bufs[2]);
-    PyBuffer_Release(&bufs[1]);
-    PyBuffer_Release(&bufs[0]);
-    Py_RETURN_NONE;
-fail3:
-    PyBuffer_Release(&bufs[2]);
-fail2:
-    PyBuffer_Release(&bufs[1]);
-fail1:
-    PyBuffer_Release(&bufs[0]);
-    return NULL;
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    while (got > 0) PyBuffer_Release(&bufs[--got]);
+    return result;
 }
 
 /* altitude_terms(pop, nodes, tracks, heights, nx, ny, grid, params, out): per track of
@@ -499,9 +497,10 @@ fail1:
  */
 static PyObject *altitude_terms(PyObject *self, PyObject *args)
 {
-    PyObject *on, *oh, *og, *op, *oo;
+    PyObject *on, *oh, *og, *op, *oo, *result = NULL;
     Py_ssize_t pop, nodes, nx, ny, t, k, s, m;
     Py_buffer bufs[5];
+    int got = 0;
     (void)self;
     if (!PyArg_ParseTuple(args, "nnOOnnOOO", &pop, &nodes, &on, &oh, &nx, &ny, &og, &op, &oo))
         return NULL;
@@ -509,11 +508,16 @@ static PyObject *altitude_terms(PyObject *self, PyObject *args)
         PyErr_SetString(PyExc_ValueError, "altitude_terms: 2 x 2 heights and 2 nodes at least");
         return NULL;
     }
-    if (get_buffer(on, &bufs[0], 0, "nodes", 3 * pop * nodes) < 0) return NULL;
-    if (get_buffer(oh, &bufs[1], 0, "heights", nx * ny) < 0) goto fail1;
-    if (get_buffer(og, &bufs[2], 0, "grid", 4) < 0) goto fail2;
-    if (get_buffer(op, &bufs[3], 0, "params", 7) < 0) goto fail3;
-    if (get_buffer(oo, &bufs[4], 1, "out", 2 * pop) < 0) goto fail4;
+    if (get_buffer(on, &bufs[got], 0, "nodes", 3 * pop * nodes) < 0) goto done;
+    got++;
+    if (get_buffer(oh, &bufs[got], 0, "heights", nx * ny) < 0) goto done;
+    got++;
+    if (get_buffer(og, &bufs[got], 0, "grid", 4) < 0) goto done;
+    got++;
+    if (get_buffer(op, &bufs[got], 0, "params", 7) < 0) goto done;
+    got++;
+    if (get_buffer(oo, &bufs[got], 1, "out", 2 * pop) < 0) goto done;
+    got++;
     {
         const double *all = bufs[0].buf, *h = bufs[1].buf, *g = bufs[2].buf, *p = bufs[3].buf;
         double *out = bufs[4].buf;
@@ -548,21 +552,11 @@ static PyObject *altitude_terms(PyObject *self, PyObject *args)
             out[2 * t + 1] = (under + over) / (band * (double)m) + steep / band;
         }
     }
-    PyBuffer_Release(&bufs[4]);
-    PyBuffer_Release(&bufs[3]);
-    PyBuffer_Release(&bufs[2]);
-    PyBuffer_Release(&bufs[1]);
-    PyBuffer_Release(&bufs[0]);
-    Py_RETURN_NONE;
-fail4:
-    PyBuffer_Release(&bufs[3]);
-fail3:
-    PyBuffer_Release(&bufs[2]);
-fail2:
-    PyBuffer_Release(&bufs[1]);
-fail1:
-    PyBuffer_Release(&bufs[0]);
-    return NULL;
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    while (got > 0) PyBuffer_Release(&bufs[--got]);
+    return result;
 }
 
 static PyMethodDef methods[] = {

@@ -123,6 +123,18 @@ def subproblem_for(problem: RefineProblem, n: int, k: int) -> _Subproblem:
     return problem.solvers.get(("convex", n, k), lambda: _Subproblem(n, k))
 
 
+def solve(subproblem) -> tuple[Status, str]:
+    """Solve a built subproblem with Clarabel: its status, and why when the solver raised."""
+    try:
+        with warnings.catch_warnings():
+            # cvxpy warns on stderr about inaccurate solutions; the status says it here.
+            warnings.simplefilter("ignore")
+            subproblem.solve(solver=cp.CLARABEL)
+        return from_cvxpy(subproblem.status), ""
+    except cp.error.SolverError as exc:
+        return Status.FAILED, f"Clarabel: {exc}"
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
 
@@ -185,14 +197,8 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
         sub.hi.value = problem.to_unit(problem.upper)
         sub.center.value = z[1:-1]
         sub.rho.value = rho
-        try:
-            with warnings.catch_warnings():
-                # cvxpy warns on stderr about inaccurate solutions; the status says it here.
-                warnings.simplefilter("ignore")
-                sub.problem.solve(solver=cp.CLARABEL)
-            st = from_cvxpy(sub.problem.status)
-        except cp.error.SolverError as exc:
-            st, message = Status.FAILED, f"Clarabel: {exc}"
+        st, why = solve(sub.problem)
+        message = why or message
         if not st.has_solution:
             rho /= 4
             if rho < settings.min_trust_radius:

@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..status import Status, from_cvxpy
+from ..status import Status
 from .common import RefineProblem, StageResult, slot_count
-from .convex import MAX_SLOTS, PENALTY, _unit
+from .convex import MAX_SLOTS, PENALTY, _unit, solve
 from .cvxpy_import import load_cvxpy
 
 cp = load_cvxpy()
@@ -120,14 +119,12 @@ class _Subproblem3d:
 
 def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
                     settings: Convex3dSettings = Convex3dSettings()) -> StageResult:
-    from .profile import lift
+    from .profile import lift, with_heights
 
     t0 = time.perf_counter()
     scenario, terrain = problem.scenario, problem.terrain
     alt = scenario.altitude
-    if np.asarray(nodes).shape[1] == 2:
-        nodes = lift(scenario, terrain, nodes).nodes
-    track = np.asarray(nodes, float).copy()
+    track = with_heights(scenario, terrain, nodes)
     n, L0 = len(track) - 1, problem.scale
     cell = min(terrain.dx, terrain.dy)
     longest = float(np.hypot(*np.diff(track[:, :2], axis=0).T).max())
@@ -179,13 +176,8 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         sub.lo.value, sub.hi.value = problem.to_unit(problem.lower), problem.to_unit(problem.upper)
         sub.center.value = z[1:-1]
         sub.rho.value = rho
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sub.problem.solve(solver=cp.CLARABEL)
-            st = from_cvxpy(sub.problem.status)
-        except cp.error.SolverError as exc:
-            st, message = Status.FAILED, f"Clarabel: {exc}"
+        st, why = solve(sub.problem)
+        message = why or message
         if not st.has_solution:
             rho /= 4
             if rho * L0 < min(terrain.dx, terrain.dy) / 64:

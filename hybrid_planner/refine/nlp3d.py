@@ -115,14 +115,12 @@ class _Solver3d:
 
 def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSettings = NlpSettings(),
                  terrain_settings: Terrain3dSettings = Terrain3dSettings()) -> StageResult:
-    from .profile import lift
+    from .profile import lift, with_heights
 
     t0 = time.perf_counter()
     scenario, terrain = problem.scenario, problem.terrain
     alt = scenario.altitude
-    if np.asarray(nodes).shape[1] == 2:
-        nodes = lift(scenario, terrain, nodes).nodes
-    track = np.asarray(nodes, float).copy()
+    track = with_heights(scenario, terrain, nodes)
     n = len(track) - 1
     L0 = problem.scale
     zs = track[0, 2]

@@ -119,6 +119,14 @@ def _segment_points(terrain, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, 
     return ts[order], hs[order]
 
 
+def with_heights(scenario, terrain, nodes) -> np.ndarray:
+    """A copy of the track with its heights: a horizontal one gets its exact profile (the 3-D
+    stages start from either)."""
+    if np.asarray(nodes).shape[1] == 2:
+        nodes = lift(scenario, terrain, nodes).nodes
+    return np.asarray(nodes, float).copy()
+
+
 def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
          objective=None) -> Profile:
     """The best altitudes for the horizontal track `nodes` (n+1, 2 or 3) over `terrain`.
