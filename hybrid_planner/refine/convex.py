@@ -76,27 +76,18 @@ class _Subproblem:
         G = cp.Variable((1, 2), name="goal")
         Z = cp.vstack([np.zeros((1, 2)), P, G])
         U = Z[1:] - Z[:-1]
-        # Rows of the pair constraints: segment i's start and end node, repeated per slot.
-        pick0 = np.zeros((n * k, n + 1))
-        pick1 = np.zeros((n * k, n + 1))
-        for i in range(n):
-            pick0[i * k:(i + 1) * k, i] = 1.0
-            pick1[i * k:(i + 1) * k, i + 1] = 1.0
         s_clear = cp.Variable(n * k, nonneg=True)
         s_len = cp.Variable(n, nonneg=True)
         s_turn = cp.Variable(n - 1, nonneg=True)
         s_total = cp.Variable(2, nonneg=True)
         s_head = cp.Variable(nonneg=True)
         norms = cp.norm(U, 2, axis=1)
+        clear, turn = clear_and_turn(self, Z, U, s_clear, s_turn)
         cons = [
             G == cp.reshape(self.goal, (1, 2), order="C"),
-            cp.sum(cp.multiply(self.normals, pick0 @ Z), axis=1) >= self.offsets - s_clear,
-            cp.sum(cp.multiply(self.normals, pick1 @ Z), axis=1) >= self.offsets - s_clear,
+            *clear,
             cp.sum(cp.multiply(self.dirs, U), axis=1) >= self.lmin - s_len,
-            self.cos_half * cp.norm(U[:-1], 2, axis=1)
-            <= cp.sum(cp.multiply(self.refs, U[:-1]), axis=1) + s_turn,
-            self.cos_half * cp.norm(U[1:], 2, axis=1)
-            <= cp.sum(cp.multiply(self.refs, U[1:]), axis=1) + s_turn,
+            *turn,
             cp.sum(norms) <= self.lmax + s_total[0],
             cp.sum(cp.multiply(self.dirs, U)) >= self.ltotal_min - s_total[1],
             # The first segment within the turn limit of the heading flown into S (a cone:
@@ -115,6 +106,28 @@ class _Subproblem:
         for parameter in self.problem.parameters():
             parameter.value = np.full(parameter.shape, 0.5)
         self.problem.get_problem_data(cp.CLARABEL)
+
+
+def clear_and_turn(sub, Z, U, s_clear, s_turn) -> tuple[list, list]:
+    """The clearance and turn-limit constraints both convex subproblems share: both ends of
+    each segment on the free side of each slot's separating line, and both segments at a node
+    within half the turn limit of its reference direction (`sub` holds the parameters)."""
+    n, k = sub.n, sub.k
+    # Rows of the pair constraints: segment i's start and end node, repeated per slot.
+    pick0 = np.zeros((n * k, n + 1))
+    pick1 = np.zeros((n * k, n + 1))
+    for i in range(n):
+        pick0[i * k:(i + 1) * k, i] = 1.0
+        pick1[i * k:(i + 1) * k, i + 1] = 1.0
+    return [
+        cp.sum(cp.multiply(sub.normals, pick0 @ Z), axis=1) >= sub.offsets - s_clear,
+        cp.sum(cp.multiply(sub.normals, pick1 @ Z), axis=1) >= sub.offsets - s_clear,
+    ], [
+        sub.cos_half * cp.norm(U[:-1], 2, axis=1)
+        <= cp.sum(cp.multiply(sub.refs, U[:-1]), axis=1) + s_turn,
+        sub.cos_half * cp.norm(U[1:], 2, axis=1)
+        <= cp.sum(cp.multiply(sub.refs, U[1:]), axis=1) + s_turn,
+    ]
 
 
 def subproblem_for(problem: RefineProblem, n: int, k: int) -> _Subproblem:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..status import Status
 from .common import RefineProblem, StageResult, slot_count
-from .convex import MAX_SLOTS, PENALTY, _unit, solve
+from .convex import MAX_SLOTS, PENALTY, _unit, clear_and_turn, solve
 from .cvxpy_import import load_cvxpy
 
 cp = load_cvxpy()
@@ -73,10 +73,6 @@ class _Subproblem3d:
         U = Z[1:] - Z[:-1]
         dW = W[1:] - W[:-1]
         U3 = cp.hstack([U, cp.reshape(dW, (n, 1), order="C")])
-        pick0, pick1 = np.zeros((n * k, n + 1)), np.zeros((n * k, n + 1))
-        for i in range(n):
-            pick0[i * k:(i + 1) * k, i] = 1.0
-            pick1[i * k:(i + 1) * k, i + 1] = 1.0
         t = (np.arange(m) + 0.5) / m
         at = np.zeros((ns, n + 1))  # sample j of segment i: (1 - t) node i + t node i+1
         for i in range(n):
@@ -90,15 +86,12 @@ class _Subproblem3d:
         s_total = cp.Variable(nonneg=True)
         s_band = cp.Variable(ns, nonneg=True)
         s_climb = cp.Variable(n, nonneg=True)
+        clear, turn = clear_and_turn(self, Z, U, s_clear, s_turn)
         cons = [
             G == cp.reshape(self.goal, (1, 2), order="C"), ends == self.end_heights,
-            cp.sum(cp.multiply(self.normals, pick0 @ Z), axis=1) >= self.offsets - s_clear,
-            cp.sum(cp.multiply(self.normals, pick1 @ Z), axis=1) >= self.offsets - s_clear,
+            *clear,
             cp.sum(cp.multiply(self.dirs3, U3), axis=1) >= self.lmin - s_len,
-            self.cos_half * cp.norm(U[:-1], 2, axis=1)
-            <= cp.sum(cp.multiply(self.refs, U[:-1]), axis=1) + s_turn,
-            self.cos_half * cp.norm(U[1:], 2, axis=1)
-            <= cp.sum(cp.multiply(self.refs, U[1:]), axis=1) + s_turn,
+            *turn,
             cp.sum(cp.norm(U3, 2, axis=1)) <= self.lmax + s_total,
             agl >= self.band_lo - s_band, agl <= self.band_hi + s_band,
             dW <= cp.sum(cp.multiply(self.up, U), axis=1) + s_climb,
