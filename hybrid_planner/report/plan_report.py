@@ -101,7 +101,7 @@ def build(result, draw=draw_here) -> Document:
             + f"  turn {turn_text(w.turn)}°  to go {w.to_go:.1f} km"
             + (f"  ETA {clock(w.eta)}" if w.eta is not None else "") for w in wps]
     doc.add(Figure("map", draw("track_map", sc, result.stages,
-                                       lb.path if lb is not None else None, tips),
+                               lb.path if lb is not None else None, tips),
                    "Threat discs and zones (dotted: clearance margin), the track of each stage, "
                    "closest approaches of the final track (grey lines) and the bound's shortest "
                    "path; with a geographic origin, meridians and parallels in degrees.",
@@ -194,8 +194,8 @@ def build(result, draw=draw_here) -> Document:
                    "Smallest clearance to each threat and zone per stage, linear up to a few "
                    "margins (violations labelled with their value), logarithmic above."),
             Figure("convergence", draw("convergence", result.search.history,
-                                                 result.search.convergence_generation,
-                                                 f"{result.search.algorithm} best so far"),
+                                       result.search.convergence_generation,
+                                       f"{result.search.algorithm} best so far"),
                    "Coarse search convergence: best fitness F so far, relative to the final best "
                    "(floored at 1e-7)."))
     doc.add(Heading("Settings and versions"))
@@ -261,7 +261,7 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
                    ["new track", f"{new_len:,.1f} km ({new_len / old_rest - 1:+.1%})",
                     "yes" if result.final.audit.passed else "**no**"]]),
             Figure("replan", draw("replan_map", result.scenario, old, result.flown,
-                                        result.final.nodes, popups),
+                                  result.final.nodes, popups),
                    "The previous track (grey), the part flown (black), the new track (red) from "
                    "the UAV's position; new obstacles in deeper pink.")]
     doc.blocks[3:3] = head  # after the headline, before the map
