@@ -12,8 +12,8 @@ The workers are forks of this process, made before the plan loads its solvers (o
 numpy's, runs then), so they start at once with the scenario and its DEM window already read;
 they import matplotlib themselves. (A fork server was tried first: starting its first worker
 waits for its imports, and its interpreter's teardown at exit held the command's output pipe
-open 0.1 s longer.) Where fork does not exist (Windows) or only one core is free, or a worker
-dies, the job runs here, in the caller's process, when its result is asked for.
+open 0.1 s longer.) Off Linux, with only one core, or when a worker dies, the job runs here,
+in the caller's process, when its result is asked for.
 """
 
 from __future__ import annotations
@@ -112,7 +112,9 @@ class SideWork:
         self._pool: ProcessPoolExecutor | None = None
         # While they draw the figures the caller only waits: as many workers as cores.
         workers = min(workers, cores())
-        if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        # Linux only: there a fork of this process is safe (macOS's system libraries are not
+        # fork-safe, and Python starts its processes there by spawning for that reason).
+        if workers < 2 or not sys.platform.startswith("linux"):
             return
         try:
             pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),

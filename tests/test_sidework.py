@@ -15,6 +15,8 @@ from hybrid_planner.sidework import SideWork
 
 
 ROOT = Path(__file__).resolve().parents[1]
+#: SideWork forks workers on Linux only (elsewhere every job runs in the caller).
+linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers: Linux only")
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +38,7 @@ def _svgs(doc) -> dict[str, str]:
     return {f.name: f.svg for f in doc.settle().figures()}
 
 
+@linux
 def test_figures_drawn_in_workers_are_the_bytes_drawn_here(paper_plan, monkeypatch):
     monkeypatch.setattr(sidework, "cores", lambda: 2)  # workers even on a one-core runner
     here = _svgs(plan_report.build(paper_plan))
@@ -46,8 +49,7 @@ def test_figures_drawn_in_workers_are_the_bytes_drawn_here(paper_plan, monkeypat
         niceness = side.submit(os.nice, 0).result()
     assert there == here and len(here) == 5
     assert os.getpid() not in pids  # drawn elsewhere, not here by a fallback
-    if sys.platform.startswith("linux"):
-        assert niceness == os.nice(0)
+    assert niceness == os.nice(0)
 
 
 def _dies_in_a_worker() -> str:
@@ -77,6 +79,7 @@ def test_a_figure_that_fails_in_a_worker_raises_its_own_error(monkeypatch):
         side.draw("no_such_figure").result()
 
 
+@linux
 def test_workers_end_when_their_parent_is_killed():
     if sidework.cores() < 2:
         pytest.skip("one core: SideWork starts no workers")
