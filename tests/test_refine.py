@@ -164,3 +164,16 @@ def test_a_solver_that_raises_degrades_to_the_earlier_stage(paper, monkeypatch):
     assert all(c.refined.status is Status.FAILED and "solver exploded" in c.refined.message
                for c in r.candidates)
     assert any("fell back" in n for n in r.notes)
+
+
+def test_a_seed_gives_the_same_plan_whatever_the_process_planned_before():
+    # cvxpy's warm start reused the Clarabel solver of a subproblem's last solve, and the
+    # convex stage's track then depended on it (7e-9 km; the final track 1e-13 km).
+    from hybrid_planner.scenario import load_scenario
+
+    sc = load_scenario()
+    first = plan(sc, seed=2)
+    plan(sc, seed=5)
+    again = plan(sc, seed=2)
+    for a, b in zip(first.stages, again.stages):
+        assert np.array_equal(a.nodes, b.nodes), a.name

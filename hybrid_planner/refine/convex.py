@@ -142,7 +142,11 @@ def solve(subproblem) -> tuple[Status, str]:
         with warnings.catch_warnings():
             # cvxpy warns on stderr about inaccurate solutions; the status says it here.
             warnings.simplefilter("ignore")
-            subproblem.solve(solver=cp.CLARABEL)
+            # A fresh Clarabel solver each time: cvxpy's warm start updates the one it kept
+            # from the subproblem's last solve, and the answer then depends on what that was
+            # (7e-9 km on the paper's convex stage): the same seed gave another track after
+            # other plans in the same process (a Planner, a batch worker). About 4% slower.
+            subproblem.solve(solver=cp.CLARABEL, warm_start=False)
         return from_cvxpy(subproblem.status), ""
     except cp.error.SolverError as exc:
         return Status.FAILED, f"Clarabel: {exc}"
