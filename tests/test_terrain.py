@@ -771,7 +771,6 @@ def test_terrain_convex_setting_leaves_a_flat_plan_as_it_is():
     from hybrid_planner.refine.convex import ConvexSettings
 
     sc = hp.load_scenario()
-    hp.plan(sc, seed=2)  # the first plan of a process builds its solvers (last digits differ)
     a = hp.plan(sc, seed=2)
     b = hp.plan(sc, seed=2, settings=hp.PlanSettings(convex=ConvexSettings(terrain=True)))
     assert np.array_equal(a.final.nodes, b.final.nodes)
