@@ -775,3 +775,44 @@ def test_terrain_convex_setting_leaves_a_flat_plan_as_it_is():
     b = hp.plan(sc, seed=2, settings=hp.PlanSettings(convex=ConvexSettings(terrain=True)))
     assert np.array_equal(a.final.nodes, b.final.nodes)
     assert "terrain" not in b.stages[1].message
+
+
+@pytest.fixture(scope="module")
+def jacksboro_start():
+    """Jacksboro and the start the 3-D convex stage refines in a plan (the terrain seed)."""
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    r = hp.plan(sc, seed=1)
+    return sc, r.candidates[r.winner].coarse.nodes, r.final.audit.track_length
+
+
+def test_terrain_convex_stage_holds_a_minimum_track_length(jacksboro_start):
+    # Held on the horizontal length, so the exact profile after it cannot undo it.
+    import dataclasses
+
+    from hybrid_planner.refine.common import RefineProblem
+    from hybrid_planner.refine.convex3d import refine_convex3d
+
+    sc, start, length = jacksboro_start
+    longer = dataclasses.replace(sc, constraints=dataclasses.replace(
+        sc.constraints, min_track_length=length * 1.05))
+    out = refine_convex3d(RefineProblem.from_scenario(longer), start)
+    audit = hp.audit_track(longer, out.nodes)
+    assert audit.passed, [c.constraint for c in audit.failures()]
+    assert audit.track_length >= length * 1.05
+
+
+def test_terrain_convex_stage_turns_off_the_heading_within_the_limit(jacksboro_start):
+    import dataclasses
+
+    from hybrid_planner.refine.common import RefineProblem
+    from hybrid_planner.refine.convex3d import refine_convex3d
+
+    sc, start, _ = jacksboro_start
+    d = start[1, :2] - start[0, :2]
+    heading = (float(-d[1]), float(d[0]))  # 90 degrees off the start's first segment
+    headed = dataclasses.replace(sc, heading=heading)
+    out = refine_convex3d(RefineProblem.from_scenario(headed), start)
+    u = out.nodes[1, :2] - out.nodes[0, :2]
+    turn = math.degrees(math.acos(np.dot(u, heading) / np.linalg.norm(u) / np.hypot(*heading)))
+    assert turn <= sc.constraints.max_turn_angle_deg + 1e-6
+    assert hp.audit_track(headed, out.nodes).passed

@@ -42,9 +42,8 @@ class Convex3dSettings:
     margin_m: float = 3.0
     """The band at the samples is tightened by this (m), as in the 3-D NLP."""
     trust: float = 4.0
-    """Trust region: at most this many DEM cells a move at first, ..."""
-    max_trust: float = 4.0
-    """... doubled up to this many while the steps reach its edge."""
+    """Trust region: at most this many DEM cells a move (a wider one was measured: the steps
+    never reached its edge)."""
     tolerance: float = 1e-5
 
 
@@ -64,6 +63,8 @@ class _Subproblem3d:
         self.refs = cp.Parameter((n - 1, 2))
         self.cos_half = cp.Parameter(nonneg=True)
         self.lmin, self.lmax = cp.Parameter(), cp.Parameter(nonneg=True)
+        self.ltotal_min, self.dirs = cp.Parameter(), cp.Parameter((n, 2))
+        self.heading, self.cos_heading = cp.Parameter(2), cp.Parameter(nonneg=True)
         self.up, self.down = cp.Parameter((n, 2)), cp.Parameter((n, 2))
         # ground(sample) = c + g . xy(sample), every term in unit coordinates
         self.c, self.g = cp.Parameter(ns), cp.Parameter((ns, 2))
@@ -83,7 +84,8 @@ class _Subproblem3d:
         s_clear = cp.Variable(n * k, nonneg=True)
         s_len = cp.Variable(n, nonneg=True)
         s_turn = cp.Variable(n - 1, nonneg=True)
-        s_total = cp.Variable(nonneg=True)
+        s_total = cp.Variable(2, nonneg=True)
+        s_head = cp.Variable(nonneg=True)
         s_band = cp.Variable(ns, nonneg=True)
         s_climb = cp.Variable(n, nonneg=True)
         clear, turn = clear_and_turn(self, Z, U, s_clear, s_turn)
@@ -92,7 +94,11 @@ class _Subproblem3d:
             *clear,
             cp.sum(cp.multiply(self.dirs3, U3), axis=1) >= self.lmin - s_len,
             *turn,
-            cp.sum(cp.norm(U3, 2, axis=1)) <= self.lmax + s_total,
+            cp.sum(cp.norm(U3, 2, axis=1)) <= self.lmax + s_total[0],
+            # L_min on the horizontal length (the 3-D one is at least that), so that the
+            # exact profile the track gets after cannot undo it.
+            cp.sum(cp.multiply(self.dirs, U)) >= self.ltotal_min - s_total[1],
+            self.cos_heading * cp.norm(U[0], 2) <= self.heading @ U[0] + s_head,
             agl >= self.band_lo - s_band, agl <= self.band_hi + s_band,
             dW <= cp.sum(cp.multiply(self.up, U), axis=1) + s_climb,
             -dW <= cp.sum(cp.multiply(self.down, U), axis=1) + s_climb,
@@ -100,8 +106,8 @@ class _Subproblem3d:
             P <= np.ones((n - 1, 1)) @ cp.reshape(self.hi, (1, 2), order="C"),
             cp.abs(P - self.center) <= self.rho,
         ]
-        slack = (cp.sum(s_clear) + cp.sum(s_len) + cp.sum(s_turn) + s_total + cp.sum(s_band)
-                 + cp.sum(s_climb))
+        slack = (cp.sum(s_clear) + cp.sum(s_len) + cp.sum(s_turn) + cp.sum(s_total) + s_head
+                 + cp.sum(s_band) + cp.sum(s_climb))
         self.problem = cp.Problem(cp.Minimize(n * (cp.sum_squares(U) + cp.sum_squares(dW))
                                               + PENALTY * slack), cons)
         self.P, self.H, self.slack = P, H, slack
@@ -152,10 +158,17 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         dz = np.diff(unit_z(track[:, 2]))
         sub.dirs3.value = _unit(np.column_stack([u, dz]))
         dirs = _unit(u)
+        sub.dirs.value = dirs
         sub.refs.value = _unit(dirs[:-1] + dirs[1:])
         sub.cos_half.value = math.cos(problem.max_turn / 2)
         sub.lmin.value = problem.min_segment / L0
         sub.lmax.value = problem.max_length / L0
+        sub.ltotal_min.value = problem.min_length / L0 if problem.min_length > 0 else -10.0 * n
+        if problem.heading is not None:  # as the 2-D stage: the first segment off the heading
+            sub.heading.value = problem.heading
+            sub.cos_heading.value = max(math.cos(problem.max_turn), 0.0)
+        else:  # void: 0 <= 0
+            sub.heading.value, sub.cos_heading.value = np.zeros(2), 0.0
         sub.up.value = math.tan(math.radians(min(alt.max_climb_deg, 89.999))) * dirs
         sub.down.value = math.tan(math.radians(min(alt.max_descent_deg, 89.999))) * dirs
         pts = (xy[:-1, None, :] + t[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]).reshape(-1, 2)
@@ -173,12 +186,10 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         message = why or message
         if not st.has_solution:
             rho /= 4
-            if rho * L0 < min(terrain.dx, terrain.dy) / 64:
+            if rho * L0 < cell / 64:
                 status, message = st, f"subproblem {st.value} at iteration {it}"
                 break
             continue
-        if np.abs(sub.P.value - z[1:-1]).max() >= 0.9 * sub.rho.value:
-            rho = min(2 * rho, settings.max_trust * cell / L0)
         inner = problem.track_from_unit(np.vstack([z[:1], sub.P.value, z[-1:]]))
         heights = np.concatenate([[zs], sub.H.value * 1000 * L0 + zs, [track[-1, 2]]])
         track = np.column_stack([inner, heights])
