@@ -816,3 +816,16 @@ def test_terrain_convex_stage_turns_off_the_heading_within_the_limit(jacksboro_s
     turn = math.degrees(math.acos(np.dot(u, heading) / np.linalg.norm(u) / np.hypot(*heading)))
     assert turn <= sc.constraints.max_turn_angle_deg + 1e-6
     assert hp.audit_track(headed, out.nodes).passed
+
+
+def test_a_3d_plan_holds_a_minimum_track_length(jacksboro_start):
+    # The 3-D NLP held L_max but not L_min: with L_min 2% above the free track's length the
+    # plan failed min_track_length; now the NLP holds it on the horizontal length.
+    import dataclasses
+
+    sc, _, length = jacksboro_start
+    longer = dataclasses.replace(sc, constraints=dataclasses.replace(
+        sc.constraints, min_track_length=length * 1.02))
+    r = hp.plan(longer, seed=1)
+    assert r.final.audit.passed, [c.constraint for c in r.final.audit.failures()]
+    assert r.final.audit.track_length >= length * 1.02

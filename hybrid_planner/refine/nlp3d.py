@@ -49,10 +49,10 @@ class _Solver3d:
         nk, ns = n * k, n * m
         nz = 2 * (n - 1) + (n - 1) + 3 * nk + 2 * ns
         x = ca.SX.sym("x", nz)
-        # goal(2), z ends(2), vertices, mask, rho, cos theta, lmin^2, lmax, then per sample
+        # goal(2), z ends(2), vertices, mask, rho, cos theta, lmin^2, lmax, L_min, then per sample
         # h0, gx, gy, px, py (terrain plane, unit coordinates), then band lo, hi, tan climb,
         # tan descent.
-        npar = 2 + 2 + 3 * nk * K + nk + 3 + 5 * ns + 5
+        npar = 2 + 2 + 3 * nk * K + nk + 4 + 5 * ns + 5
         p = ca.SX.sym("p", npar)
         goal, zends = p[0:2], p[2:4]
         o = 4
@@ -62,8 +62,8 @@ class _Solver3d:
         o += nk * K
         rho = p[o:o + nk]
         o += nk
-        cos_t, lmin2, lmax = p[o], p[o + 1], p[o + 2]
-        o += 3
+        cos_t, lmin2, lmax, ltotal_min = p[o], p[o + 1], p[o + 2], p[o + 3]
+        o += 4
         plane = ca.reshape(p[o:o + 5 * ns], 5, ns)
         o += 5 * ns
         lo, hi, tan_c, tan_d, weight = p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4]
@@ -86,6 +86,9 @@ class _Solver3d:
         dots = ca.sum1(U[:, :-1] * U[:, 1:])
         g_turn = dots - cos_t * length[:-1] * length[1:]
         total = ca.sum2(ca.sqrt(l2 + dW * dW))
+        # L_min on the horizontal length (the 3-D one is at least that), so that the exact
+        # profile the solution gets after cannot undo it.
+        horizontal = ca.sum2(length)
         # Band at samples t = s/m of each segment: z(t) - plane(xy(t)) in [lo, hi].
         seg = np.repeat(np.arange(n), m)
         t = np.tile(np.arange(m) / m, n)
@@ -97,14 +100,14 @@ class _Solver3d:
         g_climb_up = tan_c * length - dW
         g_climb_dn = tan_d * length + dW
         g = ca.vertcat(g_end0, g_end1, g_vert, g_norm, g_turn.T, (l2 - lmin2).T, total - lmax,
-                       agl.T + s_lo - lo, agl.T - s_hi - hi, g_climb_up.T, g_climb_dn.T)
+                       horizontal - ltotal_min, agl.T + s_lo - lo, agl.T - s_hi - hi, g_climb_up.T, g_climb_dn.T)
         inf = ca.inf
         self.nz, self.npar, self.n, self.k, self.K, self.m = nz, npar, n, k, K, m
         self.lbg = np.concatenate([np.zeros(2 * nk + nk * K), np.full(nk, -inf), np.zeros(n - 1),
-                                   np.zeros(n), [-inf], np.zeros(ns), np.full(ns, -inf),
+                                   np.zeros(n), [-inf], [0.0], np.zeros(ns), np.full(ns, -inf),
                                    np.zeros(2 * n)])
         self.ubg = np.concatenate([np.full(2 * nk + nk * K, inf), np.ones(nk), np.full(n - 1, inf),
-                                   np.full(n, inf), [0.0], np.full(ns, inf), np.zeros(ns),
+                                   np.full(n, inf), [0.0], [inf], np.full(ns, inf), np.zeros(ns),
                                    np.full(2 * n, inf)])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8,
@@ -237,7 +240,8 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
         problem.to_unit(problem.goal),
         [0.0, (track[-1, 2] - zs) / 1000 / L0],
         problem.to_unit(verts.reshape(-1, 2)).ravel(), mask.ravel(), grown.ravel() / L0,
-        [math.cos(problem.max_turn), (problem.min_segment / L0) ** 2, problem.max_length / L0],
+        [math.cos(problem.max_turn), (problem.min_segment / L0) ** 2, problem.max_length / L0,
+         problem.min_length / L0],
         plane.ravel(),
         # The band (unit heights), tightened by MARGIN_M.
         [(alt.min_agl + MARGIN_M) / 1000 / L0, (alt.max_agl - MARGIN_M) / 1000 / L0,
