@@ -24,6 +24,8 @@ ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", 
 #: Checks of the distance to threats and zones (the others are the paper's flight checks, the
 #: corner fit, and what a file itself shows).
 CLEARANCES = frozenset({"clearance", "loiter_clearance", "fillet_clearance"})
+#: The checks of a track's heights over the terrain (3-D scenarios).
+ALTITUDE_CHECKS = frozenset({"min_agl", "max_agl", "max_climb_angle", "max_descent_angle"})
 #: The loosest tolerance a caller may ask for (km, or radians for turns): beyond it a verdict
 #: would say PASSED for tracks that visibly break their limits.
 MAX_TOLERANCE = 1e-3

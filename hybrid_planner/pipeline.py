@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .audit import Audit, audit_track
+from .audit import ALTITUDE_CHECKS, Audit, audit_track
 from .cost import CostModel
 from .geometry import winding_numbers
 from .scenario import Scenario
@@ -487,17 +487,13 @@ def choose_final(candidates: list[Candidate], coarse: Stage
     return winner, (coarse, *earlier, final), notes
 
 
-#: Checks of a 3-D track's altitudes (the ones the 3-D NLP can repair within its trust region).
-_ALTITUDE_CHECKS = frozenset({"min_agl", "max_agl", "max_climb_angle", "max_descent_angle"})
-
-
 def _excess(stage: Stage) -> tuple[float, float]:
     """How far a stage's track is from passing, to choose which of a candidate's tracks the
     next stage starts from: first what is not the altitude (a crossed threat, a broken turn:
     km and degrees summed), then the altitude checks' excess (m)."""
     fails = stage.audit.failures()
-    return (-sum(c.margin for c in fails if c.constraint not in _ALTITUDE_CHECKS),
-            -sum(c.margin for c in fails if c.constraint in _ALTITUDE_CHECKS))
+    return (-sum(c.margin for c in fails if c.constraint not in ALTITUDE_CHECKS),
+            -sum(c.margin for c in fails if c.constraint in ALTITUDE_CHECKS))
 
 
 def _no_search(scenario: Scenario, model: CostModel, tracks: list[np.ndarray]) -> SearchResult:

@@ -48,6 +48,10 @@ class TrackFile:
     file_checks: tuple = ()
     """audit.Check entries the file itself fails or passes (shown waypoints agreeing, a
     mission that ends)."""
+    shown_heights: np.ndarray | None = None
+    """3-D: the AMSL altitudes (m) of the heights above the terrain a QGC file shows
+    (AltitudeMode 3) over this DEM, where they differ from the altitudes it flies (`nodes`):
+    QGC computes the flown ones again from what it shows, so both are judged."""
     notes: tuple[str, ...] = ()
     """What was taken from the file and what was ignored."""
 
@@ -228,8 +232,10 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     lat = np.array([w.lat for w in path])
     lon = np.array([w.lon for w in path])
     nodes = _from_lonlat(lon, lat, sc, source, "path")
+    shown_heights = None
     if sc.three_d:
         nodes = np.column_stack([nodes, _altitudes(path, nodes, sc, source)])
+        shown_heights = _shown_heights(path, nodes, sc)
     runs, differences = judged(sc, air)
     checks = [Check("shown_waypoints", what, d, 0.0, -d, False) for what, d in air.disagreements]
     if air.endless:
@@ -242,7 +248,26 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     return TrackFile(nodes, sc, air.kind, stage, carried, judged=tuple(runs),
                      rtl_alternatives=alternatives,
                      differences=tuple(differences), loiters=loiters, file_checks=tuple(checks),
+                     shown_heights=shown_heights,
                      notes=(air.summary(),))
+
+
+#: Shown and flown altitudes further apart than this (m) are both judged (the export rounds to
+#: a millimetre; the round trip holds to 0.1 m).
+SHOWN_HEIGHT_M = 0.1
+
+
+def _shown_heights(path, nodes: np.ndarray, scenario: Scenario) -> np.ndarray | None:
+    """The AMSL altitudes the heights above the terrain shown in the file make over the
+    scenario's DEM, where one differs from the flown altitude by more than SHOWN_HEIGHT_M."""
+    if not any(w.shown_agl is not None for w in path):
+        return None
+    from .terrain import terrain_of
+
+    ground = terrain_of(scenario).height(nodes[:, :2])
+    shown = np.array([g + w.shown_agl if w.shown_agl is not None else z
+                      for w, g, z in zip(path, ground, nodes[:, 2])])
+    return shown if np.abs(shown - nodes[:, 2]).max() > SHOWN_HEIGHT_M else None
 
 
 def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.ndarray:
@@ -277,17 +302,32 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
                          "AMSL; mission files with their altitudes)")
     if not scenario.three_d and nodes.shape[1] == 3:
         nodes = np.ascontiguousarray(nodes[:, :2])  # a flat scenario judges the ground track
-    main = audit_track(scenario if not runs else _with_vehicle(runs[0].scenario, scenario),
-                       nodes, loiters=track.loiters)
+    main_scenario = scenario if not runs else _with_vehicle(runs[0].scenario, scenario)
+    main = audit_track(main_scenario, nodes, loiters=track.loiters)
     others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), nodes,
                                                loiters=track.loiters))
               for r in runs[1:]]
     extra = list(track.file_checks)
+    if track.shown_heights is not None and scenario.three_d:
+        extra += _shown_height_checks(main_scenario, nodes, track.shown_heights, track.loiters)
     for label, leg in track.rtl_alternatives:
         extra += _leg_clearances(label, leg, [r.scenario for r in runs] or [scenario])
     if not others and not extra:
         return main
     return main.combined(others, extra)
+
+
+def _shown_height_checks(scenario: Scenario, nodes: np.ndarray, shown: np.ndarray,
+                         loiters) -> list:
+    """The altitude checks of the track at the heights the file shows above the terrain."""
+    from dataclasses import replace
+
+    from .audit import ALTITUDE_CHECKS, audit_track
+
+    at_shown = np.column_stack([nodes[:, :2], shown])
+    return [replace(c, item=f"{c.item}, at the heights shown above the terrain")
+            for c in audit_track(scenario, at_shown, loiters=loiters).checks
+            if c.constraint in ALTITUDE_CHECKS]
 
 
 def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:

@@ -479,6 +479,30 @@ def test_a_waypoint_lowered_in_the_file_fails_the_band(hill_result):
                                                        "max_climb_angle"}
 
 
+def test_a_height_lowered_as_qgc_shows_it_fails_though_the_amsl_is_kept(hill_result):
+    """In AltitudeMode 3 QGC's editor shows `Altitude` (above the terrain) and computes the
+    AMSL altitude again from it with its own terrain: lowering only `Altitude` (the AMSL in
+    params[6] left as it was) must fail the audit, not pass on the hidden number."""
+    from hybrid_planner.cli import main
+    from hybrid_planner.trackio import audit_file, read_track
+
+    d, path, data = hill_result
+    out = d / "shown.plan"
+    assert main(["export", str(d / "out" / "result.json"), "--format", "qgc", "--out", str(out)]) == 0
+    assert read_track(out).shown_heights is None  # as exported, shown and flown agree
+    plan = json.loads(out.read_text())
+    item = plan["mission"]["items"][5]
+    item["Altitude"] -= 200.0
+    out.write_text(json.dumps(plan))
+    track = read_track(out)
+    assert np.abs(track.nodes[:, 2] - np.array(data["stages"][-1]["nodes"])[:, 2]).max() <= 0.1
+    audit = audit_file(track)
+    assert not audit.passed
+    failed = [c for c in audit.failures() if "heights shown above the terrain" in c.item]
+    assert failed and {c.constraint for c in failed} & {"min_agl", "max_descent_angle",
+                                                        "max_climb_angle"}
+
+
 def test_a_2d_track_against_a_3d_scenario_is_refused(hill_result, tmp_path, capsys):
     from hybrid_planner.cli import main
 

@@ -57,6 +57,10 @@ class Waypoint:
     """Altitude, m above mean sea level, where the file gives one (None: it does not)."""
     agl: float | None = None
     """Height above the terrain, where the file gives the altitude that way (QGC frame 10)."""
+    shown_agl: float | None = None
+    """QGC's AltitudeMode 3 ("calculated above terrain"): the height above the terrain its
+    editor shows beside the AMSL altitude flown, and from which it computes that altitude
+    again with its own terrain (trackio judges both)."""
 
 
 @dataclass

@@ -286,7 +286,10 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                                      "does not give: set the radius (m)")
             if pos is not None:
                 amsl, agl = _altitude(item, params, out.home_alt)
-                path.append(Waypoint(pos[0], pos[1], label, loiter, amsl, agl))
+                shown = item.get("Altitude")
+                shown = (float(shown) if item.get("AltitudeMode") == ALTITUDE_MODE_TERRAIN
+                         and amsl is not None and number(shown) else None)
+                path.append(Waypoint(pos[0], pos[1], label, loiter, amsl, agl, shown))
             elif loiter and len(path):
                 path[-1] = Waypoint(path[-1].lat, path[-1].lon, path[-1].label, loiter)
             if cmd in ENDS:
