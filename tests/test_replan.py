@@ -1,7 +1,6 @@
 """Re-planning (SPEC §5): the front door, the semantics of replan, clear answers for hopeless
 pop-ups, the CLI, and the simulated flight of examples/."""
 
-import dataclasses
 import json
 import math
 import subprocess

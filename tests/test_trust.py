@@ -5,7 +5,6 @@ generalised where a generator fits. Files are edited the way other tools edit th
 added in QGroundControl, a Point moved in QGIS, items appended to a mission.
 """
 
-import copy
 import json
 import math
 

@@ -130,6 +130,39 @@ def clear_and_turn(sub, Z, U, s_clear, s_turn) -> tuple[list, list]:
     ]
 
 
+def set_shared(sub, problem: RefineProblem, xy: np.ndarray, z: np.ndarray, slots, geometry,
+               rho: float) -> np.ndarray:
+    """The parameters both convex subproblems share, from the current horizontal track, `xy`
+    in km and `z` in unit coordinates: the slots' separating lines, directions and turn
+    references, segment and track lengths, the incoming heading, the box and the trust
+    region. The unit directions."""
+    n, scale = len(xy) - 1, problem.scale
+    normals, offsets, _, _ = problem.separating_lines(xy, slots, sub.k, geometry)
+    a = normals.reshape(-1, 2)
+    sub.normals.value = a
+    # a.x >= offset in km is a.z >= (offset - a.S) / scale in unit coordinates.
+    sub.offsets.value = (offsets.ravel() - a @ problem.start) / scale
+    dirs = _unit(np.diff(z, axis=0))
+    sub.dirs.value = dirs
+    sub.refs.value = _unit(dirs[:-1] + dirs[1:])
+    sub.cos_half.value = math.cos(problem.max_turn / 2)
+    sub.lmin.value = problem.min_segment / scale
+    sub.lmax.value = problem.max_length / scale
+    sub.ltotal_min.value = problem.min_length / scale if problem.min_length > 0 else -10.0 * n
+    sub.goal.value = problem.to_unit(problem.goal)
+    if problem.heading is not None:
+        sub.heading.value = problem.heading
+        sub.cos_heading.value = max(math.cos(problem.max_turn), 0.0)
+    else:  # void: 0 <= 0
+        sub.heading.value = np.zeros(2)
+        sub.cos_heading.value = 0.0
+    sub.lo.value = problem.to_unit(problem.lower)
+    sub.hi.value = problem.to_unit(problem.upper)
+    sub.center.value = z[1:-1]
+    sub.rho.value = rho
+    return dirs
+
+
 def subproblem_for(problem: RefineProblem, n: int, k: int) -> _Subproblem:
     """The built cvxpy subproblem for n segments and k slots per segment, from the problem's
     cache."""
@@ -190,30 +223,7 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
         # Slots only grow within a run: each new shape costs a cvxpy canonicalisation.
         k = max(k, slot_count(slots))
         sub = subproblem_for(problem, n, k)
-        normals, offsets, _, _ = problem.separating_lines(track, slots, k, geometry)
-        a = normals.reshape(-1, 2)
-        sub.normals.value = a
-        # a.x >= offset in km is a.z >= (offset - a.S) / scale in unit coordinates.
-        sub.offsets.value = (offsets.ravel() - a @ problem.start) / scale
-        u = np.diff(z, axis=0)
-        dirs = _unit(u)
-        sub.dirs.value = dirs
-        sub.refs.value = _unit(dirs[:-1] + dirs[1:])
-        sub.cos_half.value = math.cos(problem.max_turn / 2)
-        sub.lmin.value = problem.min_segment / scale
-        sub.lmax.value = problem.max_length / scale
-        sub.ltotal_min.value = problem.min_length / scale if problem.min_length > 0 else -10.0 * n
-        sub.goal.value = problem.to_unit(problem.goal)
-        if problem.heading is not None:
-            sub.heading.value = problem.heading
-            sub.cos_heading.value = max(math.cos(problem.max_turn), 0.0)
-        else:  # void: 0 <= 0
-            sub.heading.value = np.zeros(2)
-            sub.cos_heading.value = 0.0
-        sub.lo.value = problem.to_unit(problem.lower)
-        sub.hi.value = problem.to_unit(problem.upper)
-        sub.center.value = z[1:-1]
-        sub.rho.value = rho
+        set_shared(sub, problem, track, z, slots, geometry, rho)
         st, why = solve(sub.problem)
         message = why or message
         if not st.has_solution:

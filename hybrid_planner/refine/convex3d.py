@@ -27,7 +27,7 @@ import numpy as np
 
 from ..status import Status
 from .common import RefineProblem, StageResult, slot_count
-from .convex import MAX_SLOTS, PENALTY, _unit, clear_and_turn, solve
+from .convex import MAX_SLOTS, PENALTY, _unit, clear_and_turn, set_shared, solve
 from .cvxpy_import import load_cvxpy
 
 cp = load_cvxpy()
@@ -149,26 +149,10 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         slots = problem.near_pairs(xy, reach, geometry)
         k = max(k, slot_count(slots))
         sub = problem.solvers.get(("convex3d", n, k, m), lambda: _Subproblem3d(n, k, m))
-        normals, offsets, _, _ = problem.separating_lines(xy, slots, k, geometry)
-        a = normals.reshape(-1, 2)
-        sub.normals.value = a
-        sub.offsets.value = (offsets.ravel() - a @ problem.start) / L0
         z = problem.to_unit(xy)
-        u = np.diff(z, axis=0)
+        dirs = set_shared(sub, problem, xy, z, slots, geometry, rho)
         dz = np.diff(unit_z(track[:, 2]))
-        sub.dirs3.value = _unit(np.column_stack([u, dz]))
-        dirs = _unit(u)
-        sub.dirs.value = dirs
-        sub.refs.value = _unit(dirs[:-1] + dirs[1:])
-        sub.cos_half.value = math.cos(problem.max_turn / 2)
-        sub.lmin.value = problem.min_segment / L0
-        sub.lmax.value = problem.max_length / L0
-        sub.ltotal_min.value = problem.min_length / L0 if problem.min_length > 0 else -10.0 * n
-        if problem.heading is not None:  # as the 2-D stage: the first segment off the heading
-            sub.heading.value = problem.heading
-            sub.cos_heading.value = max(math.cos(problem.max_turn), 0.0)
-        else:  # void: 0 <= 0
-            sub.heading.value, sub.cos_heading.value = np.zeros(2), 0.0
+        sub.dirs3.value = _unit(np.column_stack([np.diff(z, axis=0), dz]))
         sub.up.value = math.tan(math.radians(min(alt.max_climb_deg, 89.999))) * dirs
         sub.down.value = math.tan(math.radians(min(alt.max_descent_deg, 89.999))) * dirs
         pts = (xy[:-1, None, :] + t[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]).reshape(-1, 2)
@@ -177,11 +161,7 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         sub.c.value = unit_z(terrain.height(pts)) - np.sum(grad * problem.to_unit(pts), axis=1)
         sub.band_lo.value = (alt.min_agl + settings.margin_m) / 1000 / L0
         sub.band_hi.value = (alt.max_agl - settings.margin_m) / 1000 / L0
-        sub.goal.value = problem.to_unit(problem.goal)
         sub.end_heights.value = unit_z([track[0, 2], track[-1, 2]])
-        sub.lo.value, sub.hi.value = problem.to_unit(problem.lower), problem.to_unit(problem.upper)
-        sub.center.value = z[1:-1]
-        sub.rho.value = rho
         st, why = solve(sub.problem)
         message = why or message
         if not st.has_solution:
