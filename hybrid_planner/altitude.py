@@ -33,6 +33,15 @@ class SegmentAltitude:
     """Flight-path angle: positive climbing, negative descending."""
     qgc_lowest_agl: float
     """The lowest height above the terrain QGroundControl's 30 m sampling sees."""
+    descent_deg: float | None = None
+    """A terrain-following leg (`following`): its steepest descent (positive), beside its
+    steepest climb in `climb_deg`; None for a straight leg, whose one angle is `climb_deg`."""
+    length_km: float | None = None
+    """A terrain-following leg's 3-D length (over the terrain's rises and falls)."""
+
+    @property
+    def following(self) -> bool:
+        return self.descent_deg is not None
 
 
 def lengths_3d(nodes: np.ndarray) -> np.ndarray:
@@ -41,10 +50,51 @@ def lengths_3d(nodes: np.ndarray) -> np.ndarray:
     return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (d[:, 2] / 1000.0) ** 2)
 
 
-def segment_altitudes(terrain, nodes: np.ndarray) -> list[SegmentAltitude]:
+def following_leg(terrain, i: int, p: np.ndarray, q: np.ndarray) -> SegmentAltitude:
+    """A leg flown at a height above the terrain interpolated between its ends' (what an
+    autopilot holds in MAVLink's terrain frame): its band is its ends' heights, exactly; its
+    flight-path angle is the terrain's slope under it plus the height's own change, exact on
+    each piece of the DEM's surface (the slope is linear there, so its extremes are at the
+    pieces' ends); its length the integral of sqrt(1 + slope^2), in closed form per piece."""
+    lh_m = float(math.hypot(*(q[:2] - p[:2]))) * 1000.0
+    hp_, hq = (float(h) for h in terrain.height(np.array([p[:2], q[:2]])))
+    a0, a1 = float(p[2]) - hp_, float(q[2]) - hq
+    if lh_m == 0.0:
+        dz = float(q[2] - p[2])
+        climb = 90.0 if dz > 0 else (-90.0 if dz < 0 else 0.0)
+        return SegmentAltitude(i, min(a0, a1), 0.0, max(a0, a1), 0.0, climb, min(a0, a1),
+                               descent_deg=max(-climb, 0.0), length_km=abs(dz) / 1000.0)
+    t, h3 = terrain.pieces(p, q)
+    a, b, c = h3[:, 0], h3[:, 1], h3[:, 2]
+    lin, quad = -3 * a + 4 * b - c, 2 * a - 4 * b + 2 * c
+    span = np.diff(t) * lh_m  # metres of each piece
+    ok = span > 0
+    u0 = np.where(ok, lin / np.where(ok, span, 1.0), 0.0) + (a1 - a0) / lh_m
+    u1 = np.where(ok, (lin + 2 * quad) / np.where(ok, span, 1.0), 0.0) + (a1 - a0) / lh_m
+    steepest_up = float(max(u0.max(), u1.max()))
+    steepest_down = float(min(u0.min(), u1.min()))
+
+    def primitive(u):
+        return (u * np.sqrt(1 + u * u) + np.arcsinh(u)) / 2
+
+    du = u1 - u0
+    flat = np.abs(du) < 1e-12
+    pieces_m = np.where(flat, span * np.sqrt(1 + u0 * u0),
+                        span * (primitive(u1) - primitive(u0)) / np.where(flat, 1.0, du))
+    lo_at, hi_at = (0.0, lh_m) if a0 <= a1 else (lh_m, 0.0)
+    return SegmentAltitude(i, min(a0, a1), lo_at / 1000.0, max(a0, a1), hi_at / 1000.0,
+                           math.degrees(math.atan(steepest_up)), min(a0, a1),
+                           descent_deg=math.degrees(math.atan(-steepest_down)),
+                           length_km=float(pieces_m.sum()) / 1000.0)
+
+
+def segment_altitudes(terrain, nodes: np.ndarray, following=None) -> list[SegmentAltitude]:
     nodes = np.asarray(nodes, float)
     out = []
     for i, (p, q) in enumerate(zip(nodes[:-1], nodes[1:]), start=1):
+        if following is not None and following[i - 1]:
+            out.append(following_leg(terrain, i, p, q))
+            continue
         band = terrain.band(p, q)
         lh = float(math.hypot(*(q[:2] - p[:2])))
         samples = max(int(math.ceil(lh * 1000.0 / QGC_SPACING_M)), 1)
@@ -56,10 +106,11 @@ def segment_altitudes(terrain, nodes: np.ndarray) -> list[SegmentAltitude]:
     return out
 
 
-def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, tolerance: float
-                    ) -> tuple[np.ndarray, tuple[SegmentAltitude, ...]]:
+def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, tolerance: float,
+                    following=None) -> tuple[np.ndarray, tuple[SegmentAltitude, ...]]:
     """Adds the altitude checks of a 3-D track through `add`; returns its 3-D segment lengths
-    and the per-segment altitudes. Heights are judged within tolerance km as metres."""
+    and the per-segment altitudes. Heights are judged within tolerance km as metres;
+    `following` marks the segments flown above the terrain (terrain frame)."""
     from .terrain import end_heights, terrain_of
 
     terrain = terrain_of(scenario)
@@ -70,20 +121,30 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
         off = abs(float(z) - want)
         add(item, f"node {0 if item == 'start' else len(nodes) - 1} altitude (m)", off, 0.0,
             -off, max(tol_m, END_HEIGHT_TOLERANCE_M))
-    rows = segment_altitudes(terrain, nodes)
+    rows = segment_altitudes(terrain, nodes, following)
     tol_deg = math.degrees(tolerance)
     for r in rows:
-        add("min_agl", f"segment {r.segment} at {r.lowest_at_km:.3f} km (m)", r.lowest_agl,
+        how = " (terrain frame)" if r.following else ""
+        add("min_agl", f"segment {r.segment}{how} at {r.lowest_at_km:.3f} km (m)", r.lowest_agl,
             alt.min_agl, r.lowest_agl - alt.min_agl, tol_m)
-        add("max_agl", f"segment {r.segment} at {r.highest_at_km:.3f} km (m)", r.highest_agl,
+        add("max_agl", f"segment {r.segment}{how} at {r.highest_at_km:.3f} km (m)", r.highest_agl,
             alt.max_agl, alt.max_agl - r.highest_agl, tol_m)
-        if r.climb_deg >= 0:
+        if r.following:  # over the terrain it climbs and descends: both limits, steepest point
+            add("max_climb_angle", f"segment {r.segment}{how}", r.climb_deg, alt.max_climb_deg,
+                alt.max_climb_deg - r.climb_deg, tol_deg)
+            add("max_descent_angle", f"segment {r.segment}{how}", r.descent_deg,
+                alt.max_descent_deg, alt.max_descent_deg - r.descent_deg, tol_deg)
+        elif r.climb_deg >= 0:
             add("max_climb_angle", f"segment {r.segment}", r.climb_deg, alt.max_climb_deg,
                 alt.max_climb_deg - r.climb_deg, tol_deg)
         else:
             add("max_descent_angle", f"segment {r.segment}", -r.climb_deg, alt.max_descent_deg,
                 alt.max_descent_deg + r.climb_deg, tol_deg)
-    return lengths_3d(nodes), tuple(rows)
+    lengths = lengths_3d(nodes)
+    for r in rows:
+        if r.length_km is not None:
+            lengths[r.segment - 1] = r.length_km
+    return lengths, tuple(rows)
 
 
 def cost_terms(scenario, nodes: np.ndarray) -> tuple[float, float]:

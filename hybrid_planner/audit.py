@@ -146,7 +146,7 @@ def _check_arguments(scenario, nodes, tolerance) -> np.ndarray:
 
 
 def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERANCE,
-                loiters=()) -> Audit:
+                loiters=(), following=None) -> Audit:
     """Every constraint of a track recomputed from its nodes alone (shapely geometry).
 
     Parameters
@@ -158,6 +158,9 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
         Each check passes within this (km, or radians for turns), at most MAX_TOLERANCE.
     loiters : sequence of (node, radius km)
         Circles flown round a node (a mission's loiters): the whole disc must keep the margin.
+    following : (k-1,) bools, optional
+        3-D: segments flown at a height above the terrain the autopilot holds along them
+        (MAVLink's terrain frame), judged over the terrain instead of as straight lines.
 
     Examples
     --------
@@ -202,7 +205,8 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     if nodes3 is not None:
         from .altitude import altitude_checks
 
-        lengths, altitudes = altitude_checks(scenario, nodes3, lengths, add, tolerance)
+        lengths, altitudes = altitude_checks(scenario, nodes3, lengths, add, tolerance,
+                                             following)
     for i, length in enumerate(lengths, start=1):
         add("min_segment_length", f"segment {i}", length, c.min_segment_length,
             length - c.min_segment_length, tolerance)

@@ -34,11 +34,22 @@ class Origin:
 
 
 @lru_cache(maxsize=32)
+def _aeqd(lat: float, lon: float):
+    from pyproj import CRS
+
+    return CRS.from_proj4(f"+proj=aeqd +lat_0={lat!r} +lon_0={lon!r} +datum=WGS84 +units=m +no_defs")
+
+
+def local_crs(origin: Origin):
+    """The local frame as a pyproj CRS (metres)."""
+    return _aeqd(float(origin.lat), float(origin.lon))
+
+
+@lru_cache(maxsize=32)
 def _transformer(lat: float, lon: float):
     from pyproj import CRS, Transformer
 
-    aeqd = CRS.from_proj4(f"+proj=aeqd +lat_0={lat!r} +lon_0={lon!r} +datum=WGS84 +units=m +no_defs")
-    return Transformer.from_crs(CRS.from_epsg(4326), aeqd, always_xy=True)
+    return Transformer.from_crs(CRS.from_epsg(4326), _aeqd(lat, lon), always_xy=True)
 
 
 def to_geodetic(xy_km: np.ndarray, origin: Origin) -> tuple[np.ndarray, np.ndarray]:

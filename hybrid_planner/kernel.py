@@ -139,6 +139,7 @@ def _grid(terrain) -> np.ndarray:
 
 def heights(terrain, xy: np.ndarray) -> np.ndarray:
     """Terrain heights (m AMSL) at local points (..., 2) km, as `Terrain.height`."""
+    terrain = terrain.grid
     xy = np.ascontiguousarray(xy, dtype=float)
     out = np.empty(xy.shape[:-1])
     ny, nx = terrain.heights.shape
@@ -149,6 +150,7 @@ def heights(terrain, xy: np.ndarray) -> np.ndarray:
 def altitude_terms(scenario, terrain, nodes: np.ndarray, samples: int
                    ) -> tuple[np.ndarray, np.ndarray]:
     """`altitude.search_terms` for tracks (pop, n+1, 3), in C."""
+    terrain = terrain.grid
     alt, cost = scenario.altitude, scenario.cost
     nodes = np.ascontiguousarray(nodes, dtype=float)
     params = np.array([alt.min_agl, alt.max_agl,

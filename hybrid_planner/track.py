@@ -147,12 +147,14 @@ class AltitudeEncoding:
         from .terrain import end_heights, terrain_of
 
         terrain = terrain_of(s)
+        ends = end_heights(s, terrain)
+        terrain = terrain.grid  # the searches fly over the DEM's local grid copy (SPEC §6)
         per = flat.dimension // (flat.segments - 1)
         lo = np.column_stack([flat.lower.reshape(-1, per), np.zeros(flat.segments - 1)]).ravel()
         hi = np.column_stack([flat.upper.reshape(-1, per), np.ones(flat.segments - 1)]).ravel()
         alt = s.altitude
         return cls(flat, terrain, alt.min_agl, alt.max_agl - alt.min_agl,
-                   end_heights(s, terrain), lo, hi)
+                   ends, lo, hi)
 
     @property
     def segments(self) -> int:

@@ -49,9 +49,14 @@ class TrackFile:
     """audit.Check entries the file itself fails or passes (shown waypoints agreeing, a
     mission that ends)."""
     shown_heights: np.ndarray | None = None
-    """3-D: the AMSL altitudes (m) of the heights above the terrain a QGC file shows
-    (AltitudeMode 3) over this DEM, where they differ from the altitudes it flies (`nodes`):
-    QGC computes the flown ones again from what it shows, so both are judged."""
+    """3-D: the AMSL altitudes (m) at the nodes that what a QGC file shows makes (its editor's
+    `Altitude` in its `AltitudeMode`, over this DEM), where they differ from the altitudes it
+    flies (`nodes`): QGC sends the flown ones again from what it shows, so both are judged."""
+    following: np.ndarray | None = None
+    """3-D: per segment, flown at a height above the terrain held along it (MAVLink's terrain
+    frame): the audit judges the path over the terrain, not the straight line."""
+    shown_following: np.ndarray | None = None
+    """The same for the heights shown (QGC's AltitudeMode 4)."""
     notes: tuple[str, ...] = ()
     """What was taken from the file and what was ignored."""
 
@@ -188,11 +193,17 @@ def _read_csv(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
 
     columns, values = csv.read(read_text_file(p), source)
     sc = _need_scenario(source, None, scenario)
+    if len(values[0]) == 3 and not sc.three_d:
+        raise InputError(source, "rows", "have 3 columns (an altitude), but the scenario has no "
+                         "terrain: a flat track is x,y (or lon,lat / lat,lon)")
     if columns == "km":
         return TrackFile(_nodes(source, "rows", values), sc, "csv")
-    arr = np.array(values).reshape(-1, 2)
+    arr = np.array(values)
     lon, lat = (arr[:, 0], arr[:, 1]) if columns == "lonlat" else (arr[:, 1], arr[:, 0])
-    return TrackFile(_from_lonlat(lon, lat, sc, source, "rows"), sc, "csv")
+    nodes = _from_lonlat(lon, lat, sc, source, "rows")
+    if arr.shape[1] == 3:
+        nodes = np.column_stack([nodes, arr[:, 2]])
+    return TrackFile(nodes, sc, "csv")
 
 
 # --- geographic files ---------------------------------------------------------------------------
@@ -232,10 +243,12 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     lat = np.array([w.lat for w in path])
     lon = np.array([w.lon for w in path])
     nodes = _from_lonlat(lon, lat, sc, source, "path")
-    shown_heights = None
+    shown_heights = following = shown_following = None
     if sc.three_d:
         nodes = np.column_stack([nodes, _altitudes(path, nodes, sc, source)])
-        shown_heights = _shown_heights(path, nodes, sc)
+        following = np.array([w.follow for w in path[1:]], bool)
+        shown_heights, shown_following = _shown_heights(path, nodes, following, sc)
+        following = following if following.any() else None
     runs, differences = judged(sc, air)
     checks = [Check("shown_waypoints", what, d, 0.0, -d, False) for what, d in air.disagreements]
     if air.endless:
@@ -248,8 +261,8 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     return TrackFile(nodes, sc, air.kind, stage, carried, judged=tuple(runs),
                      rtl_alternatives=alternatives,
                      differences=tuple(differences), loiters=loiters, file_checks=tuple(checks),
-                     shown_heights=shown_heights,
-                     notes=(air.summary(),))
+                     shown_heights=shown_heights, following=following,
+                     shown_following=shown_following, notes=(air.summary(),))
 
 
 #: Shown and flown altitudes further apart than this (m) are both judged (the export rounds to
@@ -257,17 +270,22 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
 SHOWN_HEIGHT_M = 0.1
 
 
-def _shown_heights(path, nodes: np.ndarray, scenario: Scenario) -> np.ndarray | None:
-    """The AMSL altitudes the heights above the terrain shown in the file make over the
-    scenario's DEM, where one differs from the flown altitude by more than SHOWN_HEIGHT_M."""
-    if not any(w.shown_agl is not None for w in path):
-        return None
+def _shown_heights(path, nodes: np.ndarray, following: np.ndarray, scenario: Scenario):
+    """(AMSL at the nodes, terrain-following segments) of what the file shows, where it flies
+    otherwise: an altitude further than SHOWN_HEIGHT_M from the flown one, or a leg followed
+    over the terrain in one and straight in the other; else (None, None)."""
+    if not any(w.shown is not None for w in path):
+        return None, None
     from .terrain import terrain_of
 
     ground = terrain_of(scenario).height(nodes[:, :2])
-    shown = np.array([g + w.shown_agl if w.shown_agl is not None else z
+    shown = np.array([z if w.shown is None else
+                      w.shown.value + (g if w.shown.ref == "agl" else 0.0)
                       for w, g, z in zip(path, ground, nodes[:, 2])])
-    return shown if np.abs(shown - nodes[:, 2]).max() > SHOWN_HEIGHT_M else None
+    follow = np.array([w.follow if w.shown is None else w.shown.follow for w in path[1:]], bool)
+    if np.abs(shown - nodes[:, 2]).max() <= SHOWN_HEIGHT_M and np.array_equal(follow, following):
+        return None, None
+    return shown, (follow if follow.any() else None)
 
 
 def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.ndarray:
@@ -282,9 +300,10 @@ def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.n
         elif w.agl is not None:
             out[k] = float(terrain_of(scenario).height(nodes[k])) + w.agl
         else:
-            raise InputError(source, w.label, "has no altitude above mean sea level (the "
-                             "scenario has terrain: give absolute altitudes, or heights above "
-                             "home with its altitude, or above the terrain)")
+            raise InputError(source, w.label, "has no altitude (the scenario has terrain: give "
+                             "altitudes above mean sea level, above home with its altitude, or "
+                             "above the terrain; a KML track needs an altitudeMode that says "
+                             "which)")
     return out
 
 
@@ -303,13 +322,15 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
     if not scenario.three_d and nodes.shape[1] == 3:
         nodes = np.ascontiguousarray(nodes[:, :2])  # a flat scenario judges the ground track
     main_scenario = scenario if not runs else _with_vehicle(runs[0].scenario, scenario)
-    main = audit_track(main_scenario, nodes, loiters=track.loiters)
+    following = track.following if nodes.shape[1] == 3 else None
+    main = audit_track(main_scenario, nodes, loiters=track.loiters, following=following)
     others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), nodes,
-                                               loiters=track.loiters))
+                                               loiters=track.loiters, following=following))
               for r in runs[1:]]
     extra = list(track.file_checks)
     if track.shown_heights is not None and scenario.three_d:
-        extra += _shown_height_checks(main_scenario, nodes, track.shown_heights, track.loiters)
+        extra += _shown_height_checks(main_scenario, nodes, track.shown_heights, track.loiters,
+                                      track.shown_following)
     for label, leg in track.rtl_alternatives:
         extra += _leg_clearances(label, leg, [r.scenario for r in runs] or [scenario])
     if not others and not extra:
@@ -318,15 +339,15 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
 
 
 def _shown_height_checks(scenario: Scenario, nodes: np.ndarray, shown: np.ndarray,
-                         loiters) -> list:
-    """The altitude checks of the track at the heights the file shows above the terrain."""
+                         loiters, following=None) -> list:
+    """The altitude checks of the track at the heights the file shows (and would send)."""
     from dataclasses import replace
 
     from .audit import ALTITUDE_CHECKS, audit_track
 
     at_shown = np.column_stack([nodes[:, :2], shown])
-    return [replace(c, item=f"{c.item}, at the heights shown above the terrain")
-            for c in audit_track(scenario, at_shown, loiters=loiters).checks
+    return [replace(c, item=f"{c.item}, at the altitudes the file shows")
+            for c in audit_track(scenario, at_shown, loiters=loiters, following=following).checks
             if c.constraint in ALTITUDE_CHECKS]
 
 

@@ -621,9 +621,11 @@ def test_csv_headers_are_read_and_the_uninterpretable_refused(tmp_path, planned,
         ok = run("audit", tmp_path / name, "--scenario", PAPER)
         assert ok.returncode == 0 and "audit PASSED" in ok.stdout, (name, ok.stdout, ok.stderr)
     (tmp_path / "three.csv").write_text("x,y,z\n5,5,0\n1023,1023,0\n")
-    assert "header" in one_line_error(run("audit", tmp_path / "three.csv", "--scenario", PAPER))
+    assert "no terrain" in one_line_error(run("audit", tmp_path / "three.csv", "--scenario", PAPER))
     (tmp_path / "three2.csv").write_text("5,5,0\n1023,1023,0\n")
     assert "3 columns" in one_line_error(run("audit", tmp_path / "three2.csv", "--scenario", PAPER))
+    (tmp_path / "four.csv").write_text("5,5,0,1\n1023,1023,0,1\n")
+    assert "4 columns" in one_line_error(run("audit", tmp_path / "four.csv", "--scenario", PAPER))
     (tmp_path / "north.csv").write_text("northing,easting\n5,5\n1023,1023\n")
     assert "header" in one_line_error(run("audit", tmp_path / "north.csv", "--scenario", PAPER))
 

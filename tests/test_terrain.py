@@ -227,7 +227,7 @@ def test_jacksboro_geotiff_matches_matplotlibs_sample(tmp_path):
     ("outside", "does not cover the scenario's bounds"),
     ("voids", "has voids"),
     ("nocrs", "has no CRS"),
-    ("feet", "heights are in 'ft'"),
+    ("furlongs", "heights are in 'furlong'"),
     ("huge", "cannot be metres"),
     ("garbage", "not a readable GeoTIFF"),
     ("badhgt", "neither a 1\""),
@@ -248,8 +248,8 @@ def test_hostile_dems_are_refused_with_one_line(tmp_path, case, reason):
         p = _geotiff(tmp_path / "x.tif", bad, t, nodata=-9999)
     elif case == "nocrs":
         p = _geotiff(tmp_path / "x.tif", good, t, crs=None)
-    elif case == "feet":
-        p = _geotiff(tmp_path / "x.tif", good, t, units="ft")
+    elif case == "furlongs":
+        p = _geotiff(tmp_path / "x.tif", good, t, units="furlong")
     elif case == "huge":
         p = _geotiff(tmp_path / "x.tif", good * 100, t)
     elif case == "garbage":
@@ -498,7 +498,7 @@ def test_a_height_lowered_as_qgc_shows_it_fails_though_the_amsl_is_kept(hill_res
     assert np.abs(track.nodes[:, 2] - np.array(data["stages"][-1]["nodes"])[:, 2]).max() <= 0.1
     audit = audit_file(track)
     assert not audit.passed
-    failed = [c for c in audit.failures() if "heights shown above the terrain" in c.item]
+    failed = [c for c in audit.failures() if "altitudes the file shows" in c.item]
     assert failed and {c.constraint for c in failed} & {"min_agl", "max_descent_angle",
                                                         "max_climb_angle"}
 
@@ -774,7 +774,8 @@ def test_the_content_hash_counts_a_dem_by_its_bytes_not_its_path(tmp_path):
 
 
 def test_terrain_linearised_convex_stage_passes_and_lowers_jacksboro_j():
-    # Measured in benchmarks (bench_terrain.py --convex-ablation): 37.1 against 39.05.
+    # Over the DEM's own surface (issue 25): 38.98 against 39.34 (over the resampled copy it
+    # was 37.1 against 39.05; bench_terrain.py --convex-ablation).
     from hybrid_planner.refine.convex import ConvexSettings
 
     sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
@@ -787,7 +788,7 @@ def test_terrain_linearised_convex_stage_passes_and_lowers_jacksboro_j():
     # Its own track passes the exact audit (band at every point, climb, clearance), as does
     # the plan's final one, at a lower J than the default chain's.
     assert convex.audit.passed and linearised.final.audit.passed
-    assert linearised.final.cost < default.final.cost * (1 - 0.02)
+    assert linearised.final.cost < default.final.cost * (1 - 0.005)
     assert linearised.lower_bound.cost < linearised.final.cost
 
 

@@ -56,11 +56,26 @@ class Waypoint:
     alt: float | None = None
     """Altitude, m above mean sea level, where the file gives one (None: it does not)."""
     agl: float | None = None
-    """Height above the terrain, where the file gives the altitude that way (QGC frame 10)."""
-    shown_agl: float | None = None
-    """QGC's AltitudeMode 3 ("calculated above terrain"): the height above the terrain its
-    editor shows beside the AMSL altitude flown, and from which it computes that altitude
-    again with its own terrain (trackio judges both)."""
+    """Height above the terrain, where the file gives the altitude that way (MAVLink frame 10,
+    KML relativeToGround)."""
+    follow: bool = False
+    """The leg to this point is flown at a height above the terrain the autopilot holds along
+    it (MAVLink's terrain frame, 10 and 11), not on a straight line between AMSL altitudes."""
+    shown: Height | None = None
+    """What the file's editor shows of the altitude and would send again from it, where that
+    can differ from what it flies (QGC's `Altitude` in its `AltitudeMode`): trackio judges
+    both."""
+
+
+@dataclass(frozen=True)
+class Height:
+    """An altitude as a file states it: m above mean sea level, or above the terrain."""
+
+    value: float
+    ref: str
+    """amsl or agl."""
+    follow: bool = False
+    """Above the terrain all along the leg to it (a terrain-frame leg)."""
 
 
 @dataclass

@@ -158,10 +158,15 @@ def read(text: str, source: str) -> GeoFile:
         pos = coordinates(text, source, f"{where} LineString coordinates", alts)
         if len(pos) < 2:
             raise InputError(source, f"{where} LineString", "needs at least two positions")
-        # Altitudes count as AMSL only where the LineString says altitudeMode absolute (KML's
-        # default, clampToGround, and relativeToGround give none).
-        absolute = track_modes.get(where) == "absolute"
-        out.path = [Waypoint(a, b, f"LineString vertex {j}", alt=alts[j] if absolute else None)
+        # altitudeMode absolute: m above sea level; relativeToGround: above the terrain at each
+        # vertex, straight lines between (as Google Earth draws them); clampToGround, KML's
+        # default, gives no altitude at all.
+        mode = track_modes.get(where) or "clampToGround"
+        absolute, relative = mode == "absolute", mode == "relativeToGround"
+        label = "LineString vertex {}" + ("" if absolute or relative else
+                                          f" (altitudeMode {mode}: no altitude)")
+        out.path = [Waypoint(a, b, label.format(j), alt=alts[j] if absolute else None,
+                             agl=alts[j] if relative and alts[j] is not None else None)
                     for j, (a, b) in enumerate(pos)]
         out.took.append(f"the track LineString ({count(len(pos), 'position')})")
         if len(tracks) > 1:

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .common import (META_KEY, GeoFile, Shape, Waypoint, count, flag, latlon, name_text,
+from .common import (META_KEY, GeoFile, Height, Shape, Waypoint, count, flag, latlon, name_text,
                      number, radius_m, rd, ring)
 
 # MAV_CMD numbers (MAVLink common.xml).
@@ -62,8 +62,12 @@ FIXED_WING = frozenset({1, 19, 20, 21, 22, 23, 24, 25})
 #: A DO_JUMP may not unroll the path beyond this many waypoints.
 MAX_FLOWN = 20_000
 FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT = 0, 3
-#: QGC's AltitudeMode "calculated above terrain": AMSL altitudes computed from a terrain height.
-ALTITUDE_MODE_TERRAIN = 3
+#: QGC's AltitudeModes: relative to home (launch), AMSL, "calculated above terrain" (AMSL
+#: altitudes computed from a terrain height) and the terrain frame (MAV_FRAME 10).
+ALTITUDE_MODE_RELATIVE, ALTITUDE_MODE_ABSOLUTE = 1, 2
+ALTITUDE_MODE_TERRAIN, ALTITUDE_MODE_TERRAIN_FRAME = 3, 4
+#: MAV_FRAMEs whose altitude is above the terrain, held by the autopilot along the leg.
+TERRAIN_FRAMES = frozenset({10, 11})
 #: MAV_FRAMEs whose x, y are latitude and longitude: global (AMSL, relative to home, above
 #: terrain) in their float and int forms. A local frame's x, y are metres, not degrees.
 GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
@@ -230,6 +234,26 @@ def _altitude(item: dict, params: list, home_alt: float | None) -> tuple[float |
     return None, float(value)
 
 
+def _shown(item: dict, home_alt: float | None):
+    """What QGroundControl shows of an item's altitude and sends again from it: its editor's
+    `Altitude` in its `AltitudeMode` (1 above home, 2 AMSL, 3 above the terrain converted to
+    AMSL, 4 above the terrain in frame 10, held along the leg), whatever params[6] says. None
+    where the item has no mode (QGC then reads params[6] and the frame, as flown)."""
+    mode, value = item.get("AltitudeMode"), item.get("Altitude")
+    if isinstance(mode, bool) or not isinstance(mode, (int, float)) or not number(value):
+        return None
+    value = float(value)
+    if mode == ALTITUDE_MODE_RELATIVE:
+        return None if home_alt is None else Height(home_alt + value, "amsl")
+    if mode == ALTITUDE_MODE_ABSOLUTE:
+        return Height(value, "amsl")
+    if mode == ALTITUDE_MODE_TERRAIN:
+        return Height(value, "agl")
+    if mode == ALTITUDE_MODE_TERRAIN_FRAME:
+        return Height(value, "agl", follow=True)
+    return None
+
+
 def _global_frame(item: dict, source: str, where: str) -> None:
     frame = item.get("frame", FRAME_GLOBAL_RELATIVE_ALT)
     if frame not in GLOBAL_FRAMES:
@@ -286,12 +310,13 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                                      "does not give: set the radius (m)")
             if pos is not None:
                 amsl, agl = _altitude(item, params, out.home_alt)
-                shown = item.get("Altitude")
-                shown = (float(shown) if item.get("AltitudeMode") == ALTITUDE_MODE_TERRAIN
-                         and amsl is not None and number(shown) else None)
-                path.append(Waypoint(pos[0], pos[1], label, loiter, amsl, agl, shown))
+                path.append(Waypoint(pos[0], pos[1], label, loiter, amsl, agl,
+                                     follow=item.get("frame") in TERRAIN_FRAMES,
+                                     shown=_shown(item, out.home_alt)))
             elif loiter and len(path):
-                path[-1] = Waypoint(path[-1].lat, path[-1].lon, path[-1].label, loiter)
+                from dataclasses import replace
+
+                path[-1] = replace(path[-1], loiter_m=loiter)  # its altitudes kept
             if cmd in ENDS:
                 if i + 1 < len(items):
                     out.ignored.append(f"mission.items[{i + 1}:] (never flown: {name} at {where} "

@@ -125,7 +125,7 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
     alt = scenario.altitude
     track = with_heights(scenario, terrain, nodes)
     n, L0 = len(track) - 1, problem.scale
-    cell = min(terrain.dx, terrain.dy)
+    cell = terrain.cell_km
     longest = float(np.hypot(*np.diff(track[:, :2], axis=0).T).max())
     m = int(min(64, max(8, math.ceil(settings.samples_per_cell * longest / cell))))
     rho = settings.trust * cell / L0

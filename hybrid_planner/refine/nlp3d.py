@@ -127,7 +127,7 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     n = len(track) - 1
     L0 = problem.scale
     zs = track[0, 2]
-    cell = min(terrain.dx, terrain.dy)
+    cell = terrain.cell_km
     m = terrain_settings.samples
     status, message, iterations = Status.FAILED, "", 0
     best, best_cost = None, math.inf
@@ -172,6 +172,15 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         better = score[0] < current[0] - 1e-3 or (score[0] <= 1e-3 and score[1] < current[1])
         if radius >= BOUNDLESS and clear:
             better = True  # the first step out of an obstacle is kept whatever the band says
+        lifted = None
+        if clear and not better and score[0] <= RESCUE_M:
+            # The solver's heights miss the band a little between its samples, but the
+            # horizontal step may still be good: the exact profile re-chooses the heights.
+            lifted = lift(scenario, terrain, xy)
+            if lifted.status is Status.OPTIMAL:
+                lifted_score = (_violation(terrain, alt, lifted.nodes), _cost(lifted.nodes))
+                if lifted_score[0] <= 1e-3 and lifted_score[1] < current[1]:
+                    trial, score, better = lifted.nodes, lifted_score, True
         if not (better and clear):
             radius /= 2
             if radius < cell / 8:
@@ -181,7 +190,7 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         track, current = trial, score
         radius = min(radius, terrain_settings.trust * cell)
         if score[0] <= MARGIN_M:  # close to the band: the exact profile decides
-            lifted = lift(scenario, terrain, xy)
+            lifted = lifted or lift(scenario, terrain, xy)
             if lifted.status is Status.OPTIMAL:
                 cost = _cost(lifted.nodes)
                 if cost < best_cost:
@@ -198,6 +207,9 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
 
 
+#: A step whose heights miss the exact band by at most this much in all (m) is judged by its
+#: exact profile instead (on a DEM's own surface the solver's samples rarely hold it exactly).
+RESCUE_M = 30.0
 #: A trust radius (km) that bounds nothing.
 BOUNDLESS = 1e9
 

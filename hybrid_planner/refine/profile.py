@@ -151,15 +151,17 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     below: list[list[tuple[float, float]]] = []  # per segment: (t, H) the line stays above
     above: list[list[tuple[float, float]]] = []  # ... and below (+ the band)
     means = np.zeros(n)
+    err = getattr(terrain, "error_m", 0.0)
     for i in range(n):
         t, h = _segment_points(terrain, np.r_[xy[i], 0.0], np.r_[xy[i + 1], 0.0])
         up, dn = _hull(t, h, True), _hull(t, h, False)
         # S and T sit at their given heights, which may be the band's very edge: the
         # tightened band does not apply at them (the audit judges them within its tolerance).
-        keep = lambda idx: [(t[j], h[j]) for j in idx
-                            if not ((i == 0 and t[j] == 0.0) or (i == n - 1 and t[j] == 1.0))]
-        below.append(keep(up))
-        above.append(keep(dn))
+        keep = lambda idx, e: [(t[j], h[j] + e) for j in idx
+                               if not ((i == 0 and t[j] == 0.0) or (i == n - 1 and t[j] == 1.0))]
+        # The surface asked is within error_m of the DEM's: the band is held that much inside.
+        below.append(keep(up, err))
+        above.append(keep(dn, -err))
         means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
     limits = _Limits(lh, zs, zt, rise, fall, c.max_track_length, w_len, w_agl, means)
     status, message, z_val, rounds = Status.FAILED, "", None, 0
@@ -201,11 +203,11 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         for i, band in enumerate(terrain.bands(track)):
             if band.lowest < alt.min_agl:
                 h = float(terrain.height(xy[i] + band.lowest_at * (xy[i + 1] - xy[i])))
-                below[i].append((band.lowest_at, h))
+                below[i].append((band.lowest_at, h + err))
                 added = True
             if band.highest > alt.max_agl:
                 h = float(terrain.height(xy[i] + band.highest_at * (xy[i + 1] - xy[i])))
-                above[i].append((band.highest_at, h))
+                above[i].append((band.highest_at, h - err))
                 added = True
         status = Status.OPTIMAL
         message = f"profile: {rounds} round{'s' if rounds > 1 else ''}"

@@ -34,7 +34,7 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     alt = scenario.altitude
     start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
     (x0, y0), (x1, y1) = scenario.bounds
-    step = max(float(np.linalg.norm(goal - start)) / CELLS_ACROSS, terrain.dx, terrain.dy)
+    step = max(float(np.linalg.norm(goal - start)) / CELLS_ACROSS, terrain.cell_km)
     xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
@@ -74,8 +74,9 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
         keep = flyable[a] & flyable[b]
         ids_a, ids_b = ids[a[keep]], ids[b[keep]]
         length = step * math.hypot(di, dj)
-        reach_up = int(math.floor(up * length * 1000.0 / level))
-        reach_down = int(math.floor(down * length * 1000.0 / level))
+        # A steep limit (a multicopter's 90 degrees) reaches every level: no further.
+        reach_up = min(int(math.floor(up * length * 1000.0 / level)), count - 1)
+        reach_down = min(int(math.floor(down * length * 1000.0 / level)), count - 1)
         for dk in range(-reach_down, reach_up + 1):
             lo, hi = max(0, -dk), count - max(0, dk)
             src, dst = ids_a[:, lo:hi], ids_b[:, lo + dk:hi + dk]

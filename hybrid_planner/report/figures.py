@@ -134,7 +134,7 @@ def _hillshade(ax, scenario) -> None:
 
     from ..terrain import terrain_of
 
-    terrain = terrain_of(scenario)
+    terrain = terrain_of(scenario).grid  # a regular local grid of the DEM, for shading
     h = terrain.heights
     # The raster goes into the SVG as it is (interpolation "none"); ~500 px is as fine as the
     # map shows it.

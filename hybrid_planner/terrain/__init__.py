@@ -1,4 +1,4 @@
-"""Terrain for 3-D scenarios (SPEC §6): the DEM in the local frame and what stages ask of it."""
+"""Terrain for 3-D scenarios (SPEC §6): the DEM's own surface and what stages ask of it."""
 
 from __future__ import annotations
 
@@ -7,13 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .surface import Band, Terrain
+from .source import DemSurface
+from .surface import Band, Surface, Terrain
 
-__all__ = ["Band", "Terrain", "end_heights", "terrain_of"]
+__all__ = ["Band", "DemSurface", "Surface", "Terrain", "end_heights", "terrain_of"]
 
 
-def terrain_of(scenario) -> Terrain:
-    """The scenario's terrain window (read once per DEM file, bounds and origin)."""
+def terrain_of(scenario) -> DemSurface:
+    """The DEM's own surface under the scenario's bounds (read once per DEM file, bounds and
+    origin); its `grid` is the searches' local copy."""
     if scenario.terrain is None or scenario.geo is None:
         raise ValueError(f"scenario {scenario.name!r} has no [terrain] (and [geo] origin)")
     p = Path(scenario.terrain.dem)
@@ -23,7 +25,7 @@ def terrain_of(scenario) -> Terrain:
 
 
 @lru_cache(maxsize=8)
-def _load(path: str, stamp, bounds, origin) -> Terrain:
+def _load(path: str, stamp, bounds, origin) -> DemSurface:
     from ..frame import Origin
     from .dem import load_terrain
 
@@ -31,7 +33,14 @@ def _load(path: str, stamp, bounds, origin) -> Terrain:
 
 
 def end_heights(scenario, terrain) -> tuple[float, float]:
-    """z of S and T (m AMSL): their terrain plus start_agl / goal_agl."""
+    """z of S and T (m AMSL): their terrain plus start_agl / goal_agl, kept inside the band by
+    the surface's error bound (a DEM's is a millimetre or so), so that an end given at the
+    band's very edge holds it over the DEM itself; the audit judges the ends within 0.1 m."""
     alt = scenario.altitude
     hs, ht = terrain.height(np.array([scenario.start, scenario.goal], float))
-    return float(hs) + alt.start_height, float(ht) + alt.goal_height
+    e = min(getattr(terrain, "error_m", 0.0), (alt.max_agl - alt.min_agl) / 4)
+
+    def inside(agl: float) -> float:
+        return min(max(agl, alt.min_agl + e), alt.max_agl - e)
+
+    return float(hs) + inside(alt.start_height), float(ht) + inside(alt.goal_height)

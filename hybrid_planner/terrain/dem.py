@@ -1,11 +1,12 @@
-"""Digital elevation models in, resampled into the scenario's local frame.
+"""Digital elevation models in, as their own surface (terrain/source.py).
 
-Three sources: GeoTIFF in any CRS (rasterio), SRTM `.hgt` tiles (1" and 3", voids -32768) and
-`.npz` lon/lat grids (matplotlib's Jacksboro sample: keys `elevation`, `xmin`, `xmax`, `ymin`,
-`ymax`, the outer edges, row 0 at `ymin`). Each gives a raster and a way to put local points
-on it; only the window under the scenario's bounds is read, then sampled bilinearly (between
-pixel centres) on a regular local grid at about the source's resolution. That grid's bilinear
-surface is the terrain every stage and the audit use.
+Three sources: GeoTIFF in any CRS (rasterio: band scale and offset, GDAL's mask - nodata, mask
+band or alpha -, feet, compound CRSs, rotated geotransforms, datum shifts through pyproj), SRTM
+`.hgt` tiles (1" and 3", voids -32768) and `.npz` lon/lat grids (matplotlib's Jacksboro sample:
+keys `elevation`, `xmin`, `xmax`, `ymin`, `ymax`, the outer edges, row 0 at `ymin`). Only the
+window under the scenario's bounds is read, at native resolution. The exact stages and the
+audit ask the source grid's bilinear surface; the searches and figures a regular local grid
+sampled from it (`DemSurface.grid`).
 """
 
 from __future__ import annotations
@@ -19,34 +20,41 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..frame import Origin, to_geodetic
+from ..frame import Origin
+from .source import LATTICE_KM, LATTICE_MAX_SIDE, MAP_CHECK_STRIDE, MAP_ERROR_SAFETY, DemSurface
 from .surface import Terrain
 
 #: Heights outside this range (m) are not metres above sea level of any terrain on Earth.
 HEIGHT_RANGE = (-500.0, 9000.0)
-#: Largest local grid side (nodes): a finer source is sampled at this many nodes a side.
+#: Largest side (nodes) of the searches' local grid copy (the exact surface is never thinned).
 MAX_SIDE = 2400
 #: Source pixels read at most (a float64 window of 320 MB).
 MAX_WINDOW = 40_000_000
-#: Local grid nodes between exactly projected ones (see _pixel_grid).
-STRIDE = 16
 SUFFIXES = (".tif", ".tiff", ".hgt", ".npz")
 
 
 @dataclass(frozen=True)
 class _Raster:
-    """A source raster: `read(rows, cols)` gives the window's heights (float, NaN for voids),
-    `pixels(lon, lat)` the fractional (col, row) of positions, pixel centres at integers."""
+    """A source raster: `read(rows, cols)` gives the window's heights in metres (float, NaN for
+    voids), `pixels(X, Y)` the fractional (col, row) of coordinates in its CRS, pixel centres
+    at integers; `period` is a geographic CRS's full turn in its own units (else 0) and
+    `centre_x` its centre's X, so that longitudes are taken on the raster's side of the
+    antimeridian."""
 
     shape: tuple[int, int]
+    crs: object
+    """pyproj CRS of the raster's horizontal coordinates."""
     pixels: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
     read: Callable[[slice, slice], np.ndarray]
-    pixel_m: float
-    """The pixel's ground size, m (the smaller side)."""
+    period: float = 0.0
+    centre_x: float = 0.0
+    vertical: str = ""
+    """The vertical datum the file names (or "")."""
 
 
-def load_terrain(path: str | Path, bounds, origin: Origin, field: str = "terrain.dem") -> Terrain:
-    """The DEM's window under `bounds` (local km, [[x0, y0], [x1, y1]]) as a Terrain.
+def load_terrain(path: str | Path, bounds, origin: Origin, field: str = "terrain.dem"
+                 ) -> DemSurface:
+    """The DEM's own surface under `bounds` (local km, [[x0, y0], [x1, y1]]).
 
     Raises InputError naming the file for a DEM that cannot be read, has no CRS, does not
     cover the bounds, has voids there, or heights that cannot be metres."""
@@ -60,24 +68,28 @@ def load_terrain(path: str | Path, bounds, origin: Origin, field: str = "terrain
                                         "SRTM .hgt or .npz)")
     opener = {".hgt": _hgt, ".npz": _npz}.get(suffix, _geotiff)
     with opener(p) as raster:
-        return _resample(raster, np.asarray(bounds, float), origin, source)
+        return _surface(raster, np.asarray(bounds, float), origin, source)
 
 
-def _resample(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -> Terrain:
+def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -> DemSurface:
     (x0, y0), (x1, y1) = bounds
-    step = raster.pixel_m / 1000.0
-    # One source pixel beyond the bounds on every side, so a node on the edge has its cell.
-    x0, y0, x1, y1 = x0 - step, y0 - step, x1 + step, y1 + step
-    nx = min(int(math.ceil((x1 - x0) / step)) + 1, MAX_SIDE)
-    ny = min(int(math.ceil((y1 - y0) / step)) + 1, MAX_SIDE)
-    col, row = _pixel_grid(raster, origin, np.linspace(x0, x1, nx), np.linspace(y0, y1, ny))
+    to_pixels = _exact_map(raster, origin, source)
+    nx = min(max(int(math.ceil((x1 - x0) / LATTICE_KM)), 1) + 1, LATTICE_MAX_SIDE)
+    ny = min(max(int(math.ceil((y1 - y0) / LATTICE_KM)), 1) + 1, LATTICE_MAX_SIDE)
+    xs, ys = np.linspace(x0, x1, nx), np.linspace(y0, y1, ny)
+    gx, gy = np.meshgrid(xs, ys)
+    P = to_pixels(gx, gy)
     rows, cols = raster.shape
-    if not (np.all(np.isfinite(col)) and col.min() >= 0 and col.max() <= cols - 1
-            and row.min() >= 0 and row.max() <= rows - 1):
-        raise InputError(source, "terrain.dem", "does not cover the scenario's bounds (with one "
-                                                "pixel round them): give a DEM that does")
-    r0, c0 = int(np.floor(row.min())), int(np.floor(col.min()))
-    r1, c1 = min(int(np.floor(row.max())) + 2, rows), min(int(np.floor(col.max())) + 2, cols)
+    tol = 1e-6  # pixels: bounds on the pixel centres themselves cover (SPSO's whole map)
+    if not (np.all(np.isfinite(P)) and P[..., 0].min() >= -tol and P[..., 0].max() <= cols - 1 + tol
+            and P[..., 1].min() >= -tol and P[..., 1].max() <= rows - 1 + tol):
+        raise InputError(source, "terrain.dem", "does not cover the scenario's bounds (its "
+                                                "pixel centres must): give a DEM that does")
+    map_error = _map_error(to_pixels, P, xs, ys)
+    r0 = max(int(np.floor(P[..., 1].min() - map_error)), 0)
+    c0 = max(int(np.floor(P[..., 0].min() - map_error)), 0)
+    r1 = min(int(np.floor(P[..., 1].max() + map_error)) + 2, rows)
+    c1 = min(int(np.floor(P[..., 0].max() + map_error)) + 2, cols)
     if (r1 - r0) * (c1 - c0) > MAX_WINDOW:
         raise InputError(source, "terrain.dem", f"the window under the bounds is {r1 - r0:,} x "
                                                 f"{c1 - c0:,} pixels, more than {MAX_WINDOW:,}: "
@@ -91,36 +103,87 @@ def _resample(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) 
     if lo < HEIGHT_RANGE[0] or hi > HEIGHT_RANGE[1]:
         raise InputError(source, "terrain.dem", f"heights {lo:,.1f} to {hi:,.1f} cannot be metres "
                                                 "above sea level")
-    heights = _bilinear(window, row - r0, col - c0).reshape(ny, nx)
+    P = P - np.array([c0, r0], float)
+    pixel_km = _pixel_km(P, xs, ys)
+    lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
+    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px"
+    if raster.vertical:
+        describe += f", heights {raster.vertical}"
+    surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
+                         pixel_km=pixel_km, describe=describe)
+    surface.grid = _search_grid(surface, bounds, pixel_km, source)
+    return surface
+
+
+def _exact_map(raster: _Raster, origin: Origin, source: str):
+    """local km (x, y arrays) -> fractional (col, row) (..., 2), projected by pyproj from the
+    local frame straight into the raster's CRS (its datum shift included)."""
+    from pyproj import Transformer
+
+    from ..frame import local_crs
+
+    try:
+        to_crs = Transformer.from_crs(local_crs(origin), raster.crs, always_xy=True)
+    except Exception as exc:  # pyproj raises its own errors for CRSs it cannot relate
+        raise InputError(source, "terrain.dem", f"its CRS cannot be related to WGS84 "
+                                                f"({str(exc).splitlines()[0][:100]})") from None
+
+    def to_pixels(x_km: np.ndarray, y_km: np.ndarray) -> np.ndarray:
+        X, Y = to_crs.transform(np.asarray(x_km, float) * 1000.0, np.asarray(y_km, float) * 1000.0)
+        X, Y = np.asarray(X, float), np.asarray(Y, float)
+        if raster.period:
+            X = X + raster.period * np.round((raster.centre_x - X) / raster.period)
+        col, row = raster.pixels(X, Y)
+        return np.stack([np.asarray(col, float), np.asarray(row, float)], axis=-1)
+
+    return to_pixels
+
+
+def _map_error(to_pixels, P: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:
+    """How far (pixels, per coordinate) the lattice's piecewise-affine map can be from the
+    exact one, times MAP_ERROR_SAFETY: the larger of the error measured at the midpoints of
+    the edges (rows, columns and the triangles' diagonals) of every MAP_CHECK_STRIDE-th lattice
+    cell each way, and the bound a smooth map gives from the lattice's own second differences
+    along every edge (|f(a) - 2 f(m) + f(b)| / 8 is the chord's error at the midpoint; a map
+    that jumps between nodes, across a CRS's edge, shows there too)."""
+    second = 0.0
+    for d2 in (P[:, :-2] - 2 * P[:, 1:-1] + P[:, 2:], P[:-2] - 2 * P[1:-1] + P[2:],
+               P[:-2, :-2] - 2 * P[1:-1, 1:-1] + P[2:, 2:]):
+        if d2.size:
+            second = max(second, float(np.abs(d2).max()) / 8)
+    k = MAP_CHECK_STRIDE
+    sx, sy = np.arange(0, len(xs) - 1, k), np.arange(0, len(ys) - 1, k)
+    mx, my = (xs[sx] + xs[sx + 1]) / 2, (ys[sy] + ys[sy + 1]) / 2
+    measured = 0.0
+    for gx, gy, a, b in (
+            (*np.meshgrid(mx, ys[sy]), P[np.ix_(sy, sx)], P[np.ix_(sy, sx + 1)]),     # rows
+            (*np.meshgrid(xs[sx], my), P[np.ix_(sy, sx)], P[np.ix_(sy + 1, sx)]),     # columns
+            (*np.meshgrid(mx, my), P[np.ix_(sy, sx)], P[np.ix_(sy + 1, sx + 1)])):   # diagonals
+        if gx.size:
+            measured = max(measured, float(np.abs(to_pixels(gx, gy) - (a + b) / 2).max()))
+    return MAP_ERROR_SAFETY * max(measured, second)
+
+
+def _pixel_km(P: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> float:
+    """The smaller ground side (km) of a pixel at the lattice's centre."""
+    i, j = min(len(ys) // 2, len(ys) - 2), min(len(xs) // 2, len(xs) - 2)
+    du = (P[i, j + 1] - P[i, j]) / (xs[j + 1] - xs[j])
+    dv = (P[i + 1, j] - P[i, j]) / (ys[i + 1] - ys[i])
+    jac = np.column_stack([du, dv])  # d(col, row) / d(x, y), pixels per km
+    km_per_pixel = np.linalg.inv(jac)  # columns: the local step of one column, one row
+    return float(np.min(np.linalg.norm(km_per_pixel, axis=0)))
+
+
+def _search_grid(surface: DemSurface, bounds: np.ndarray, pixel_km: float, source: str) -> Terrain:
+    """A regular local grid of the DEM's surface at about its resolution, for the searches
+    and figures (the exact stages and the audit ask the surface itself)."""
+    (x0, y0), (x1, y1) = bounds
+    nx = min(max(int(math.ceil((x1 - x0) / pixel_km)), 1) + 1, MAX_SIDE)
+    ny = min(max(int(math.ceil((y1 - y0) / pixel_km)), 1) + 1, MAX_SIDE)
+    gx, gy = np.meshgrid(np.linspace(x0, x1, nx), np.linspace(y0, y1, ny))
+    heights = surface.height(np.stack([gx, gy], axis=-1))
     return Terrain(x0=x0, y0=y0, dx=(x1 - x0) / (nx - 1), dy=(y1 - y0) / (ny - 1),
                    heights=heights, source=source)
-
-
-def _pixel_grid(raster: _Raster, origin: Origin, xs: np.ndarray, ys: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Fractional source (col, row) of every local grid node, flattened row by row. The map
-    from the local frame to the source's pixels is smooth over a DEM window, so it is
-    projected exactly on a lattice of every STRIDE-th node and interpolated bilinearly in
-    between (the error is far below a millimetre; projecting a million nodes takes a second)."""
-    sx = np.unique(np.concatenate([np.arange(0, len(xs), STRIDE), [len(xs) - 1]]))
-    sy = np.unique(np.concatenate([np.arange(0, len(ys), STRIDE), [len(ys) - 1]]))
-    gx, gy = np.meshgrid(xs[sx], ys[sy])
-    lat, lon = to_geodetic(np.column_stack([gx.ravel(), gy.ravel()]), origin)
-    col, row = (np.asarray(a, float).reshape(len(sy), len(sx)) for a in raster.pixels(lon, lat))
-    fx = np.interp(np.arange(len(xs)), sx, np.arange(len(sx)))
-    fy = np.interp(np.arange(len(ys)), sy, np.arange(len(sy)))
-    r, c = np.meshgrid(fy, fx, indexing="ij")
-    return (_bilinear(col, r.ravel(), c.ravel()), _bilinear(row, r.ravel(), c.ravel()))
-
-
-def _bilinear(a: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    rows, cols = a.shape
-    i = np.clip(np.floor(r).astype(np.int64), 0, max(rows - 2, 0))
-    j = np.clip(np.floor(c).astype(np.int64), 0, max(cols - 2, 0))
-    fr, fc = r - i, c - j
-    i1, j1 = np.minimum(i + 1, rows - 1), np.minimum(j + 1, cols - 1)
-    return (a[i, j] * (1 - fr) * (1 - fc) + a[i, j1] * (1 - fr) * fc
-            + a[i1, j] * fr * (1 - fc) + a[i1, j1] * fr * fc)
 
 
 class _Open:
@@ -136,18 +199,27 @@ class _Open:
         self.close()
 
 
+def _wgs84():
+    from pyproj import CRS
+
+    return CRS.from_epsg(4326)
+
+
 def _lonlat_raster(shape, west: float, north: float, dlon: float, dlat: float, read) -> _Raster:
-    """A raster on a lon/lat grid: pixel (0, 0)'s centre at (west, north), steps in degrees."""
+    """A raster on a WGS84 lon/lat grid: pixel (0, 0)'s centre at (west, north), steps in
+    degrees."""
     def pixels(lon, lat):
         return (np.asarray(lon) - west) / dlon, (north - np.asarray(lat)) / dlat
 
-    return _Raster(shape, pixels, read, _degree_pixel_m(dlon, dlat, north - dlat * shape[0] / 2))
+    return _Raster(shape, _wgs84(), pixels, read, period=360.0,
+                   centre_x=west + dlon * (shape[1] - 1) / 2, vertical="")
 
 
-def _degree_pixel_m(dlon: float, dlat: float, lat: float) -> float:
-    """The smaller ground side (m) of a dlon x dlat degree pixel at latitude `lat`."""
-    metres = 6371008.8 * math.radians(1.0)
-    return min(dlat * metres, dlon * metres * math.cos(math.radians(lat)))
+#: Vertical units a GeoTIFF may name, and their metres.
+_UNITS_M = {"m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
+            "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
+            "us survey foot": 1200 / 3937, "us_survey_foot": 1200 / 3937, "ftus": 1200 / 3937,
+            "us-ft": 1200 / 3937}
 
 
 def _geotiff(p: Path) -> _Open:
@@ -165,50 +237,79 @@ def _geotiff(p: Path) -> _Open:
         if ds.count < 1 or ds.crs is None:
             raise InputError(str(p), "terrain.dem", "has no CRS: the DEM cannot be placed "
                                                     "(give a GeoTIFF with its coordinate system)")
-        units = (ds.units[0] or "").strip().lower() if ds.units else ""
-        if units and units not in ("m", "metre", "meter", "metres", "meters"):
-            raise InputError(str(p), "terrain.dem", f"heights are in {units!r}: give them in metres")
         if not np.issubdtype(np.dtype(ds.dtypes[0]), np.number) or \
                 np.issubdtype(np.dtype(ds.dtypes[0]), np.complexfloating):
             raise InputError(str(p), "terrain.dem", f"band 1 is {ds.dtypes[0]}, not heights")
-        inverse = ~ds.transform
-        if ds.crs.is_geographic:
-            to_crs = None
-        else:
-            from pyproj import CRS, Transformer
+        crs, vertical, unit_m = _crs_parts(ds, p)
+        t = ds.transform
+        if not all(map(math.isfinite, (t.a, t.b, t.c, t.d, t.e, t.f))) or \
+                abs(t.a * t.e - t.b * t.d) == 0:
+            raise InputError(str(p), "terrain.dem", "its geotransform is degenerate (pixels of "
+                                                    "no area)")
+        inverse = ~t
 
-            to_crs = Transformer.from_crs(CRS.from_epsg(4326), CRS.from_wkt(ds.crs.to_wkt()),
-                                          always_xy=True)
-
-        def pixels(lon, lat):
-            x, y = (lon, lat) if to_crs is None else to_crs.transform(lon, lat)
-            x, y = np.asarray(x, float), np.asarray(y, float)
+        def pixels(x, y):
             col = inverse.a * x + inverse.b * y + inverse.c
             row = inverse.d * x + inverse.e * y + inverse.f
             return col - 0.5, row - 0.5  # pixel centres at integers
 
-        nodata = ds.nodata
+        scale = ds.scales[0] if ds.scales and ds.scales[0] is not None else 1.0
+        offset = ds.offsets[0] if ds.offsets and ds.offsets[0] is not None else 0.0
+        if not (math.isfinite(scale) and math.isfinite(offset)) or scale == 0:
+            raise InputError(str(p), "terrain.dem", f"band 1's scale {scale!r} and offset "
+                                                    f"{offset!r} do not give heights")
+
+        from rasterio.enums import ColorInterp
+
+        alpha = [k + 1 for k, ci in enumerate(ds.colorinterp) if ci == ColorInterp.alpha and k > 0]
 
         def read(rows: slice, cols: slice) -> np.ndarray:
             from rasterio.windows import Window
 
-            a = ds.read(1, window=Window(cols.start, rows.start, cols.stop - cols.start,
-                                         rows.stop - rows.start)).astype(float)
-            bad = ~np.isfinite(a)
-            if nodata is not None:
-                bad |= np.isclose(a, nodata, rtol=1e-6) if math.isfinite(nodata) else a == nodata
+            window = Window(cols.start, rows.start, cols.stop - cols.start, rows.stop - rows.start)
+            a = ds.read(1, window=window).astype(float)
+            # GDAL's mask: nodata, an internal mask band or an alpha band, whichever the file has.
+            bad = (ds.read_masks(1, window=window) == 0) | ~np.isfinite(a)
+            # GDAL takes an alpha band as the mask of byte and uint16 rasters only; a float
+            # DEM's alpha band is honoured here too.
+            for k in alpha:
+                bad |= ds.read(k, window=window) == 0
+            a = (a * scale + offset) * unit_m
             a[bad] = np.nan
             return a
 
-        res_x, res_y = abs(ds.transform.a), abs(ds.transform.e)
-        if ds.crs.is_geographic:
-            pixel_m = _degree_pixel_m(res_x, res_y, ds.bounds.bottom / 2 + ds.bounds.top / 2)
-        else:
-            pixel_m = min(res_x, res_y) * float(ds.crs.linear_units_factor[1])
-        return _Open(_Raster((ds.height, ds.width), pixels, read, pixel_m), ds.close)
+        period, centre_x = 0.0, 0.0
+        if crs.is_geographic:
+            radians_per_unit = crs.axis_info[0].unit_conversion_factor or math.pi / 180
+            period = 2 * math.pi / radians_per_unit
+            centre_x = t.c + t.a * ds.width / 2 + t.b * ds.height / 2
+        return _Open(_Raster((ds.height, ds.width), crs, pixels, read, period, centre_x,
+                             vertical), ds.close)
     except BaseException:
         ds.close()
         raise
+
+
+def _crs_parts(ds, p: Path):
+    """The raster's horizontal CRS (pyproj), its vertical datum's name and the heights' unit
+    in metres, or InputError for units that are not lengths."""
+    from pyproj import CRS
+
+    crs = CRS.from_wkt(ds.crs.to_wkt())
+    vertical = ""
+    unit = (ds.units[0] or "").strip().lower() if ds.units else ""
+    if crs.is_compound:
+        horizontal = [c for c in crs.sub_crs_list if not c.is_vertical]
+        heights = [c for c in crs.sub_crs_list if c.is_vertical]
+        if heights:
+            vertical = heights[0].name
+            if not unit and heights[0].axis_info:
+                unit = heights[0].axis_info[0].unit_name.strip().lower()
+        crs = horizontal[0] if horizontal else crs
+    if unit and unit not in _UNITS_M:
+        raise InputError(str(p), "terrain.dem", f"heights are in {unit!r}: give them in metres "
+                                                "or feet")
+    return crs, vertical, _UNITS_M.get(unit, 1.0)
 
 
 _HGT_NAME = re.compile(r"^([NS])(\d{2})([EW])(\d{3})$", re.IGNORECASE)

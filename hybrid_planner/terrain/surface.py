@@ -24,9 +24,71 @@ class Band:
     highest_at: float
 
 
+class Surface:
+    """What every terrain surface answers from its `height` and `pieces`: exact segment bands
+    (widened by `error_m`, the bound on how far the surface asked can be from the one meant)
+    and profiles for figures. `grid` is a regular local grid of it for the searches."""
+
+    error_m: float = 0.0
+    extent: tuple[float, float, float, float]
+
+    def covers(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        x0, y0, x1, y1 = self.extent
+        return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+
+    def band(self, p: np.ndarray, q: np.ndarray) -> Band:
+        """Lowest and highest height above the terrain of every point of the 3-D segment
+        p -> q (x, y km; z m AMSL): exact, from the quadratic on each cell the segment crosses,
+        less and plus `error_m`."""
+        t, h3 = self.pieces(p, q)
+        z0, z1 = float(p[2]), float(q[2])
+        ts = np.stack([t[:-1], (t[:-1] + t[1:]) / 2, t[1:]], axis=1)
+        agl = z0 + ts * (z1 - z0) - h3  # the clearance is a quadratic on each piece too
+        a, b, c = agl[:, 0], agl[:, 1], agl[:, 2]
+        # q(s) = a + s(-3a + 4b - c) + s^2 (2a - 4b + 2c) for s in [0, 1] along the piece.
+        lin, quad = -3 * a + 4 * b - c, 2 * a - 4 * b + 2 * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(quad != 0, -lin / (2 * quad), -1.0)
+        inside = (s > 0) & (s < 1)
+        s = np.where(inside, s, 0.0)
+        vertex = np.where(inside, a + s * lin + s * s * quad, a)
+        cand = np.concatenate([a, c, vertex])
+        where = np.concatenate([ts[:, 0], ts[:, 2], ts[:, 0] + s * (ts[:, 2] - ts[:, 0])])
+        lo, hi = int(np.argmin(cand)), int(np.argmax(cand))
+        e = self.error_m
+        return Band(float(cand[lo]) - e, float(where[lo]), float(cand[hi]) + e, float(where[hi]))
+
+    def bands(self, nodes: np.ndarray) -> list[Band]:
+        nodes = np.asarray(nodes, float)
+        return [self.band(nodes[i], nodes[i + 1]) for i in range(len(nodes) - 1)]
+
+    def profile(self, nodes: np.ndarray, step_km: float | None = None) -> tuple[np.ndarray, ...]:
+        """Distance along the track (km), terrain and track heights (m) at least every
+        `step_km` (default: a tenth of a cell; then at every grid-line crossing too): for
+        figures."""
+        nodes = np.asarray(nodes, float)
+        step = step_km or self.cell_km / 10
+        dist, ground, track = [], [], []
+        offset = 0.0
+        for p, q in zip(nodes[:-1], nodes[1:]):
+            length = float(np.hypot(*(q[:2] - p[:2])))
+            fine = np.linspace(0, 1, max(int(length / step), 1) + 1)
+            # Grid-line crossings too, unless they are far denser than the figure needs.
+            t = np.unique(np.concatenate([self.pieces(p, q)[0], fine])) \
+                if step <= self.cell_km else fine
+            xy = p[:2] + t[:, None] * (q[:2] - p[:2])
+            dist.append(offset + t * length)
+            ground.append(self.height(xy))
+            track.append(p[2] + t * (q[2] - p[2]))
+            offset += length
+        return np.concatenate(dist), np.concatenate(ground), np.concatenate(track)
+
+
 @dataclass(frozen=True, eq=False)
-class Terrain:
-    """Heights (ny, nx) m AMSL at x0 + j dx, y0 + i dy (km): row i north of row i - 1."""
+class Terrain(Surface):
+    """Heights (ny, nx) m AMSL at x0 + j dx, y0 + i dy (km): row i north of row i - 1. A local
+    grid: the surface itself for synthetic terrain, the searches' copy of a DEM's."""
 
     x0: float
     y0: float
@@ -50,10 +112,13 @@ class Terrain:
         ny, nx = self.heights.shape
         return self.x0, self.y0, self.x0 + (nx - 1) * self.dx, self.y0 + (ny - 1) * self.dy
 
-    def covers(self, xy: np.ndarray) -> np.ndarray:
-        xy = np.asarray(xy, float).reshape(-1, 2)
-        x0, y0, x1, y1 = self.extent
-        return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+    @property
+    def grid(self) -> Terrain:
+        return self
+
+    @property
+    def cell_km(self) -> float:
+        return min(self.dx, self.dy)
 
     def _cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Cell indices (clipped to the grid) and the fractions inside it."""
@@ -114,48 +179,3 @@ class Terrain:
         heights = (h[i, j] * (1 - u) * (1 - v) + h[i, j + 1] * u * (1 - v)
                    + h[i + 1, j] * (1 - u) * v + h[i + 1, j + 1] * u * v)
         return t, heights
-
-    def band(self, p: np.ndarray, q: np.ndarray) -> Band:
-        """Lowest and highest height above the terrain of every point of the 3-D segment
-        p -> q (x, y km; z m AMSL): exact, from the quadratic on each cell the segment crosses."""
-        t, h3 = self.pieces(p, q)
-        z0, z1 = float(p[2]), float(q[2])
-        ts = np.stack([t[:-1], (t[:-1] + t[1:]) / 2, t[1:]], axis=1)
-        agl = z0 + ts * (z1 - z0) - h3  # the clearance is a quadratic on each piece too
-        a, b, c = agl[:, 0], agl[:, 1], agl[:, 2]
-        # q(s) = a + s(-3a + 4b - c) + s^2 (2a - 4b + 2c) for s in [0, 1] along the piece.
-        lin, quad = -3 * a + 4 * b - c, 2 * a - 4 * b + 2 * c
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(quad != 0, -lin / (2 * quad), -1.0)
-        inside = (s > 0) & (s < 1)
-        s = np.where(inside, s, 0.0)
-        vertex = np.where(inside, a + s * lin + s * s * quad, a)
-        cand = np.concatenate([a, c, vertex])
-        where = np.concatenate([ts[:, 0], ts[:, 2], ts[:, 0] + s * (ts[:, 2] - ts[:, 0])])
-        lo, hi = int(np.argmin(cand)), int(np.argmax(cand))
-        return Band(float(cand[lo]), float(where[lo]), float(cand[hi]), float(where[hi]))
-
-    def bands(self, nodes: np.ndarray) -> list[Band]:
-        nodes = np.asarray(nodes, float)
-        return [self.band(nodes[i], nodes[i + 1]) for i in range(len(nodes) - 1)]
-
-    def profile(self, nodes: np.ndarray, step_km: float | None = None) -> tuple[np.ndarray, ...]:
-        """Distance along the track (km), terrain and track heights (m) at least every
-        `step_km` (default: a tenth of a cell; then at every grid-line crossing too): for
-        figures."""
-        nodes = np.asarray(nodes, float)
-        step = step_km or min(self.dx, self.dy) / 10
-        dist, ground, track = [], [], []
-        offset = 0.0
-        for p, q in zip(nodes[:-1], nodes[1:]):
-            length = float(np.hypot(*(q[:2] - p[:2])))
-            fine = np.linspace(0, 1, max(int(length / step), 1) + 1)
-            # Grid-line crossings too, unless they are far denser than the figure needs.
-            t = np.unique(np.concatenate([self.pieces(p, q)[0], fine])) \
-                if step <= min(self.dx, self.dy) else fine
-            xy = p[:2] + t[:, None] * (q[:2] - p[:2])
-            dist.append(offset + t * length)
-            ground.append(self.height(xy))
-            track.append(p[2] + t * (q[2] - p[2]))
-            offset += length
-        return np.concatenate(dist), np.concatenate(ground), np.concatenate(track)

@@ -1,0 +1,204 @@
+"""Every altitude convention judged as flown (issue 25): QGC AltitudeMode 1-4 (the `Altitude`
+QGC shows and sends again beside params[6] and the frame), MAVLink's terrain frame 10 in .plan
+and WPL (legs held above the terrain, judged over it), KML absolute / relativeToGround /
+clampToGround, CSV with altitudes. The terrain-frame leg is checked against the DEM read
+another way (tests/dem_reference.py), brute-force sampled."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import hybrid_planner as hp
+from dem_reference import SourceSurface
+from hybrid_planner.cli import main
+from hybrid_planner.trackio import audit_file, read_track
+from test_terrain import hill_result, hill_scenario  # noqa: F401  (the fixture)
+
+
+def _export(hill_result, name, fmt="qgc"):
+    d, path, data = hill_result
+    out = d / name
+    assert main(["export", str(d / "out" / "result.json"), "--format", fmt, "--out", str(out),
+                 "--force"]) == 0
+    return out
+
+
+def _edited_plan(hill_result, name, edit):
+    out = _export(hill_result, name)
+    plan = json.loads(out.read_text())
+    for item in plan["mission"]["items"]:
+        if "AltitudeMode" in item:
+            edit(item)
+    out.write_text(json.dumps(plan))
+    return out, plan
+
+
+def test_as_exported_every_mode_agrees_and_passes(hill_result):
+    track = read_track(_export(hill_result, "as.plan"))
+    assert track.shown_heights is None and track.following is None
+    assert audit_file(track).passed
+
+
+def test_amsl_mode_judges_the_altitude_qgc_shows(hill_result):
+    """AltitudeMode 2 (AMSL): QGC sends `Altitude` as the AMSL altitude. Lowered 300 m with
+    params[6] left as it was, the audit fails on what QGC would fly."""
+    def edit(item):
+        item["AltitudeMode"] = 2
+        item["Altitude"] = item["params"][6]
+    out, plan = _edited_plan(hill_result, "amsl.plan", edit)
+    assert audit_file(read_track(out)).passed  # consistent: what it shows is what it flies
+    plan["mission"]["items"][5]["Altitude"] -= 300.0
+    out.write_text(json.dumps(plan))
+    audit = audit_file(read_track(out))
+    assert not audit.passed
+    assert [c for c in audit.failures() if "altitudes the file shows" in c.item
+            and c.constraint == "min_agl"]
+
+
+def test_relative_mode_flies_the_altitude_above_home(hill_result):
+    """The exported mission switched to AltitudeMode 1: QGC flies its `Altitude` column (the
+    heights above the terrain, 30-150 m) above home, which over the hill is inside it."""
+    def edit(item):
+        item["AltitudeMode"] = 1
+    out, _ = _edited_plan(hill_result, "relative.plan", edit)
+    audit = audit_file(read_track(out))
+    assert not audit.passed
+    failed = [c for c in audit.failures() if "altitudes the file shows" in c.item]
+    assert {c.constraint for c in failed} & {"min_agl", "max_climb_angle", "max_descent_angle"}
+
+
+def _terrain_frame(item):
+    item["AltitudeMode"] = 4
+    item["frame"] = 10
+    item["params"][6] = item["Altitude"]
+    item["AMSLAltAboveTerrain"] = None
+
+
+def test_terrain_frame_legs_are_judged_over_the_terrain(hill_result):
+    """Every item in MAVLink's terrain frame (QGC AltitudeMode 4): the autopilot holds the
+    height above the terrain along each leg, so each leg's flight-path angle is the terrain's
+    slope under it plus the height's own change. The audit's steepest angles and lengths are
+    checked against the DEM read another way, sampled every half metre."""
+    d, path, data = hill_result
+    out, plan = _edited_plan(hill_result, "terrain.plan", _terrain_frame)
+    track = read_track(out)
+    assert track.following is not None and track.following.all()
+    audit = audit_file(track)
+    rows = audit.altitudes
+    sc = hp.load_scenario(path)
+    ref = SourceSurface(d / "hill.tif", *sc.geo.origin[:2])
+    nodes = track.nodes
+    for r, p, q in zip(rows, nodes[:-1], nodes[1:]):
+        assert r.following
+        length_m = float(np.hypot(*(q[:2] - p[:2]))) * 1000
+        t = np.linspace(0, 1, max(int(length_m / 0.5), 1) + 1)
+        xy = p[:2] + t[:, None] * (q[:2] - p[:2])
+        ground = ref.height(xy)
+        a0, a1 = p[2] - ground[0], q[2] - ground[-1]
+        z = ground + a0 + t * (a1 - a0)
+        slope = np.diff(z) / np.diff(t * length_m)
+        up, down = math.degrees(math.atan(slope.max())), math.degrees(math.atan(-slope.min()))
+        assert r.climb_deg >= up - 1e-6 and r.climb_deg <= up + 0.5
+        assert r.descent_deg >= down - 1e-6 and r.descent_deg <= down + 0.5
+        assert r.lowest_agl == pytest.approx(min(a0, a1), abs=0.01)
+        sampled = float(np.sum(np.hypot(np.diff(t * length_m), np.diff(z)))) / 1000
+        assert r.length_km == pytest.approx(sampled, rel=1e-5)
+    # The hill's flanks are steeper than 12 degrees: a constant height above them is too.
+    steepest = max(max(r.climb_deg, r.descent_deg) for r in rows)
+    assert steepest > 12.0
+    assert not audit.passed
+    assert [c for c in audit.failures() if "terrain frame" in c.item
+            and c.constraint in ("max_climb_angle", "max_descent_angle")]
+
+
+def test_terrain_frame_rows_of_a_waypoint_file_are_judged_over_the_terrain(hill_result, tmp_path):
+    d, path, data = hill_result
+    out = _export(hill_result, "t.waypoints", fmt="wpl")
+    sc = hp.load_scenario(path)
+    straight = audit_file(read_track(out, scenario=sc), sc)
+    assert straight.passed
+    from hybrid_planner.terrain import terrain_of
+
+    terrain = terrain_of(sc)
+    lines = out.read_text().splitlines()
+    rows = []
+    for k, line in enumerate(lines):
+        cols = line.split("\t")
+        if k >= 2 and len(cols) == 12:  # waypoints after home: to frame 10, height above terrain
+            from hybrid_planner.frame import Origin, to_local
+
+            xy = to_local(np.array([float(cols[8])]), np.array([float(cols[9])]), Origin(*sc.geo.origin))
+            cols[2] = "10"
+            cols[10] = f"{float(cols[10]) - float(terrain.height(xy)[0]):.3f}"
+        rows.append("\t".join(cols))
+    edited = tmp_path / "terrain.waypoints"
+    edited.write_text("\n".join(rows) + "\n")
+    track = read_track(edited, scenario=sc)
+    assert track.following is not None and track.following[1:].all()
+    audit = audit_file(track, sc)
+    assert [c for c in audit.checks if "terrain frame" in c.item]
+    # The same heights above the terrain as straight AMSL lines pass; followed, they may not:
+    # either way the legs are judged as followed.
+    assert audit.passed == all(c.passed for c in audit.checks)
+
+
+def test_kml_relative_to_ground_reads_heights_above_the_terrain(hill_result, tmp_path):
+    d, path, data = hill_result
+    out = _export(hill_result, "t.kml", fmt="kml")
+    text = out.read_text()
+    assert "<altitudeMode>absolute</altitudeMode>" in text
+    sc = hp.load_scenario(path)
+    from hybrid_planner.terrain import terrain_of
+
+    planned = np.array(data["stages"][-1]["nodes"])
+    agl = planned[:, 2] - terrain_of(sc).height(planned[:, :2])
+    absolute = read_track(out)
+    # The same file with the track's altitudes above the terrain, relativeToGround.
+    import re
+
+    def relative(m):
+        coords = m.group(1).split()
+        assert len(coords) == len(agl)
+        return "<coordinates>" + " ".join(
+            ",".join(c.split(",")[:2] + [f"{h:.3f}"]) for c, h in zip(coords, agl)) + "</coordinates>"
+
+    start = text.index("<name>track</name>")
+    head, tail = text[:start], text[start:]
+    tail = re.sub(r"<coordinates>(.*?)</coordinates>", relative, tail, count=1, flags=re.S)
+    tail = tail.replace("<altitudeMode>absolute</altitudeMode>",
+                        "<altitudeMode>relativeToGround</altitudeMode>", 1)
+    rel = tmp_path / "rel.kml"
+    rel.write_text(head + tail)
+    track = read_track(rel)
+    assert np.abs(track.nodes[:, 2] - absolute.nodes[:, 2]).max() < 0.01
+    assert audit_file(track).passed
+    clamp = tmp_path / "clamp.kml"
+    clamp.write_text(head + tail.replace("relativeToGround", "clampToGround", 1))
+    assert main(["audit", str(clamp)]) == 2
+
+
+def test_csv_with_altitudes_is_audited_in_3d(hill_result, tmp_path, capsys):
+    d, path, data = hill_result
+    planned = np.array(data["stages"][-1]["nodes"])
+    xyz = tmp_path / "t.csv"
+    xyz.write_text("x,y,z\n" + "\n".join(f"{float(x)!r},{float(y)!r},{float(z)!r}" for x, y, z in planned))
+    assert main(["audit", str(xyz), "--scenario", str(path), "--quiet"]) == 0
+    sc = hp.load_scenario(path)
+    from hybrid_planner.frame import Origin, to_geodetic
+
+    lat, lon = to_geodetic(planned[:, :2], Origin(*sc.geo.origin))
+    lla = tmp_path / "g.csv"
+    lla.write_text("lon,lat,alt\n" + "\n".join(f"{a:.10f},{b:.10f},{z!r}"
+                                               for a, b, z in zip(lon, lat, planned[:, 2].tolist())))
+    assert main(["audit", str(lla), "--scenario", str(path), "--quiet"]) == 0
+    low = tmp_path / "low.csv"
+    low.write_text("x,y,z\n" + "\n".join(f"{float(x)!r},{float(y)!r},{float(z) - 200!r}" for x, y, z in planned))
+    assert main(["audit", str(low), "--scenario", str(path), "--quiet"]) == 1
+    ragged = tmp_path / "r.csv"
+    ragged.write_text("x,y,z\n1,2,3\n4,5\n")
+    assert main(["audit", str(ragged), "--scenario", str(path)]) == 2
+    assert "line 3" in capsys.readouterr().err
