@@ -206,3 +206,28 @@ def search_terms_numpy(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray
         lengths = np.sqrt(lh_m ** 2 + dz_m ** 2) / 1000.0
         cost = cost + scenario.cost.w_agl * np.sum(lengths * agl.mean(axis=-1), axis=-1) / 1000.0
     return cost, v
+
+
+def where_the_band_fails(scenario, terrain, nodes: np.ndarray) -> str:
+    """Where a 3-D track leaves the band worst (the segment, local km and lat/lon) and what
+    would let it fly there: for a failure message a mission planner can act on."""
+    nodes = np.asarray(nodes, float)
+    alt = scenario.altitude
+    worst, at = 0.0, None
+    for i, b in enumerate(terrain.bands(nodes)):
+        for excess, t in ((alt.min_agl - b.lowest, b.lowest_at), (b.highest - alt.max_agl, b.highest_at)):
+            if excess > worst:
+                worst, at = excess, (i, t, excess == alt.min_agl - b.lowest)
+    if at is None:
+        return ""
+    i, t, low = at
+    xy = nodes[i, :2] + t * (nodes[i + 1, :2] - nodes[i, :2])
+    place = f"segment {i + 1} at ({xy[0]:.3f}, {xy[1]:.3f}) km"
+    if scenario.geo is not None:
+        from .frame import Origin, to_geodetic
+
+        lat, lon = to_geodetic(xy[None], Origin(*scenario.geo.origin))
+        place += f" ({lat[0]:.5f}, {lon[0]:.5f})"
+    side = "below min_agl" if low else "above max_agl"
+    return (f"; worst {worst:.1f} m {side} on {place}: a wider band, a steeper climb limit "
+            "or more segments (planner.segments) would let it fly there")

@@ -148,7 +148,8 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--scenario", default=None,
                         help="scenario TOML (default: the one result.json was planned on)")
     export.add_argument("--force", action="store_true",
-                        help="write a track that fails the audit (marked as failing)")
+                        help="write a track that fails the audit (marked as failing), or over an "
+                             "existing file")
     export.add_argument("--origin", default=None,
                         help="LAT,LON,ALT (deg, deg, m) of the local (0, 0) (default: the "
                              "scenario's [geo] origin)")
@@ -315,6 +316,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     convex = None
     if args.convex_terrain:
         from .refine.convex import ConvexSettings
+
+        if not scenario.three_d:
+            raise InputError("--convex-terrain", "", f"{scenario.source or scenario.name} has no "
+                             "[terrain]: the terrain-linearised convex stage needs a DEM")
 
         convex = ConvexSettings(terrain=True)
     settings = PlanSettings(algorithm=args.algorithm,
@@ -488,6 +493,10 @@ def _cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+#: A mission's home altitude further than this (m) from the DEM's height under it is named.
+HOME_ALTITUDE_WARN_M = 10.0
+
+
 def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
     """The imported scenario over the DEM of --dem, checked (the DEM read) before it is
     written; the TOML names the DEM relative to the scenario file."""
@@ -515,10 +524,20 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
                 altitude=Altitude(min_agl=lo, max_agl=hi, max_climb_deg=climb,
                                   max_descent_deg=climb))
     if scenario.via:
-        print(f"--dem: the mission's {len(scenario.via)} via points are not kept (via points "
-              "over terrain are not supported yet); its start and goal are")
+        raise InputError("--dem", "", f"the mission's {len(scenario.via)} intermediate "
+                         "waypoints would be lost: via points over terrain are not supported "
+                         "yet (--no-via plans to the last waypoint only)")
     check_geometry(s)
-    terrain_of(s)  # a DEM that does not cover the airspace is refused here, nothing written
+    terrain = terrain_of(s)  # a DEM that does not cover the airspace is refused here
+    import numpy as np
+
+    home_alt = scenario.geo.origin[2] if scenario.geo is not None else None
+    if home_alt and scenario.mission:
+        ground = float(terrain.height(np.array([scenario.start], float))[0])
+        if abs(home_alt - ground) > HOME_ALTITUDE_WARN_M:
+            print(f"--dem: the mission's home altitude {home_alt:,.1f} m AMSL is "
+                  f"{abs(home_alt - ground):,.1f} m from the DEM's {ground:,.1f} m under it: "
+                  "S is placed over the DEM's (start_agl above it)", file=sys.stderr)
     rel = os.path.relpath(dem, Path(args.out).resolve().parent)
     return scenario_to_toml(replace(s, terrain=TerrainSpec(dem=rel)))
 

@@ -159,10 +159,17 @@ def run_export_cli(args) -> int:
         raise InputError(args.result, f"stage {args.stage}", "has 3-D nodes but the scenario has "
                          "no terrain" if nodes.shape[1] == 3 else "has no altitudes but the "
                          "scenario has terrain (plan it again)")
-    if scenario.three_d and (args.altitude is not None or args.fillet or args.simplify):
-        raise InputError("--altitude" if args.altitude is not None else
-                         "--fillet" if args.fillet else "--simplify", "",
-                         "does not apply to a 3-D track (it carries its own altitudes)")
+    if scenario.three_d and args.altitude is not None:
+        raise InputError("--altitude", "", "does not apply to a 3-D track (it carries its own "
+                         "altitudes)")
+    if scenario.three_d and args.fillet:
+        raise InputError("--fillet", "", "fillets over terrain are not supported yet (the "
+                         "arcs' heights above the terrain are not judged): export the nodes")
+    if scenario.three_d and args.simplify:
+        raise InputError("--simplify", "", "does not apply to a 3-D track (merging its "
+                         "waypoints would change the heights flown over the terrain)")
+    if Path(args.out).exists() and not args.force:
+        raise InputError(args.out, "--out", "exists: --force overwrites it")
     nodes, history = whole_flight(data, args.result, nodes)
     if history is not None:
         # A re-plan goes out as the whole flight from the real home (the vehicle's RTL home),

@@ -787,24 +787,33 @@ def scenario_from_result(data: dict[str, Any], source: str) -> Scenario:
     raise InputError(source, "scenario_definition", "is missing: pass --scenario FILE")
 
 
+def toml_string(text: str) -> str:
+    """A TOML basic string of `text`, written by a TOML writer (tomli-w): every character
+    TOML allows as it is, the rest escaped (json.dumps would write a character beyond the
+    Basic Multilingual Plane as a surrogate pair, which TOML rejects)."""
+    import tomli_w
+
+    return tomli_w.dumps({"v": text}).split("=", 1)[1].strip()
+
+
 def scenario_to_toml(s: Scenario) -> str:
-    """Write a scenario back in the file format (used by `generate`)."""
+    """Write a scenario back in the file format (used by `generate` and `import`)."""
     def vec(v: Any) -> str:
         return "[" + ", ".join(repr(float(x)) for x in v) + "]"
 
-    lines = [f"name = {json.dumps(s.name)}", f"description = {json.dumps(s.description)}",
+    lines = [f"name = {toml_string(s.name)}", f"description = {toml_string(s.description)}",
              f"start = {vec(s.start)}", f"goal = {vec(s.goal)}",
              *([f"heading = {vec(s.heading)}"] if s.heading is not None else []),
              *([f"via = [{', '.join(vec(v) for v in s.via)}]"] if s.via else []),
              *([f"via_nodes = {list(s.via_nodes)}"] if s.via_nodes else []),
-             *([f"mission = {json.dumps(s.mission, ensure_ascii=False)}"] if s.mission else []),
+             *([f"mission = {toml_string(s.mission)}"] if s.mission else []),
              f"bounds = [{vec(s.bounds[0])}, {vec(s.bounds[1])}]", ""]
     for t in s.threats:
-        lines += ["[[threats]]", f"name = {json.dumps(t.name)}", f"kind = {json.dumps(t.kind)}",
+        lines += ["[[threats]]", f"name = {toml_string(t.name)}", f"kind = {toml_string(t.kind)}",
                   f"center = {vec(t.center)}", f"radius = {float(t.radius)!r}",
                   f"strength = {float(t.strength)!r}", ""]
     for z in s.zones:
-        lines += ["[[zones]]", f"name = {json.dumps(z.name)}", f"kind = {json.dumps(z.kind)}"]
+        lines += ["[[zones]]", f"name = {toml_string(z.name)}", f"kind = {toml_string(z.kind)}"]
         if z.is_circle:
             lines += [f"center = {vec(z.center)}", f"radius = {float(z.radius)!r}"]
         else:
@@ -824,12 +833,13 @@ def scenario_to_toml(s: Scenario) -> str:
     for key in PLANNER_KEYS[1:]:  # the rest only where they differ from the defaults
         value = getattr(s.planner, key)
         if value != getattr(defaults, key):
-            lines.append(f"{key} = {json.dumps(value)}")
+            text = toml_string(value) if isinstance(value, str) else json.dumps(value)
+            lines.append(f"{key} = {text}")
     lines.append("")
     if s.geo is not None:
         lines += ["[geo]", f"origin = {vec(s.geo.origin)}", ""]
     if s.terrain is not None and s.altitude is not None:
-        lines += ["[terrain]", f"dem = {json.dumps(s.terrain.dem)}", "", "[altitude]"]
+        lines += ["[terrain]", f"dem = {toml_string(s.terrain.dem)}", "", "[altitude]"]
         lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items() if v is not None]
         lines.append("")
     if s.vehicle.min_turn_radius or s.vehicle.cruise_speed is not None:

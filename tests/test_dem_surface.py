@@ -273,3 +273,30 @@ def test_a_thin_ridge_is_never_flown_under(tmp_path):
     ref = SourceSurface(path, ORIGIN.lat, ORIGIN.lon)
     assert ref.agl_range(np.array([p, q]), step_m=0.5)[0] >= band.lowest
     assert surface.grid.band(p, q).lowest > band.lowest + 50  # the copy is thinned
+
+
+def _holds_over_the_dem(scenario, result):
+    """Every plan the audit passes holds the band over the DEM's own surface, brute-force
+    sampled every metre (the reference reads the raster another way)."""
+    if not result.final.audit.passed:
+        return None
+    alt = scenario.altitude
+    ref = SourceSurface(scenario.terrain.dem, *scenario.geo.origin[:2])
+    lo, hi = ref.agl_range(result.final.nodes, step_m=1.0)
+    assert lo >= alt.min_agl and hi <= alt.max_agl, (scenario.name, lo, hi)
+    return lo
+
+
+def test_spso_christmas_plan_holds_the_band_over_the_dem():
+    sc = hp.load_scenario(ROOT / "scenarios/spso-christmas.toml")
+    res = hp.plan(sc, seed=1)
+    assert _holds_over_the_dem(sc, res) is not None
+
+
+def test_generated_terrain_plans_hold_the_band_over_the_dem(tmp_path):
+    from hybrid_planner.generate_terrain import write_terrain_suite
+
+    paths = write_terrain_suite(tmp_path, 3, seed=11)
+    held = [_holds_over_the_dem(sc, hp.plan(sc, seed=1))
+            for sc in (hp.load_scenario(p) for p in paths)]
+    assert any(h is not None for h in held)

@@ -4,6 +4,8 @@ import subprocess
 import sys
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hybrid_planner.errors import InputError
 from hybrid_planner.scenario import load_scenario, parse_scenario, scenario_to_toml
@@ -113,3 +115,34 @@ def test_cli_usage_errors_are_one_line(tmp_path, argv, words):
     assert proc.stderr.count("\n") == 1 and words in proc.stderr
     assert "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+@settings(max_examples=80, deadline=None)
+@given(name=st.text(st.characters(blacklist_categories=("Cc", "Cs", "Cf", "Zl", "Zp", "Co")),
+                    min_size=1, max_size=30).filter(lambda t: t.strip()),
+       description=st.text(st.characters(blacklist_categories=("Cs",)), max_size=40))
+def test_scenario_toml_round_trips_any_text_a_scenario_takes(name, description):
+    """scenario_to_toml writes strings with a TOML writer: a name beyond the Basic
+    Multilingual Plane (a helicopter emoji) or with quotes and backslashes reads back
+    (tomllib, the standard library's reader) as it was written."""
+    import json
+
+    base = json.loads(json.dumps(load_scenario().to_dict()))
+    try:
+        sc = parse_scenario({**base, "name": name, "description": description}, "t")
+    except InputError as exc:  # a text the scenario itself refuses, by its own rules
+        assert exc.field in ("name", "description"), exc.line()
+        return
+    back = parse_scenario(tomllib.loads(scenario_to_toml(sc)), "back")
+    assert back.name == sc.name and back.description == sc.description
+    assert back.to_dict() == sc.to_dict()
+
+
+def test_a_helicopter_in_the_name_survives_import_and_plan(tmp_path):
+    import json
+
+    base = json.loads(json.dumps(load_scenario().to_dict()))
+    sc = parse_scenario({**base, "name": "Rescue \U0001F681 \"A\\B\""}, "t")
+    text = scenario_to_toml(sc)
+    assert "\\ud83d" not in text.lower()
+    assert parse_scenario(tomllib.loads(text), "t").name == "Rescue \U0001F681 \"A\\B\""

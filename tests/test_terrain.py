@@ -555,8 +555,13 @@ def test_import_with_a_dem_makes_a_3d_scenario_or_refuses_one_that_does_not_cove
     src = tmp_path / "flat.plan"
     src.write_text(json.dumps(flat))
     out = tmp_path / "imported.toml"
+    # Its waypoints would be lost (no via points over terrain yet): refused, naming them.
+    capsys.readouterr()
     assert main(["import", str(src), "--out", str(out), "--dem", str(d / "hill.tif"),
-                 "--band", "30-150", "--climb", "12"]) == 0
+                 "--band", "30-150", "--climb", "12"]) == 2
+    assert "intermediate waypoints would be lost" in capsys.readouterr().err and not out.exists()
+    assert main(["import", str(src), "--out", str(out), "--dem", str(d / "hill.tif"),
+                 "--band", "30-150", "--climb", "12", "--no-via"]) == 0
     sc = hp.load_scenario(out)
     assert sc.three_d and sc.altitude.min_agl == 30.0 and not sc.via
     assert "hill.tif" in out.read_text() and not Path(out.read_text().split('dem = "')[1].split('"')[0]).is_absolute()

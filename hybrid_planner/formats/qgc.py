@@ -71,8 +71,6 @@ TERRAIN_FRAMES = frozenset({10, 11})
 #: MAV_FRAMEs whose x, y are latitude and longitude: global (AMSL, relative to home, above
 #: terrain) in their float and int forms. A local frame's x, y are metres, not degrees.
 GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
-#: QGroundControl's own default cruise speed (m/s), used when the scenario names none.
-DEFAULT_CRUISE = 15
 
 
 def is_plan(data: dict) -> bool:
@@ -615,10 +613,11 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
             polygons.append({"polygon": [[rd(a), rd(b)] for a, b in zip(plat, plon)],
                              "inclusion": z.inclusion, "version": 1})
     mission = {"version": 2, "firmwareType": 0, "vehicleType": 1,
-               "cruiseSpeed": scenario.vehicle.cruise_speed or DEFAULT_CRUISE,
                "hoverSpeed": 5,
                "globalPlanAltitudeMode": 1 if heights is None else ALTITUDE_MODE_TERRAIN,
                "plannedHomePosition": [rd(lat[0]), rd(lon[0]), home_alt], "items": items}
+    if scenario.vehicle.cruise_speed:  # none invented: QGC then uses its own setting
+        mission["cruiseSpeed"] = scenario.vehicle.cruise_speed
     rally = {"version": 2, "points": []}
     if source:
         keys = ("firmwareType", "vehicleType", "hoverSpeed") + \

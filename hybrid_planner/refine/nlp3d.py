@@ -198,10 +198,13 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         if best is not None and moved < 1e-2 * cell:
             break
     if best is None:
+        from ..altitude import where_the_band_fails
+
+        where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
         return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,
                            iterations=iterations, seconds=time.perf_counter() - t0,
                            message=f"3-D NLP ({message}): no iterate whose exact profile holds "
-                                   f"the band [{alt.min_agl:g}, {alt.max_agl:g}] m")
+                                   f"the band [{alt.min_agl:g}, {alt.max_agl:g}] m{where}")
     return StageResult(nodes=best, status=Status.OPTIMAL, iterations=iterations,
                        seconds=time.perf_counter() - t0,
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
