@@ -561,7 +561,9 @@ def _cmd_replan(args: argparse.Namespace) -> int:
     scenario = scenario_from_result(data, args.result)
     add = read_popups(args.add, scenario) if args.add else []
     check_output_dir(args.out)
-    seed = data.get("seed", 1) if isinstance(data.get("seed"), int) else 1
+    seed = data.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 63:
+        raise InputError(args.result, "seed", f"must be a whole number >= 0, got {seed!r}")
     if args.at > len(nodes) - 2:
         raise InputError("--at", str(args.at), f"must be a node of the track, 1 to {len(nodes) - 2}")
     try:

@@ -260,6 +260,31 @@ class _NoAnswer(Exception):
     """The new problem has no answer at all (the UAV is inside an obstacle, ...)."""
 
 
+def _plain(value):
+    """A pop-up entry with numpy arrays and scalars as the lists and numbers they hold (a
+    library caller's np.array centre), everything else as it is (the scenario reader judges
+    it)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _heading_into(nodes: np.ndarray, at: int) -> np.ndarray:
+    """The direction flown into node `at`: from the nearest earlier node elsewhere (a track
+    may repeat a node, where a loiter or a via point sits)."""
+    for k in range(at - 1, -1, -1):
+        d = nodes[at] - nodes[k]
+        if np.hypot(*d) > 0:
+            return d
+    return nodes[at] - nodes[at - 1]  # the whole track so far is one point: refused by name
+
+
 def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float,
                    add: list[dict], remove: list[str], check: bool = True) -> Scenario:
     data = json.loads(json.dumps(base.to_dict()))
@@ -275,10 +300,10 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         if not isinstance(entry, dict):
             raise InputError("add", f"[{i}]", "must be a table of threat or zone keys")
         is_zone = "polygon" in entry or "inclusion" in entry
-        (data["zones"] if is_zone else data["threats"]).append(json.loads(json.dumps(entry)))
+        (data["zones"] if is_zone else data["threats"]).append(_plain(entry))
     c = base.constraints
     budget = c.max_track_length - flown_length
-    data.update(start=[float(v) for v in old[at]], heading=[float(v) for v in old[at] - old[at - 1]],
+    data.update(start=[float(v) for v in old[at]], heading=[float(v) for v in _heading_into(old, at)],
                 name=f"{base.name.split(' (re-plan at node')[0]} (re-plan at node {at})")
     data["constraints"]["max_track_length"] = budget
     data["constraints"]["min_track_length"] = max(0.0, c.min_track_length - flown_length)

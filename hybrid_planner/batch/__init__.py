@@ -23,6 +23,10 @@ __all__ = ["STORE", "Store", "Task", "check_store", "derive_seed", "execute", "m
            "write_summaries"]
 
 
+#: Longest --timeout (s): beyond it the clocks that enforce it overflow (30 days).
+MAX_TIMEOUT_S = 30 * 24 * 3600
+
+
 def run_batch_cli(args) -> int:
     """Exit 0 when every run of this study is done and ok; 1 when one failed or timed out."""
     import math
@@ -36,9 +40,9 @@ def run_batch_cli(args) -> int:
     # Everything that can be refused is refused before anything is created.
     scenarios = [load_scenario(p) for p in args.scenarios]
     algorithms = parse_algorithms(args.algorithms)
-    if not (math.isfinite(args.timeout) and args.timeout >= 0):
-        raise InputError("--timeout", "", f"must be a finite number of seconds >= 0 (0: none), "
-                         f"got {args.timeout}")
+    if not (math.isfinite(args.timeout) and 0 <= args.timeout <= MAX_TIMEOUT_S):
+        raise InputError("--timeout", "", f"must be seconds from 0 (none) to {MAX_TIMEOUT_S:,} "
+                         f"(30 days), got {args.timeout:g}")
     out = Path(args.out)
     check_output_dir(out)
     check_store(out / STORE)

@@ -173,9 +173,17 @@ def ring(points: list[tuple[float, float]], source: str, where: str) -> list[tup
     return points
 
 
+#: The largest ground circle (m): a quarter of the Earth's circumference, a circle round a
+#: hemisphere; beyond it "a disc round a centre" no longer means anything on the ground.
+MAX_GROUND_RADIUS_M = 1.0e7
+
+
 def radius_m(value: object, source: str, where: str) -> float:
     if not number(value) or value <= 0:
         raise InputError(source, where, f"must be a positive number of metres, got {value!r}")
+    if value > MAX_GROUND_RADIUS_M:
+        raise InputError(source, where, f"{float(value):g} m is larger than any circle on the "
+                         f"ground (at most {MAX_GROUND_RADIUS_M:g} m, a hemisphere)")
     return float(value)
 
 

@@ -53,9 +53,10 @@ class Pieces:
 
     @classmethod
     def build(cls, items: list[tuple[np.ndarray, float, int]], names: tuple[str, ...],
-              reflex: dict[tuple[float, float], float] | None = None) -> Pieces:
-        """From (vertices (k, 2), radius, owner) triples; `reflex` maps reflex corners of the
-        source polygons to the shorter edge there."""
+              reflex: dict[tuple[int, float, float], float] | None = None) -> Pieces:
+        """From (vertices (k, 2), radius, owner) triples; `reflex` maps (owner, x, y) of the
+        reflex corners of each owner's source polygon to the shorter edge there (a disc
+        centred on another polygon's corner, or another polygon's vertex there, is not it)."""
         if not items:
             return cls(np.zeros((0, 1, 2)), np.zeros(0, int), np.zeros(0), np.zeros(0, int), names)
         k = max(len(v) for v, _, _ in items)
@@ -65,8 +66,9 @@ class Pieces:
             v = np.asarray(v, float).reshape(-1, 2)
             verts[p, :len(v)] = v
             verts[p, len(v):] = v[-1]
-            if reflex:
-                inner[p, :len(v)] = [reflex.get((float(x), float(y)), 0.0) for x, y in v]
+            if reflex and len(v) >= 3:
+                owner = items[p][2]
+                inner[p, :len(v)] = [reflex.get((owner, float(x), float(y)), 0.0) for x, y in v]
         return cls(verts, np.array([len(v) for v, _, _ in items]),
                    np.array([float(r) for _, r, _ in items]), np.array([o for _, _, o in items]),
                    names, inner)
@@ -354,7 +356,11 @@ def obstacle_pieces(scenario, include_threats: bool = True, outside_fence: str =
 
     items: list[tuple[np.ndarray, float, int]] = []
     names: list[str] = []
-    reflex: dict[tuple[float, float], float] = {}
+    reflex: dict[tuple[int, float, float], float] = {}
+
+    def corners_of(owner: int, shape) -> None:
+        reflex.update({(owner, x, y): e for (x, y), e in reflex_corners(shape).items()})
+
     if include_threats:
         for t in scenario.threats:
             items.append((np.array([t.center]), t.radius, len(names)))
@@ -366,7 +372,7 @@ def obstacle_pieces(scenario, include_threats: bool = True, outside_fence: str =
             items.append((np.array([z.center]), z.radius, len(names)))
         else:
             shape = shapely.Polygon(z.polygon)
-            reflex.update(reflex_corners(shape))
+            corners_of(len(names), shape)
             for part in convex_parts(shape):
                 items.append((part, 0.0, len(names)))
         names.append(z.name)
@@ -386,7 +392,7 @@ def obstacle_pieces(scenario, include_threats: bool = True, outside_fence: str =
         geoms = getattr(outside, "geoms", [outside])
         for g in geoms:
             if g.area > 0:
-                reflex.update(reflex_corners(g))
+                corners_of(owner, g)
                 for part in convex_parts(g):
                     items.append((part, 0.0, owner))
     return Pieces.build(items, tuple(names), reflex)

@@ -111,9 +111,11 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
         ring = pieces.vertices[p, :count]
         for k, v in enumerate(ring):
             key = (float(v[0]), float(v[1]), rho)
-            # A vertex shared by two convex parts is one circle; a reflex corner whose edges
-            # are longer than the growth lies inside the grown polygon all round (its circle is
-            # within rho of those edges): no shortest path touches it.
+            # A vertex shared by two convex parts (or zones) is one circle, with the first
+            # one's cone: every free arc there lies outside every part's dilation, so inside
+            # each part's cone. A reflex corner whose edges are longer than the growth lies
+            # inside the grown polygon all round (its circle is within rho of those edges): no
+            # shortest path touches it (`inner` marks only that polygon's own corners).
             if key in seen or (pieces.inner is not None and pieces.inner[p, k] > rho):
                 continue
             seen.add(key)
