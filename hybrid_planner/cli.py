@@ -481,7 +481,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
     goal = parse_latlon(args.goal, "--goal") if args.goal else None
     check_not_input(args.out, [args.file])
     scenario = read_airspace(args.file, start, goal, args.margin, args.segments, args.name,
-                             report=print, via=not args.no_via and not args.dem)
+                             report=print, via=not args.no_via)
     text = scenario_to_toml(scenario)
     if args.dem:
         text = _with_terrain(scenario, args, text)

@@ -295,10 +295,29 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     problem = RefineProblem.from_scenario(work, solvers)
     seeds = gather_candidates(scenario, work, settings, search, model, problem, bound, warm)
     candidates = run_stages(scenario, model, problem, settings, seeds)
+    rescue = _graph_rescue(scenario, settings, model, bound, seeds, candidates)
+    if rescue is not None:
+        candidates += run_stages(scenario, model, problem, settings, [rescue])
     winner, stages, notes = choose_final(candidates, coarse)
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
                       time.perf_counter() - t0, tuple(notes))
+
+
+def _graph_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, bound, seeds,
+                  candidates):
+    """The bound's shortest path as one more candidate when none passes and it was left out
+    (its homotopy class was the swarm's): inside a U-shaped fence every track has the one
+    class, and a swarm track that zigzags across the U's arms can leave the NLP at its
+    iteration limit where the shortest path plans at once. None otherwise."""
+    if scenario.three_d or not settings.graph_seed or not np.isfinite(bound.length):
+        return None
+    if any(s[0] == "graph" for s in seeds):
+        return None
+    if any(st.audit.flyable for c in candidates for st in c.stages.values()):
+        return None
+    nodes = resample(bound.path, scenario.planner.segments)
+    return ("graph", _signature(model, nodes), nodes)
 
 
 def run_coarse(scenario: Scenario, work: Scenario, model: CostModel, settings: PlanSettings,

@@ -204,3 +204,25 @@ def test_a_popup_radar_on_the_reflex_corner_replans():
     new = planner.replan(res, at=6, add=[{"name": "pop", "center": [60.0, 78.0], "radius": 4.4,
                                           "strength": 10.0}])
     assert new.final.audit.passed and new.gap is not None and new.gap >= 0.0
+
+
+@pytest.mark.parametrize("width, depth, segments, turn", [(20, 20, 24, 45), (20, 40, 24, 90),
+                                                          (40, 20, 24, 45)])
+def test_a_u_shaped_fence_plans(width, depth, segments, turn):
+    """Inside a U-shaped inclusion fence every track has one homotopy class, so the bound's
+    shortest path was never refined when the swarm's candidates zigzagged across the arms
+    (the NLP ended at its iteration limit, 'no stage passes'); it is the rescue now."""
+    from hybrid_planner.scenario import parse_scenario
+
+    a, b = 50 - width / 2, 50 + width / 2
+    sc = parse_scenario({
+        "name": "U", "start": [a / 2, 90.0], "goal": [(100 + b) / 2, 90.0],
+        "bounds": [[0, 0], [100, 100]],
+        "zones": [{"name": "U", "inclusion": True, "polygon": [
+            [0, 0], [100, 0], [100, 100], [b, 100], [b, depth], [a, depth], [a, 100], [0, 100]]}],
+        "constraints": {"min_segment_length": 1.0, "max_turn_angle_deg": turn,
+                        "max_track_length": 400.0, "clearance_margin": 1.0},
+        "planner": {"segments": segments}}, "U")
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed
+    assert res.final.audit.track_length <= res.lower_bound.length * 1.05

@@ -572,7 +572,7 @@ def test_import_with_a_dem_makes_a_3d_scenario_or_refuses_one_that_does_not_cove
                    from_origin(20.0, 10.0, 1 / 1200, 1 / 1200))
     bad = tmp_path / "bad.toml"
     capsys.readouterr()
-    assert main(["import", str(src), "--out", str(bad), "--dem", str(far)]) == 2
+    assert main(["import", str(src), "--out", str(bad), "--dem", str(far), "--no-via"]) == 2
     assert not bad.exists()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not cover" in err[0]
