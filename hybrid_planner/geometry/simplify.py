@@ -19,6 +19,7 @@ from ..scenario import Scenario, Zone
 
 #: Polygons with more vertices than this are simplified.
 MAX_VERTICES = 64
+
 #: The offset as a share of the clearance margin (or, with no margin, of the polygon's size),
 #: for planning and (coarser: only the gap depends on it) for the bound.
 MARGIN_SHARE = {"plan": 0.05, "bound": 0.1}
@@ -47,6 +48,12 @@ def _zone(z: Zone, scenario: Scenario, side: str) -> Zone:
     eps = MARGIN_SHARE[side] * margin if margin > 0 else SIZE_SHARE[side] * size
     eps = min(eps, SIZE_SHARE[side] * 10 * size)
     grow = (side == "plan") != z.inclusion  # outer for planning round an exclusion, ...
+    if not z.inclusion:
+        hull = _by_hull(poly, eps, scenario, z, side)
+        if hull is not None:
+            return dataclasses.replace(z, polygon=hull)
+        if side == "plan":  # S or T in a bay: fill the bays no track needs (a superset still)
+            poly = _filled(poly, eps, scenario, z)
     for attempt in range(4):
         e = eps / 2 ** attempt
         q = _offset(poly, e if grow else -e)
@@ -54,6 +61,81 @@ def _zone(z: Zone, scenario: Scenario, side: str) -> Zone:
             return dataclasses.replace(z, polygon=tuple(
                 (float(x), float(y)) for x, y in list(q.exterior.coords)[:-1]))
     return z
+
+
+def _filled(poly, eps: float, scenario: Scenario, z: Zone):
+    """The zone with the bays of its hull filled where nothing lies within twice the margin
+    of them (S, T, via points, threats, other zones): a superset to plan round, whose
+    wiggles are left only where a track may have to follow them."""
+    import shapely
+
+    m = scenario.constraints.clearance_margin
+    reach = 2 * m + 2 * eps
+    bays = poly.convex_hull.difference(poly)
+    things = [shapely.Point(p) for p in (scenario.start, scenario.goal, *scenario.via)]
+    things += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.threats]
+    things += [shapely.Polygon(o.polygon) if o.polygon is not None else
+               shapely.Point(o.center).buffer(o.radius, quad_segs=8)
+               for o in scenario.zones if o is not z]
+    tree = shapely.STRtree(things)
+    fill = [b for b in getattr(bays, "geoms", [bays]) if b.area > 0
+            and not len(tree.query(b, predicate="dwithin", distance=reach))]
+    if not fill:
+        return poly
+    out = shapely.union_all([poly, *fill])
+    return out if out.geom_type == "Polygon" and not len(out.interiors) else poly
+
+
+def _by_hull(poly, eps: float, scenario: Scenario, z: Zone, side: str):
+    """An exclusion zone's convex hull, simplified (outwards to plan round, inwards for the
+    bound), when S and T keep the margin from the hull and its bays hold nothing else.
+
+    Then the hull changes no shortest path: a track from outside the hull that enters a bay
+    leaves it by the mouth it came in by (a bay's only opening), and the mouth's chord is no
+    longer than the way through the bay and is free (nothing else lies within twice the margin
+    of a bay, and the margin grows the hull into hull(P + margin)). So the plan loses nothing,
+    and the bound, over a shape inside the hull, stays a lower bound on every track round the
+    zone. A planning shape that follows every wiggle of a coastline gave the NLP hundreds of
+    pieces and the bound a tangent graph of thousands of circles (a 2,000-vertex fractal coast
+    took 6 to 70 s; the audit always judges the zone as given)."""
+    import shapely
+
+    hull = poly.convex_hull
+    m = scenario.constraints.clearance_margin
+    bays = hull.difference(poly)
+    if not bays.is_empty:
+        reach = 2 * m + 2 * eps
+        # Distances, not a buffer of the bays (a 2,000-spike star's took half a second).
+        if any(bays.distance(shapely.Point(t.center)) < t.radius + reach for t in scenario.threats):
+            return None
+        for o in scenario.zones:
+            if o is z:
+                continue
+            region = shapely.Polygon(o.polygon) if o.polygon is not None else \
+                shapely.Point(o.center).buffer(o.radius, quad_segs=32)
+            if o.inclusion and not region.buffer(-reach).covers(bays):
+                return None
+            if not o.inclusion and bays.distance(region) < reach:
+                return None
+        if any(bays.distance(shapely.Point(v)) < reach for v in scenario.via):
+            return None
+    (x0, y0), (x1, y1) = scenario.bounds
+    if not shapely.box(x0, y0, x1, y1).covers(hull):
+        return None  # the bound's box: a mouth outside it is no way
+    for p in (scenario.start, scenario.goal):
+        if hull.distance(shapely.Point(p)) < m + 2 * eps:
+            return None
+    outward = side == "plan"
+    for attempt in range(4):
+        e = eps / 2 ** attempt
+        q = _offset(hull, e if outward else -e)
+        if q is None or len(q.exterior.coords) - 1 < 3:
+            continue
+        if outward and _acceptable(q, poly, True, scenario, z, "plan"):
+            return tuple((float(x), float(y)) for x, y in list(q.exterior.coords)[:-1])
+        if not outward and hull.covers(q):
+            return tuple((float(x), float(y)) for x, y in list(q.exterior.coords)[:-1])
+    return None
 
 
 def _offset(poly, e: float):
