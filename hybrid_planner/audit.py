@@ -64,6 +64,9 @@ class Audit:
     altitudes: tuple = ()
     """3-D tracks: per segment, its altitude.SegmentAltitude (heights above the terrain, climb,
     and what QGroundControl's 30 m sampling would see)."""
+    terrain: str = ""
+    """3-D tracks: the surface judged (the DEM's own grid, its CRS and size), the bound its
+    heights are within, added to every band, and the vertical datum."""
 
     def summary(self) -> dict:
         """The result.json audit block (SPEC §3)."""
@@ -93,7 +96,8 @@ class Audit:
                      max_turn_angle_deg=self.max_turn_angle_deg, track_length=self.track_length,
                      min_clearance=self.min_clearance, flight_ok=self.flight_ok and not flight_bad,
                      passed=self.passed and not passed_bad, flyable=self.flyable and not bad,
-                     blind_crossings=self.blind_crossings, altitudes=self.altitudes)
+                     blind_crossings=self.blind_crossings, altitudes=self.altitudes,
+                     terrain=self.terrain)
 
     def to_dict(self) -> dict:
         out = self.summary()
@@ -101,6 +105,7 @@ class Audit:
                    checks=[asdict(c) for c in self.checks])
         if self.altitudes:
             out["altitudes"] = [asdict(a) for a in self.altitudes]
+            out["terrain"] = self.terrain
         return out
 
 
@@ -270,7 +275,19 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
                  max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
                  track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,
                  passed=passed, flyable=flyable, blind_crossings=tuple(blind),
-                 altitudes=altitudes)
+                 altitudes=altitudes, terrain=_terrain_note(scenario) if altitudes else "")
+
+
+def _terrain_note(scenario) -> str:
+    from .terrain import terrain_of
+
+    t = terrain_of(scenario)
+    datum = scenario.terrain.vertical_datum or getattr(t, "vertical", "") or \
+        "not stated (SRTM and most DEMs: EGM96 geoid heights, as MAVLink's AMSL)"
+    what = getattr(t, "describe", "") or "a local grid"
+    name = __import__("pathlib").Path(scenario.terrain.dem).name
+    return (f"over the DEM's own surface ({name}: {what}); heights within "
+            f"{t.error_m * 1000:.2f} mm of it, added to every band; vertical datum {datum}")
 
 
 def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, add,

@@ -129,6 +129,7 @@ class Planner:
         if isinstance(add, dict) or isinstance(remove, str):
             raise TypeError("add takes a list of entries and remove a list of names, not one "
                             "entry or one name")
+
         return self.replan_track(result.scenario, result.final.nodes, whole(at, "at"),
                                  list(add), list(remove), result.seed, result.history)
 
@@ -137,6 +138,11 @@ class Planner:
         """`replan` for a track given as nodes (a result.json read back, say); `history`, the
         flight before `nodes[0]` from the real start (an earlier re-plan's), is carried on so
         that the result knows the whole flight (its `history`: exports keep the real home)."""
+        from .geofiles import MAX_POPUPS
+
+        add = list(add)
+        if len(add) > MAX_POPUPS:  # the limit the command line keeps (1,000 took gigabytes)
+            raise InputError("add", "", f"{len(add):,} pop-ups: at most {MAX_POPUPS} per re-plan")
         res = self._replan_track(scenario, nodes, at, add, remove, seed)
         if history is None or res.flown is None:
             return replace(res, history=res.flown)

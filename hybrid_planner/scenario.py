@@ -126,6 +126,9 @@ class TerrainSpec:
     sha256: str | None = None
     """The DEM's SHA-256 as the scenario was planned over it (carried scenarios: result.json
     and exports hold it, so that an audit elsewhere is judged over the same terrain)."""
+    vertical_datum: str | None = None
+    """What the DEM's heights are above (EGM96 for SRTM and most DEMs, as MAVLink's AMSL):
+    stated in the audit; None: as the file says, else not stated."""
 
 
 @lru_cache(maxsize=16)
@@ -220,6 +223,8 @@ class Scenario:
             data["cost"].pop("w_agl")
         if self.terrain is not None:  # the bytes planned over travel with the definition
             data["terrain"]["sha256"] = self.terrain.sha256 or dem_digest(self.terrain.dem)
+            if self.terrain.vertical_datum is None:  # older scenarios' hashes as they were
+                data["terrain"].pop("vertical_datum")
         if self.altitude is not None:
             data["altitude"] = {k: v for k, v in data["altitude"].items() if v is not None}
         if not self.zones:  # keeps the content hash of zone-free scenarios as it was
@@ -406,7 +411,7 @@ ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
 CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
                    "min_track_length", "clearance_margin")
 COST_KEYS = ("w_length", "w_threat", "w_agl")
-TERRAIN_KEYS = ("dem", "sha256")
+TERRAIN_KEYS = ("dem", "sha256", "vertical_datum")
 ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "start_agl",
                  "goal_agl")
 #: Heights above the terrain a band may ask for (m): beyond it is not low-altitude flight.
@@ -624,6 +629,10 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):
         raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
+    datum = t.text("vertical_datum").strip() if t.has("vertical_datum") else None
+    if datum is not None and not 0 < len(datum) <= 80:
+        raise t.fail("vertical_datum", "must name the heights' datum (EGM96, EGM2008, NAVD88, "
+                                       "...), at most 80 characters")
     t.close()
     if geo is None:
         raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
@@ -662,7 +671,7 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
         if v is not None and not altitude.min_agl <= v <= altitude.max_agl:
             raise InputError(r.source, f"altitude.{key}", f"{v:g} lies outside the band "
                                                           f"[{altitude.min_agl:g}, {altitude.max_agl:g}]")
-    return TerrainSpec(dem=str(path.resolve()), sha256=planned), altitude
+    return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), altitude
 
 
 def check_geometry(s: Scenario) -> None:
@@ -839,7 +848,10 @@ def scenario_to_toml(s: Scenario) -> str:
     if s.geo is not None:
         lines += ["[geo]", f"origin = {vec(s.geo.origin)}", ""]
     if s.terrain is not None and s.altitude is not None:
-        lines += ["[terrain]", f"dem = {toml_string(s.terrain.dem)}", "", "[altitude]"]
+        lines += ["[terrain]", f"dem = {toml_string(s.terrain.dem)}"]
+        if s.terrain.vertical_datum is not None:
+            lines.append(f"vertical_datum = {toml_string(s.terrain.vertical_datum)}")
+        lines += ["", "[altitude]"]
         lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items() if v is not None]
         lines.append("")
     if s.vehicle.min_turn_radius or s.vehicle.cruise_speed is not None:

@@ -238,8 +238,14 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
                 "geojson": "no LineString track", "kml": "no track (a Placemark with a LineString)"}
         raise InputError(source, "", f"has {what.get(air.kind, 'no track')}")
     path = list(air.path)
+    rtl_legs = []
     if sc.three_d and len(path) > 2 and (path[0].lat, path[0].lon) == (path[1].lat, path[1].lon):
         path = path[1:]  # home on the ground under S, then the take-off to S's altitude
+    if sc.three_d and len(path) > 2 and "RETURN_TO_LAUNCH" in path[-1].label:
+        # Over terrain an RTL flies at the autopilot's RTL altitude, not on a line down to
+        # home's ground: its leg is judged for clearance, as the other RTL destinations are.
+        last, back = path[-2], path.pop()
+        rtl_legs.append((back.label, (last.lat, last.lon), (back.lat, back.lon)))
     lat = np.array([w.lat for w in path])
     lon = np.array([w.lon for w in path])
     nodes = _from_lonlat(lon, lat, sc, source, "path")
@@ -257,7 +263,7 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     loiters = tuple((k, w.loiter_m / 1000.0) for k, w in enumerate(path) if w.loiter_m > 0)
     alternatives = tuple(
         (label, _from_lonlat(np.array([a[1], b[1]]), np.array([a[0], b[0]]), sc, source, label))
-        for label, a, b in air.rtl_alternatives)
+        for label, a, b in [*rtl_legs, *air.rtl_alternatives])
     return TrackFile(nodes, sc, air.kind, stage, carried, judged=tuple(runs),
                      rtl_alternatives=alternatives,
                      differences=tuple(differences), loiters=loiters, file_checks=tuple(checks),

@@ -226,3 +226,99 @@ def test_a_u_shaped_fence_plans(width, depth, segments, turn):
     res = hp.plan(sc, seed=1)
     assert res.final.audit.passed
     assert res.final.audit.track_length <= res.lower_bound.length * 1.05
+
+
+# --- zones of every shape: the hull rule keeps the plan safe and the bound valid -------------
+
+def _star(n, r0=10.0, r1=30.0):
+    import math
+
+    a = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    r = np.where(np.arange(n) % 2 == 0, r1, r0)
+    return np.column_stack([50 + r * np.cos(a), 50 + r * np.sin(a)])
+
+
+def _zone_scenario(poly, start, goal, threats=()):
+    from hybrid_planner.scenario import parse_scenario
+
+    return parse_scenario({
+        "name": "shape", "start": start, "goal": goal, "bounds": [[0, 0], [100, 100]],
+        "threats": list(threats), "zones": [{"name": "z", "polygon": np.asarray(poly).tolist()}],
+        "constraints": {"min_segment_length": 0.5, "max_turn_angle_deg": 60.0,
+                        "max_track_length": 400.0, "clearance_margin": 1.0},
+        "planner": {"segments": 30}}, "shape")
+
+
+@pytest.mark.parametrize("ends", [([2.0, 50.0], [98.0, 52.0]), ([50.0, 2.0], [52.0, 98.0])])
+def test_a_star_zone_plans_round_its_hull_with_a_valid_bound(ends):
+    """A 400-spike star: S and T outside its hull, so the plan and the bound go round the hull
+    (its bays are dead ends). The planning shape holds the star, the bound's lies inside the
+    hull, L* is below a grid shortest path round the star itself, and the plan passes the
+    audit, which judges the star as given."""
+    import shapely
+
+    from hybrid_planner.geometry.simplify import simplified
+    from hybrid_planner.refine.bound import lower_bound
+
+    sc = _zone_scenario(_star(400), *ends)
+    star = shapely.Polygon(sc.zones[0].polygon)
+    planned = shapely.Polygon(simplified(sc, "plan").zones[0].polygon)
+    bounded = shapely.Polygon(simplified(sc, "bound").zones[0].polygon)
+    assert planned.covers(star) and len(planned.exterior.coords) < 100
+    assert star.convex_hull.buffer(1e-9).covers(bounded) and not star.covers(bounded)
+    assert lower_bound(sc).length <= _grid_path_length(sc) + 1e-9
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed and 0.0 <= res.gap < 0.02
+
+
+def test_the_hull_is_not_taken_when_a_bay_holds_something_else():
+    """A threat sitting in a bay of the star: filling the bays would close the way between
+    the two, so the zone is planned round as it is (its wiggles simplified only)."""
+    import shapely
+
+    from hybrid_planner.geometry.simplify import simplified
+
+    star = _star(80)  # 40 spikes, bays a few km wide
+    bay = shapely.Polygon(star).convex_hull.difference(shapely.Polygon(star).buffer(2.0))
+    inside = max(getattr(bay, "geoms", [bay]), key=lambda g: g.area).representative_point()
+    sc = _zone_scenario(star, [2.0, 50.0], [98.0, 52.0], threats=[
+        {"name": "in the bay", "kind": "radar", "center": [inside.x, inside.y], "radius": 0.3,
+         "strength": 1.0}])
+    planned = shapely.Polygon(simplified(sc, "plan").zones[0].polygon)
+    assert planned.covers(shapely.Polygon(star))
+    assert not planned.intersects(shapely.Point(inside.x, inside.y).buffer(0.3))
+
+
+def test_a_thousand_popups_are_refused_by_name_not_by_the_memory(paper_plan):
+    planner, res = paper_plan
+    add = [{"name": f"p{k}", "center": [100.0 + k % 40 * 20, 900.0 - k // 40 * 5], "radius": 1.0,
+            "strength": 1.0} for k in range(1000)]
+    from hybrid_planner.errors import InputError
+
+    with pytest.raises(InputError, match="at most 200"):
+        planner.replan(res, at=5, add=add)
+
+
+def test_the_bounds_visibility_test_is_blocked_and_the_same_verdicts():
+    """The disc test in blocks of SEGMENT_BLOCK and by centres within reach gives the verdicts
+    a brute-force distance test gives (random discs of mixed sizes, random segments)."""
+    from hybrid_planner.geometry.shapes import Pieces
+    from hybrid_planner.refine import bound
+
+    rng = np.random.default_rng(4)
+    centres = rng.uniform(0, 100, (300, 2))
+    radii = np.exp(rng.uniform(np.log(0.2), np.log(20), 300))
+    pieces = Pieces.build([(c[None], r, i) for i, (c, r) in enumerate(zip(centres, radii))],
+                          tuple(map(str, range(300))))
+    free = bound._Free(pieces, 0.0, 100.0)
+    p0, p1 = rng.uniform(0, 100, (2, 20_000, 2))
+    old, bound.SEGMENT_BLOCK = bound.SEGMENT_BLOCK, 3_000
+    try:
+        ok = free.segments(p0, p1)
+    finally:
+        bound.SEGMENT_BLOCK = old
+    d = p1 - p0
+    t = np.clip(((centres[None] - p0[:, None]) * d[:, None]).sum(-1) / (d * d).sum(-1)[:, None], 0, 1)
+    dist = np.linalg.norm(p0[:, None] + t[..., None] * d[:, None] - centres[None], axis=-1)
+    brute = ~(dist < radii[None] - free.tol).any(axis=1)
+    assert np.array_equal(ok, brute)

@@ -79,3 +79,35 @@ def test_a_band_that_cannot_be_flown_names_the_place_and_what_would_help():
     assert not res.final.audit.passed
     text = " ".join(res.notes)
     assert "worst" in text and "km (36." in text and "wider band" in text
+
+
+def test_a_terrain_export_keeps_the_missions_take_off_and_rtl(hill_result, tmp_path):
+    """An Alpine-style mission (take-off with its own pitch, waypoints, RTL) imported over
+    a DEM: the export writes the planned waypoints with their altitudes and keeps the
+    take-off (at S, to S's planned altitude) and the closing RTL; the file passes the audit."""
+    from hybrid_planner.trackio import audit_file, read_track
+
+    d, path, data = hill_result
+    plan = tmp_path / "p.plan"
+    assert main(["export", str(d / "out" / "result.json"), "--format", "qgc", "--out", str(plan)]) == 0
+    flat = json.loads(plan.read_text())
+    flat.pop("hybrid_planner")
+    items = flat["mission"]["items"]
+    items[0]["params"][0] = 15.0  # the user's take-off pitch
+    items.append({"type": "SimpleItem", "command": 20, "frame": 2, "params": [0] * 7,
+                  "autoContinue": True, "doJumpId": len(items) + 1})
+    src = tmp_path / "alpine.plan"
+    src.write_text(json.dumps(flat))
+    scen = tmp_path / "alpine.toml"
+    assert main(["import", str(src), "--out", str(scen), "--dem", str(d / "hill.tif"),
+                 "--no-via"]) == 0
+    out = tmp_path / "planned"
+    assert main(["plan", str(scen), "--out", str(out)]) == 0
+    exported = tmp_path / "back.plan"
+    assert main(["export", str(out / "result.json"), "--format", "qgc", "--out", str(exported)]) == 0
+    written = json.loads(exported.read_text())
+    cmds = [it["command"] for it in written["mission"]["items"]]
+    assert cmds[0] == 22 and written["mission"]["items"][0]["params"][0] == 15.0
+    assert cmds[-1] == 20 and cmds.count(16) >= 1
+    assert "take-off and closing items are kept" in written["hybrid_planner"]["mission_note"]
+    assert audit_file(read_track(exported)).passed

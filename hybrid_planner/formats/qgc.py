@@ -545,6 +545,37 @@ def _mission_items(scenario, nodes: np.ndarray, origin, altitude: float | None,
     return out
 
 
+def _mission_ends(source: dict, start: np.ndarray, origin):
+    """(the items up to and including the source mission's take-off, the items after its
+    last waypoint) when its take-off is its first item to fly anywhere and is at S (or says
+    'here'), and nothing after its last waypoint flies to a position but an RTL; else None."""
+    from ..frame import to_local
+
+    items = source.get("items")
+    if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
+        return None
+    if any(it.get("command") == DO_JUMP for it in items):
+        return None
+
+    def position(it):
+        p = it.get("params")
+        if it.get("command") not in FLY_TO or not isinstance(p, list) or len(p) < 7:
+            return None
+        if not (number(p[4]) and number(p[5])) or (p[4], p[5]) == (0, 0):
+            return "here"
+        return to_local([p[4]], [p[5]], origin)[0]
+
+    flying = [k for k, it in enumerate(items) if position(it) is not None]
+    if len(flying) < 2 or items[flying[0]].get("command") not in (TAKEOFF, VTOL_TAKEOFF):
+        return None
+    where = position(items[flying[0]])
+    if not isinstance(where, str) and np.linalg.norm(where - start) > 1e-3:
+        return None  # a take-off elsewhere: the plan starts at S
+    if not isinstance(items[flying[0]].get("params"), list):
+        return None
+    return items[:flying[0] + 1], items[flying[-1] + 1:]
+
+
 def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | None) -> dict:
     """A .plan of the track: waypoints, the fence (threats with their margin, zones as they
     are), and our metadata, which QGroundControl ignores. A scenario imported from a .plan
@@ -559,11 +590,17 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
     lat, lon = to_geodetic(nodes, origin)
     source = json.loads(scenario.mission) if scenario.mission else None
     meta = dict(meta)
+    ends = None
     if heights is not None and source:
-        # The source's own items carry altitudes of a flat plan; over terrain every altitude
-        # is the plan's, so the mission is written anew (its settings are kept below).
-        meta["mission_note"] = ("over terrain the mission is written anew with the planned "
-                                "altitudes: the source mission's items are not kept")
+        # Over terrain every waypoint's altitude is the plan's: the waypoints are written anew,
+        # but the source's take-off (at S, climbing to S's planned altitude) and what follows
+        # its last waypoint (RTL, land) are kept, with its settings below.
+        ends = _mission_ends(source, nodes[0], origin)
+        meta["mission_note"] = ("over terrain the waypoints are written anew with the planned "
+                                "altitudes; the source mission's take-off and closing items "
+                                "are kept" if ends else "over terrain the mission is written "
+                                "anew with the planned altitudes: the source mission's items "
+                                "do not fit it")
         items = None
     else:
         items = _mission_items(scenario, nodes, origin, altitude, source) if source else None
@@ -584,8 +621,16 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
         # Take off at S to its altitude, then every node in QGC's terrain altitude mode.
         takeoff = _waypoint3d(lat[0], lon[0], heights[0], heights[0] - ground[0])
         takeoff["command"] = TAKEOFF
-        items = [takeoff] + [_waypoint3d(a, b, z, z - g) for a, b, z, g in
-                             zip(lat[1:], lon[1:], heights[1:], ground[1:])]
+        before, after = ends if ends else ([], [])
+        if before:  # the source's own take-off item, to S's planned altitude
+            kept = dict(before[-1])
+            kept.update({k: takeoff[k] for k in ("frame", "Altitude", "AltitudeMode",
+                                                 "AMSLAltAboveTerrain")})
+            kept["params"] = list(kept["params"][:4]) + list(takeoff["params"][4:])
+            takeoff = kept
+        items = [dict(it) for it in before[:-1]] + [takeoff] + \
+            [_waypoint3d(a, b, z, z - g) for a, b, z, g in
+             zip(lat[1:], lon[1:], heights[1:], ground[1:])] + [dict(it) for it in after]
         for n, item in enumerate(items, start=1):
             item["doJumpId"] = n
     if items is None:

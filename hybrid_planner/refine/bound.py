@@ -283,6 +283,10 @@ def _arcs_in_other_circles(ci: np.ndarray, a0: np.ndarray, a1: np.ndarray, cente
     return blocked | (hit & has[ci]).any(axis=1)
 
 
+#: Segments tested for visibility at once (a block's geometry and candidate pairs).
+SEGMENT_BLOCK = 50_000
+
+
 class _Free:
     """Visibility tests against the grown pieces: discs exactly, polygons through shapely
     polygons that lie inside their true dilation (vertices on the arcs, less a tolerance), so
@@ -297,11 +301,17 @@ class _Free:
         disc = pieces.count < 2
         self.disc_c = pieces.vertices[disc, 0]
         self.disc_r = pieces.radius[disc] + grow
-        self.disc_tree = None
+        # Disc centres in trees by radius class (within a factor 2): a segment is tested only
+        # against the centres within its class's largest radius of it. Bounding boxes let a
+        # long diagonal tangent meet most discs' boxes, and 600 small discs took 6 GB.
+        self.disc_classes = []
         if len(self.disc_r):
-            r = self.disc_r
-            self.disc_tree = shapely.STRtree(shapely.box(self.disc_c[:, 0] - r, self.disc_c[:, 1] - r,
-                                                         self.disc_c[:, 0] + r, self.disc_c[:, 1] + r))
+            r = np.maximum(self.disc_r, 1e-12)
+            klass = np.floor(np.log2(r)).astype(int)
+            for k in np.unique(klass):
+                members = np.nonzero(klass == k)[0]
+                self.disc_classes.append((members, float(r[members].max()),
+                                          shapely.STRtree(shapely.points(self.disc_c[members]))))
         self.union = None
         polys = pieces.select(np.nonzero(~disc)[0])
         if len(polys):
@@ -311,6 +321,15 @@ class _Free:
             shapely.prepare(self.union)
 
     def segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """Whether each segment p0 -> p1 is free, in blocks of SEGMENT_BLOCK (memory stays
+        bounded however many tangents the graph has)."""
+        ok = np.ones(len(p0), bool)
+        for lo in range(0, len(p0), SEGMENT_BLOCK):
+            hi = min(lo + SEGMENT_BLOCK, len(p0))
+            ok[lo:hi] = self._segments(p0[lo:hi], p0[lo:hi] if p0 is p1 else p1[lo:hi])
+        return ok
+
+    def _segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         import shapely
 
         ok = np.ones(len(p0), bool)
@@ -320,8 +339,10 @@ class _Free:
                 ok &= (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
         geoms = (shapely.points(p0) if p0 is p1 else
                  shapely.linestrings(np.stack([p0, p1], axis=1)))
-        if self.disc_tree is not None:
-            e, j = self.disc_tree.query(geoms)  # boxes meet: test those pairs exactly
+        for members, reach, tree in self.disc_classes:
+            # Candidates within the class's largest radius, then the exact test.
+            e, jj = tree.query(geoms, predicate="dwithin", distance=reach)
+            j = members[jj]
             a, d, c = p0[e], p1[e] - p0[e], self.disc_c[j]
             t = np.clip(((c - a) * d).sum(axis=1) / np.maximum((d * d).sum(axis=1), 1e-300), 0.0, 1.0)
             dist = np.linalg.norm(a + t[:, None] * d - c, axis=1)

@@ -117,6 +117,7 @@ def build(result, draw=draw_here) -> Document:
                        "is marked. Heights are exact for every point of every segment.",
                        interactive=True))
         doc.add(_altitude_table(sc, final))
+        doc.add(Para(f"Judged {final.audit.terrain}."))
     doc.add(Heading("Waypoints of the final track"))
     geo = "true bearing (WGS84)" if sc.geo is not None else "grid bearing"
     doc.add(Table(["WP", "lat °", "lon °", "x km", "y km", "leg km", f"{geo} °", "turn °",

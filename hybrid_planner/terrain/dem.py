@@ -106,11 +106,9 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -
     P = P - np.array([c0, r0], float)
     pixel_km = _pixel_km(P, xs, ys)
     lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
-    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px"
-    if raster.vertical:
-        describe += f", heights {raster.vertical}"
+    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m"
     surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
-                         pixel_km=pixel_km, describe=describe)
+                         pixel_km=pixel_km, describe=describe, vertical=raster.vertical)
     surface.grid = _search_grid(surface, bounds, pixel_km, source)
     return surface
 

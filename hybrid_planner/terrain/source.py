@@ -38,7 +38,7 @@ class DemSurface(Surface):
 
     def __init__(self, heights: np.ndarray, lattice: tuple[float, float, float, float],
                  pixels: np.ndarray, map_error_px: float, grid: Terrain, source: str = "",
-                 pixel_km: float = 0.0, describe: str = "") -> None:
+                 pixel_km: float = 0.0, describe: str = "", vertical: str = "") -> None:
         h = np.ascontiguousarray(heights, dtype=float)
         h.setflags(write=False)
         self.heights = h
@@ -51,6 +51,8 @@ class DemSurface(Surface):
         self.source = source
         self.cell_km = float(pixel_km) if pixel_km else grid.cell_km
         self.describe = describe
+        self.vertical = vertical
+        """The vertical datum the file names (a compound CRS's), or ""."""
         # The steepest rise between neighbouring pixel centres, along columns and along rows:
         # the bilinear surface's derivative in pixel units never exceeds these.
         rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
