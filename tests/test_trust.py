@@ -442,6 +442,13 @@ def test_simplified_polygons_hold_or_sit_inside_the_original(n, seed, wobble, in
         # Containment, to rounding of the coordinates (1e-9 km).
         if grows:
             assert shape.buffer(1e-9).covers(original)
+        elif not inclusion and not original.buffer(1e-9).covers(shape):
+            # The hull rule (geometry/simplify.py): the bound goes round a shape inside the
+            # zone's convex hull, only where S and T keep the margin from the hull (its bays
+            # are then dead ends, and the hull changes no shortest path).
+            hull = original.convex_hull
+            assert hull.buffer(1e-9).covers(shape)
+            assert all(hull.distance(shapely.Point(p)) >= margin for p in (sc.start, sc.goal))
         else:
             assert original.buffer(1e-9).covers(shape)
             # and within the offset plus the simplification (0.6 of it) of it, the offset
