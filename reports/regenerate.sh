@@ -8,9 +8,11 @@ hybrid-planner plan scenarios/generated/gen-1-02.toml --out reports/gen-1-02
 hybrid-planner plan scenarios/generated/gen-1-05.toml --out reports/gen-1-05
 hybrid-planner plan scenarios/generated-zones/zones-7-01.toml --out reports/zones-7-01
 hybrid-planner plan scenarios/zurich.toml --out reports/zurich
+rm -f reports/zurich/mission.plan  # export refuses to overwrite a file
 hybrid-planner export reports/zurich/result.json --format qgc --out reports/zurich/mission.plan
 hybrid-planner plan scenarios/external/pyvisgraph-readme.toml --out reports/pyvisgraph-readme
 hybrid-planner plan scenarios/jacksboro.toml --out reports/jacksboro
+rm -f reports/jacksboro/mission.plan
 hybrid-planner export reports/jacksboro/result.json --format qgc --out reports/jacksboro/mission.plan
 hybrid-planner plan scenarios/jacksboro.toml --convex-terrain --out reports/jacksboro-convex-terrain
 hybrid-planner plan scenarios/spso-christmas.toml --out reports/spso-christmas
