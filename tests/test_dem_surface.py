@@ -300,3 +300,24 @@ def test_generated_terrain_plans_hold_the_band_over_the_dem(tmp_path):
     held = [_holds_over_the_dem(sc, hp.plan(sc, seed=1))
             for sc in (hp.load_scenario(p) for p in paths)]
     assert any(h is not None for h in held)
+
+
+def test_a_dem_placed_by_control_points_or_an_image_is_refused_by_name(tmp_path):
+    import rasterio
+    from rasterio.control import GroundControlPoint
+
+    (glon, glat), t = _lonlat_grid()
+    h = _plane(glon, glat).astype("float32")
+    gcps = [GroundControlPoint(row=0, col=0, x=7.4, y=46.6),
+            GroundControlPoint(row=0, col=300, x=7.65, y=46.6),
+            GroundControlPoint(row=300, col=0, x=7.4, y=46.35)]
+    path = tmp_path / "gcp.tif"
+    with rasterio.open(path, "w", driver="GTiff", height=300, width=300, count=1,
+                       dtype="float32", gcps=gcps, crs="EPSG:4326") as dst:
+        dst.write(h[None])
+    with pytest.raises(InputError, match="ground control points"):
+        load_terrain(path, BOUNDS, ORIGIN)
+    rgb = np.stack([np.clip(h / 4, 0, 255)] * 3).astype("uint8")
+    image = _write(tmp_path / "rgb.tif", rgb, t, photometric="RGB")
+    with pytest.raises(InputError, match="band 1 is the red of an image"):
+        load_terrain(image, BOUNDS, ORIGIN)

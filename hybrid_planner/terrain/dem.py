@@ -232,9 +232,20 @@ def _geotiff(p: Path) -> _Open:
     except (RasterioError, OSError) as exc:
         raise InputError(str(p), "terrain.dem", f"not a readable GeoTIFF ({str(exc).splitlines()[0][:120]})") from None
     try:
+        gcps, _ = ds.gcps
+        if ds.count >= 1 and ds.crs is None and gcps:
+            raise InputError(str(p), "terrain.dem", f"is placed by {len(gcps)} ground control "
+                                                    "points, not a geotransform: warp it first "
+                                                    "(gdalwarp -t_srs EPSG:4326)")
         if ds.count < 1 or ds.crs is None:
             raise InputError(str(p), "terrain.dem", "has no CRS: the DEM cannot be placed "
                                                     "(give a GeoTIFF with its coordinate system)")
+        from rasterio.enums import ColorInterp
+
+        if ds.colorinterp and ds.colorinterp[0] in (ColorInterp.red, ColorInterp.green,
+                                                    ColorInterp.blue, ColorInterp.palette):
+            raise InputError(str(p), "terrain.dem", f"band 1 is the {ds.colorinterp[0].name} "
+                                                    "of an image, not heights")
         if not np.issubdtype(np.dtype(ds.dtypes[0]), np.number) or \
                 np.issubdtype(np.dtype(ds.dtypes[0]), np.complexfloating):
             raise InputError(str(p), "terrain.dem", f"band 1 is {ds.dtypes[0]}, not heights")
@@ -256,8 +267,6 @@ def _geotiff(p: Path) -> _Open:
         if not (math.isfinite(scale) and math.isfinite(offset)) or scale == 0:
             raise InputError(str(p), "terrain.dem", f"band 1's scale {scale!r} and offset "
                                                     f"{offset!r} do not give heights")
-
-        from rasterio.enums import ColorInterp
 
         alpha = [k + 1 for k, ci in enumerate(ds.colorinterp) if ci == ColorInterp.alpha and k > 0]
 
