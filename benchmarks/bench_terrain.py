@@ -131,9 +131,9 @@ def convex_ablation(seeds: int) -> None:
     place."""
     import hybrid_planner as hp
     from hybrid_planner.generate_terrain import write_terrain_suite
-    from hybrid_planner.refine import common, convex, convex3d
+    from hybrid_planner.refine import common, convex3d, stages
 
-    real = convex.refine_convex
+    real = stages.convex_stage
 
     def passthrough(problem, nodes, settings=None):
         return common.StageResult(np.asarray(nodes, float), hp.Status.SKIPPED, 0, 0.0,
@@ -157,12 +157,12 @@ def convex_ablation(seeds: int) -> None:
             for seed in range(1, (seeds if path.name == "jacksboro.toml" else 3) + 1):
                 out = {}
                 for name, stage in arms.items():
-                    convex.refine_convex = stage
+                    stages.convex_stage = stage
                     t = time.perf_counter()
                     r = hp.plan(sc, seed=seed)
                     secs[name].append(time.perf_counter() - t)
                     out[name] = r.final.cost if r.final.audit.passed else float("inf")
-                convex.refine_convex = real
+                stages.convex_stage = real
                 for name in arms:
                     worse[name] += out[name] > out["2-D convex"] * (1 + 1e-6)
                     better[name] += out[name] < out["2-D convex"] * (1 - 1e-6)

@@ -7,7 +7,6 @@ the paper's relative improvements computed the paper's way; rank-sum tests for e
 
 from __future__ import annotations
 
-import itertools
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import numpy as np
 from .registry import ALGORITHMS
 from .scenario import Scenario, load_scenario
 from .search import SearchSettings, run_search, settings_for
+from .stats import p_text as _p, pairwise_tests, summarise
 
 #: The paper's Table 2: convergence accuracy (mean best J) and convergence rate (generation).
 PAPER_TABLE2 = {"gpso": (3.2322e6, 78.314979), "pso": (3.9647e6, 138.401417),
@@ -68,40 +68,6 @@ class _Quiet:
 
     def __exit__(self, *exc) -> None:
         pass
-
-
-def summarise(records: list[dict]) -> dict[str, dict]:
-    out = {}
-    for alg in dict.fromkeys(r["algorithm"] for r in records):
-        rs = [r for r in records if r["algorithm"] == alg]
-        j = np.array([r["best_cost"] for r in rs])
-        out[alg] = {"runs": len(rs), "mean": float(j.mean()), "std": float(j.std(ddof=1)) if len(j) > 1 else 0.0,
-                    "median": float(np.median(j)), "best": float(j.min()), "worst": float(j.max()),
-                    "feasible": float(np.mean([r["feasible"] for r in rs])),
-                    "convergence_generation": float(np.mean([r["convergence_generation"] for r in rs])),
-                    "generations": float(np.mean([r["generations"] for r in rs])),
-                    "evaluations": float(np.mean([r["evaluations"] for r in rs])),
-                    "seconds": float(np.mean([r["seconds"] for r in rs]))}
-    return out
-
-
-def pairwise_tests(records: list[dict]) -> list[dict]:
-    from scipy.stats import mannwhitneyu
-
-    algs = list(dict.fromkeys(r["algorithm"] for r in records))
-    out = []
-    for a, b in itertools.combinations(algs, 2):
-        row = {"a": a, "b": b}
-        for key in ("best_cost", "convergence_generation"):
-            xa = [r[key] for r in records if r["algorithm"] == a]
-            xb = [r[key] for r in records if r["algorithm"] == b]
-            if len(xa) > 1 and len(xb) > 1 and len(set(xa) | set(xb)) > 1:
-                res = mannwhitneyu(xa, xb, alternative="two-sided")
-                row[f"{key}_p"] = float(res.pvalue)
-            else:
-                row[f"{key}_p"] = None
-        out.append(row)
-    return out
 
 
 def relative_improvements(summary: dict[str, dict]) -> list[dict]:
@@ -195,13 +161,6 @@ def _run_spso_compare(scenario: Scenario, args) -> int:
               f"{s['seconds']:.2f} s/run")
     print(f"wrote {out / 'compare.html'}, compare.md, compare.json")
     return 0
-
-
-def _p(p: float | None) -> str:
-    """Every p-value the same way: significant at 5% or marked 'not significant'."""
-    if p is None:
-        return "–"
-    return f"{p:.3g}" + (" (significant)" if p < 0.05 else " (not significant)")
 
 
 def _verdict(summary: dict, tests: list[dict]) -> str:

@@ -51,7 +51,8 @@ class RefineStage:
 #: Refinement stages, in the order the pipeline runs them on every candidate (each stage starts
 #: from the last flyable track before it): a new stage is its module and one line here.
 REFINE_STAGES: dict[str, RefineStage] = {
-    "convex": RefineStage("hybrid_planner.refine.convex", "refine_convex", "ConvexSettings",
+    "convex": RefineStage("hybrid_planner.refine.stages", "convex_stage", "ConvexSettings",
                           "convex", "convex"),
-    "refined": RefineStage("hybrid_planner.refine.nlp", "refine_nlp", "NlpSettings", "nlp", "NLP"),
+    "refined": RefineStage("hybrid_planner.refine.stages", "nlp_stage", "NlpSettings", "nlp",
+                           "NLP"),
 }

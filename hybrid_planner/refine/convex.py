@@ -191,10 +191,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def refine_convex(problem: RefineProblem, nodes: np.ndarray,
                   settings: ConvexSettings = ConvexSettings()) -> StageResult:
-    if settings.terrain and problem.terrain is not None:
-        from .convex3d import refine_convex3d
-
-        return refine_convex3d(problem, nodes)
     t0 = time.perf_counter()
     nodes = np.asarray(nodes, float)[:, :2]  # horizontal (3-D tracks get their profile after)
     n = len(nodes) - 1

@@ -226,12 +226,9 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     """The NLP from `nodes`; the interior nodes in `fixed` stay where they are (via points)."""
     if fixed and not all(0 < i < len(nodes) - 1 for i in fixed):
         raise ValueError(f"fixed nodes {fixed} must be interior nodes of a {len(nodes) - 1}-segment track")
-    if problem.terrain is not None:  # over terrain: x, y and z at once
-        if fixed:
-            raise ValueError("fixed nodes over terrain are not supported")
-        from .nlp3d import refine_nlp3d
-
-        return refine_nlp3d(problem, nodes, settings)
+    if problem.terrain is not None:
+        raise ValueError("refine_nlp is the 2-D NLP: over terrain the stage is "
+                         "refine.nlp3d.refine_nlp3d (refine.stages.nlp_stage picks)")
     t0 = time.perf_counter()
     nodes = np.asarray(nodes, float)[:, :2]
     n = len(nodes) - 1

@@ -102,7 +102,7 @@ def run(scenario, algorithms: list[str], runs: int, first_seed: int, particles: 
 
 
 def document(scenario, records: list[dict]):
-    from ..compare import _p, pairwise_tests, summarise
+    from ..stats import p_text as _p, pairwise_tests, summarise
     from ..report import figures
     from ..report.document import Document, Figure, Heading, Para, Table
 
