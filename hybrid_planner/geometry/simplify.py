@@ -19,6 +19,10 @@ from ..scenario import Scenario, Zone
 
 #: Polygons with more vertices than this are simplified.
 MAX_VERTICES = 64
+#: A simplified shape with more vertices than this is offset further, doubling the offset up
+#: to this share of the margin (_coarser).
+COARSE_VERTICES = 150
+COARSE_SHARE = 0.4
 
 #: The offset as a share of the clearance margin (or, with no margin, of the polygon's size),
 #: for planning and (coarser: only the gap depends on it) for the bound.
@@ -58,9 +62,26 @@ def _zone(z: Zone, scenario: Scenario, side: str) -> Zone:
         e = eps / 2 ** attempt
         q = _offset(poly, e if grow else -e)
         if q is not None and _acceptable(q, poly, grow, scenario, z, side):
+            q = _coarser(q, poly, e, grow, scenario, z, side)
             return dataclasses.replace(z, polygon=tuple(
                 (float(x), float(y)) for x, y in list(q.exterior.coords)[:-1]))
     return z
+
+
+def _coarser(q, poly, e: float, grow: bool, scenario: Scenario, z: Zone, side: str):
+    """A shape still within COARSE_SHARE of the margin of the zone, with at most
+    COARSE_VERTICES vertices where one is found by doubling the offset: a wiggly coast the
+    track must follow (S in one of its bays) gave the NLP hundreds of pieces. The plan keeps
+    the margin from it (a superset) and the bound goes round a subset, so both stay valid; the
+    certified gap says what the coarser shape costs."""
+    m = scenario.constraints.clearance_margin
+    while len(q.exterior.coords) - 1 > COARSE_VERTICES and m > 0 and e < COARSE_SHARE * m:
+        e = min(2 * e, COARSE_SHARE * m)
+        wider = _offset(poly, e if grow else -e)
+        if wider is None or not _acceptable(wider, poly, grow, scenario, z, side):
+            break
+        q = wider
+    return q
 
 
 def _filled(poly, eps: float, scenario: Scenario, z: Zone):
@@ -143,6 +164,10 @@ def _offset(poly, e: float):
     boundary lies at least cos(22.5 deg) |e| = 0.92 |e| from poly's (round joins of two chords
     per quarter), so the simplified one stays on the same side."""
     q = poly.buffer(e, quad_segs=2, join_style="round")
+    if e < 0 and q.geom_type == "MultiPolygon":
+        # Inwards a wiggly polygon parts at its thin necks: its largest part is still inside
+        # it (for the bound, a smaller obstacle; for a fence, a smaller region).
+        q = max(q.geoms, key=lambda g: g.area)
     if q.is_empty or q.geom_type != "Polygon":
         return None
     q = q.simplify(0.6 * abs(e), preserve_topology=True)
