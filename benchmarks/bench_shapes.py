@@ -97,9 +97,16 @@ CASES = [("fractal1000", "outside"), ("fractal2000", "outside"), ("star2000", "o
          ("comb2000", "outside"), ("spiral1000", "outside"), ("fractal2000", "bay")]
 
 
+#: A run longer than this (s) is stopped and reported as such (a peer can take many minutes).
+TIMEOUT_S = 300
+
+
 def run(kind: str, where: str, mode: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, kind, where, mode], capture_output=True,
-                         text=True, timeout=1800)
+    try:
+        out = subprocess.run([sys.executable, "-c", CHILD, kind, where, mode],
+                             capture_output=True, text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return {"error": f"over {TIMEOUT_S} s (stopped)"}
     if out.returncode:
         return {"error": out.stderr.strip().splitlines()[-1] if out.stderr else "failed"}
     return json.loads(out.stdout.strip().splitlines()[-1])

@@ -65,9 +65,10 @@ class DemSurface(Surface):
         return self.lx0, self.ly0, self.lx0 + (nx - 1) * self.hx, self.ly0 + (ny - 1) * self.hy
 
     # -- the local -> pixel map -------------------------------------------------------------
-    def to_pixels(self, xy: np.ndarray) -> np.ndarray:
-        """Fractional (col, row) of local points (..., 2) km: affine on each lattice triangle."""
-        xy = np.asarray(xy, float)
+    def _triangle(self, xy: np.ndarray):
+        """For local points (..., 2): the fractions (fu, fv) inside their lattice cell, whether
+        they lie in its lower triangle (i, j), (i, j+1), (i+1, j+1), and that triangle's
+        corners a, b, c in pixel space (b the one off the diagonal)."""
         P = self.pixels
         ny, nx = P.shape[:2]
         u = (xy[..., 0] - self.lx0) / self.hx
@@ -75,22 +76,18 @@ class DemSurface(Surface):
         j = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), nx - 2)
         i = np.minimum(np.maximum(np.floor(v).astype(np.int64), 0), ny - 2)
         fu, fv = (u - j)[..., None], (v - i)[..., None]
-        a, c = P[i, j], P[i + 1, j + 1]
-        lower = fu >= fv  # the triangle (i, j), (i, j+1), (i+1, j+1)
+        lower = fu >= fv
         b = np.where(lower, P[i, j + 1], P[i + 1, j])
+        return fu, fv, lower, P[i, j], b, P[i + 1, j + 1]
+
+    def to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """Fractional (col, row) of local points (..., 2) km: affine on each lattice triangle."""
+        fu, fv, lower, a, b, c = self._triangle(np.asarray(xy, float))
         return np.where(lower, a + fu * (b - a) + fv * (c - b), a + fv * (b - a) + fu * (c - b))
 
     def _jacobian(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d(col, row)/dx and d(col, row)/dy (pixels per km) of the map at local points."""
-        P = self.pixels
-        ny, nx = P.shape[:2]
-        u = (xy[..., 0] - self.lx0) / self.hx
-        v = (xy[..., 1] - self.ly0) / self.hy
-        j = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), nx - 2)
-        i = np.minimum(np.maximum(np.floor(v).astype(np.int64), 0), ny - 2)
-        lower = ((u - j) >= (v - i))[..., None]
-        a, c = P[i, j], P[i + 1, j + 1]
-        b = np.where(lower, P[i, j + 1], P[i + 1, j])
+        _, _, lower, a, b, c = self._triangle(xy)
         du = np.where(lower, b - a, c - b) / self.hx
         dv = np.where(lower, c - b, b - a) / self.hy
         return du, dv
