@@ -28,7 +28,7 @@ _EXPORTS = {
     "Scenario": "scenario",
     "plan": "pipeline",
     "PlanSettings": "pipeline",
-    "PlanResult": "pipeline",
+    "PlanResult": "results",
     "Planner": "planner",
     "audit_track": "audit",
     "run_search": "search",

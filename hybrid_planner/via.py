@@ -99,7 +99,8 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
     keeps its built solver in `solvers` (a Planner's own; default: the shared cache)."""
     from .cost import CostModel
     from .geometry.simplify import simplified
-    from .pipeline import PlanResult, _stage
+    from .results import PlanResult
+    from .results import judged_stage as _stage
     from .refine.bound import LowerBound, bound_cost, lower_bound
     from .status import Status
 
@@ -171,7 +172,7 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
 def _joint(whole: Scenario, model, final, settings, solvers=None):
     """The NLP over the whole joined track with its via nodes fixed, as the final stage when it
     passes the audit and the joined legs do not, or costs less (and the note that says which)."""
-    from .pipeline import _stage
+    from .results import judged_stage as _stage
     from .refine.common import RefineProblem
     from .refine.nlp import NlpSettings, refine_nlp
     from .geometry.simplify import simplified
