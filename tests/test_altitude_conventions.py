@@ -125,7 +125,7 @@ def test_terrain_frame_rows_of_a_waypoint_file_are_judged_over_the_terrain(hill_
 
     terrain = terrain_of(sc)
     lines = out.read_text().splitlines()
-    rows = []
+    rows, written = [], []
     for k, line in enumerate(lines):
         cols = line.split("\t")
         if k >= 2 and len(cols) == 12:  # waypoints after home: to frame 10, height above terrain
@@ -134,16 +134,25 @@ def test_terrain_frame_rows_of_a_waypoint_file_are_judged_over_the_terrain(hill_
             xy = to_local(np.array([float(cols[8])]), np.array([float(cols[9])]), Origin(*sc.geo.origin))
             cols[2] = "10"
             cols[10] = f"{float(cols[10]) - float(terrain.height(xy)[0]):.3f}"
+            written.append(float(cols[10]))
         rows.append("\t".join(cols))
     edited = tmp_path / "terrain.waypoints"
     edited.write_text("\n".join(rows) + "\n")
     track = read_track(edited, scenario=sc)
     assert track.following is not None and track.following[1:].all()
     audit = audit_file(track, sc)
+    # Each followed leg's band is its ends' heights above the terrain, which are the numbers
+    # written in the rows (whatever the terrain does between them).
+    nodes = track.nodes
+    agl = nodes[:, 2] - terrain.height(nodes[:, :2])
+    followed = [r for r in audit.altitudes if r.following]
+    assert len(followed) >= len(written) - 1
+    for r in followed:
+        a, b = agl[r.segment - 1], agl[r.segment]
+        assert r.lowest_agl == pytest.approx(min(a, b), abs=1e-6)
+        assert r.highest_agl == pytest.approx(max(a, b), abs=1e-6)
+    assert all(min(abs(v - w) for w in written) < 1e-6 for v in agl[-len(written):])
     assert [c for c in audit.checks if "terrain frame" in c.item]
-    # The same heights above the terrain as straight AMSL lines pass; followed, they may not:
-    # either way the legs are judged as followed.
-    assert audit.passed == all(c.passed for c in audit.checks)
 
 
 def test_kml_relative_to_ground_reads_heights_above_the_terrain(hill_result, tmp_path):
