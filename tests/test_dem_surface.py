@@ -321,3 +321,50 @@ def test_a_dem_placed_by_control_points_or_an_image_is_refused_by_name(tmp_path)
     image = _write(tmp_path / "rgb.tif", rgb, t, photometric="RGB")
     with pytest.raises(InputError, match="band 1 is the red of an image"):
         load_terrain(image, BOUNDS, ORIGIN)
+
+
+@settings(max_examples=12, deadline=None)
+@given(crs=st.sampled_from(["EPSG:4326", "EPSG:32632", "EPSG:3035", "EPSG:2056", "EPSG:4230",
+                            "+proj=lcc +lat_1=44 +lat_2=49 +lat_0=46 +lon_0=7 +datum=WGS84 +units=m"]),
+       degrees=st.floats(-180, 180), size_m=st.floats(15.0, 120.0),
+       scale=st.sampled_from([1.0, 0.1, 0.5]), offset=st.sampled_from([0.0, 300.0, -20.0]),
+       seed=st.integers(0, 10_000))
+def test_any_grid_gdal_writes_reads_as_its_own_surface(tmp_path_factory, crs, degrees, size_m,
+                                                       scale, offset, seed):
+    """The class, not the case: a rough random DEM in any of several CRSs (geographic on
+    other datums, projected, a custom conic), rotated at any angle, any pixel size, with a
+    band scale and offset. Its heights agree with the reference (rasterio's own reading and
+    geotransform) within the stated bound, and a segment's band bounds the reference's
+    samples every 25 cm."""
+    from affine import Affine
+    from pyproj import CRS, Transformer
+
+    rng = np.random.default_rng(seed)
+    c = CRS.from_user_input(crs)
+    to_dem = Transformer.from_crs(4326, c, always_xy=True)
+    cx, cy = to_dem.transform(7.5, 46.5)
+    if c.is_geographic:
+        unit = 1.0 / (111_320.0 * (1.0 if "grad" not in c.axis_info[0].unit_name else 0.9))
+        step = size_m * unit
+    else:
+        step = size_m
+    # Covers +-3 km local at any rotation (a degree of longitude is cos(46.5 deg) as long).
+    n = int(np.ceil(2 * 4300 / size_m / (0.68 if c.is_geographic else 1.0))) + 4
+    t = Affine.translation(cx, cy) @ Affine.rotation(degrees) @ Affine.scale(step, -step) \
+        @ Affine.translation(-n / 2, -n / 2)
+    stored = rng.normal(0, 1, (n, n)).cumsum(axis=0).cumsum(axis=1)
+    stored = (stored - stored.min()) / (np.ptp(stored) or 1.0) * 1500.0  # metres, rough
+    raw = ((stored - offset) / scale).astype("float64")
+    path = _write(tmp_path_factory.mktemp("any") / "dem.tif", raw[None], t, crs=c.to_wkt(),
+                  scale=scale, offset=offset)
+    surface = load_terrain(path, BOUNDS, ORIGIN)
+    ref = SourceSurface(path, ORIGIN.lat, ORIGIN.lon)
+    pts = rng.uniform(-3, 3, size=(500, 2))
+    assert np.abs(surface.height(pts) - ref.height(pts)).max() <= surface.error_m + 1e-6
+    p = np.r_[rng.uniform(-2.5, 2.5, 2), 900.0]
+    q = np.r_[p[:2] + rng.uniform(-0.5, 0.5, 2), 1100.0]
+    band = surface.band(p, q)
+    lo, hi = ref.agl_range(np.array([p, q]), step_m=0.25)
+    slope = 1500.0 / size_m  # no pixel-to-pixel rise exceeds the whole relief
+    assert band.lowest <= lo + 1e-6 and band.highest >= hi - 1e-6
+    assert band.lowest >= lo - 0.25 * slope - surface.error_m
