@@ -630,7 +630,7 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
                                                                 for c in planned)):
         raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
     datum = t.text("vertical_datum").strip() if t.has("vertical_datum") else None
-    if datum is not None and not 0 < len(datum) <= 80:
+    if datum is not None and not 0 < len(datum) <= 80:  # (text() refuses control characters)
         raise t.fail("vertical_datum", "must name the heights' datum (EGM96, EGM2008, NAVD88, "
                                        "...), at most 80 characters")
     t.close()

@@ -368,3 +368,23 @@ def test_any_grid_gdal_writes_reads_as_its_own_surface(tmp_path_factory, crs, de
     slope = 1500.0 / size_m  # no pixel-to-pixel rise exceeds the whole relief
     assert band.lowest <= lo + 1e-6 and band.highest >= hi - 1e-6
     assert band.lowest >= lo - 0.25 * slope - surface.error_m
+
+
+def test_the_vertical_datum_key_is_checked_and_stated(tmp_path):
+    from test_terrain import hill_scenario
+
+    path = hill_scenario(tmp_path)
+    text = path.read_text()
+    for value, reason in (("5", "must be a string"), ('""', "must name"),
+                          ('"x\\u0007"', "control character")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text.replace('dem = "hill.tif"', f'dem = "hill.tif"\nvertical_datum = {value}'))
+        with pytest.raises(InputError, match=reason):
+            hp.load_scenario(bad)
+    good = tmp_path / "good.toml"
+    good.write_text(text.replace('dem = "hill.tif"', 'dem = "hill.tif"\nvertical_datum = "EGM2008"'))
+    sc = hp.load_scenario(good)
+    nodes = hp.plan(sc, seed=1).final.nodes
+    assert "vertical datum EGM2008" in hp.audit_track(sc, nodes).terrain
+    # Left out of the definition when absent: older scenarios keep their content hash.
+    assert "vertical_datum" not in hp.load_scenario(path).to_dict()["terrain"]
