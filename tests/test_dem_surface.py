@@ -273,6 +273,19 @@ def test_a_thin_ridge_is_never_flown_under(tmp_path):
     ref = SourceSurface(path, ORIGIN.lat, ORIGIN.lon)
     assert ref.agl_range(np.array([p, q]), step_m=0.5)[0] >= band.lowest
     assert surface.grid.band(p, q).lowest > band.lowest + 50  # the copy is thinned
+    # A plan across it climbs over the wall's top, held over the DEM itself.
+    scenario = tmp_path / "wall.toml"
+    scenario.write_text('name = "wall"\nstart = [-6.0, 0.5]\ngoal = [6.0, -0.5]\n'
+                        'bounds = [[-8.0, -8.0], [8.0, 8.0]]\n\n[constraints]\n'
+                        'min_segment_length = 0.1\nmax_track_length = 40.0\n'
+                        'clearance_margin = 0.1\n\n[planner]\nsegments = 16\nswarm = 40\n'
+                        'iterations = 40\n\n[geo]\norigin = [46.5, 7.5, 0.0]\n\n[terrain]\n'
+                        'dem = "wall.tif"\n\n[altitude]\nmin_agl = 30.0\nmax_agl = 600.0\n'
+                        'max_climb_deg = 30.0\nmax_descent_deg = 30.0\n')
+    res = hp.plan(hp.load_scenario(scenario), seed=1)
+    assert res.final.audit.passed
+    lo, _ = ref.agl_range(res.final.nodes, step_m=0.5)
+    assert lo >= 30.0
 
 
 def _holds_over_the_dem(scenario, result):
