@@ -251,6 +251,11 @@ def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     nodes = _from_lonlat(lon, lat, sc, source, "path")
     shown_heights = following = shown_following = None
     if sc.three_d:
+        for w in path:
+            if w.shown is not None and w.shown.ref == "missing":
+                raise InputError(source, f"{w.label}: Altitude", "is not a number, though the "
+                                 "item has an AltitudeMode: QGroundControl would show and send "
+                                 "no altitude for it (set Altitude, or drop AltitudeMode)")
         nodes = np.column_stack([nodes, _altitudes(path, nodes, sc, source)])
         following = np.array([w.follow for w in path[1:]], bool)
         shown_heights, shown_following = _shown_heights(path, nodes, following, sc)

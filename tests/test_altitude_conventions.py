@@ -211,3 +211,16 @@ def test_csv_with_altitudes_is_audited_in_3d(hill_result, tmp_path, capsys):
     ragged.write_text("x,y,z\n1,2,3\n4,5\n")
     assert main(["audit", str(ragged), "--scenario", str(path)]) == 2
     assert "line 3" in capsys.readouterr().err
+
+
+def test_an_altitude_mode_without_an_altitude_is_refused_not_judged_by_params(hill_result, capsys):
+    """QGC reads a null `Altitude` as NaN and would send no altitude: judging the file by its
+    params[6] alone would pass a mission QGroundControl cannot fly as written."""
+    def edit(item):
+        if item.get("command") == 16:
+            item["Altitude"] = None
+    out, _ = _edited_plan(hill_result, "null.plan", edit)
+    capsys.readouterr()
+    assert main(["audit", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Altitude: is not a number" in err[0]

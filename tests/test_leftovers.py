@@ -322,3 +322,26 @@ def test_the_bounds_visibility_test_is_blocked_and_the_same_verdicts():
     dist = np.linalg.norm(p0[:, None] + t[..., None] * d[:, None] - centres[None], axis=-1)
     brute = ~(dist < radii[None] - free.tol).any(axis=1)
     assert np.array_equal(ok, brute)
+
+
+def test_a_fence_edge_through_a_bay_keeps_the_zone_as_it_is():
+    """A geofence whose edge runs through a bay of the star: the hull would put the track
+    outside the fence there, so neither the hull nor the filling is taken."""
+    import shapely
+
+    from hybrid_planner.geometry.simplify import simplified
+    from hybrid_planner.scenario import parse_scenario
+
+    star = _star(80)
+    fence = [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0], [0.0, 70.0], [50.0, 70.0],
+             [50.0, 69.0], [0.0, 69.0]]  # a slot cut into the fence reaching the star's bay
+    sc = parse_scenario({
+        "name": "f", "start": [2.0, 50.0], "goal": [98.0, 52.0], "bounds": [[0, 0], [100, 100]],
+        "zones": [{"name": "z", "polygon": star.tolist()},
+                  {"name": "fence", "polygon": fence, "inclusion": True}],
+        "constraints": {"min_segment_length": 0.5, "max_turn_angle_deg": 60.0,
+                        "max_track_length": 400.0, "clearance_margin": 1.0},
+        "planner": {"segments": 30}}, "f")
+    planned = shapely.Polygon(simplified(sc, "plan").zones[0].polygon)
+    hull = shapely.Polygon(star).convex_hull
+    assert planned.covers(shapely.Polygon(star)) and not planned.covers(hull)

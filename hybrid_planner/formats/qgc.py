@@ -238,8 +238,12 @@ def _shown(item: dict, home_alt: float | None):
     AMSL, 4 above the terrain in frame 10, held along the leg), whatever params[6] says. None
     where the item has no mode (QGC then reads params[6] and the frame, as flown)."""
     mode, value = item.get("AltitudeMode"), item.get("Altitude")
-    if isinstance(mode, bool) or not isinstance(mode, (int, float)) or not number(value):
+    if isinstance(mode, bool) or not isinstance(mode, (int, float)):
         return None
+    if not number(value):
+        # QGC reads a null Altitude as NaN and has nothing to show or send: said by name
+        # over terrain (trackio), never judged by params[6] alone.
+        return Height(math.nan, "missing") if mode in (1, 2, 3, 4) else None
     value = float(value)
     if mode == ALTITUDE_MODE_RELATIVE:
         return None if home_alt is None else Height(home_alt + value, "amsl")

@@ -84,6 +84,22 @@ def _coarser(q, poly, e: float, grow: bool, scenario: Scenario, z: Zone, side: s
     return q
 
 
+def _others(scenario: Scenario, z: Zone) -> list:
+    """What a track may have to pass beside in a bay of zone z: the via points, the threats'
+    discs, the other exclusion zones and the fences' edges (shapely geometries)."""
+    import shapely
+
+    out = [shapely.Point(v) for v in scenario.via]
+    out += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.threats]
+    for o in scenario.zones:
+        if o is z:
+            continue
+        region = shapely.Polygon(o.polygon) if o.polygon is not None else \
+            shapely.Point(o.center).buffer(o.radius, quad_segs=32)
+        out.append(region.boundary if o.inclusion else region)
+    return out
+
+
 def _filled(poly, eps: float, scenario: Scenario, z: Zone):
     """The zone with the bays of its hull filled where nothing lies within twice the margin
     of them (S, T, via points, threats, other zones): a superset to plan round, whose
@@ -93,11 +109,7 @@ def _filled(poly, eps: float, scenario: Scenario, z: Zone):
     m = scenario.constraints.clearance_margin
     reach = 2 * m + 2 * eps
     bays = poly.convex_hull.difference(poly)
-    things = [shapely.Point(p) for p in (scenario.start, scenario.goal, *scenario.via)]
-    things += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.threats]
-    things += [shapely.Polygon(o.polygon) if o.polygon is not None else
-               shapely.Point(o.center).buffer(o.radius, quad_segs=8)
-               for o in scenario.zones if o is not z]
+    things = [shapely.Point(p) for p in (scenario.start, scenario.goal)] + _others(scenario, z)
     tree = shapely.STRtree(things)
     fill = [b for b in getattr(bays, "geoms", [bays]) if b.area > 0
             and not len(tree.query(b, predicate="dwithin", distance=reach))]
@@ -127,18 +139,7 @@ def _by_hull(poly, eps: float, scenario: Scenario, z: Zone, side: str):
     if not bays.is_empty:
         reach = 2 * m + 2 * eps
         # Distances, not a buffer of the bays (a 2,000-spike star's took half a second).
-        if any(bays.distance(shapely.Point(t.center)) < t.radius + reach for t in scenario.threats):
-            return None
-        for o in scenario.zones:
-            if o is z:
-                continue
-            region = shapely.Polygon(o.polygon) if o.polygon is not None else \
-                shapely.Point(o.center).buffer(o.radius, quad_segs=32)
-            if o.inclusion and not region.buffer(-reach).covers(bays):
-                return None
-            if not o.inclusion and bays.distance(region) < reach:
-                return None
-        if any(bays.distance(shapely.Point(v)) < reach for v in scenario.via):
+        if any(bays.distance(g) < reach for g in _others(scenario, z)):
             return None
     (x0, y0), (x1, y1) = scenario.bounds
     if not shapely.box(x0, y0, x1, y1).covers(hull):
