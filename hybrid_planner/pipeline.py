@@ -26,6 +26,12 @@ from .results import judged_stage as _stage
 
 #: A candidate whose convex J exceeds the best refined J by more than this share skips the NLP.
 NLP_SKIP_GAP = 0.01
+#: Iterations the last stage may spend repairing a 2-D candidate no earlier stage made
+#: flyable, once another candidate is polished and flyable. Measured on the 40 generated
+#: scenarios, the paper's and Zurich (seeds 1, 2): such repairs that succeeded took 11-19
+#: iterations; every other one ran to the limit (300 a round) and failed, up to 1 s each, and
+#: a coast with S in a bay spent 4.9 s of its 7 s there.
+REPAIR_ITERATIONS = 40
 
 
 def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
@@ -277,7 +283,11 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
                                       message=f"{spec.label} skipped: {prev.name} J is "
                                               f"{prev.cost / best - 1:.2%} above the best candidate")
                 continue
-            out = _guarded(run, problem, latest(i, flyable=True).nodes, stage_settings)
+            budget = stage_settings
+            if last and best < np.inf and not prev.audit.flyable and not scenario.three_d \
+                    and getattr(stage_settings, "max_iter", 0) > REPAIR_ITERATIONS:
+                budget = replace(stage_settings, max_iter=REPAIR_ITERATIONS)
+            out = _guarded(run, problem, latest(i, flyable=True).nodes, budget)
             st = _stage(name, scenario, model, out.nodes, out.seconds, out.status, out.message,
                         out.iterations)
             done[i][name] = st
