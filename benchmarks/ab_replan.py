@@ -16,7 +16,7 @@ from _common import machine
 from bench_replan import events
 import hybrid_planner.planner as planner_module
 from hybrid_planner.refine.nlp import NlpSettings
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 
 
 def variants(args):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from _common import machine
 from hybrid_planner.batch import Store, execute, make_tasks
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 
 
 def timed(tasks, jobs, scheduler=None):

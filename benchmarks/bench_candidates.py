@@ -12,7 +12,7 @@ import numpy as np
 
 from _common import machine
 from hybrid_planner.pipeline import PlanSettings, plan
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 
 
 def main():

@@ -7,7 +7,7 @@ import time
 
 from _common import machine
 from hybrid_planner.planner import Planner
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 
 
 def main():

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from _common import machine, median_time
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 from hybrid_planner.search import ALGORITHMS, Problem, SearchSettings, run_search
 
 

@@ -24,7 +24,7 @@ __version__ = "0.1.0"
 
 #: Public name -> the module that defines it.
 _EXPORTS = {
-    "load_scenario": "scenario",
+    "load_scenario": "loading",
     "Scenario": "scenario",
     "plan": "pipeline",
     "PlanSettings": "pipeline",

@@ -299,9 +299,9 @@ def run() -> None:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from .pipeline import PlanSettings, plan
-    from .sidework import SideWork
+    from .report.sidework import SideWork
     from .report.plan_report import write_plan_report
-    from .scenario import load_scenario
+    from .loading import load_scenario
     from .io import check_output_dir
     from .search import settings_for
 
@@ -358,7 +358,7 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     import math
 
     from .io import check_output_dir, check_not_input, write_json, write_text
-    from .scenario import load_scenario
+    from .loading import load_scenario
     from .trackio import audit_file, read_track
 
     given = load_scenario(args.scenario) if args.scenario else None

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .loading import load_scenario
 from .registry import ALGORITHMS
-from .scenario import Scenario, load_scenario
+from .scenario import Scenario
 from .search import SearchSettings, run_search, settings_for
 from .stats import p_text as _p, pairwise_tests, summarise
 

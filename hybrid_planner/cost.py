@@ -13,15 +13,12 @@ from functools import cached_property
 import numpy as np
 
 from . import kernel
+from .kernel import CLAMP_FRACTION, SAMPLE_FRACTIONS
 from .geometry import chord_params
 from .geometry.shapes import Pieces, length_inside, obstacle_pieces
 from .scenario import Scenario
 from .tolerance import REPEATED_NODE_KM, TOLERANCE
 
-#: The paper's threat index is sampled at these fractions of each segment (eq. 4).
-SAMPLE_FRACTIONS = np.array([0.2, 0.5, 0.8])
-#: Distances below this fraction of R_j are clamped, so the index stays finite (SPEC §1).
-CLAMP_FRACTION = 1e-3
 #: Default penalty weight M of F = J + M V.
 PENALTY = 1e6
 

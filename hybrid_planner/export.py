@@ -145,7 +145,7 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
 def run_export_cli(args) -> int:
     from .audit import audit_track
     from .io import check_not_input, check_output_file, write_text
-    from .scenario import load_scenario
+    from .loading import load_scenario
     from .trackio import read_result, scenario_from_result, stage_nodes, whole_flight
 
     check_output_file(args.out, "--out")

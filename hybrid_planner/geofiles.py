@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .formats.common import META_KEY
+from .formats.common import META_KEY, project
 
 SUFFIXES = (".plan", ".geojson", ".kml")
 DEFAULT_MARGIN_KM = 0.1
@@ -126,40 +126,6 @@ def _carried_scenario(air):
 
 
 # --- into the local frame ------------------------------------------------------------------------
-
-
-def project(shapes, origin) -> tuple[list[dict], list[dict]]:
-    """(zones, threats) as scenario entries in the local frame of `origin`; a circle is grown
-    by the frame's scale so that the ground circle stays inside what the planner avoids, and a
-    polygon threat becomes the smallest disc that holds it."""
-    import shapely
-
-    from .frame import ground_radius_km, to_local
-
-    def local(points) -> list[list[float]]:
-        pts = np.asarray(points, float).reshape(-1, 2)
-        xy = to_local(pts[:, 0], pts[:, 1], origin)
-        return [[round(float(x), 9), round(float(y), 9)] for x, y in xy]
-
-    zones, threats = [], []
-    for z in shapes:
-        if z.polygon is not None:
-            shape = {"polygon": local(z.polygon)}
-        else:
-            c = local([z.center])[0]
-            shape = {"center": c, "radius": ground_radius_km(np.array(c), z.radius_m)}
-        if not z.is_threat:
-            zones.append({"name": z.name, "kind": z.kind, "inclusion": z.inclusion, **shape,
-                          "where": z.where})
-            continue
-        if "polygon" in shape:
-            pts = shapely.MultiPoint(shape["polygon"])
-            c = shapely.minimum_bounding_circle(pts).centroid
-            shape = {"center": [c.x, c.y],
-                     "radius": float(shapely.minimum_bounding_radius(pts)) * (1 + 1e-9)}
-        threats.append({"name": z.name, "kind": z.kind, "strength": z.strength, **shape,
-                        "where": z.where})
-    return zones, threats
 
 
 def _scenario(air, margin: float | None, segments: int | None, name: str, via=()):

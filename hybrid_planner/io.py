@@ -1,5 +1,6 @@
 """Files: reading inputs into one clear InputError when they cannot be read, and writing
-outputs so that nothing is ever half-written (temp file, then rename)."""
+outputs so that nothing is ever half-written (temp file, then rename); and the text safety
+of every name that ends up in a file, a path or a terminal (`control_character`)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,38 @@ import json
 import math
 import os
 import tempfile
+import unicodedata
 from pathlib import Path
 from typing import Any
+
+
+def control_character(text: str, allow: str = "") -> str | None:
+    """The first control character of `text` (C0/C1 controls, surrogates, line and paragraph
+    separators, bidirectional overrides), if any.
+
+    Names end up in SVG/XML, HTML, file names and terminals: a NUL or an escape sequence there
+    breaks files or misleads the reader, so they are refused at load. Joiners (ZWJ, ZWNJ) that
+    some scripts need stay allowed.
+    """
+    for ch in text:
+        if ch in allow:
+            continue
+        if unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") or ch in _BIDI_CONTROLS \
+                or _noncharacter(ch):
+            return ch
+    return None
+
+
+#: Every bidirectional control (the marks, embeddings, overrides and isolates, and the Arabic
+#: letter mark): each can make a name read otherwise than it is.
+_BIDI_CONTROLS = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067"
+                           "\u2068\u2069")
+
+
+def _noncharacter(ch: str) -> bool:
+    """Unicode's 66 non-characters (U+FDD0..U+FDEF and the last two of every plane)."""
+    cp = ord(ch)
+    return 0xFDD0 <= cp <= 0xFDEF or (cp & 0xFFFE) == 0xFFFE
 
 
 def _clean(value: Any) -> Any:
@@ -68,7 +99,6 @@ def _refuse_controls(path: str | Path, option: str) -> None:
     """An output path with a control or bidirectional character is refused, as names are: a
     folder called 'bad\x01name' is made without a word, and then listed as 'badname'."""
     from .errors import InputError
-    from .scenario import control_character
 
     bad = control_character(str(path))
     if bad is not None:

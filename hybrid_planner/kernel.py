@@ -26,6 +26,12 @@ if os.environ.get("HYBRID_PLANNER_KERNEL", "").strip().lower() == "numpy":
 
 NAME = "compiled" if compiled is not None else "numpy"
 
+#: The paper's threat index is sampled at these fractions of each segment (eq. 4), by the C kernel
+#: and by its NumPy reference (cost.py) alike.
+SAMPLE_FRACTIONS = np.array([0.2, 0.5, 0.8])
+#: Distances below this fraction of R_j are clamped, so the index stays finite (SPEC §1).
+CLAMP_FRACTION = 1e-3
+
 
 #: The zone grid's cells per side (zone_length_inside in _fastcost.c).
 GRID_CELLS = 16
@@ -51,7 +57,6 @@ class Inputs:
 
     @classmethod
     def of(cls, model) -> Inputs:
-        from .cost import CLAMP_FRACTION, SAMPLE_FRACTIONS
         from .tolerance import REPEATED_NODE_KM
 
         discs = np.column_stack([model.centers, model.radii, model.strengths]).reshape(-1, 4)

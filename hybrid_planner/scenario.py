@@ -12,7 +12,6 @@ import hashlib
 import json
 import math
 import tomllib
-import unicodedata
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .io import control_character
 from .registry import ALGORITHMS
 
 PAPER_SCENARIO = "paper"
@@ -367,35 +367,6 @@ class _Reader:
 def unknown_key_reason(key: str, known: tuple[str, ...]) -> str:
     close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
     return f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
-
-
-def control_character(text: str, allow: str = "") -> str | None:
-    """The first control character of `text` (C0/C1 controls, surrogates, line and paragraph
-    separators, bidirectional overrides), if any.
-
-    Names end up in SVG/XML, HTML, file names and terminals: a NUL or an escape sequence there
-    breaks files or misleads the reader, so they are refused at load. Joiners (ZWJ, ZWNJ) that
-    some scripts need stay allowed.
-    """
-    for ch in text:
-        if ch in allow:
-            continue
-        if unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") or ch in _BIDI_CONTROLS \
-                or _noncharacter(ch):
-            return ch
-    return None
-
-
-#: Every bidirectional control (the marks, embeddings, overrides and isolates, and the Arabic
-#: letter mark): each can make a name read otherwise than it is.
-_BIDI_CONTROLS = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067"
-                           "\u2068\u2069")
-
-
-def _noncharacter(ch: str) -> bool:
-    """Unicode's 66 non-characters (U+FDD0..U+FDEF and the last two of every plane)."""
-    cp = ord(ch)
-    return 0xFDD0 <= cp <= 0xFDEF or (cp & 0xFFFE) == 0xFFFE
 
 
 def _point(r: _Reader, key: str) -> tuple[float, float]:
@@ -758,31 +729,10 @@ def _zone_distance(z: Zone, shape, p: tuple[float, float]) -> float:
     return float(shapely.distance(shape, shapely.Point(p)))
 
 
-def load_scenario(path: str | Path | None = None) -> Scenario:
-    """Read a scenario file (TOML, or a .plan / GeoJSON / KML airspace file); with no path,
-    the embedded paper scenario.
-
-    Bad input raises InputError naming the file, the field and the reason.
-
-    Examples
-    --------
-    >>> import hybrid_planner as hp
-    >>> sc = hp.load_scenario()
-    >>> sc.name, len(sc.threats), sc.planner.segments
-    ('paper', 8, 20)
-    """
-    if path is None or str(path) == PAPER_SCENARIO:
-        text = resources.files("hybrid_planner").joinpath("data/paper.toml").read_text()
-        return parse_scenario(tomllib.loads(text), "paper.toml")
-    p = Path(path)
-    source = str(p)
-    from .geofiles import is_airspace_file, read_airspace
-
-    if is_airspace_file(p):  # mission software's airspace, with the documented defaults
-        return read_airspace(p)
-    from .io import parse_toml, read_text_file
-
-    return parse_scenario(parse_toml(read_text_file(p), source), source)
+def paper_scenario() -> Scenario:
+    """The paper's scenario, shipped with the package."""
+    text = resources.files("hybrid_planner").joinpath("data/paper.toml").read_text()
+    return parse_scenario(tomllib.loads(text), "paper.toml")
 
 
 def scenario_from_result(data: dict[str, Any], source: str) -> Scenario:
@@ -792,7 +742,7 @@ def scenario_from_result(data: dict[str, Any], source: str) -> Scenario:
         clean = {k: v for k, v in definition.items() if v is not None}
         return parse_scenario(json.loads(json.dumps(clean)), f"{source} (scenario_definition)")
     if data.get("scenario") == PAPER_SCENARIO:
-        return load_scenario(None)
+        return paper_scenario()
     raise InputError(source, "scenario_definition", "is missing: pass --scenario FILE")
 
 
@@ -860,3 +810,16 @@ def scenario_to_toml(s: Scenario) -> str:
             lines.append(f"cruise_speed = {s.vehicle.cruise_speed!r}")
         lines.append("")
     return "\n".join(lines)
+
+
+#: Names that moved out of this module (the scenario is plain data; files are read above the
+#: formats): the old import path keeps working.
+_MOVED = {"load_scenario": "hybrid_planner.loading"}
+
+
+def __getattr__(name: str):
+    if name in _MOVED:
+        from importlib import import_module
+
+        return getattr(import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

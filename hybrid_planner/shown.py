@@ -42,7 +42,7 @@ class Judged:
 def shown_zones(scenario: Scenario, air) -> list[Zone]:
     """The file's shapes as zones in the scenario's local frame (threats become discs)."""
     from .frame import Origin
-    from .geofiles import project
+    from .formats.common import project
 
     if not air.shapes:
         return []

@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from hybrid_planner.geometry.shapes import (Pieces, convex_parts, length_inside,
                                             segment_pieces)
-from hybrid_planner.scenario import load_scenario, parse_scenario
+from hybrid_planner.loading import load_scenario
+from hybrid_planner.scenario import parse_scenario
 
 from conftest import ROOT
 from geodesic_check import clearances

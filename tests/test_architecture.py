@@ -65,3 +65,87 @@ def test_heavy_backends_load_only_when_needed():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PKG.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Every module of the package -> the package's modules it imports, at the top or inside
+    a function alike; `from . import x` imports the submodule x where there is one (and then
+    not the package's face)."""
+    files = {_module_name(f): f for f in PKG.rglob("*.py")}
+    graph = {}
+    for name, f in files.items():
+        found = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = imports_of_node(f, node)
+                subs = {f"{base}.{a.name}" for a in node.names} & files.keys()
+                found |= subs if len(subs) == len(node.names) else {base, *subs}
+        graph[name] = (found & files.keys()) - {name}
+    return graph
+
+
+def imports_of_node(path: Path, node: ast.ImportFrom) -> str:
+    base = node.module or ""
+    if node.level:
+        pkg = path.relative_to(PKG.parent).with_suffix("").parts[:-1]
+        pkg = pkg[: len(pkg) - node.level + 1]
+        base = ".".join([*pkg, base]) if base else ".".join(pkg)
+    return base
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_circle_finder_finds_a_circle():
+    # The check below is only as good as this: a loop through a function-level import counts.
+    assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    graph = import_graph()
+    assert "hybrid_planner.report.figures" in graph["hybrid_planner.report.sidework"]
+    assert "hybrid_planner.geofiles" in graph["hybrid_planner.loading"]
+
+
+def test_no_import_circle():
+    # Function-level imports included: they keep the heavy backends out of start-up, and
+    # must not hide a loop (five did: scenario <-> geofiles, io -> scenario, kernel <-> cost).
+    assert circles(import_graph()) == []
+
+
+def test_moved_names_keep_their_old_path():
+    from hybrid_planner import loading, scenario
+
+    assert scenario.load_scenario is loading.load_scenario

@@ -10,7 +10,7 @@ import time
 import pytest
 
 from hybrid_planner.batch import STORE, Store, Task, derive_seed, execute, make_tasks, run_task
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 
 from conftest import small_scenario_text
 

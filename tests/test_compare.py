@@ -9,7 +9,7 @@ import pytest
 
 from hybrid_planner.compare import PAPER_TABLE2, relative_improvements
 from hybrid_planner.cost import CostModel
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 
 from conftest import small_scenario_text
 

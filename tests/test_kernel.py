@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hybrid_planner import kernel
 from hybrid_planner.cost import SAMPLE_FRACTIONS, CostModel
 from hybrid_planner.generate import random_scenario
-from hybrid_planner.scenario import load_scenario
+from hybrid_planner.loading import load_scenario
 from hybrid_planner.search import run_search
 
 fastcost = pytest.importorskip("hybrid_planner._fastcost")

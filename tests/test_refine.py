@@ -169,7 +169,7 @@ def test_a_solver_that_raises_degrades_to_the_earlier_stage(paper, monkeypatch):
 def test_a_seed_gives_the_same_plan_whatever_the_process_planned_before():
     # cvxpy's warm start reused the Clarabel solver of a subproblem's last solve, and the
     # convex stage's track then depended on it (7e-9 km; the final track 1e-13 km).
-    from hybrid_planner.scenario import load_scenario
+    from hybrid_planner.loading import load_scenario
 
     sc = load_scenario()
     first = plan(sc, seed=2)

@@ -24,7 +24,8 @@ from hypothesis import strategies as st
 from hybrid_planner.audit import audit_track
 from hybrid_planner.cost import CostModel
 from hybrid_planner.errors import InputError
-from hybrid_planner.scenario import Scenario, load_scenario, parse_scenario
+from hybrid_planner.loading import load_scenario
+from hybrid_planner.scenario import Scenario, parse_scenario
 
 from conftest import PAPER, small_scenario_text
 

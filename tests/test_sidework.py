@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 import hybrid_planner as hp
-from hybrid_planner import sidework
+from hybrid_planner.report import sidework
 from hybrid_planner.report import plan_report
-from hybrid_planner.sidework import SideWork
+from hybrid_planner.report.sidework import SideWork
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,7 +88,7 @@ def test_workers_end_when_their_parent_is_killed():
     import time
 
     code = ("import os, signal\n"
-            "from hybrid_planner.sidework import SideWork\n"
+            "from hybrid_planner.report.sidework import SideWork\n"
             "side = SideWork()\n"
             "print(*sorted({side.submit(os.getpid).result() for _ in range(8)}), flush=True)\n"
             "os.kill(os.getpid(), signal.SIGKILL)\n")

@@ -34,7 +34,7 @@ def run_batch_cli(args) -> int:
 
     from ..errors import InputError
     from ..io import check_output_dir
-    from ..scenario import load_scenario
+    from ..loading import load_scenario
     from ..search import parse_algorithms
 
     # Everything that can be refused is refused before anything is created.

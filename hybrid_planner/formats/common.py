@@ -1,14 +1,16 @@
 """What every geographic format reads into: the airspace a file shows, the path a vehicle
 would fly, the metadata our own exports carry, and what was taken and what was left.
 
-Positions stay in lat/lon here (degrees, WGS84); `geofiles` and `trackio` take them to the
-local frame. Every field that cannot be read is one InputError naming the file and the field.
+Positions stay in lat/lon here (degrees, WGS84); `project` takes a file's shapes to the local
+frame (for `geofiles` and `shown`), `trackio` its paths. Every field that cannot be read is one InputError naming the file and the field.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from ..errors import InputError
 
@@ -228,3 +230,37 @@ def agree_altitude(out: GeoFile, label: str, shown: float | None, track: float |
 
 #: Shown and flown altitudes agree within this (m): both are written to a millimetre.
 ALTITUDE_AGREE_M = 1e-3
+
+
+def project(shapes, origin) -> tuple[list[dict], list[dict]]:
+    """(zones, threats) as scenario entries in the local frame of `origin`; a circle is grown
+    by the frame's scale so that the ground circle stays inside what the planner avoids, and a
+    polygon threat becomes the smallest disc that holds it."""
+    import shapely
+
+    from ..frame import ground_radius_km, to_local
+
+    def local(points) -> list[list[float]]:
+        pts = np.asarray(points, float).reshape(-1, 2)
+        xy = to_local(pts[:, 0], pts[:, 1], origin)
+        return [[round(float(x), 9), round(float(y), 9)] for x, y in xy]
+
+    zones, threats = [], []
+    for z in shapes:
+        if z.polygon is not None:
+            shape = {"polygon": local(z.polygon)}
+        else:
+            c = local([z.center])[0]
+            shape = {"center": c, "radius": ground_radius_km(np.array(c), z.radius_m)}
+        if not z.is_threat:
+            zones.append({"name": z.name, "kind": z.kind, "inclusion": z.inclusion, **shape,
+                          "where": z.where})
+            continue
+        if "polygon" in shape:
+            pts = shapely.MultiPoint(shape["polygon"])
+            c = shapely.minimum_bounding_circle(pts).centroid
+            shape = {"center": [c.x, c.y],
+                     "radius": float(shapely.minimum_bounding_radius(pts)) * (1 + 1e-9)}
+        threats.append({"name": z.name, "kind": z.kind, "strength": z.strength, **shape,
+                        "where": z.where})
+    return zones, threats

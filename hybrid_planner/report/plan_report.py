@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..io import write_json, write_text
 from ..status import Status
-from ..sidework import draw as draw_here
+from .sidework import draw as draw_here
 from .document import Details, Document, Figure, Heading, Para, Table
 from .waypoints import clock, csv_text, flight_time, table_rows, turn_text, waypoints
 

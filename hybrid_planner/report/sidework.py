@@ -41,7 +41,7 @@ def cores() -> int:
 
 def draw(name: str, *args, **kwargs) -> str:
     """The SVG text of `report.figures.<name>(*args, **kwargs)`."""
-    from .report import figures
+    from . import figures
 
     return getattr(figures, name)(*args, **kwargs)
 
