@@ -2,10 +2,10 @@
 
 Shapes: a fractal coast (midpoint displacement, 1,000 and 2,000 vertices), a 2,000-spike star,
 a 500-tooth comb and a 1,000-vertex spiral, each about 60 km across between S and T 96 km
-apart, margin 1 km; then the fractal coast with S inside one of its bays. Each case runs
+apart, margin 1 km; then each with S inside its largest bay (for the spiral: inside it). Each case runs
 `hp.plan` in a fresh process (cold: solver builds included), with the hull rule
 (geometry/simplify.py) and, in the same command, without it (`_by_hull` and `_filled` off),
-and prints the ratio. Usage: python benchmarks/bench_shapes.py [--no-peer]
+and prints the ratio. Usage: python benchmarks/bench_shapes.py [--no-peer] [KIND WHERE ...]
 """
 
 from __future__ import annotations
@@ -76,9 +76,11 @@ poly = {"fractal1000": lambda: fractal(1000), "fractal2000": lambda: fractal(200
         "star2000": lambda: star(2000), "comb2000": lambda: comb(500),
         "spiral1000": lambda: spiral(1000)}[kind]()
 start = [2.0, 50.0]
-if where == "bay":
+if where == "bay":  # S in the largest bay (a star's notch, a comb's gap, the spiral's inside)
     p = shapely.Polygon(poly)
     bays = p.convex_hull.difference(p.buffer(1.5))
+    if bays.is_empty:
+        sys.exit("no bay wider than twice the margin: S cannot be in one")
     bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
     start = [bay.x, bay.y]
 sc = parse_scenario({"name": kind, "start": start, "goal": [98.0, 52.0],
@@ -94,7 +96,8 @@ print(json.dumps({"seconds": time.perf_counter() - t, "J": res.final.cost,
 """
 
 CASES = [("fractal1000", "outside"), ("fractal2000", "outside"), ("star2000", "outside"),
-         ("comb2000", "outside"), ("spiral1000", "outside"), ("fractal2000", "bay")]
+         ("comb2000", "outside"), ("spiral1000", "outside"), ("fractal2000", "bay"),
+         ("fractal1000", "bay"), ("star2000", "bay"), ("comb2000", "bay"), ("spiral1000", "bay")]
 
 
 #: A run longer than this (s) is stopped and reported as such (a peer can take many minutes).
@@ -114,8 +117,10 @@ def run(kind: str, where: str, mode: str) -> dict:
 
 def main() -> None:
     peer = "--no-peer" not in sys.argv
+    only = [a for a in sys.argv[1:] if not a.startswith("--")]  # e.g. "star2000 bay"
+    cases = [tuple(only[i:i + 2]) for i in range(0, len(only), 2)] or CASES
     print(f"{'case':24s} {'s':>7s} {'J':>9s} {'gap':>8s} pass" + ("   peer s  ratio" if peer else ""))
-    for kind, where in CASES:
+    for kind, where in cases:
         a = run(kind, where, "on")
         line = f"{kind + ' ' + where:24s} "
         if "error" in a:

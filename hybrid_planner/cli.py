@@ -56,18 +56,9 @@ class _Help(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default: %(default)s)"
 
 
-def _parser() -> argparse.ArgumentParser:
-    from . import __version__
-    from .registry import ALGORITHMS, EXPORT_FORMATS
-
-    p = _Parser(prog="hybrid-planner", description=DESCRIPTION, epilog=EPILOG,
-                formatter_class=_Help)
-    p.add_argument("--version", action="version", version=f"hybrid-planner {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    def command(name: str, text: str) -> argparse.ArgumentParser:
-        return sub.add_parser(name, help=text, description=text, epilog=EPILOG,
-                              formatter_class=_Help)
+def _plan_args(command) -> None:
+    """The `plan` command's arguments."""
+    from .registry import ALGORITHMS
 
     plan = command("plan", "plan a track and write result.json, report.html and report.md")
     plan.add_argument("scenario", nargs="?", help="scenario TOML, or a .plan / GeoJSON / KML "
@@ -91,6 +82,11 @@ def _parser() -> argparse.ArgumentParser:
                       help="over terrain, the convex stage with the terrain linearised (a "
                            "lower J where the terrain shapes the track, about twice the time)")
 
+
+def _compare_args(command) -> None:
+    """The `compare` command's arguments."""
+    from .registry import ALGORITHMS
+
     compare = command("compare", "Gradient PSO against PSO and GA: the paper's Table 2 and Fig. 4")
     compare.add_argument("scenario", nargs="?", help="scenario (default: the paper scenario)")
     compare.add_argument("--runs", type=_positive_int, default=50, help="runs per algorithm")
@@ -104,6 +100,11 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--objective", choices=("j", "spso"), default="j",
                          help="j: the paper's J (default); spso: the SPSO benchmark's MyCost "
                               "(algorithms spso, gpso, pso, ga, hybrid; its scenario only)")
+
+
+def _batch_args(command) -> None:
+    """The `batch` command's arguments."""
+    from .registry import ALGORITHMS
 
     batch = command("batch", "many scenarios x algorithms x seeds, resumable, with summaries")
     batch.add_argument("scenarios", nargs="+", help="scenario files")
@@ -125,6 +126,9 @@ def _parser() -> argparse.ArgumentParser:
     batch.add_argument("--whole-store", action="store_true",
                        help="summarise every run in the store, not only this command's")
 
+
+def _audit_args(command) -> None:
+    """The `audit` command's arguments."""
     audit = command("audit", "check a track against a scenario's constraints (exit 1 on failure)")
     audit.add_argument("track", help="result.json, a CSV (x,y km, or lon,lat / lat,lon with a "
                        "header), or an export: .geojson, .kml, .plan, .waypoints")
@@ -138,6 +142,11 @@ def _parser() -> argparse.ArgumentParser:
     audit.add_argument("--turn-radius", type=float, default=None,
                        help="also check the corners for this vehicle turn radius, km "
                             "(default: the scenario's)")
+
+
+def _export_args(command) -> None:
+    """The `export` command's arguments."""
+    from .registry import EXPORT_FORMATS
 
     export = command("export", "write a planned track for mission software")
     export.add_argument("result", help="result.json")
@@ -162,6 +171,9 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--fillet", action="store_true",
                         help="add the turn-radius fillets as intermediate points")
 
+
+def _import_args(command) -> None:
+    """The `import` command's arguments."""
     imp = command("import", "turn a QGroundControl .plan, GeoJSON or KML airspace file into a scenario")
     imp.add_argument("file", help="QGroundControl .plan, .geojson or .kml")
     imp.add_argument("--out", required=True, help="scenario TOML to write")
@@ -184,6 +196,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="a .plan's intermediate waypoints are not via points: only the last "
                           "one is taken, as the goal (default: the track passes through them)")
 
+
+def _replan_args(command) -> None:
+    """The `replan` command's arguments."""
     rep = command("replan", "a new track from node K of a planned one, round pop-up threats or zones")
     rep.add_argument("result", help="result.json of the plan being flown")
     rep.add_argument("--at", type=_positive_int, required=True,
@@ -195,6 +210,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--stage", default="refined", help="stage of the result being flown")
     rep.add_argument("--out", default="out/replan", help="output folder")
 
+
+def _generate_args(command) -> None:
+    """The `generate` command's arguments."""
     gen = command("generate", "write a seeded suite of random scenarios that have a flyable track")
     gen.add_argument("--count", type=_positive_int, default=20, help="scenarios")
     gen.add_argument("--seed", type=_seed, default=1, help="seed of the suite")
@@ -205,6 +223,27 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--terrain", action="store_true",
                      help="3-D scenarios over generated hills (a GeoTIFF beside each), 30-150 m "
                           "band, 12 deg climb limits")
+
+
+#: Each command's arguments, in the order `--help` lists the commands.
+COMMAND_ARGS = (_plan_args, _compare_args, _batch_args, _audit_args, _export_args, _import_args,
+                _replan_args, _generate_args)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = _Parser(prog="hybrid-planner", description=DESCRIPTION, epilog=EPILOG,
+                formatter_class=_Help)
+    p.add_argument("--version", action="version", version=f"hybrid-planner {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=text, epilog=EPILOG,
+                              formatter_class=_Help)
+
+    for add in COMMAND_ARGS:
+        add(command)
     return p
 
 

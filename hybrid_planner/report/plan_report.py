@@ -58,11 +58,28 @@ def _altitude_table(sc, stage) -> Table:
 def build(result, draw=draw_here) -> Document:
     """The report of a plan; `draw(name, *args)` draws the figure `report.figures.name`
     (here by default, or in SideWork's workers while the tables are built)."""
+    doc = Document(f"hybrid_planner report: {result.scenario.name} (seed {result.seed})")
+    _summary(doc, result)
+    wps = waypoints(result.scenario, result.final.nodes, _first(result))
+    _map_and_profile(doc, result, draw, wps)
+    _waypoint_table(doc, result.scenario, wps)
+    _stage_comparison(doc, result)
+    _candidates(doc, result)
+    _constraint_audit(doc, result)
+    _figures(doc, result, draw)
+    _settings(doc, result)
+    return doc
+
+
+def _objective(result) -> str:
+    """What the report calls the plan's cost."""
+    return "MyCost" if result.objective == "spso" else "J"
+
+
+def _summary(doc: Document, result) -> None:
+    """The verdict, the corners, the headline table and the plan's notes."""
     sc = result.scenario
     final = result.final
-    doc = Document(f"hybrid_planner report: {sc.name} (seed {result.seed})")
-    # A stage that did not run (a quick re-plan's convex stage) carries a copy of another's
-    # track: on a tie it must not be named as the best.
     best = min((s for s in result.stages if s.audit.passed and s.status is not Status.SKIPPED),
                key=lambda s: s.cost, default=None)
     gap = result.gap
@@ -81,7 +98,7 @@ def build(result, draw=draw_here) -> Document:
     fly = flight_time(sc, final.audit.track_length)
     speed = sc.vehicle.cruise_speed
     # Who flies it reads length and time first; J and the bound are the planner's measures.
-    J = "MyCost" if result.objective == "spso" else "J"
+    J = _objective(result)
     doc.add(Table(["track length", "flight time", "refined J" if J == "J" else "final MyCost",
                    "lower bound", "certified gap",
                    "final status", "best passing stage", "scenario", "seed", "planning time"],
@@ -94,7 +111,13 @@ def build(result, draw=draw_here) -> Document:
                     sc.name, str(result.seed), f"{result.seconds:.2f} s"]]))
     for note in result.notes:
         doc.add(Para(note))
-    wps = waypoints(sc, final.nodes, _first(result))
+
+
+def _map_and_profile(doc: Document, result, draw, wps) -> None:
+    """The map (with the waypoints' hover text) and, over terrain, the elevation profile."""
+    sc = result.scenario
+    final = result.final
+    lb = result.lower_bound
     tips = [f"{w.name}" + (f"  {w.lat:.6f}°, {w.lon:.6f}°" if w.lat is not None else "")
             + f"  x {w.x:.2f} km, y {w.y:.2f} km" + (f"  leg {w.leg:.2f} km" if w.leg else "")
             + ("" if w.bearing is None else f"  bearing {w.bearing:05.1f}°")
@@ -118,6 +141,11 @@ def build(result, draw=draw_here) -> Document:
                        interactive=True))
         doc.add(_altitude_table(sc, final))
         doc.add(Para(f"Judged {final.audit.terrain}."))
+
+
+def _waypoint_table(doc: Document, sc, wps) -> None:
+    """The final track's waypoints."""
+    speed = sc.vehicle.cruise_speed
     doc.add(Heading("Waypoints of the final track"))
     geo = "true bearing (WGS84)" if sc.geo is not None else "grid bearing"
     doc.add(Table(["WP", "lat °", "lon °", "x km", "y km", "leg km", f"{geo} °", "turn °",
@@ -128,6 +156,11 @@ def build(result, draw=draw_here) -> Document:
                  "speed" + (f" ({speed:g} m/s)." if speed else " (set `[vehicle] cruise_speed`, "
                                                            "m/s, to get one).")
                  + ("" if sc.geo is not None else " No `[geo] origin`: no latitudes or longitudes.")))
+
+
+def _stage_comparison(doc: Document, result) -> None:
+    """Every stage's costs, checks and time side by side."""
+    J = _objective(result)
     doc.add(Heading("Stage comparison"))
     rows, bad = [], set()
     for i, s in enumerate(result.stages):
@@ -151,6 +184,10 @@ def build(result, draw=draw_here) -> Document:
                  "three points, the exact exposure integrates K/d⁴ along it. `g(γ)=0` is the "
                  "paper's flight-constraint test; 'audit passed' adds the clearance margin, "
                  "everything checked to 1e-6 from the nodes alone."))
+
+
+def _candidates(doc: Document, result) -> None:
+    """The candidates refined and how each ended."""
     if result.candidates:
         doc.add(Heading("Candidates refined"))
         doc.add(Table(["#", "source", "homotopy class", "coarse J", "convex J", "refined J",
@@ -162,6 +199,10 @@ def build(result, draw=draw_here) -> Document:
                         c.refined.status.value if c.refined else "–",
                         "yes" if c.refined and c.refined.audit.passed else "no"]
                        for i, c in enumerate(result.candidates)]))
+
+
+def _constraint_audit(doc: Document, result) -> None:
+    """Each stage's failures, tightest passing checks and all its checks."""
     doc.add(Heading("Constraint audit"))
     for s in result.stages:
         a = s.audit
@@ -186,6 +227,11 @@ def build(result, draw=draw_here) -> Document:
             f"{k} {c.item} (margin {c.margin:.4g})" for k, c in tightest.items()) + "."))
         doc.add(Details(f"All {len(passing)} passing checks of the {s.name} stage",
                         Table(header, rows(passing))))
+
+
+def _figures(doc: Document, result, draw) -> None:
+    """The per-stage figures."""
+    sc = result.scenario
     doc.add(Heading("Figures"))
     doc.add(Figure("turns", draw("turn_angles", sc, result.stages),
                    "Turn angle per node against the limit."),
@@ -199,6 +245,11 @@ def build(result, draw=draw_here) -> Document:
                                        f"{result.search.algorithm} best so far"),
                    "Coarse search convergence: best fitness F so far, relative to the final best "
                    "(floored at 1e-7)."))
+
+
+def _settings(doc: Document, result) -> None:
+    """How to rerun the plan: search, settings, versions, the scenario."""
+    sc = result.scenario
     doc.add(Heading("Settings and versions"))
     s = result.search
     settings = result.settings
@@ -217,7 +268,6 @@ def build(result, draw=draw_here) -> Document:
                        else "2-D, its track lifted by the exact profile"]] if sc.three_d else [])))
     doc.add(Table(["package", "version"], [[k, v] for k, v in versions().items()]))
     doc.add(Para("Scenario echo: `" + json.dumps(sc.to_dict(), default=list) + "`"))
-    return doc
 
 
 def speed_source(sc) -> str:
