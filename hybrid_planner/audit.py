@@ -181,7 +181,6 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     # 3-D tracks: the horizontal projection is judged as a 2-D track, lengths in 3-D.
     nodes3, nodes = (nodes, np.ascontiguousarray(nodes[:, :2])) if nodes.shape[1] == 3 \
         else (None, nodes)
-    c = scenario.constraints
     checks: list[Check] = []
 
     def add(constraint: str, item: str, value: float, limit: float, margin: float,
@@ -189,6 +188,28 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
         checks.append(Check(constraint, item, float(value), float(limit), float(margin),
                             bool(margin >= -tol)))
 
+    _end_checks(scenario, nodes, add, tolerance)
+    segs = shapely.linestrings(np.stack([nodes[:-1], nodes[1:]], axis=1))
+    flat_lengths = shapely.length(segs)  # corners are flown in the horizontal plane
+    lengths, turns, total, altitudes = _flight_checks(scenario, nodes, nodes3, flat_lengths,
+                                                      add, tolerance, following)
+    flight_ok = all(ch.passed for ch in checks)
+    min_clearance, blind = _clearance_checks(scenario, nodes, segs, loiters, add, tolerance)
+    passed = all(ch.passed for ch in checks)
+    if scenario.vehicle.min_turn_radius > 0:
+        _corner_checks(scenario, nodes, flat_lengths, add, tolerance)
+    flyable = all(ch.passed for ch in checks)
+    # Failures first, then by constraint, tightest first within each (units differ across).
+    checks.sort(key=lambda ch: (ch.passed, ORDER.index(ch.constraint), ch.margin))
+    return Audit(checks=tuple(checks), min_segment_length=float(lengths.min()),
+                 max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
+                 track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,
+                 passed=passed, flyable=flyable, blind_crossings=tuple(blind),
+                 altitudes=altitudes, terrain=_terrain_note(scenario) if altitudes else "")
+
+
+def _end_checks(scenario: Scenario, nodes: np.ndarray, add, tolerance: float) -> None:
+    """S at node 0, the via points in order, then T."""
     # The track must be the one between S and T: a mission cut short is not a pass.
     off = float(np.linalg.norm(nodes[0] - np.asarray(scenario.start)))
     add("start", "node 0", off, 0.0, -off, tolerance)
@@ -203,9 +224,13 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     k = int(np.argmin(to_goal))
     add("goal", f"node {after + k} (nearest T)", to_goal[k], 0.0, -to_goal[k], tolerance)
 
-    segs = shapely.linestrings(np.stack([nodes[:-1], nodes[1:]], axis=1))
-    lengths = shapely.length(segs)
-    flat_lengths = lengths  # corners are flown in the horizontal plane
+
+def _flight_checks(scenario: Scenario, nodes: np.ndarray, nodes3, flat_lengths: np.ndarray,
+                   add, tolerance: float, following) -> tuple:
+    """Segment lengths, turns, the track length, the bounds and (3-D) the altitude checks:
+    (lengths, turns, total, altitudes)."""
+    c = scenario.constraints
+    lengths = flat_lengths
     altitudes = ()
     if nodes3 is not None:
         from .altitude import altitude_checks
@@ -241,8 +266,14 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     signed = np.where(shapely.covers(box, points), away, -away)
     for i, value in enumerate(signed.tolist()):
         add("bounds", f"node {i}", value, 0.0, value, tolerance)
-    flight_ok = all(ch.passed for ch in checks)
+    return lengths, turns, total, altitudes
 
+
+def _clearance_checks(scenario: Scenario, nodes: np.ndarray, segs, loiters, add,
+                      tolerance: float) -> tuple[float, list[str]]:
+    """Every segment against every threat and zone, and the loiters' discs: (the smallest
+    clearance, the crossings the paper's 3-point rule does not see)."""
+    c = scenario.constraints
     min_clearance = math.inf
     blind: list[str] = []
     if scenario.threats:
@@ -265,17 +296,7 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
         for name, value in _point_clearances(scenario, nodes[int(k)]):
             add("loiter_clearance", f"node {int(k)} loiter r={radius:g} / {name}", value - radius,
                 c.clearance_margin, value - radius - c.clearance_margin, tolerance)
-    passed = all(ch.passed for ch in checks)
-    if scenario.vehicle.min_turn_radius > 0:
-        _corner_checks(scenario, nodes, flat_lengths, add, tolerance)
-    flyable = all(ch.passed for ch in checks)
-    # Failures first, then by constraint, tightest first within each (units differ across).
-    checks.sort(key=lambda ch: (ch.passed, ORDER.index(ch.constraint), ch.margin))
-    return Audit(checks=tuple(checks), min_segment_length=float(lengths.min()),
-                 max_turn_angle_deg=float(turns.max()) if len(turns) else 0.0,
-                 track_length=total, min_clearance=min_clearance, flight_ok=flight_ok,
-                 passed=passed, flyable=flyable, blind_crossings=tuple(blind),
-                 altitudes=altitudes, terrain=_terrain_note(scenario) if altitudes else "")
+    return min_clearance, blind
 
 
 def _terrain_note(scenario) -> str:
