@@ -306,8 +306,13 @@ def _terrain_note(scenario) -> str:
     datum = scenario.terrain.vertical_datum or getattr(t, "vertical", "") or \
         "not stated (SRTM and most DEMs: EGM96 geoid heights, as MAVLink's AMSL)"
     what = getattr(t, "describe", "") or "a local grid"
-    name = __import__("pathlib").Path(scenario.terrain.dem).name
-    return (f"over the DEM's own surface ({name}: {what}); heights within "
+    from pathlib import Path
+
+    from .scenario import dem_digest
+
+    name = Path(scenario.terrain.dem).name
+    digest = scenario.terrain.sha256 or dem_digest(scenario.terrain.dem)
+    return (f"over the DEM's own surface ({name}, sha256 {digest[:16]}…: {what}); heights within "
             f"{t.error_m * 1000:.2f} mm of it, added to every band; vertical datum {datum}")
 
 

@@ -340,6 +340,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from .pipeline import PlanSettings, plan
     from .report.sidework import SideWork
     from .report.plan_report import write_plan_report
+    from .report.waypoints import flight_time
     from .loading import load_scenario
     from .io import check_output_dir
     from .search import settings_for
@@ -381,7 +382,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     gap = f"{result.gap:.3%}" if result.gap is not None else "n/a"
     speed = scenario.vehicle.cruise_speed
     length = final.audit.track_length
-    flight = (f"{length / (speed * 3.6):.2f} h at {speed:g} m/s" if speed
+    # The report's format (h:mm:ss), so the two never disagree on how long it flies.
+    flight = (f"{flight_time(scenario, length)} at {speed:g} m/s" if speed
               else "flight time n/a (no cruise speed)")
     label = "MyCost" if result.objective == "spso" else "J"
     print(f"{scenario.name}: {length:,.1f} km, {flight}, {label} = {final.cost:,.1f}  status "

@@ -64,6 +64,7 @@ def test_convex_parts_cover_the_polygon_exactly():
         assert shapely.union_all(parts).symmetric_difference(shape).area < 1e-9
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2 ** 31 - 1))
 def test_segment_distances_and_separating_lines_match_shapely(seed):
@@ -190,6 +191,7 @@ def test_bad_zones_are_bad_input(zone, words):
     assert words in info.value.line()
 
 
+@pytest.mark.slow
 def test_import_plan_round_trip_and_geodesic_margin(tmp_path):
     out = tmp_path / "s.toml"
     p = run("import", DATA / "zurich.plan", "--out", out, "--margin", "0.1")
@@ -232,6 +234,7 @@ def _scaled_plan(factor: float) -> dict:
     return plan
 
 
+@pytest.mark.slow
 def test_a_large_mission_keeps_the_margin_on_the_ellipsoid(tmp_path):
     src = tmp_path / "big.plan"
     src.write_text(json.dumps(_scaled_plan(10.0)))
@@ -242,6 +245,7 @@ def test_a_large_mission_keeps_the_margin_on_the_ellipsoid(tmp_path):
     assert min(clearances(json.loads(back.read_text()), step_m=1000.0)) >= 100.0 - 10.0
 
 
+@pytest.mark.slow
 def test_import_geojson_and_kml(tmp_path):
     plan = json.loads((DATA / "zurich.plan").read_text())
     home = plan["mission"]["plannedHomePosition"]
@@ -317,6 +321,7 @@ def test_scenario_with_zones_round_trips_through_toml():
     assert again.to_dict() == sc.to_dict() and again.content_hash() == sc.content_hash()
 
 
+@pytest.mark.slow
 def test_batch_runs_zone_scenarios(tmp_path):
     src = ROOT / "scenarios" / "generated-zones" / "zones-7-04.toml"
     out = tmp_path / "b"

@@ -37,6 +37,7 @@ def _edited_plan(hill_result, name, edit):
     return out, plan
 
 
+@pytest.mark.slow
 def test_as_exported_every_mode_agrees_and_passes(hill_result):
     track = read_track(_export(hill_result, "as.plan"))
     assert track.shown_heights is None and track.following is None

@@ -30,6 +30,7 @@ def _rows(db):
         con.close()
 
 
+@pytest.mark.slow
 def test_resume_after_kill_9(small, tmp_path):
     out = tmp_path / "b"
     cmd = [sys.executable, "-m", "hybrid_planner", "batch", str(small), "--runs", "5", "--jobs", "1",
@@ -83,6 +84,7 @@ def test_seeds_are_derived_and_distinct():
     assert derive_seed(8, 0) != derive_seed(7, 0)
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_costs(small, tmp_path):
     pytest.importorskip("dask.distributed")
     s = load_scenario(small)
@@ -105,6 +107,7 @@ def test_run_task_row_has_compare_fields(small):
     assert row["lower_bound"] <= row["refined_cost"]
 
 
+@pytest.mark.slow
 def test_generate_and_batch_reports(tmp_path):
     gen = subprocess.run([sys.executable, "-m", "hybrid_planner", "generate", "--count", "2", "--seed", "9",
                           "--out", str(tmp_path / "g")], capture_output=True, text=True)
@@ -125,6 +128,7 @@ def test_generate_and_batch_reports(tmp_path):
     assert f'<a href="{run_dirs[0].name}/report.html">' in index
 
 
+@pytest.mark.slow
 def test_batch_cli_on_a_dask_scheduler_address(small, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -144,6 +148,7 @@ def test_batch_cli_on_a_dask_scheduler_address(small, tmp_path):
     assert sorted(rows) == sorted(_rows(out2 / STORE))
 
 
+@pytest.mark.slow
 def test_timeouts_end_the_worker_and_never_poison_the_next_run(small):
     # Timeouts that land anywhere: in the first imports, in the search, in a solver. Each must
     # be a timeout row, and the run after it (same sidecar) must succeed.

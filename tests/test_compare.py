@@ -24,6 +24,7 @@ def test_paper_relative_improvements_reproduce_the_papers_percentages():
     assert rel["pso"]["rate"] == pytest.approx(0.4341, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_compare_cli_contract(tmp_path):
     scen = tmp_path / "small.toml"
     scen.write_text(small_scenario_text())

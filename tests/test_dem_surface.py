@@ -77,6 +77,7 @@ def test_the_copy_judged_plan_fails_over_the_dem_itself():
     assert max(r.highest_agl for r in audit.altitudes) >= ref_hi
 
 
+@pytest.mark.slow
 def test_jacksboro_plan_holds_the_band_over_the_dem_brute_force_sampled():
     sc = hp.load_scenario(ROOT / "scenarios/jacksboro.toml")
     res = hp.plan(sc, seed=1)
@@ -251,6 +252,7 @@ def test_bounds_on_the_outermost_pixel_centres_are_covered(tmp_path):
         load_terrain(path, [[-beyond, -beyond], [beyond, beyond]], ORIGIN)
 
 
+@pytest.mark.slow
 def test_a_thin_ridge_is_never_flown_under(tmp_path):
     """A 4 m DEM of 4,400 px a side with a one-pixel wall 400 m high: a segment that passes
     under its top fails the audit; the exact band sees the wall the searches' copy thins."""
@@ -300,12 +302,14 @@ def _holds_over_the_dem(scenario, result):
     return lo
 
 
+@pytest.mark.slow
 def test_spso_christmas_plan_holds_the_band_over_the_dem():
     sc = hp.load_scenario(ROOT / "scenarios/spso-christmas.toml")
     res = hp.plan(sc, seed=1)
     assert _holds_over_the_dem(sc, res) is not None
 
 
+@pytest.mark.slow
 def test_generated_terrain_plans_hold_the_band_over_the_dem(tmp_path):
     from hybrid_planner.generate_terrain import write_terrain_suite
 
@@ -336,6 +340,7 @@ def test_a_dem_placed_by_control_points_or_an_image_is_refused_by_name(tmp_path)
         load_terrain(image, BOUNDS, ORIGIN)
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None)
 @given(crs=st.sampled_from(["EPSG:4326", "EPSG:32632", "EPSG:3035", "EPSG:2056", "EPSG:4230",
                             "+proj=lcc +lat_1=44 +lat_2=49 +lat_0=46 +lon_0=7 +datum=WGS84 +units=m"]),

@@ -42,6 +42,7 @@ def _metres(a_km, b_km):
     return float(np.linalg.norm(np.asarray(a_km) - np.asarray(b_km), axis=1).max() * 1000)
 
 
+@pytest.mark.slow
 def test_geojson_rfc7946(exported, paper):
     out, nodes = exported
     fc = json.loads((out / "t.geojson").read_text())
@@ -123,6 +124,7 @@ def test_wpl_110_rules(exported, paper):
     assert _metres(to_local(lat, lon, _origin(paper)), nodes) < 1.0
 
 
+@pytest.mark.slow
 def test_export_without_origin_is_one_clear_error(tmp_path):
     scen = tmp_path / "nogeo.toml"
     scen.write_text(PAPER.read_text().split("[geo]")[0])

@@ -7,6 +7,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from hybrid_planner.report.figures import tick_label
 
 
@@ -15,6 +17,7 @@ def _python(code: str) -> subprocess.CompletedProcess:
                           text=True, timeout=120)
 
 
+@pytest.mark.slow
 def test_convex_stage_loads_cvxpy_without_scipy_stats_and_both_still_work():
     proc = _python("""
         import sys
@@ -64,6 +67,7 @@ def test_log_tick_labels_by_hand():
     assert tick_label(-2e-7) == "-2×10⁻⁷"
 
 
+@pytest.mark.slow
 def test_console_script_quick_exit_flushes_output_and_keeps_the_status(tmp_path):
     ok = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", "--out",
                          str(tmp_path / "run")], capture_output=True, text=True, timeout=300)

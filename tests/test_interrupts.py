@@ -62,6 +62,7 @@ def test_an_ipopt_solve_interrupted_raises():
     timer.join()
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_a_long_plan_exits_130_with_one_line_and_nothing_written(tmp_path):
     # The MyCost NLP runs for 15 s or more: the signal lands inside it (Ipopt via Opti).
     out = tmp_path / "out"

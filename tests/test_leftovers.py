@@ -142,6 +142,7 @@ def _notch_scenario(poly, centre, radius, start, goal, extra_zone=None):
         "planner": {"segments": 30}}, "notch")
 
 
+@pytest.mark.slow
 def test_a_radar_on_a_reflex_corner_of_a_closed_notch_gets_a_valid_bound():
     """The case found: a radar centred exactly on the closed notch's corner (60, 78) made
     that corner's 'inside the polygon' mark apply to the radar's own circle, which the graph
@@ -197,6 +198,7 @@ def test_a_vertex_shared_by_two_zones_keeps_both_their_boundary_arcs():
         assert lower_bound(sc).length <= _grid_path_length(sc) + 1e-9
 
 
+@pytest.mark.slow
 def test_a_popup_radar_on_the_reflex_corner_replans():
     sc = _notch_scenario(NOTCHES["closed notch"], [10.0, 10.0], 1.0, [27.9, 84.86], [86.6, 51.03])
     planner = hp.Planner(sc)
@@ -206,6 +208,7 @@ def test_a_popup_radar_on_the_reflex_corner_replans():
     assert new.final.audit.passed and new.gap is not None and new.gap >= 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("width, depth, segments, turn", [(20, 20, 24, 45), (20, 40, 24, 90),
                                                           (40, 20, 24, 45)])
 def test_a_u_shaped_fence_plans(width, depth, segments, turn):
@@ -249,6 +252,7 @@ def _zone_scenario(poly, start, goal, threats=()):
         "planner": {"segments": 30}}, "shape")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ends", [([2.0, 50.0], [98.0, 52.0]), ([50.0, 2.0], [52.0, 98.0])])
 def test_a_star_zone_plans_round_its_hull_with_a_valid_bound(ends):
     """A 400-spike star: S and T outside its hull, so the plan and the bound go round the hull
@@ -299,6 +303,7 @@ def test_a_thousand_popups_are_refused_by_name_not_by_the_memory(paper_plan):
         planner.replan(res, at=5, add=add)
 
 
+@pytest.mark.slow
 def test_the_bounds_visibility_test_is_blocked_and_the_same_verdicts():
     """The disc test in blocks of SEGMENT_BLOCK and by centres within reach gives the verdicts
     a brute-force distance test gives (random discs of mixed sizes, random segments)."""

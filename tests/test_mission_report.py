@@ -59,6 +59,7 @@ def test_bad_cruise_speed_is_bad_input(tmp_path, speed):
     assert proc.stderr.count("\n") == 1 and not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_cruise_speed_reaches_report_csv_and_qgc(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text(small_scenario_text() + "\n[geo]\norigin = [47.0, 8.0, 400.0]\n"
@@ -66,16 +67,20 @@ def test_cruise_speed_reaches_report_csv_and_qgc(tmp_path):
     out = tmp_path / "o"
     run = lambda *a: subprocess.run([sys.executable, "-m", "hybrid_planner", *map(str, a)],  # noqa: E731
                                     capture_output=True, text=True)
-    assert run("plan", p, "--out", out).returncode == 0
+    planned = run("plan", p, "--out", out)
+    assert planned.returncode == 0
     data = json.loads((out / "result.json").read_text())
     length = data["stages"][-1]["audit"]["track_length"]
-    assert f"{clock(length * 1000 / 20.0)} at 20 m/s" in (out / "report.md").read_text()
+    time_text = f"{clock(length * 1000 / 20.0)} at 20 m/s"
+    assert time_text in (out / "report.md").read_text()
+    assert time_text in planned.stdout  # the command's line says what the report says
     csv = (out / "waypoints.csv").read_text().splitlines()
     assert float(csv[-1].split(",")[-1]) == pytest.approx(length * 1000 / 20.0, abs=0.1)
     assert run("export", out / "result.json", "--format", "qgc", "--out", tmp_path / "m.plan").returncode == 0
     assert json.loads((tmp_path / "m.plan").read_text())["mission"]["cruiseSpeed"] == 20.0
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium not installed")
 def test_geo_report_is_drawn_at_1400px(tmp_path):
     from PIL import Image

@@ -20,6 +20,7 @@ def planned(tmp_path_factory):
     return out, json.loads((out / "result.json").read_text())
 
 
+@pytest.mark.slow
 def test_result_json_contract(planned, paper):
     out, data = planned
     assert data["scenario"] == "paper" and data["seed"] == 3
@@ -91,6 +92,7 @@ def test_audit_bad_track_file(tmp_path):
     assert proc.stderr.count("\n") == 1 and "line 3" in proc.stderr
 
 
+@pytest.mark.slow
 def test_plan_without_a_flyable_track_says_so_and_exits_1(tmp_path):
     # Two overlapping discs wall the box off from side to side: no track inside the bounds.
     scen = tmp_path / "wall.toml"

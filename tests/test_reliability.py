@@ -74,6 +74,7 @@ def test_a_run_folder_is_one_safe_path_component(name):
         assert set(folder) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
 
 
+@pytest.mark.slow
 def test_batch_reports_stay_inside_out_for_hostile_names(tmp_path):
     work = tmp_path / "work"
     work.mkdir()
@@ -150,6 +151,7 @@ def _move_inside_threat(lat, lon, paper):
     return float(la[0]), float(lo[0])
 
 
+@pytest.mark.slow
 def test_audit_judges_exported_geometry_not_a_cached_copy(planned, tmp_path, paper):
     la, lo = _move_inside_threat(0, 0, paper)
     for name in ("t.geojson", "t.kml", "t.plan", "t.waypoints"):
@@ -220,6 +222,7 @@ def test_coordinates_that_are_not_json_numbers_are_refused(planned, tmp_path, va
     assert "all numbers" in one_line_error(run("audit", tmp_path / "s.plan"))
 
 
+@pytest.mark.slow
 def test_audit_without_a_scenario_never_assumes_one(planned, tmp_path):
     csv = tmp_path / "t.csv"
     csv.write_text("x,y\n5,5\n1023,1023\n")
@@ -310,6 +313,7 @@ def test_bound_uses_the_segment_floor():
 
 # --- 6. exports refuse failing tracks; huge frames are refused ---------------------------------
 
+@pytest.mark.slow
 def test_export_refuses_a_failing_track_unless_forced(planned, tmp_path, paper):
     data = json.loads((planned / "result.json").read_text())
     nodes = data["stages"][-1]["nodes"]
@@ -332,6 +336,7 @@ def test_export_refuses_a_failing_track_unless_forced(planned, tmp_path, paper):
     assert run("audit", tmp_path / "f.plan").returncode == 1
 
 
+@pytest.mark.slow
 def test_export_refuses_a_scenario_too_large_for_the_frame(tmp_path):
     big = small_scenario_text(head='name = "huge"\nstart = [0.0, 0.0]\ngoal = [100.0, 0.0]\n'
                               'bounds = [[-1.0e6, -1.0e6], [1.0e6, 1.0e6]]\n') + \
@@ -347,6 +352,7 @@ def test_export_refuses_a_scenario_too_large_for_the_frame(tmp_path):
 
 # --- 7. output paths are checked before any work ----------------------------------------------
 
+@pytest.mark.slow
 def test_unusable_output_paths_fail_at_once(tmp_path, planned):
     a_file = tmp_path / "file.txt"
     a_file.write_text("keep me")
@@ -402,6 +408,7 @@ def test_a_foreign_store_is_refused_untouched(tmp_path, content):
     assert store.read_bytes() == before and listing(out) == ["runs.sqlite"]
 
 
+@pytest.mark.slow
 def test_dead_or_malformed_scheduler_fails_fast_and_leaves_nothing(tmp_path):
     for address in ("tcp://127.0.0.1:1", "not an address", "foo://x:1", ""):
         out = tmp_path / "b"
@@ -412,6 +419,7 @@ def test_dead_or_malformed_scheduler_fails_fast_and_leaves_nothing(tmp_path):
         assert not out.exists()
 
 
+@pytest.mark.slow
 def test_empty_algorithm_lists_are_bad_input(tmp_path):
     for cmd in ("batch", "compare"):
         for text in ("", ",", " , "):
@@ -423,6 +431,7 @@ def test_empty_algorithm_lists_are_bad_input(tmp_path):
 
 # --- 9. timeouts end the worker, on Dask too ---------------------------------------------------
 
+@pytest.mark.slow
 def test_timeouts_hold_on_dask(tmp_path):
     pytest.importorskip("dask.distributed")
     from hybrid_planner.batch import STORE, Store, Task, execute
@@ -447,6 +456,7 @@ def _small(tmp_path):
 
 # --- 10. / 11. failures are visible and retried; summaries cover their command ------------------
 
+@pytest.mark.slow
 def test_failed_runs_exit_1_and_are_retried_on_request(tmp_path):
     scen, out = _small(tmp_path), tmp_path / "b"
     first = run("batch", scen, "--runs", "2", "--algorithms", "gpso", "--timeout", "0.01",
@@ -463,6 +473,7 @@ def test_failed_runs_exit_1_and_are_retried_on_request(tmp_path):
     con.close()
 
 
+@pytest.mark.slow
 def test_summaries_cover_the_command_that_wrote_them(tmp_path):
     scen, out = _small(tmp_path), tmp_path / "b"
     other = tmp_path / "other.toml"
@@ -489,6 +500,7 @@ def _edge(tmp_path, offset):
     return p
 
 
+@pytest.mark.slow
 def test_start_on_a_margin_ring_refines_like_any_start(tmp_path):
     on, near = _edge(tmp_path, 0.0), _edge(tmp_path, 1e-3)  # exactly on the ring; 1 m off it
     assert math.dist(load_scenario(on).start, (81.0, 5.0)) == 76.0
@@ -551,6 +563,7 @@ def test_control_characters_in_names_are_refused(tmp_path, name):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_markup_in_names_is_escaped_in_every_output(tmp_path):
     hostile = '<b>&"x|y</b>'
     p = tmp_path / "m.toml"
@@ -574,6 +587,7 @@ def test_markup_in_names_is_escaped_in_every_output(tmp_path):
 
 # --- 15. solver chatter stays out of the terminal -----------------------------------------------
 
+@pytest.mark.slow
 def test_plan_prints_nothing_on_stderr_for_a_narrow_gap(tmp_path):
     p = tmp_path / "gap.toml"
     p.write_text('name = "gap"\nstart = [0.0, 50.0]\ngoal = [100.0, 50.0]\n'
@@ -609,6 +623,7 @@ def test_a_typo_in_a_section_is_reported_first():
 
 # --- 17. CSV tracks ------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_csv_headers_are_read_and_the_uninterpretable_refused(tmp_path, planned, paper):
     from hybrid_planner.frame import Origin, to_geodetic
 
@@ -631,6 +646,7 @@ def test_csv_headers_are_read_and_the_uninterpretable_refused(tmp_path, planned,
     assert "header" in one_line_error(run("audit", tmp_path / "north.csv", "--scenario", PAPER))
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(0.2, 4)), min_size=2,
                 max_size=6),

@@ -114,6 +114,7 @@ def test_bad_replan_input_raises_input_error(flight):
         planner.replan(res, at=5, add=[{"name": "x", "center": [1.0, 2.0], "raduis": 3.0}])
 
 
+@pytest.mark.slow
 def test_replan_cli(tmp_path):
     run = lambda *a: subprocess.run([*CLI, *map(str, a)], capture_output=True, text=True)  # noqa: E731
     assert run("plan", "--out", tmp_path / "p").returncode == 0
@@ -136,6 +137,7 @@ def test_replan_cli(tmp_path):
     assert not (tmp_path / "b").exists()
 
 
+@pytest.mark.slow
 def test_the_simulated_flight_example_runs(tmp_path):
     p = subprocess.run([sys.executable, str(ROOT / "examples" / "simulated_flight.py"), "--seed", "2",
                         "--out", str(tmp_path / "f")], capture_output=True, text=True, timeout=600)
@@ -145,6 +147,7 @@ def test_the_simulated_flight_example_runs(tmp_path):
     assert html.count("<svg") == 1 and "pop-up 3" in html
 
 
+@pytest.mark.slow
 def test_the_docstring_examples_run():
     import doctest
 
@@ -173,6 +176,7 @@ def test_a_planner_owns_its_solvers():
     assert planner.solvers.builds == builds and planner.solvers.hits > 0  # reused, not rebuilt
 
 
+@pytest.mark.slow
 def test_after_prepare_no_replan_builds_a_solver(flight):
     _, res = flight
     planner = hp.Planner(hp.load_scenario()).prepare()
@@ -202,6 +206,7 @@ def test_solver_cache_keeps_the_most_recent_shapes():
     assert "a" in cache and "b" in cache and "c" not in cache
 
 
+@pytest.mark.slow
 def test_a_start_whose_goal_lies_behind_its_heading_turns_first(monkeypatch):
     from hybrid_planner.scenario import parse_scenario
 

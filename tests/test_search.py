@@ -34,6 +34,7 @@ def test_every_registered_algorithm_is_accepted_everywhere(paper, tmp_path):
     assert parse_algorithms(",".join(REGISTRY)) == list(REGISTRY)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(REGISTRY))
 def test_same_seed_same_result(paper, name):
     a = run_search(paper, name, seed=11, settings=SMALL)

@@ -24,6 +24,7 @@ def paper_plan():
     return hp.plan(hp.load_scenario(), seed=1)
 
 
+@pytest.mark.slow
 def test_terrain_figures_drawn_in_workers_are_the_bytes_drawn_here(monkeypatch):
     # The hillshaded map and the elevation profile: a 3-D scenario and stages pickled.
     monkeypatch.setattr(sidework, "cores", lambda: 2)

@@ -148,6 +148,7 @@ def test_the_planners_swarms_run_on_mycost(model):
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_compare_on_mycost_puts_spso_the_swarms_and_the_hybrid_in_one_table():
     import hybrid_planner as hp
     from hybrid_planner.spso import compare as spso_compare
@@ -177,6 +178,7 @@ def test_compare_objective_spso_refuses_another_scenario_and_unknown_algorithms(
     assert not Path("/tmp/never-written-spso").exists()
 
 
+@pytest.mark.slow
 def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate():
     import hybrid_planner as hp
     from hybrid_planner.frame import Origin
@@ -211,6 +213,7 @@ def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate():
     assert best.cost <= bound * 1.015
 
 
+@pytest.mark.slow
 def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys):
     import json
 
@@ -245,6 +248,7 @@ def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys):
     assert "MyCost" in (tmp_path / "p" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_the_mycost_profile_straight_to_clarabel_is_its_cvxpy_statement(monkeypatch):
     # MyCost's altitude terms handed to Clarabel as triplets (LegsAndTarget) against the same
     # objective stated through cvxpy: the same altitudes and MyCost on planned tracks and on
@@ -297,6 +301,7 @@ def test_structural_moves_straighten_a_run_in_a_band_and_free_straight_nodes():
     assert any(not has(Q, [60, 12]) and has(Q, P[2]) for Q in moved)
 
 
+@pytest.mark.slow
 def test_structural_moves_leave_the_basin_the_hops_stay_in():
     # A track a 1x run ended on (seed 11 of bench_spso: it skirts the threat at (350, 200)
     # px with three segments). Polished alone it stays within 0.1 of its MyCost; with the

@@ -40,6 +40,7 @@ def random_terrain(rng, ny=9, nx=11, relief=300.0) -> Terrain:
     return Terrain(x0=-1.0, y0=-2.0, dx=0.25, dy=0.4, heights=rng.uniform(0, relief, (ny, nx)))
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 10_000), ends=st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
        z=st.lists(st.floats(-100.0, 600.0), min_size=2, max_size=2))
@@ -372,6 +373,7 @@ def test_audit_names_the_segment_that_dips_below_the_band(tmp_path):
         hp.audit_track(sc, nodes[:, :2])
 
 
+@pytest.mark.slow
 def test_plan_over_the_hill_passes_and_is_reproducible(tmp_path):
     sc = hp.load_scenario(hill_scenario(tmp_path))
     a, b = hp.plan(sc, seed=3), hp.plan(sc, seed=3)
@@ -422,6 +424,7 @@ def hill_result(tmp_path_factory):
     return d, path, json.loads((d / "out" / "result.json").read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt, ext", [("qgc", "plan"), ("geojson", "geojson"), ("kml", "kml"),
                                       ("wpl", "waypoints")])
 def test_3d_exports_read_back_within_a_decimetre(hill_result, fmt, ext):
@@ -527,6 +530,7 @@ def test_a_window_beyond_the_limit_is_refused_not_read(tmp_path, monkeypatch):
         load_terrain(p, [[-3, -3], [3, 3]], ORIGIN)
 
 
+@pytest.mark.slow
 def test_generate_terrain_writes_certified_scenarios_that_plan(tmp_path):
     from hybrid_planner.cli import main
 
@@ -647,6 +651,7 @@ def test_a_waypoint_lowered_only_where_it_is_shown_fails(hill_result, fmt, ext):
     assert bad and "-150.000 m" in bad[0].item
 
 
+@pytest.mark.slow
 def test_the_profile_straight_to_clarabel_is_the_cvxpy_profile(monkeypatch):
     # Two statements of one convex problem (the triplets handed to Clarabel, and cvxpy's):
     # the same altitudes, on tracks that hold the band and on ones that cannot (then both
@@ -712,6 +717,7 @@ def _own_jacksboro(folder: Path) -> Path:
     return folder / "jacksboro.toml"
 
 
+@pytest.mark.slow
 def test_a_report_handed_on_with_its_dem_is_judged_over_the_terrain_it_was_planned_over(
         tmp_path, capsys):
     # result.json names the DEM by its absolute path and carries its SHA-256: moved to another
@@ -778,6 +784,7 @@ def test_the_content_hash_counts_a_dem_by_its_bytes_not_its_path(tmp_path):
         hp.load_scenario(tmp_path / "two" / "jacksboro.toml")
 
 
+@pytest.mark.slow
 def test_terrain_linearised_convex_stage_passes_and_lowers_jacksboro_j():
     # Over the DEM's own surface (issue 25): 38.98 against 39.34 (over the resampled copy it
     # was 37.1 against 39.05; bench_terrain.py --convex-ablation).
@@ -815,6 +822,7 @@ def jacksboro_start():
     return sc, r.candidates[r.winner].coarse.nodes, r.final.audit.track_length
 
 
+@pytest.mark.slow
 def test_terrain_convex_stage_holds_a_minimum_track_length(jacksboro_start):
     # Held on the horizontal length, so the exact profile after it cannot undo it.
     import dataclasses
@@ -848,6 +856,7 @@ def test_terrain_convex_stage_turns_off_the_heading_within_the_limit(jacksboro_s
     assert hp.audit_track(headed, out.nodes).passed
 
 
+@pytest.mark.slow
 def test_a_3d_plan_holds_a_minimum_track_length(jacksboro_start):
     # The 3-D NLP held L_max but not L_min: with L_min 2% above the free track's length the
     # plan failed min_track_length; now the NLP holds it on the horizontal length.

@@ -13,6 +13,7 @@ from hybrid_planner.cli import main
 from test_terrain import hill_result, hill_scenario  # noqa: F401  (the fixture)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("limit", [90.0, 75.0])
 def test_a_multicopters_climb_limit_plans_without_a_crash(tmp_path, limit):
     path = hill_scenario(tmp_path, altitude=f"min_agl = 30.0\nmax_agl = 150.0\n"
@@ -28,6 +29,7 @@ def test_convex_terrain_on_a_flat_scenario_is_refused(tmp_path, capsys):
     assert len(err) == 1 and "--convex-terrain" in err[0] and "no [terrain]" in err[0]
 
 
+@pytest.mark.slow
 def test_export_options_over_terrain_say_their_own_reason(hill_result, tmp_path, capsys):
     d, path, data = hill_result
     result = str(d / "out" / "result.json")
@@ -68,6 +70,7 @@ def test_a_home_altitude_far_from_the_dem_is_named_on_import(hill_result, tmp_pa
     assert "home altitude" in err and "286.0 m from the DEM" in err
 
 
+@pytest.mark.slow
 def test_a_band_that_cannot_be_flown_names_the_place_and_what_would_help():
     from dataclasses import replace
     from pathlib import Path
@@ -81,6 +84,7 @@ def test_a_band_that_cannot_be_flown_names_the_place_and_what_would_help():
     assert "worst" in text and "km (36." in text and "wider band" in text
 
 
+@pytest.mark.slow
 def test_a_terrain_export_keeps_the_missions_take_off_and_rtl(hill_result, tmp_path):
     """An Alpine-style mission (take-off with its own pitch, waypoints, RTL) imported over
     a DEM: the export writes the planned waypoints with their altitudes and keeps the

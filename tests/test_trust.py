@@ -560,6 +560,7 @@ def _visibility_length(S, T, region) -> float:
     return math.inf
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(st.integers(3, 12), st.integers(0, 10**6), st.floats(0.0, 0.6), st.floats(0.05, 1.0),
        st.booleans(), st.floats(-3.0, 3.0), st.sampled_from(["none", "touching", "overlapping"]))
@@ -894,6 +895,7 @@ def _loop_plan():
     return plan
 
 
+@pytest.mark.slow
 def test_a_do_jump_loop_mission_is_exported_pass_by_pass(tmp_path, capsys):
     src = tmp_path / "loop.plan"
     src.write_text(json.dumps(_loop_plan()))
@@ -1116,6 +1118,7 @@ def test_convex_parts_of_random_polygons_tile_them(n, seed, wobble):
     assert len(parts) <= max(1, n - 2)  # never more than the triangles
 
 
+@pytest.mark.slow
 def test_a_replanned_mission_keeps_the_real_home(tmp_path, capsys):
     src = tmp_path / "m.plan"
     src.write_text(json.dumps(_mission_plan()))
