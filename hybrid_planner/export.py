@@ -155,51 +155,17 @@ def run_export_cli(args) -> int:
     data = read_result(args.result)
     nodes = stage_nodes(data, args.result, args.stage)
     scenario = load_scenario(args.scenario) if args.scenario else scenario_from_result(data, args.result)
-    if scenario.three_d != (nodes.shape[1] == 3):
-        raise InputError(args.result, f"stage {args.stage}", "has 3-D nodes but the scenario has "
-                         "no terrain" if nodes.shape[1] == 3 else "has no altitudes but the "
-                         "scenario has terrain (plan it again)")
-    if scenario.three_d and args.altitude is not None:
-        raise InputError("--altitude", "", "does not apply to a 3-D track (it carries its own "
-                         "altitudes)")
-    if scenario.three_d and args.fillet:
-        raise InputError("--fillet", "", "fillets over terrain are not supported yet (the "
-                         "arcs' heights above the terrain are not judged): export the nodes")
-    if scenario.three_d and args.simplify:
-        raise InputError("--simplify", "", "does not apply to a 3-D track (merging its "
-                         "waypoints would change the heights flown over the terrain)")
-    if Path(args.out).exists() and not args.force:
-        raise InputError(args.out, "--out", "exists: --force overwrites it")
+    _refuse_options(args, scenario, nodes)
     nodes, history = whole_flight(data, args.result, nodes)
-    if history is not None:
-        # A re-plan goes out as the whole flight from the real home (the vehicle's RTL home),
-        # judged as one track: the length budget is the flight's again.
-        from dataclasses import replace
-
-        done = float(np.linalg.norm(np.diff(history, axis=0), axis=1).sum())
-        c = scenario.constraints
-        scenario = replace(scenario, start=tuple(map(float, history[0])), heading=None,
-                           constraints=replace(c, max_track_length=c.max_track_length + done,
-                                               min_track_length=c.min_track_length + done))
-    if args.origin:
-        origin = parse_origin(args.origin)
-    elif scenario.geo is not None:
-        origin = Origin(*scenario.geo.origin)
-    else:
-        raise InputError(scenario.source or args.result, "geo.origin",
-                         "no origin: add a [geo] section to the scenario or pass --origin LAT,LON,ALT")
+    scenario = _flight_scenario(scenario, history)
+    origin = _export_origin(args, scenario)
     (x0, y0), (x1, y1) = scenario.bounds
     corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
     check_frame(np.vstack([corners, nodes[:, :2]]), origin, scenario.source or args.result)
     nodes = merge_repeated(nodes)
     audit = audit_track(scenario, nodes)
     if args.simplify and audit.flyable:
-        fewer = merge_collinear(scenario, nodes)
-        checked = audit_track(scenario, fewer)
-        if checked.flyable and len(fewer) < len(nodes):
-            print(f"--simplify: {len(nodes) - len(fewer)} collinear waypoints merged; the audit "
-                  "still passes", file=sys.stderr)
-            nodes, audit = fewer, checked
+        nodes, audit = _simplified(scenario, nodes, audit)
     ok = audit.flyable  # with a vehicle turn radius, the corner checks count too
     if not ok and not args.force:
         first = audit.failures()[0]
@@ -217,22 +183,83 @@ def run_export_cli(args) -> int:
         # there); the arcs' short chords are not judged against l_min.
         nodes = merge_repeated(flown_path(nodes, scenario.vehicle.min_turn_radius))
     text = export_track(args.format, scenario, nodes, origin, args.stage, args.altitude, audit)
-    if args.format == "qgc" and scenario.mission and not args.force:
-        # The mission written holds more than the track (its RTL, loiters, jumps): it is
-        # judged as `audit` will judge the file, before it is written.
-        import json
-
-        from .formats import qgc
-        from .trackio import audit_file, track_of
-
-        written = audit_file(track_of(qgc.read(json.loads(text), args.out), scenario))
-        if not written.flyable:
-            first = written.failures()[0]
-            print(f"hybrid-planner: export refused: the mission as it would be written fails "
-                  f"the audit ({_describe(first)}): its own items (an RTL, a loiter) fly where "
-                  "the track does not; --force writes it anyway", file=sys.stderr)
-            return 1
+    if args.format == "qgc" and scenario.mission and not args.force \
+            and not _mission_as_written_passes(text, args.out, scenario):
+        return 1
     write_text(Path(args.out), text)
     state = "passes the audit" if ok else "FAILS the audit (forced)"
     print(f"wrote {args.out} ({args.format}, {len(nodes)} points, stage {args.stage}, {state})")
     return 0
+
+
+def _refuse_options(args, scenario, nodes: np.ndarray) -> None:
+    """The options that do not apply to this track, each refused with its own reason, and an
+    existing output file without --force."""
+    if scenario.three_d != (nodes.shape[1] == 3):
+        raise InputError(args.result, f"stage {args.stage}", "has 3-D nodes but the scenario has "
+                         "no terrain" if nodes.shape[1] == 3 else "has no altitudes but the "
+                         "scenario has terrain (plan it again)")
+    if scenario.three_d and args.altitude is not None:
+        raise InputError("--altitude", "", "does not apply to a 3-D track (it carries its own "
+                         "altitudes)")
+    if scenario.three_d and args.fillet:
+        raise InputError("--fillet", "", "fillets over terrain are not supported yet (the "
+                         "arcs' heights above the terrain are not judged): export the nodes")
+    if scenario.three_d and args.simplify:
+        raise InputError("--simplify", "", "does not apply to a 3-D track (merging its "
+                         "waypoints would change the heights flown over the terrain)")
+    if Path(args.out).exists() and not args.force:
+        raise InputError(args.out, "--out", "exists: --force overwrites it")
+
+
+def _flight_scenario(scenario, history):
+    """A re-plan goes out as the whole flight from the real home (the vehicle's RTL home),
+    judged as one track: the length budget is the flight's again."""
+    if history is None:
+        return scenario
+    from dataclasses import replace
+
+    done = float(np.linalg.norm(np.diff(history, axis=0), axis=1).sum())
+    c = scenario.constraints
+    return replace(scenario, start=tuple(map(float, history[0])), heading=None,
+                   constraints=replace(c, max_track_length=c.max_track_length + done,
+                                       min_track_length=c.min_track_length + done))
+
+
+def _export_origin(args, scenario) -> Origin:
+    if args.origin:
+        return parse_origin(args.origin)
+    if scenario.geo is not None:
+        return Origin(*scenario.geo.origin)
+    raise InputError(scenario.source or args.result, "geo.origin",
+                     "no origin: add a [geo] section to the scenario or pass --origin LAT,LON,ALT")
+
+
+def _simplified(scenario, nodes: np.ndarray, audit):
+    """The track with its straight-through waypoints merged, where the audit still passes."""
+    from .audit import audit_track
+
+    fewer = merge_collinear(scenario, nodes)
+    checked = audit_track(scenario, fewer)
+    if checked.flyable and len(fewer) < len(nodes):
+        print(f"--simplify: {len(nodes) - len(fewer)} collinear waypoints merged; the audit "
+              "still passes", file=sys.stderr)
+        return fewer, checked
+    return nodes, audit
+
+
+def _mission_as_written_passes(text: str, out: str, scenario) -> bool:
+    """The mission written holds more than the track (its RTL, loiters, jumps): it is judged
+    as `audit` will judge the file, before it is written."""
+    import json
+
+    from .formats import qgc
+    from .trackio import audit_file, track_of
+
+    written = audit_file(track_of(qgc.read(json.loads(text), out), scenario))
+    if not written.flyable:
+        first = written.failures()[0]
+        print(f"hybrid-planner: export refused: the mission as it would be written fails "
+              f"the audit ({_describe(first)}): its own items (an RTL, a loiter) fly where "
+              "the track does not; --force writes it anyway", file=sys.stderr)
+    return written.flyable
