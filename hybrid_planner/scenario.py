@@ -490,77 +490,15 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     if heading is not None and math.hypot(*heading) == 0.0:
         raise r.fail("heading", "must be a non-zero direction [dx, dy]")
     via = _via(r)
-    mission = None
-    if r.has("mission"):
-        mission = r.raw("mission")
-        if isinstance(mission, dict):  # a carried definition (result.json) holds it parsed
-            mission = json.dumps(mission)
-        if not isinstance(mission, str):
-            raise r.fail("mission", "must be the source mission as JSON text")
-        try:
-            if not isinstance(json.loads(mission), dict):
-                raise ValueError
-        except (ValueError, RecursionError):
-            raise r.fail("mission", "must be a JSON object (the source mission)") from None
-    b = r.raw("bounds")
-    if not isinstance(b, list) or len(b) != 2:
-        raise r.fail("bounds", "must be [[xmin, ymin], [xmax, ymax]]")
-    lo = _Reader(source, {"0": b[0], "1": b[1]}, "bounds")
-    bounds = (_point(lo, "0"), _point(lo, "1"))
-    if not (bounds[0][0] < bounds[1][0] and bounds[0][1] < bounds[1][1]):
-        raise r.fail("bounds", "the minimum corner must be below and left of the maximum corner")
+    mission = _mission(r)
+    bounds = _bounds(r, source)
     threats = _threats(r)
     zones = _zones(r)
-
-    constraints = Constraints()
-    if (c := r.table_of("constraints", CONSTRAINT_KEYS)) is not None:
-        constraints = Constraints(
-            min_segment_length=c.number("min_segment_length", Constraints.min_segment_length, lo=0.0,
-                                        hi=MAX_KM),
-            max_turn_angle_deg=c.number("max_turn_angle_deg", Constraints.max_turn_angle_deg,
-                                        lo=0.0, hi=180.0, lo_open=True, hi_open=True),
-            max_track_length=c.number("max_track_length", Constraints.max_track_length,
-                                      lo=0.0, lo_open=True, hi=MAX_KM),
-            min_track_length=c.number("min_track_length", 0.0, lo=0.0, hi=MAX_KM),
-            clearance_margin=c.number("clearance_margin", Constraints.clearance_margin, lo=0.0,
-                                      hi=MAX_KM),
-        )
-        c.close()
-    cost = CostWeights()
-    if (w := r.table_of("cost", COST_KEYS)) is not None:
-        cost = CostWeights(w_length=w.number("w_length", 1.0, lo=0.0, hi=MAX_FACTOR),
-                           w_threat=w.number("w_threat", 1.0, lo=0.0, hi=MAX_FACTOR),
-                           w_agl=w.number("w_agl", 0.0, lo=0.0, hi=MAX_FACTOR))
-        w.close()
-        if cost.w_length == 0.0 and cost.w_threat == 0.0:
-            raise InputError(source, "cost", "w_length and w_threat cannot both be 0")
-    planner = PlannerSettings()
-    if (p := r.table_of("planner", PLANNER_KEYS)) is not None:
-        planner = PlannerSettings(
-            segments=p.integer("segments", 20, lo=2),
-            algorithm=p.text("algorithm", "gpso", choices=ALGORITHM_NAMES),
-            swarm=p.integer("swarm", 200, lo=4),
-            iterations=p.integer("iterations", 250, lo=2),
-            encoding=p.text("encoding", "lateral", choices=("lateral", "free")),
-            candidates=p.integer("candidates", 2, lo=1),
-        )
-        p.close()
-    geo = None
-    if (g := r.table_of("geo", GEO_KEYS)) is not None:
-        lat, lon, alt = g.vector("origin", 3)
-        if not -90.0 <= lat <= 90.0:
-            raise g.fail("origin[0]", f"latitude must be in [-90, 90], got {lat:g}")
-        if not -180.0 <= lon <= 180.0:
-            raise g.fail("origin[1]", f"longitude must be in [-180, 180], got {lon:g}")
-        geo = Geo(origin=(lat, lon, alt))
-        g.close()
-    vehicle = Vehicle()
-    if (v := r.table_of("vehicle", VEHICLE_KEYS)) is not None:
-        speed = v.number("cruise_speed", lo=0.0, lo_open=True, hi=1e5) if v.has("cruise_speed") \
-            else None
-        vehicle = Vehicle(min_turn_radius=v.number("min_turn_radius", 0.0, lo=0.0, hi=MAX_KM),
-                          cruise_speed=speed)
-        v.close()
+    constraints = _constraints(r)
+    cost = _cost(r, source)
+    planner = _planner(r)
+    geo = _geo(r)
+    vehicle = _vehicle(r)
     terrain, altitude = _terrain(r, geo)
     via_nodes = _via_nodes(r, via, planner.segments)
     r.close()
@@ -584,6 +522,109 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
 
             terrain_of(scenario)
     return scenario
+
+
+def _mission(r: _Reader) -> str | None:
+    """The source mission a scenario imported from a .plan carries, as JSON text."""
+    mission = None
+    if r.has("mission"):
+        mission = r.raw("mission")
+        if isinstance(mission, dict):  # a carried definition (result.json) holds it parsed
+            mission = json.dumps(mission)
+        if not isinstance(mission, str):
+            raise r.fail("mission", "must be the source mission as JSON text")
+        try:
+            if not isinstance(json.loads(mission), dict):
+                raise ValueError
+        except (ValueError, RecursionError):
+            raise r.fail("mission", "must be a JSON object (the source mission)") from None
+    return mission
+
+
+def _bounds(r: _Reader, source: str) -> tuple:
+    """The planning box [[xmin, ymin], [xmax, ymax]]."""
+    b = r.raw("bounds")
+    if not isinstance(b, list) or len(b) != 2:
+        raise r.fail("bounds", "must be [[xmin, ymin], [xmax, ymax]]")
+    lo = _Reader(source, {"0": b[0], "1": b[1]}, "bounds")
+    bounds = (_point(lo, "0"), _point(lo, "1"))
+    if not (bounds[0][0] < bounds[1][0] and bounds[0][1] < bounds[1][1]):
+        raise r.fail("bounds", "the minimum corner must be below and left of the maximum corner")
+    return bounds
+
+
+def _constraints(r: _Reader) -> Constraints:
+    """The [constraints] table."""
+    constraints = Constraints()
+    if (c := r.table_of("constraints", CONSTRAINT_KEYS)) is not None:
+        constraints = Constraints(
+            min_segment_length=c.number("min_segment_length", Constraints.min_segment_length, lo=0.0,
+                                        hi=MAX_KM),
+            max_turn_angle_deg=c.number("max_turn_angle_deg", Constraints.max_turn_angle_deg,
+                                        lo=0.0, hi=180.0, lo_open=True, hi_open=True),
+            max_track_length=c.number("max_track_length", Constraints.max_track_length,
+                                      lo=0.0, lo_open=True, hi=MAX_KM),
+            min_track_length=c.number("min_track_length", 0.0, lo=0.0, hi=MAX_KM),
+            clearance_margin=c.number("clearance_margin", Constraints.clearance_margin, lo=0.0,
+                                      hi=MAX_KM),
+        )
+        c.close()
+    return constraints
+
+
+def _cost(r: _Reader, source: str) -> CostWeights:
+    """The [cost] table."""
+    cost = CostWeights()
+    if (w := r.table_of("cost", COST_KEYS)) is not None:
+        cost = CostWeights(w_length=w.number("w_length", 1.0, lo=0.0, hi=MAX_FACTOR),
+                           w_threat=w.number("w_threat", 1.0, lo=0.0, hi=MAX_FACTOR),
+                           w_agl=w.number("w_agl", 0.0, lo=0.0, hi=MAX_FACTOR))
+        w.close()
+        if cost.w_length == 0.0 and cost.w_threat == 0.0:
+            raise InputError(source, "cost", "w_length and w_threat cannot both be 0")
+    return cost
+
+
+def _planner(r: _Reader) -> PlannerSettings:
+    """The [planner] table."""
+    planner = PlannerSettings()
+    if (p := r.table_of("planner", PLANNER_KEYS)) is not None:
+        planner = PlannerSettings(
+            segments=p.integer("segments", 20, lo=2),
+            algorithm=p.text("algorithm", "gpso", choices=ALGORITHM_NAMES),
+            swarm=p.integer("swarm", 200, lo=4),
+            iterations=p.integer("iterations", 250, lo=2),
+            encoding=p.text("encoding", "lateral", choices=("lateral", "free")),
+            candidates=p.integer("candidates", 2, lo=1),
+        )
+        p.close()
+    return planner
+
+
+def _geo(r: _Reader) -> Geo | None:
+    """The [geo] table."""
+    geo = None
+    if (g := r.table_of("geo", GEO_KEYS)) is not None:
+        lat, lon, alt = g.vector("origin", 3)
+        if not -90.0 <= lat <= 90.0:
+            raise g.fail("origin[0]", f"latitude must be in [-90, 90], got {lat:g}")
+        if not -180.0 <= lon <= 180.0:
+            raise g.fail("origin[1]", f"longitude must be in [-180, 180], got {lon:g}")
+        geo = Geo(origin=(lat, lon, alt))
+        g.close()
+    return geo
+
+
+def _vehicle(r: _Reader) -> Vehicle:
+    """The [vehicle] table."""
+    vehicle = Vehicle()
+    if (v := r.table_of("vehicle", VEHICLE_KEYS)) is not None:
+        speed = v.number("cruise_speed", lo=0.0, lo_open=True, hi=1e5) if v.has("cruise_speed") \
+            else None
+        vehicle = Vehicle(min_turn_radius=v.number("min_turn_radius", 0.0, lo=0.0, hi=MAX_KM),
+                          cruise_speed=speed)
+        v.close()
+    return vehicle
 
 
 def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude | None]:
