@@ -587,7 +587,7 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
     and rally points (SPEC §7); `altitude` (m), when given, sets the new waypoints'."""
     import json
 
-    from ..frame import ground_radius_m, to_geodetic
+    from ..frame import to_geodetic
 
     nodes = np.asarray(nodes, float)
     heights, nodes = (nodes[:, 2], nodes[:, :2]) if nodes.shape[1] == 3 else (None, nodes)
@@ -618,31 +618,59 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
                                 "pass, each pass flying its own planned legs")
     home_alt = origin.alt
     if items is None and heights is not None:
-        from ..terrain import terrain_of
-
-        ground = terrain_of(scenario).height(nodes)
-        home_alt = round(float(ground[0]), 3)
-        # Take off at S to its altitude, then every node in QGC's terrain altitude mode.
-        takeoff = _waypoint3d(lat[0], lon[0], heights[0], heights[0] - ground[0])
-        takeoff["command"] = TAKEOFF
-        before, after = ends if ends else ([], [])
-        if before:  # the source's own take-off item, to S's planned altitude
-            kept = dict(before[-1])
-            kept.update({k: takeoff[k] for k in ("frame", "Altitude", "AltitudeMode",
-                                                 "AMSLAltAboveTerrain")})
-            kept["params"] = list(kept["params"][:4]) + list(takeoff["params"][4:])
-            takeoff = kept
-        items = [dict(it) for it in before[:-1]] + [takeoff] + \
-            [_waypoint3d(a, b, z, z - g) for a, b, z, g in
-             zip(lat[1:], lon[1:], heights[1:], ground[1:])] + [dict(it) for it in after]
-        for n, item in enumerate(items, start=1):
-            item["doJumpId"] = n
+        items, home_alt = _terrain_items(scenario, nodes, lat, lon, heights, ends)
     if items is None:
         source = None
         alt = 100.0 if altitude is None else altitude
         items = [_waypoint(a, b, alt) for a, b in zip(lat[1:], lon[1:])]
         for n, item in enumerate(items, start=1):
             item["doJumpId"] = n
+    circles, polygons = _geofence(scenario, origin)
+    mission = {"version": 2, "firmwareType": 0, "vehicleType": 1,
+               "hoverSpeed": 5,
+               "globalPlanAltitudeMode": 1 if heights is None else ALTITUDE_MODE_TERRAIN,
+               "plannedHomePosition": [rd(lat[0]), rd(lon[0]), home_alt], "items": items}
+    if scenario.vehicle.cruise_speed:  # none invented: QGC then uses its own setting
+        mission["cruiseSpeed"] = scenario.vehicle.cruise_speed
+    rally = _keep_source_settings(scenario, mission, source, heights, nodes, origin)
+    return {"fileType": "Plan", "version": 1, "groundStation": "hybrid_planner",
+            "mission": mission,
+            "geoFence": {"version": 2, "circles": circles, "polygons": polygons},
+            "rallyPoints": rally,
+            META_KEY: meta}
+
+
+def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends) -> tuple[list, float]:
+    """Over terrain: the take-off at S to its altitude (the source's own take-off item where
+    it has one), then every node in QGC's terrain altitude mode, then the source's closing
+    items; and the home altitude (the terrain's at S)."""
+    from ..terrain import terrain_of
+
+    ground = terrain_of(scenario).height(nodes)
+    home_alt = round(float(ground[0]), 3)
+    # Take off at S to its altitude, then every node in QGC's terrain altitude mode.
+    takeoff = _waypoint3d(lat[0], lon[0], heights[0], heights[0] - ground[0])
+    takeoff["command"] = TAKEOFF
+    before, after = ends if ends else ([], [])
+    if before:  # the source's own take-off item, to S's planned altitude
+        kept = dict(before[-1])
+        kept.update({k: takeoff[k] for k in ("frame", "Altitude", "AltitudeMode",
+                                             "AMSLAltAboveTerrain")})
+        kept["params"] = list(kept["params"][:4]) + list(takeoff["params"][4:])
+        takeoff = kept
+    items = [dict(it) for it in before[:-1]] + [takeoff] + \
+        [_waypoint3d(a, b, z, z - g) for a, b, z, g in
+         zip(lat[1:], lon[1:], heights[1:], ground[1:])] + [dict(it) for it in after]
+    for n, item in enumerate(items, start=1):
+        item["doJumpId"] = n
+    return items, home_alt
+
+
+def _geofence(scenario, origin) -> tuple[list, list]:
+    """(circles, polygons): each threat with its margin, a fence the track clears, and the
+    zones as they are (the same fence as an imported plan)."""
+    from ..frame import ground_radius_m, to_geodetic
+
     circles, polygons = [], []
     margin = scenario.constraints.clearance_margin
 
@@ -661,12 +689,13 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
             plat, plon = to_geodetic(np.asarray(z.polygon, float), origin)
             polygons.append({"polygon": [[rd(a), rd(b)] for a, b in zip(plat, plon)],
                              "inclusion": z.inclusion, "version": 1})
-    mission = {"version": 2, "firmwareType": 0, "vehicleType": 1,
-               "hoverSpeed": 5,
-               "globalPlanAltitudeMode": 1 if heights is None else ALTITUDE_MODE_TERRAIN,
-               "plannedHomePosition": [rd(lat[0]), rd(lon[0]), home_alt], "items": items}
-    if scenario.vehicle.cruise_speed:  # none invented: QGC then uses its own setting
-        mission["cruiseSpeed"] = scenario.vehicle.cruise_speed
+    return circles, polygons
+
+
+def _keep_source_settings(scenario, mission: dict, source, heights, nodes: np.ndarray,
+                          origin) -> dict:
+    """The source mission's settings, real home (in 2-D, where S is it) and rally points,
+    kept in `mission`; the rally points returned."""
     rally = {"version": 2, "points": []}
     if source:
         keys = ("firmwareType", "vehicleType", "hoverSpeed") + \
@@ -685,8 +714,4 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
                 mission["plannedHomePosition"] = home  # the real home, as it was written
         if isinstance(source.get("rallyPoints"), dict):
             rally = source["rallyPoints"]
-    return {"fileType": "Plan", "version": 1, "groundStation": "hybrid_planner",
-            "mission": mission,
-            "geoFence": {"version": 2, "circles": circles, "polygons": polygons},
-            "rallyPoints": rally,
-            META_KEY: meta}
+    return rally
