@@ -282,34 +282,15 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
     while i < len(items):
         item = items[i]
         where = f"mission.items[{i}]"
-        if not isinstance(item, dict):
-            raise InputError(source, where, "must be an object")
-        if item.get("type") == "ComplexItem":
-            kind = item.get("complexItemType", "complex item")
-            raise InputError(source, where, f"is a {kind!r} complex item, which is not read: "
-                             "its flown path is QGroundControl's to generate (convert it to "
-                             "waypoints there, or plan without it)")
-        if item.get("type") not in ("SimpleItem", "missionItem", None):
-            raise InputError(source, f"{where}.type", f"{item.get('type')!r} is not a mission item")
+        _check_item(item, source, where)
         cmd = _command(item, source, where)
         params = _params(item, source, where)
         name = COMMAND_NAMES.get(cmd, PASSIVE.get(cmd, str(cmd)))
         label = f"{where} ({name})"
         if cmd in FLY_TO:
             pos = _position(params, source, where, cmd)
-            loiter = 0.0
             _global_frame(item, source, where)
-            if cmd in LOITER_RADIUS_PARAM:
-                k = LOITER_RADIUS_PARAM[cmd]
-                r = params[k]
-                if r is not None and not number(r):
-                    raise InputError(source, f"{where}.params[{k}]", "a loiter radius must be a "
-                                     f"number of metres, got {r!r}")
-                loiter = abs(float(r)) if r is not None else 0.0
-                if loiter == 0.0 and vehicle in FIXED_WING:
-                    raise InputError(source, f"{where}.params[{k}]", "a loiter of radius 0 on a "
-                                     "fixed-wing flies the autopilot's own radius, which the file "
-                                     "does not give: set the radius (m)")
+            loiter = _loiter_radius(cmd, params, vehicle, source, where)
             if pos is not None:
                 amsl, agl = _altitude(item, params, out.home_alt)
                 path.append(Waypoint(pos[0], pos[1], label, loiter, amsl, agl,
@@ -325,18 +306,7 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                                        "ends the mission)")
                 break
         elif cmd == RTL:
-            here = (path[-1].lat, path[-1].lon)
-            dest = min([rtl_home, *rally], key=lambda p: _flat_distance(here, p))
-            back = 'home' if dest == rtl_home else 'the nearest rally point'
-            path.append(Waypoint(dest[0], dest[1], f"{label} back to {back}",
-                                 alt=out.home_alt if dest == rtl_home else None))
-            others = [(f"rally point {k}", p) for k, p in enumerate(rally)]
-            others = [(w, p) for w, p in [("home", rtl_home), *others] if p != dest]
-            out.rtl_alternatives += [(f"{where} to {w}", here, p) for w, p in others]
-            out.took.append(f"RETURN_TO_LAUNCH at {where}: a leg straight back to {back}"
-                            + (f" (and the legs to the {count(len(others), 'other destination')}"
-                               ", judged as well: which one is flown is an autopilot parameter)"
-                               if others else ""))
+            path.append(_rtl_leg(path[-1], rtl_home, rally, label, where, out))
             if i + 1 < len(items):
                 out.ignored.append(f"mission.items[{i + 1}:] (never flown: RTL at {where} ends "
                                    "the mission)")
@@ -373,6 +343,54 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
         out.took.append("in place, not moving the vehicle: " + ", ".join(
             f"{n}x {k}" for k, n in sorted(passive.items())))
     return path
+
+
+def _check_item(item, source: str, where: str) -> None:
+    """A simple mission item, or a refusal that says what it is."""
+    if not isinstance(item, dict):
+        raise InputError(source, where, "must be an object")
+    if item.get("type") == "ComplexItem":
+        kind = item.get("complexItemType", "complex item")
+        raise InputError(source, where, f"is a {kind!r} complex item, which is not read: "
+                         "its flown path is QGroundControl's to generate (convert it to "
+                         "waypoints there, or plan without it)")
+    if item.get("type") not in ("SimpleItem", "missionItem", None):
+        raise InputError(source, f"{where}.type", f"{item.get('type')!r} is not a mission item")
+
+
+def _loiter_radius(cmd: int, params: list, vehicle, source: str, where: str) -> float:
+    """The radius (m) a loiter item flies round its position (0: none, or not a loiter)."""
+    if cmd not in LOITER_RADIUS_PARAM:
+        return 0.0
+    k = LOITER_RADIUS_PARAM[cmd]
+    r = params[k]
+    if r is not None and not number(r):
+        raise InputError(source, f"{where}.params[{k}]", "a loiter radius must be a "
+                         f"number of metres, got {r!r}")
+    loiter = abs(float(r)) if r is not None else 0.0
+    if loiter == 0.0 and vehicle in FIXED_WING:
+        raise InputError(source, f"{where}.params[{k}]", "a loiter of radius 0 on a "
+                         "fixed-wing flies the autopilot's own radius, which the file "
+                         "does not give: set the radius (m)")
+    return loiter
+
+
+def _rtl_leg(last: Waypoint, rtl_home, rally: list, label: str, where: str,
+             out: GeoFile) -> Waypoint:
+    """RETURN_TO_LAUNCH: the leg straight back to the nearest of home and the rally points;
+    the legs to the others are kept in `out` to be judged as well."""
+    here = (last.lat, last.lon)
+    dest = min([rtl_home, *rally], key=lambda p: _flat_distance(here, p))
+    back = 'home' if dest == rtl_home else 'the nearest rally point'
+    others = [(f"rally point {k}", p) for k, p in enumerate(rally)]
+    others = [(w, p) for w, p in [("home", rtl_home), *others] if p != dest]
+    out.rtl_alternatives += [(f"{where} to {w}", here, p) for w, p in others]
+    out.took.append(f"RETURN_TO_LAUNCH at {where}: a leg straight back to {back}"
+                    + (f" (and the legs to the {count(len(others), 'other destination')}"
+                       ", judged as well: which one is flown is an autopilot parameter)"
+                       if others else ""))
+    return Waypoint(dest[0], dest[1], f"{label} back to {back}",
+                    alt=out.home_alt if dest == rtl_home else None)
 
 
 def _jump_ids(items: list) -> dict[int, int]:
