@@ -306,11 +306,9 @@ def _terrain_note(scenario) -> str:
     datum = scenario.terrain.vertical_datum or getattr(t, "vertical", "") or \
         "not stated (SRTM and most DEMs: EGM96 geoid heights, as MAVLink's AMSL)"
     what = getattr(t, "describe", "") or "a local grid"
-    from pathlib import Path
+    from .terrain.files import dem_digest, dem_name
 
-    from .scenario import dem_digest
-
-    name = Path(scenario.terrain.dem).name
+    name = dem_name(scenario.terrain.dem)
     digest = scenario.terrain.sha256 or dem_digest(scenario.terrain.dem)
     return (f"over the DEM's own surface ({name}, sha256 {digest[:16]}…: {what}); heights within "
             f"{t.error_m * 1000:.2f} mm of it, added to every band; vertical datum {datum}")

@@ -186,8 +186,9 @@ def _import_args(command) -> None:
                      help="track segments (default: 20)")
     imp.add_argument("--name", default=None, help="scenario name (default: the file name)")
     imp.add_argument("--dem", default=None, metavar="FILE",
-                     help="plan in 3-D over this DEM (GeoTIFF, SRTM .hgt, .npz): adds [terrain] "
-                          "and [altitude] (the mission's via points are then dropped)")
+                     help="plan in 3-D over this DEM (GeoTIFF, SRTM .hgt, .npz, or a folder of "
+                          "tiles): adds [terrain] and [altitude] (a mission's intermediate "
+                          "waypoints are refused there: --no-via)")
     imp.add_argument("--band", default="30-150", metavar="MIN-MAX",
                      help="with --dem: heights above the terrain, m (default 30-150)")
     imp.add_argument("--climb", type=float, default=None, metavar="DEG",
@@ -559,8 +560,8 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
     if not 0 < climb <= 90:
         raise InputError("--climb", "", f"must be in (0, 90] degrees, got {args.climb!r}")
     dem = Path(args.dem).resolve()
-    if not dem.is_file():
-        raise InputError(args.dem, "--dem", "no such DEM file")
+    if not (dem.is_file() or dem.is_dir()):
+        raise InputError(args.dem, "--dem", "no such DEM file or folder of tiles")
     s = replace(scenario, via=(), terrain=TerrainSpec(dem=str(dem)),
                 altitude=Altitude(min_agl=lo, max_agl=hi, max_climb_deg=climb,
                                   max_descent_deg=climb))

@@ -13,13 +13,13 @@ import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from .errors import InputError
 from .io import control_character
+from .terrain.files import DEM_SUFFIXES, MAX_TILES, dem_digest, dem_files
 from .registry import ALGORITHMS
 
 PAPER_SCENARIO = "paper"
@@ -121,29 +121,15 @@ class Geo:
 
 @dataclass(frozen=True)
 class TerrainSpec:
-    dem: str
-    """Path of the DEM (GeoTIFF, SRTM .hgt, .npz), resolved against the scenario's folder."""
+    dem: str | tuple[str, ...]
+    """Path of the DEM (GeoTIFF, SRTM .hgt, .npz), of a folder of tiles, or a tuple of tile
+    paths, resolved against the scenario's folder; tiles are mosaicked at native resolution."""
     sha256: str | None = None
     """The DEM's SHA-256 as the scenario was planned over it (carried scenarios: result.json
     and exports hold it, so that an audit elsewhere is judged over the same terrain)."""
     vertical_datum: str | None = None
     """What the DEM's heights are above (EGM96 for SRTM and most DEMs, as MAVLink's AMSL):
     stated in the audit; None: as the file says, else not stated."""
-
-
-@lru_cache(maxsize=16)
-def _digest(path: str, stamp: tuple[int, int]) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def dem_digest(path: str | Path) -> str:
-    """SHA-256 of a DEM file's bytes (cached while the file is unchanged)."""
-    st = Path(path).stat()
-    return _digest(str(path), (st.st_mtime_ns, st.st_size))
 
 
 @dataclass(frozen=True)
@@ -636,7 +622,15 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
         return None, None
     if t is None:
         raise r.fail("altitude", "needs a [terrain] section with the DEM it is measured over")
-    dem = t.text("dem")
+    dem = t.raw("dem")
+    if isinstance(dem, list):
+        if not 0 < len(dem) <= MAX_TILES:
+            raise t.fail("dem", f"must list 1 to {MAX_TILES} tiles, got {len(dem)}")
+        listed = [_Reader(r.source, {f"dem[{k}]": d}, t.prefix).text(f"dem[{k}]")
+                  for k, d in enumerate(dem)]
+    else:
+        listed = None
+        dem = t.text("dem")  # a file or a folder of tiles (refused here if not text)
     planned = t.text("sha256").lower() if t.has("sha256") else None
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):
@@ -648,10 +642,19 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     t.close()
     if geo is None:
         raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
-    path = Path(dem)
     folder = Path(r.source).parent if r.source and not r.source.startswith("<") else None
+    if listed is not None:
+        return _tiles_spec(r, listed, folder, planned, datum), _altitude(r, a)
+    path = Path(dem)
     if not path.is_absolute() and folder is not None:
         path = folder / path
+    if path.is_dir():
+        if not dem_files(path):
+            raise InputError(r.source, "terrain.dem", f"{dem!r}: a folder with no DEM tiles "
+                             f"({', '.join(DEM_SUFFIXES)})")
+        _check_digest(r, path, planned)
+        return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), \
+            _altitude(r, a)
     # A report folder handed on with its DEM beside result.json: the DEM travels by name, but
     # only where the file carries its digest, so that a stranger of that name is not judged.
     beside = (folder / path.name if folder is not None and path.name and planned is not None
@@ -661,10 +664,36 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     if not path.is_file():
         hint = f" (nor {path.name!r} beside it)" if beside not in (None, path) else ""
         raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{hint}")
-    if planned is not None and dem_digest(path) != planned:
+    _check_digest(r, path, planned)
+    return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), \
+        _altitude(r, a)
+
+
+def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum) -> TerrainSpec:
+    paths = []
+    for k, name in enumerate(listed):
+        path = Path(name)
+        if not path.is_absolute() and folder is not None:
+            path = folder / path
+        if not path.is_file():
+            raise InputError(r.source, f"terrain.dem[{k}]", f"{name!r}: no such file")
+        paths.append(path.resolve())
+    if len(set(paths)) != len(paths):
+        raise InputError(r.source, "terrain.dem", "names a tile twice")
+    _check_digest(r, tuple(paths), planned)
+    return TerrainSpec(dem=tuple(str(p) for p in paths), sha256=planned, vertical_datum=datum)
+
+
+def _check_digest(r: _Reader, dem, planned: str | None) -> None:
+    if planned is not None and dem_digest(dem) != planned:
+        shown = str(dem) if not isinstance(dem, tuple) else f"the {len(dem)} tiles"
         raise InputError(r.source, "terrain.sha256",
-                         f"{str(path)!r} is not the DEM this was planned over (its SHA-256 "
+                         f"{shown!r} is not the DEM this was planned over (its SHA-256 "
                          f"differs); give --scenario to judge it over another")
+
+
+def _altitude(r: _Reader, a) -> Altitude:
+    """The [altitude] table (required with [terrain])."""
     if a is None:
         raise r.fail("altitude", "is required with [terrain]: min_agl and max_agl at least")
     altitude = Altitude(
@@ -683,7 +712,7 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
         if v is not None and not altitude.min_agl <= v <= altitude.max_agl:
             raise InputError(r.source, f"altitude.{key}", f"{v:g} lies outside the band "
                                                           f"[{altitude.min_agl:g}, {altitude.max_agl:g}]")
-    return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), altitude
+    return altitude
 
 
 def check_geometry(s: Scenario) -> None:
@@ -839,7 +868,10 @@ def scenario_to_toml(s: Scenario) -> str:
     if s.geo is not None:
         lines += ["[geo]", f"origin = {vec(s.geo.origin)}", ""]
     if s.terrain is not None and s.altitude is not None:
-        lines += ["[terrain]", f"dem = {toml_string(s.terrain.dem)}"]
+        dem = s.terrain.dem
+        dem_text = toml_string(dem) if isinstance(dem, str) else \
+            "[" + ", ".join(toml_string(d) for d in dem) + "]"
+        lines += ["[terrain]", f"dem = {dem_text}"]
         if s.terrain.vertical_datum is not None:
             lines.append(f"vertical_datum = {toml_string(s.terrain.vertical_datum)}")
         lines += ["", "[altitude]"]

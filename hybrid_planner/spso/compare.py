@@ -11,6 +11,7 @@ every point of every segment. Every `best_cost` is a MyCost.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +27,10 @@ def model_of(scenario):
     if not scenario.three_d:
         raise InputError(scenario.source or scenario.name, "terrain",
                          "--objective spso needs the SPSO benchmark's scenario (its DEM)")
+    if not isinstance(scenario.terrain.dem, str) or Path(scenario.terrain.dem).is_dir():
+        raise InputError(scenario.source or scenario.name, "terrain.dem",
+                         "--objective spso scores the SPSO benchmark's own DEM, one GeoTIFF, "
+                         "not tiles")
     model = load_model(scenario.terrain.dem)
     if model.heights.shape != SHAPE:
         raise InputError(scenario.terrain.dem, "terrain.dem",

@@ -18,10 +18,13 @@ def terrain_of(scenario) -> DemSurface:
     origin); its `grid` is the searches' local copy."""
     if scenario.terrain is None or scenario.geo is None:
         raise ValueError(f"scenario {scenario.name!r} has no [terrain] (and [geo] origin)")
-    p = Path(scenario.terrain.dem)
-    stat = p.stat() if p.is_file() else None
-    key = (stat.st_mtime_ns, stat.st_size) if stat else None
-    return _load(str(p), key, scenario.bounds, tuple(scenario.geo.origin))
+    from .files import dem_files
+
+    dem = scenario.terrain.dem
+    key = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) if f.is_file() else (str(f),)
+                for f in dem_files(dem))
+    return _load(dem if isinstance(dem, tuple) else str(Path(dem)), key, scenario.bounds,
+                 tuple(scenario.geo.origin))
 
 
 @lru_cache(maxsize=8)

@@ -11,6 +11,7 @@ sampled from it (`DemSurface.grid`).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..frame import Origin
+from .files import DEM_SUFFIXES as SUFFIXES
 from .source import LATTICE_KM, LATTICE_MAX_SIDE, MAP_CHECK_STRIDE, MAP_ERROR_SAFETY, DemSurface
 from .surface import Terrain
 
@@ -30,7 +32,6 @@ HEIGHT_RANGE = (-500.0, 9000.0)
 MAX_SIDE = 2400
 #: Source pixels read at most (a float64 window of 320 MB).
 MAX_WINDOW = 40_000_000
-SUFFIXES = (".tif", ".tiff", ".hgt", ".npz")
 
 
 @dataclass(frozen=True)
@@ -50,25 +51,46 @@ class _Raster:
     centre_x: float = 0.0
     vertical: str = ""
     """The vertical datum the file names (or "")."""
+    tiles: int = 1
+    """Files it is read from (a mosaic's tiles)."""
+    missing: Callable[[float, float], str] | None = None
+    """A mosaic's: what is missing to hold the pixel (col, row) (the tile, or the place)."""
 
 
-def load_terrain(path: str | Path, bounds, origin: Origin, field: str = "terrain.dem"
+def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = "terrain.dem"
                  ) -> DemSurface:
-    """The DEM's own surface under `bounds` (local km, [[x0, y0], [x1, y1]]).
+    """The DEM's own surface under `bounds` (local km, [[x0, y0], [x1, y1]]): of one file, or
+    of tiles (a folder of them, or a tuple of paths) mosaicked on their common grid.
 
     Raises InputError naming the file for a DEM that cannot be read, has no CRS, does not
-    cover the bounds, has voids there, or heights that cannot be metres."""
-    p = Path(path)
-    source = str(p)
-    if not p.is_file():
-        raise InputError(source, field, "no such DEM file")
-    suffix = p.suffix.lower()
-    if suffix not in SUFFIXES:
-        raise InputError(source, field, f"unknown DEM format {p.suffix!r} (use GeoTIFF .tif, "
-                                        "SRTM .hgt or .npz)")
-    opener = {".hgt": _hgt, ".npz": _npz}.get(suffix, _geotiff)
-    with opener(p) as raster:
-        return _surface(raster, np.asarray(bounds, float), origin, source)
+    cover the bounds, has voids there, or heights that cannot be metres; for tiles, also a
+    tile missing under the bounds (by name where tiles are SRTM's) and tiles not on one grid."""
+    from .files import dem_files
+
+    files = dem_files(path)
+    if len(files) > 1:  # the first by name is read where tiles overlap, whatever the order
+        files = tuple(sorted(files, key=lambda f: (f.name, str(f))))
+    source = str(path) if not isinstance(path, (tuple, list)) else f"{len(files)} DEM tiles"
+    if not files:
+        raise InputError(source, field, "a folder with no DEM tiles")
+    for p in files:
+        if not p.is_file():
+            raise InputError(str(p), field, "no such DEM file")
+        if p.suffix.lower() not in SUFFIXES:
+            raise InputError(str(p), field, f"unknown DEM format {p.suffix!r} (use GeoTIFF "
+                                            ".tif, SRTM .hgt or .npz)")
+    bounds = np.asarray(bounds, float)
+    with contextlib.ExitStack() as stack:
+        rasters = [stack.enter_context(_opener(p)(p)) for p in files]
+        if len(files) == 1 and not Path(path).is_dir():
+            return _surface(rasters[0], bounds, origin, source)
+        from .mosaic import mosaic
+
+        return _surface(mosaic(rasters, files, source), bounds, origin, source)
+
+
+def _opener(p: Path):
+    return {".hgt": _hgt, ".npz": _npz}.get(p.suffix.lower(), _geotiff)
 
 
 def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -> DemSurface:
@@ -81,8 +103,13 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -
     P = to_pixels(gx, gy)
     rows, cols = raster.shape
     tol = 1e-6  # pixels: bounds on the pixel centres themselves cover (SPSO's whole map)
-    if not (np.all(np.isfinite(P)) and P[..., 0].min() >= -tol and P[..., 0].max() <= cols - 1 + tol
-            and P[..., 1].min() >= -tol and P[..., 1].max() <= rows - 1 + tol):
+    inside = np.isfinite(P).all(axis=-1) & (P[..., 0] >= -tol) & (P[..., 0] <= cols - 1 + tol) \
+        & (P[..., 1] >= -tol) & (P[..., 1] <= rows - 1 + tol)
+    if not inside.all():
+        outside = P[~inside][0]
+        if raster.missing is not None and np.isfinite(outside).all():
+            raise InputError(source, "terrain.dem", raster.missing(*outside)
+                             + " under the scenario's bounds")
         raise InputError(source, "terrain.dem", "does not cover the scenario's bounds (its "
                                                 "pixel centres must): give a DEM that does")
     map_error = _map_error(to_pixels, P, xs, ys)
@@ -106,7 +133,8 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -
     P = P - np.array([c0, r0], float)
     pixel_km = _pixel_km(P, xs, ys)
     lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
-    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m"
+    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m" + \
+        (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "")
     surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
                          pixel_km=pixel_km, describe=describe, vertical=raster.vertical)
     surface.grid = _search_grid(surface, bounds, pixel_km, source)
