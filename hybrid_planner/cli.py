@@ -186,8 +186,9 @@ def _import_args(command) -> None:
                      help="track segments (default: 20)")
     imp.add_argument("--name", default=None, help="scenario name (default: the file name)")
     imp.add_argument("--dem", default=None, metavar="FILE",
-                     help="plan in 3-D over this DEM (GeoTIFF, SRTM .hgt, .npz, or a folder of "
-                          "tiles): adds [terrain] and [altitude] (a mission's intermediate "
+                     help="plan in 3-D over this DEM (GeoTIFF, SRTM .hgt, .npz, a folder of "
+                          "tiles, or 'auto': the SRTM tiles under the airspace from the folder "
+                          "$HYBRID_PLANNER_DEM_DIR): adds [terrain] and [altitude] (a mission's intermediate "
                           "waypoints are refused there: --no-via)")
     imp.add_argument("--band", default="30-150", metavar="MIN-MAX",
                      help="with --dem: heights above the terrain, m (default 30-150)")
@@ -559,10 +560,18 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
     climb = 90.0 if args.climb is None else args.climb
     if not 0 < climb <= 90:
         raise InputError("--climb", "", f"must be in (0, 90] degrees, got {args.climb!r}")
-    dem = Path(args.dem).resolve()
-    if not (dem.is_file() or dem.is_dir()):
-        raise InputError(args.dem, "--dem", "no such DEM file or folder of tiles")
-    s = replace(scenario, via=(), terrain=TerrainSpec(dem=str(dem)),
+    if args.dem == "auto":  # the tiles under the airspace, from the local tile cache
+        from .frame import Origin
+        from .terrain.files import auto_dem
+
+        dem = tuple(str(p) for p in auto_dem(args.file, Origin(*scenario.geo.origin),
+                                             scenario.bounds, "--dem"))
+    else:
+        dem = Path(args.dem).resolve()
+        if not (dem.is_file() or dem.is_dir()):
+            raise InputError(args.dem, "--dem", "no such DEM file or folder of tiles")
+        dem = str(dem)
+    s = replace(scenario, via=(), terrain=TerrainSpec(dem=dem),
                 altitude=Altitude(min_agl=lo, max_agl=hi, max_climb_deg=climb,
                                   max_descent_deg=climb))
     if scenario.via:
@@ -580,7 +589,10 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
             print(f"--dem: the mission's home altitude {home_alt:,.1f} m AMSL is "
                   f"{abs(home_alt - ground):,.1f} m from the DEM's {ground:,.1f} m under it: "
                   "S is placed over the DEM's (start_agl above it)", file=sys.stderr)
-    rel = os.path.relpath(dem, Path(args.out).resolve().parent)
+    here = Path(args.out).resolve().parent
+    # Relative to the scenario written; 'auto' as the tiles it found (they plan without the cache).
+    rel = os.path.relpath(dem, here) if isinstance(dem, str) else \
+        tuple(os.path.relpath(p, here) for p in dem)
     return scenario_to_toml(replace(s, terrain=TerrainSpec(dem=rel)))
 
 

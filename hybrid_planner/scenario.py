@@ -485,7 +485,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     planner = _planner(r)
     geo = _geo(r)
     vehicle = _vehicle(r)
-    terrain, altitude = _terrain(r, geo)
+    terrain, altitude = _terrain(r, geo, bounds)
     via_nodes = _via_nodes(r, via, planner.segments)
     r.close()
 
@@ -613,7 +613,7 @@ def _vehicle(r: _Reader) -> Vehicle:
     return vehicle
 
 
-def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude | None]:
+def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, Altitude | None]:
     """[terrain] and [altitude]: both or neither; the DEM path is resolved against the
     scenario's folder and must exist (it is read when the scenario is planned or audited)."""
     t = r.table_of("terrain", TERRAIN_KEYS)
@@ -643,6 +643,11 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     if geo is None:
         raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
     folder = Path(r.source).parent if r.source and not r.source.startswith("<") else None
+    if listed is None and dem == AUTO_DEM:
+        from .frame import Origin
+        from .terrain.files import auto_dem
+
+        listed = [str(p) for p in auto_dem(r.source, Origin(*geo.origin), bounds)]
     if listed is not None:
         return _tiles_spec(r, listed, folder, planned, datum), _altitude(r, a)
     path = Path(dem)
@@ -667,6 +672,10 @@ def _terrain(r: _Reader, geo: Geo | None) -> tuple[TerrainSpec | None, Altitude 
     _check_digest(r, path, planned)
     return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), \
         _altitude(r, a)
+
+
+#: `[terrain] dem = "auto"`: the SRTM tiles under the bounds, from the local tile cache.
+AUTO_DEM = "auto"
 
 
 def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum) -> TerrainSpec:

@@ -195,3 +195,62 @@ def test_a_folder_without_tiles_and_bad_lists_are_refused(tmp_path):
         scenario(["a.hgt", 3], tmp_path)
     with pytest.raises(InputError, match="1 to"):
         scenario([], tmp_path)
+
+
+def test_auto_reads_the_tiles_under_the_bounds_from_the_cache(tmp_path, monkeypatch):
+    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.terrain.files import tiles_under
+
+    cache = write_tiles(tmp_path / "cache")
+    (cache / "N10E010.hgt").write_bytes(b"")  # a tile elsewhere is not read
+    monkeypatch.setenv("HYBRID_PLANNER_DEM_DIR", str(cache))
+    sc = scenario("auto", tmp_path)
+    assert sorted(p.rsplit("/", 1)[-1] for p in sc.terrain.dem) == \
+        ["N36W084.hgt", "N36W085.hgt", "N37W084.hgt", "N37W085.hgt"]
+    xy = np.random.default_rng(5).uniform(-6, 6, (300, 2))
+    assert np.abs(terrain_of(sc).height(xy) - reference_heights(xy, sc.geo.origin)).max() < 1e-3
+    # Bounds inside one tile ask for that tile alone.
+    assert tiles_under([[-30.0, -30.0], [-20.0, -20.0]], sc_origin()) == ["N36W085.hgt"]
+    (cache / "N37W085.hgt").unlink()
+    with pytest.raises(InputError, match=r"'auto': N37W085\.hgt under the bounds is not in"):
+        scenario("auto", tmp_path)
+    monkeypatch.delenv("HYBRID_PLANNER_DEM_DIR")
+    with pytest.raises(InputError, match="HYBRID_PLANNER_DEM_DIR"):
+        scenario("auto", tmp_path)
+
+
+def sc_origin():
+    from hybrid_planner.frame import Origin
+
+    return Origin(37.0, -84.0, 0.0)
+
+
+def test_import_dem_auto_writes_the_tiles_it_found(tmp_path, monkeypatch):
+    import json
+
+    from hybrid_planner.cli import main
+    from hybrid_planner.loading import load_scenario
+
+    cache = write_tiles(tmp_path / "cache")
+    monkeypatch.setenv("HYBRID_PLANNER_DEM_DIR", str(cache))
+
+    def wp(lat, lon):
+        return {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": True,
+                "params": [0, 0, 0, None, lat, lon, 100.0], "AltitudeMode": 1, "Altitude": 100.0}
+
+    plan = {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+            "mission": {"version": 2, "firmwareType": 12, "vehicleType": 1, "cruiseSpeed": 15,
+                        "hoverSpeed": 5, "plannedHomePosition": [36.97, -84.03, 300.0],
+                        "items": [wp(37.03, -83.97)]},
+            "geoFence": {"version": 2, "circles": [], "polygons": []},
+            "rallyPoints": {"version": 2, "points": []}}
+    src = tmp_path / "m.plan"
+    src.write_text(json.dumps(plan))
+    out = tmp_path / "scen" / "s.toml"
+    out.parent.mkdir()
+    assert main(["import", str(src), "--out", str(out), "--dem", "auto", "--no-via"]) == 0
+    text = out.read_text()
+    assert 'dem = ["../cache/N36W084.hgt", "../cache/N36W085.hgt"' in text
+    monkeypatch.delenv("HYBRID_PLANNER_DEM_DIR")  # the written scenario needs no cache
+    sc = load_scenario(out)
+    assert sc.three_d and len(sc.terrain.dem) == 4
