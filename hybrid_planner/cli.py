@@ -170,6 +170,11 @@ def _export_args(command) -> None:
                              "and via points, when the audit still passes")
     export.add_argument("--fillet", action="store_true",
                         help="add the turn-radius fillets as intermediate points")
+    export.add_argument("--frame", choices=("amsl", "relative", "terrain"), default="amsl",
+                        help="a 3-D track's heights in a .plan or WPL file: amsl (QGC's "
+                             "calculated above terrain), relative (above home: frame 3) or "
+                             "terrain (above the terrain: MAVLink frame 10, QGC AltitudeMode 4; "
+                             "refused where the terrain-following legs break a limit)")
 
 
 def _import_args(command) -> None:

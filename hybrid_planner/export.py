@@ -80,7 +80,7 @@ def merge_collinear(scenario: Scenario, nodes: np.ndarray) -> np.ndarray:
 
 def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin | None = None,
                  stage: str = "refined", altitude: float | None = None,
-                 audit: Audit | None = None) -> str:
+                 audit: Audit | None = None, frame: str = "amsl") -> str:
     """The text of one export of a track.
 
     Parameters
@@ -97,6 +97,10 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
         scenario imported from a .plan, the altitude of each leg's mission item).
     audit : Audit, optional
         The verdict the file carries (default: audited here).
+    frame : str
+        A 3-D track's heights in a .plan or WPL file: "amsl" (QGC's calculated-above-terrain
+        mode, frame 0), "relative" (above home, frame 3) or "terrain" (above the terrain,
+        MAVLink's frame 10, held by the autopilot along each leg).
 
     Examples
     --------
@@ -125,8 +129,14 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     from .formats import geojson, kml, qgc, wpl
     from .io import dumps_strict
 
+    if frame not in qgc.HEIGHT_FRAMES:
+        raise InputError("--frame", "", f"must be one of {', '.join(qgc.HEIGHT_FRAMES)}, got {frame!r}")
+    if frame != "amsl" and (fmt not in ("qgc", "wpl") or np.asarray(nodes).shape[1] != 3):
+        raise InputError("--frame", frame, "applies to a 3-D track in a .plan or WPL file "
+                         "(GeoJSON and KML heights are AMSL; a 2-D track's are --altitude)")
     if fmt == "qgc":
-        return dumps_strict(qgc.write(scenario, nodes, origin, meta, altitude), indent=2) + "\n"
+        return dumps_strict(qgc.write(scenario, nodes, origin, meta, altitude, frame),
+                            indent=2) + "\n"
     altitude = 100.0 if altitude is None else altitude
     if fmt == "geojson":
         return dumps_strict(geojson.write(scenario, nodes, origin, meta, altitude)) + "\n"
@@ -137,8 +147,8 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
         if np.asarray(nodes).shape[1] == 3:
             from .terrain import terrain_of
 
-            ground = float(terrain_of(scenario).height(np.asarray(nodes)[0, :2]))
-        return wpl.write(nodes, origin, altitude, ground)
+            ground = terrain_of(scenario).height(np.asarray(nodes)[:, :2])
+        return wpl.write(nodes, origin, altitude, ground, frame)
     raise InputError("--format", "", f"unknown format {fmt!r}")
 
 
@@ -182,9 +192,13 @@ def run_export_cli(args) -> int:
         # The verdict carried stays the nodes' audit, corners included (fillets are checked
         # there); the arcs' short chords are not judged against l_min.
         nodes = merge_repeated(flown_path(nodes, scenario.vehicle.min_turn_radius))
-    text = export_track(args.format, scenario, nodes, origin, args.stage, args.altitude, audit)
+    text = export_track(args.format, scenario, nodes, origin, args.stage, args.altitude, audit,
+                        args.frame)
     if args.format == "qgc" and scenario.mission and not args.force \
             and not _mission_as_written_passes(text, args.out, scenario):
+        return 1
+    if args.frame != "amsl" and not args.force \
+            and not _heights_as_written_pass(text, args.format, args.out, scenario, args.frame):
         return 1
     write_text(Path(args.out), text)
     state = "passes the audit" if ok else "FAILS the audit (forced)"
@@ -246,6 +260,25 @@ def _simplified(scenario, nodes: np.ndarray, audit):
               "still passes", file=sys.stderr)
         return fewer, checked
     return nodes, audit
+
+
+def _heights_as_written_pass(text: str, fmt: str, out: str, scenario, frame: str) -> bool:
+    """Heights above home or above the terrain are flown otherwise than the planned AMSL
+    lines (a terrain-frame leg follows the terrain): the file is judged as `audit` will judge
+    it, and refused where what it flies breaks a limit."""
+    import json
+
+    from .formats import qgc, wpl
+    from .trackio import audit_file, track_of
+
+    air = qgc.read(json.loads(text), out) if fmt == "qgc" else wpl.read(text, out)
+    written = audit_file(track_of(air, scenario))
+    if not written.flyable:
+        first = written.failures()[0]
+        print(f"hybrid-planner: export refused: in the {frame} frame the track flies otherwise "
+              f"(the autopilot holds the height {'above the terrain along each leg' if frame == 'terrain' else 'above home'}) "
+              f"and fails the audit ({_describe(first)}); --force writes it anyway", file=sys.stderr)
+    return written.flyable
 
 
 def _mission_as_written_passes(text: str, out: str, scenario) -> bool:

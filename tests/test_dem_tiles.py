@@ -135,7 +135,7 @@ def test_a_scenario_across_four_tiles_plans_and_passes_over_the_dem(tiles):
 
 
 def test_a_missing_tile_is_named(tmp_path):
-    folder = write_tiles(tmp_path / "t", skip=("N37W084.hgt",))
+    write_tiles(tmp_path / "t", skip=("N37W084.hgt",))
     with pytest.raises(InputError, match=r"tile N37W084\.hgt is missing"):
         scenario("t", tmp_path)
 

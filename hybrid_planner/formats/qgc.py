@@ -489,14 +489,25 @@ def _last_position(items: list, source: str) -> tuple[float, float] | None:
 # --- writing -------------------------------------------------------------------------------------
 
 
-def _waypoint3d(lat: float, lon: float, amsl: float, agl: float) -> dict:
-    """A NAV_WAYPOINT over terrain, as QGC writes its "calculated above terrain" mode
+#: The height frames a 3-D track is written in (`export --frame`): MAVLink frame and QGC
+#: AltitudeMode of each.
+HEIGHT_FRAMES = {"amsl": (FRAME_GLOBAL, ALTITUDE_MODE_TERRAIN), "relative": (FRAME_GLOBAL_RELATIVE_ALT, 1),
+                 "terrain": (10, ALTITUDE_MODE_TERRAIN_FRAME)}
+
+
+def _waypoint3d(lat: float, lon: float, amsl: float, agl: float, frame: str = "amsl",
+                home_alt: float = 0.0) -> dict:
+    """A NAV_WAYPOINT over terrain. amsl: as QGC writes its "calculated above terrain" mode
     (AltitudeMode 3): frame 0 with the AMSL altitude in params[6], the height above the
-    terrain in Altitude and the AMSL altitude again in AMSLAltAboveTerrain."""
+    terrain in Altitude and the AMSL altitude again in AMSLAltAboveTerrain. relative: frame 3
+    and AltitudeMode 1, the height above home. terrain: MAVLink's terrain frame 10 and QGC's
+    AltitudeMode 4, the height above the terrain, which the autopilot holds along the leg."""
+    mav, mode = HEIGHT_FRAMES[frame]
+    value = {"amsl": amsl, "relative": amsl - home_alt, "terrain": agl}[frame]
     return {"type": "SimpleItem", "autoContinue": True, "command": WAYPOINT, "doJumpId": 0,
-            "frame": FRAME_GLOBAL, "params": [0, 0, 0, None, rd(lat), rd(lon), round(amsl, 3)],
-            "Altitude": round(agl, 3), "AltitudeMode": ALTITUDE_MODE_TERRAIN,
-            "AMSLAltAboveTerrain": round(amsl, 3)}
+            "frame": mav, "params": [0, 0, 0, None, rd(lat), rd(lon), round(value, 3)],
+            "Altitude": round(agl if frame == "amsl" else value, 3), "AltitudeMode": mode,
+            "AMSLAltAboveTerrain": round(amsl, 3) if frame == "amsl" else None}
 
 
 def _waypoint(lat: float, lon: float, altitude: float, like: dict | None = None) -> dict:
@@ -598,7 +609,8 @@ def _mission_ends(source: dict, start: np.ndarray, origin):
     return items[:flying[0] + 1], items[flying[-1] + 1:]
 
 
-def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | None) -> dict:
+def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | None,
+          frame: str = "amsl") -> dict:
     """A .plan of the track: waypoints, the fence (threats with their margin, zones as they
     are), and our metadata, which QGroundControl ignores. A scenario imported from a .plan
     gives its mission back: its items in place round the planned legs, its settings, home
@@ -636,7 +648,7 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
                                 "pass, each pass flying its own planned legs")
     home_alt = origin.alt
     if items is None and heights is not None:
-        items, home_alt = _terrain_items(scenario, nodes, lat, lon, heights, ends)
+        items, home_alt = _terrain_items(scenario, nodes, lat, lon, heights, ends, frame)
     if items is None:
         source = None
         alt = 100.0 if altitude is None else altitude
@@ -646,7 +658,7 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
     circles, polygons = _geofence(scenario, origin)
     mission = {"version": 2, "firmwareType": 0, "vehicleType": 1,
                "hoverSpeed": 5,
-               "globalPlanAltitudeMode": 1 if heights is None else ALTITUDE_MODE_TERRAIN,
+               "globalPlanAltitudeMode": 1 if heights is None else HEIGHT_FRAMES[frame][1],
                "plannedHomePosition": [rd(lat[0]), rd(lon[0]), home_alt], "items": items}
     if scenario.vehicle.cruise_speed:  # none invented: QGC then uses its own setting
         mission["cruiseSpeed"] = scenario.vehicle.cruise_speed
@@ -658,7 +670,8 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | Non
             META_KEY: meta}
 
 
-def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends) -> tuple[list, float]:
+def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends, frame: str = "amsl"
+                   ) -> tuple[list, float]:
     """Over terrain: the take-off at S to its altitude (the source's own take-off item where
     it has one), then every node in QGC's terrain altitude mode, then the source's closing
     items; and the home altitude (the terrain's at S)."""
@@ -667,7 +680,7 @@ def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends) -> tupl
     ground = terrain_of(scenario).height(nodes)
     home_alt = round(float(ground[0]), 3)
     # Take off at S to its altitude, then every node in QGC's terrain altitude mode.
-    takeoff = _waypoint3d(lat[0], lon[0], heights[0], heights[0] - ground[0])
+    takeoff = _waypoint3d(lat[0], lon[0], heights[0], heights[0] - ground[0], frame, home_alt)
     takeoff["command"] = TAKEOFF
     before, after = ends if ends else ([], [])
     if before:  # the source's own take-off item, to S's planned altitude
@@ -677,7 +690,7 @@ def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends) -> tupl
         kept["params"] = list(kept["params"][:4]) + list(takeoff["params"][4:])
         takeoff = kept
     items = [dict(it) for it in before[:-1]] + [takeoff] + \
-        [_waypoint3d(a, b, z, z - g) for a, b, z, g in
+        [_waypoint3d(a, b, z, z - g, frame, home_alt) for a, b, z, g in
          zip(lat[1:], lon[1:], heights[1:], ground[1:])] + [dict(it) for it in after]
     for n, item in enumerate(items, start=1):
         item["doJumpId"] = n

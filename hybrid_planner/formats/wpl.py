@@ -52,7 +52,7 @@ def read(text: str, source: str) -> GeoFile:
     return out
 
 
-def write(nodes: np.ndarray, origin, altitude: float, ground: float | None = None) -> str:
+def write(nodes: np.ndarray, origin, altitude: float, ground=None, frame: str = "amsl") -> str:
     """Home as row 0 (absolute frame), then waypoints relative to home. Its readers
     (QGroundControl's among them) take nothing but 12-field rows, so the verdict goes to the
     command line and the export is refused when the audit fails (unless forced)."""
@@ -61,12 +61,18 @@ def write(nodes: np.ndarray, origin, altitude: float, ground: float | None = Non
     nodes = np.asarray(nodes, float)
     lat, lon = to_geodetic(nodes[:, :2], origin)
     rows = [HEADER]
-    if nodes.shape[1] == 3:  # over terrain: home on the ground at S, then S and every node AMSL
+    if nodes.shape[1] == 3:  # over terrain: home on the ground at S, then S and every node
+        # `ground` holds the terrain under every node (its first: home's altitude); the heights
+        # are written AMSL, above home or above the terrain (`frame`, qgc.HEIGHT_FRAMES).
+        ground = np.asarray(ground, float).reshape(-1)
+        mav = qgc.HEIGHT_FRAMES[frame][0]
+        value = {"amsl": nodes[:, 2], "relative": nodes[:, 2] - ground[0],
+                 "terrain": nodes[:, 2] - ground}[frame]
         rows.append("\t".join(["0", "1", str(qgc.FRAME_GLOBAL), str(qgc.WAYPOINT), "0", "0",
                                "0", "0", f"{lat[0]:.{DECIMALS}f}", f"{lon[0]:.{DECIMALS}f}",
-                               f"{float(ground):.3f}", "1"]))
-        for i, (a, b, z) in enumerate(zip(lat, lon, nodes[:, 2]), start=1):
-            rows.append("\t".join([str(i), "0", str(qgc.FRAME_GLOBAL), str(qgc.WAYPOINT), "0",
+                               f"{float(ground[0]):.3f}", "1"]))
+        for i, (a, b, z) in enumerate(zip(lat, lon, value), start=1):
+            rows.append("\t".join([str(i), "0", str(mav), str(qgc.WAYPOINT), "0",
                                    "0", "0", "0", f"{a:.{DECIMALS}f}", f"{b:.{DECIMALS}f}",
                                    f"{z:.3f}", "1"]))
         return "\n".join(rows) + "\n"
