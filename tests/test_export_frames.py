@@ -97,3 +97,52 @@ def test_frame_where_it_does_not_apply_is_refused(tmp_path, capsys):
     assert main(["export", str(JACKSBORO), "--format", "geojson", "--frame", "relative",
                  "--out", str(tmp_path / "j.geojson")]) == 2
     assert not list(tmp_path.iterdir())
+
+
+def test_the_kml_opens_as_a_3d_scene_with_styles_and_volumes(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from hybrid_planner.loading import load_scenario
+    from hybrid_planner.terrain import terrain_of
+
+    out = tmp_path / "j.kml"
+    assert main(["export", str(JACKSBORO), "--format", "kml", "--out", str(out)]) == 0
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    root = ET.parse(out).getroot()
+    styles = {s.get("id") for s in root.iter("{http://www.opengis.net/kml/2.2}Style")}
+    assert {"track", "threat", "nofly", "fence", "waypoint"} <= styles
+    marks = root.findall(".//k:Placemark", ns)
+    for pm in marks:  # every placemark drawn in a style the file defines
+        assert pm.find("k:styleUrl", ns).text.lstrip("#") in styles
+    track = next(pm for pm in marks if pm.find("k:name", ns).text == "track")
+    line = track.find("k:LineString", ns)
+    assert line.find("k:extrude", ns).text == "1" and line.find("k:altitudeMode", ns).text == "absolute"
+    sc = load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    threats = [pm for pm in marks if pm.find("k:styleUrl", ns).text == "#threat"]
+    assert len(threats) == len(sc.threats)
+    for pm in threats:  # volumes from the ground to the band's top
+        poly = pm.find("k:Polygon", ns)
+        assert poly.find("k:extrude", ns).text == "1"
+        assert poly.find("k:altitudeMode", ns).text == "relativeToGround"
+        heights = {float(c.split(",")[2]) for c in
+                   poly.find(".//k:coordinates", ns).text.split()}
+        assert heights == {sc.altitude.max_agl}
+    nodes = planned(JACKSBORO)
+    agl = nodes[:, 2] - terrain_of(sc).height(nodes[:, :2])
+    wp = next(pm for pm in marks if pm.find("k:name", ns).text == "WP3")
+    assert wp.find("k:description", ns).text == \
+        f"{nodes[3, 2]:.1f} m AMSL, {agl[3]:.1f} m above the terrain"
+    # The file still audits as the track it carries.
+    assert main(["audit", str(out), "--quiet"]) == 0
+
+
+def test_geojson_features_carry_simplestyle(tmp_path):
+    out = tmp_path / "j.geojson"
+    assert main(["export", str(JACKSBORO), "--format", "geojson", "--out", str(out)]) == 0
+    feats = json.loads(out.read_text())["features"]
+    track = next(f for f in feats if f["properties"]["kind"] == "track")
+    assert track["properties"]["stroke"] == "#ffff00" and track["properties"]["stroke-width"] == 3
+    assert all("marker-color" in f["properties"] for f in feats if f["properties"]["kind"] == "waypoint")
+    threats = [f for f in feats if f["geometry"]["type"] == "Polygon" and not f["properties"].get("zone")]
+    assert threats and all(f["properties"]["fill"] == "#ff0000" for f in threats)
+    assert main(["audit", str(out), "--quiet"]) == 0

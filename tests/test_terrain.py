@@ -639,8 +639,8 @@ def test_a_waypoint_lowered_only_where_it_is_shown_fails(hill_result, fmt, ext):
         out.write_text(json.dumps(doc))
     else:
         text = out.read_text()
-        m = re.search(r"<name>WP4</name><Point><altitudeMode>absolute</altitudeMode>"
-                      r"<coordinates>([^,]+),([^,]+),([^<]+)</coordinates>", text)
+        m = re.search(r"<name>WP4</name>(?:(?!</Placemark>).)*?<Point><altitudeMode>absolute"
+                      r"</altitudeMode><coordinates>([^,]+),([^,]+),([^<]+)</coordinates>", text)
         assert m
         low = f"{m.group(1)},{m.group(2)},{float(m.group(3)) - 150.0:.3f}"
         out.write_text(text.replace(m.group(0), m.group(0).replace(

@@ -186,6 +186,15 @@ def closed_ccw(polygon) -> np.ndarray:
     return np.vstack([out, out[:1]])
 
 
+#: simplestyle-spec 1.1.0 properties (geojson.io, GitHub, Mapbox and QGIS plug-ins draw them),
+#: the colours of the KML export's styles.
+STYLE = {"track": {"stroke": "#ffff00", "stroke-width": 3, "stroke-opacity": 1.0},
+         "waypoint": {"marker-color": "#ffff00", "marker-size": "small"},
+         "threat": {"stroke": "#ff0000", "stroke-width": 2, "fill": "#ff0000", "fill-opacity": 0.25},
+         "nofly": {"stroke": "#ff8000", "stroke-width": 2, "fill": "#ff8000", "fill-opacity": 0.25},
+         "fence": {"stroke": "#00c000", "stroke-width": 2, "fill-opacity": 0.0}}
+
+
 def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
     from ..frame import ground_radius_m, to_geodetic
 
@@ -209,24 +218,26 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> d
               "properties": {"name": f"{scenario.name} track", "kind": "track", "stage": stage,
                              "altitude_m": altitude if heights is None else "AMSL, per position",
                              "audit_passed": ok,
-                             "audit_first_failure": meta["audit"]["first_failure"]}}]
+                             "audit_first_failure": meta["audit"]["first_failure"],
+                             **STYLE["track"]}}]
     for i, (a, b) in enumerate(zip(lon, lat)):
         feats.append({"type": "Feature",
                       "geometry": {"type": "Point", "coordinates": position(i)},
                       "properties": {"name": "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}",
                                      "kind": "waypoint", "index": i, "stage": stage,
                                      "altitude_m": altitude if heights is None
-                                     else round(float(heights[i]), 3)}})
+                                     else round(float(heights[i]), 3), **STYLE["waypoint"]}})
     for t in scenario.threats:
         feats.append({"type": "Feature",
                       "geometry": {"type": "Polygon",
                                    "coordinates": [positions(circle_ring(t.center, t.radius))]},
                       "properties": {"name": t.name, "kind": t.kind, "radius_km": t.radius,
-                                     "margin_km": margin, "strength": t.strength, "stage": stage}})
+                                     "margin_km": margin, "strength": t.strength, "stage": stage,
+                                     **STYLE["threat"]}})
     for z in scenario.zones:
         shape = circle_ring(z.center, z.radius) if z.is_circle else closed_ccw(z.polygon)
         props = {"name": z.name, "kind": z.kind, "inclusion": z.inclusion, "zone": True,
-                 "margin_km": margin, "stage": stage}
+                 "margin_km": margin, "stage": stage, **STYLE["fence" if z.inclusion else "nofly"]}
         if z.is_circle:  # a circle travels as its centre and ground radius too
             clat, clon = to_geodetic(np.array([z.center]), origin)
             props.update(center_lat=rd(clat[0]), center_lon=rd(clon[0]),

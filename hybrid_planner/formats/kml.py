@@ -219,6 +219,37 @@ def _agree(out: GeoFile, points: list) -> None:
 # --- writing -------------------------------------------------------------------------------------
 
 
+#: Line and fill colours (KML's aabbggrr) and widths of what an export draws, so that Google
+#: Earth and QGIS show the track, threats, no-fly zones and fences apart.
+STYLES = {"track": ("ff00ffff", 3, "4000ffff"), "threat": ("ff0000ff", 2, "400000ff"),
+          "nofly": ("ff0080ff", 2, "400080ff"), "fence": ("ff00c000", 2, None),
+          "waypoint": ("ff00ffff", 1, None)}
+
+
+def _styles(doc: ET.Element, ns: str) -> None:
+    for name, (line, width, fill) in STYLES.items():
+        style = ET.SubElement(doc, f"{{{ns}}}Style", id=name)
+        if name == "waypoint":
+            icon = ET.SubElement(style, f"{{{ns}}}IconStyle")
+            ET.SubElement(icon, f"{{{ns}}}color").text = line
+            ET.SubElement(icon, f"{{{ns}}}scale").text = "0.8"
+            continue
+        ls = ET.SubElement(style, f"{{{ns}}}LineStyle")
+        ET.SubElement(ls, f"{{{ns}}}color").text = line
+        ET.SubElement(ls, f"{{{ns}}}width").text = str(width)
+        ps = ET.SubElement(style, f"{{{ns}}}PolyStyle")
+        if fill is None:
+            ET.SubElement(ps, f"{{{ns}}}fill").text = "0"
+        else:
+            ET.SubElement(ps, f"{{{ns}}}color").text = fill
+
+
+def volume_height_m(scenario, altitude: float) -> float:
+    """How high (m above the ground) threats and zones are drawn: the band's top over
+    terrain, else twice the flight altitude (a wall the track flies inside)."""
+    return float(scenario.altitude.max_agl) if scenario.altitude is not None else 2.0 * altitude
+
+
 def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> str:
     from ..frame import to_geodetic
     from .geojson import circle_ring, closed_ccw
@@ -230,6 +261,7 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
     ok = meta["audit"]["passed"]
     ET.SubElement(doc, f"{{{ns}}}name").text = (
         f"{scenario.name} ({meta['stage']}, audit {'passed' if ok else 'FAILED'})")
+    _styles(doc, ns)
     extended = ET.SubElement(doc, f"{{{ns}}}ExtendedData")
     for key, value in (("audit_passed", "true" if ok else "false"),
                        ("audit_first_failure", meta["audit"]["first_failure"] or ""),
@@ -240,12 +272,17 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
     heights = nodes[:, 2] if nodes.shape[1] == 3 else None
     lat, lon = to_geodetic(nodes[:, :2], origin)
 
-    def placemark(name: str) -> ET.Element:
+    def placemark(name: str, style: str, description: str = "") -> ET.Element:
         pm = ET.SubElement(doc, f"{{{ns}}}Placemark")
         ET.SubElement(pm, f"{{{ns}}}name").text = name
+        if description:
+            ET.SubElement(pm, f"{{{ns}}}description").text = description
+        ET.SubElement(pm, f"{{{ns}}}styleUrl").text = f"#{style}"
         return pm
 
-    def coords(parent: ET.Element, la, lo, alt) -> None:
+    def coords(parent: ET.Element, la, lo, alt, extrude: bool = False) -> None:
+        if extrude:  # drawn down to the ground: a curtain under the track, a threat's volume
+            ET.SubElement(parent, f"{{{ns}}}extrude").text = "1"
         if np.ndim(alt):  # 3-D: absolute altitudes, m AMSL, per position
             ET.SubElement(parent, f"{{{ns}}}altitudeMode").text = "absolute"
             ET.SubElement(parent, f"{{{ns}}}coordinates").text = " ".join(
@@ -255,28 +292,41 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
         ET.SubElement(parent, f"{{{ns}}}coordinates").text = " ".join(
             f"{rd(b)},{rd(a)},{alt:g}" for a, b in zip(la, lo))
 
+    top = volume_height_m(scenario, altitude)
+
     def polygon(pm: ET.Element, shape_km: np.ndarray) -> None:
+        # A volume from the ground to `top` above it (relativeToGround follows the terrain).
         poly = ET.SubElement(pm, f"{{{ns}}}Polygon")
+        ET.SubElement(poly, f"{{{ns}}}extrude").text = "1"
+        ET.SubElement(poly, f"{{{ns}}}altitudeMode").text = "relativeToGround"
         lr = ET.SubElement(ET.SubElement(poly, f"{{{ns}}}outerBoundaryIs"), f"{{{ns}}}LinearRing")
         rlat, rlon = to_geodetic(shape_km, origin)
-        coords(lr, rlat, rlon, 0.0)
+        ET.SubElement(lr, f"{{{ns}}}coordinates").text = " ".join(
+            f"{rd(b)},{rd(a)},{top:g}" for a, b in zip(rlat, rlon))
 
-    line = ET.SubElement(placemark("track"), f"{{{ns}}}LineString")
-    coords(line, lat, lon, altitude if heights is None else heights)
+    line = ET.SubElement(placemark("track", "track"), f"{{{ns}}}LineString")
+    coords(line, lat, lon, altitude if heights is None else heights, extrude=True)
+    ground = None
+    if heights is not None:
+        from ..terrain import terrain_of
+
+        ground = terrain_of(scenario).height(nodes[:, :2])
     for i, (a, b) in enumerate(zip(lat, lon)):
         name = "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}"
-        coords(ET.SubElement(placemark(name), f"{{{ns}}}Point"), [a], [b],
+        text = (f"{heights[i]:.1f} m AMSL, {heights[i] - ground[i]:.1f} m above the terrain"
+                if heights is not None else f"{altitude:g} m above home")
+        coords(ET.SubElement(placemark(name, "waypoint", text), f"{{{ns}}}Point"), [a], [b],
                altitude if heights is None else heights[i:i + 1])
     margin = scenario.constraints.clearance_margin
+    drawn = f"; drawn to {top:g} m above the ground"
     for t in scenario.threats:
-        pm = placemark(t.name)
-        ET.SubElement(pm, f"{{{ns}}}description").text = (
-            f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km")
+        pm = placemark(t.name, "threat", f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km"
+                       + drawn)
         polygon(pm, circle_ring(t.center, t.radius))
     for z in scenario.zones:
-        pm = placemark(z.name)
-        ET.SubElement(pm, f"{{{ns}}}description").text = (
-            f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, margin {margin:g} km")
+        pm = placemark(z.name, "fence" if z.inclusion else "nofly",
+                       f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, "
+                       f"margin {margin:g} km" + drawn)
         ext = ET.SubElement(pm, f"{{{ns}}}ExtendedData")
         data = ET.SubElement(ext, f"{{{ns}}}Data", name="inclusion")
         ET.SubElement(data, f"{{{ns}}}value").text = "true" if z.inclusion else "false"
