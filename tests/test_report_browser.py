@@ -36,3 +36,24 @@ def test_report_html_draws_its_figures(tmp_path):
     dom = subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile2'}", "--dump-dom",
                           (out / "report.html").as_uri()], capture_output=True, text=True, timeout=120)
     assert dom.stdout.count("<svg") >= 5
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium not installed")
+def test_the_3d_reports_waypoint_hover_shows_amsl_and_agl(tmp_path):
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "plan"
+    p = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan",
+                        str(root / "scenarios" / "jacksboro.toml"), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    dom = subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--dump-dom",
+                          (out / "report.html").as_uri()], capture_output=True, text=True, timeout=120)
+    # What the browser shows on hovering a waypoint of the map: its SVG title.
+    tips = re.findall(r'<g id="wp-(\d+)" class="wp"><title>([^<]*)</title>', dom.stdout)
+    assert len(tips) >= 20
+    for _, text in tips:
+        assert re.search(r"-?\d+\.\d m AMSL, -?\d+\.\d m AGL", text), text

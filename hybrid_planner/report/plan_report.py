@@ -122,6 +122,8 @@ def _map_and_profile(doc: Document, result, draw, wps) -> None:
             + f"  x {w.x:.2f} km, y {w.y:.2f} km" + (f"  leg {w.leg:.2f} km" if w.leg else "")
             + ("" if w.bearing is None else f"  bearing {w.bearing:05.1f}°")
             + f"  turn {turn_text(w.turn)}°  to go {w.to_go:.1f} km"
+            + (f"  {w.amsl:.1f} m AMSL, {w.agl:.1f} m AGL" if sc.three_d else "")
+            + ("" if not sc.three_d or w.climb is None else f", climb {w.climb:+.2f}°")
             + (f"  ETA {clock(w.eta)}" if w.eta is not None else "") for w in wps]
     doc.add(Figure("map", draw("track_map", sc, result.stages,
                                lb.path if lb is not None else None, tips),
