@@ -188,13 +188,14 @@ def _import_args(command) -> None:
                      help="LAT,LON (deg) of T (default: the file's last waypoint or goal point)")
     imp.add_argument("--margin", type=float, default=None, help="clearance margin, km (default: 0.1)")
     imp.add_argument("--segments", type=_int_at_least(2), default=None,
-                     help="track segments (default: 20)")
+                     help="track segments (default: 20; with --dem, \"auto\": the planner "
+                          "adds segments until the band holds)")
     imp.add_argument("--name", default=None, help="scenario name (default: the file name)")
     imp.add_argument("--dem", default=None, metavar="FILE",
                      help="plan in 3-D over this DEM (GeoTIFF, SRTM .hgt, .npz, a folder of "
                           "tiles, or 'auto': the SRTM tiles under the airspace from the folder "
-                          "$HYBRID_PLANNER_DEM_DIR): adds [terrain] and [altitude] (a mission's intermediate "
-                          "waypoints are refused there: --no-via)")
+                          "$HYBRID_PLANNER_DEM_DIR): adds [terrain] and [altitude]; the "
+                          "mission's waypoints stay via points, each at the band's middle")
     imp.add_argument("--band", default="30-150", metavar="MIN-MAX",
                      help="with --dem: heights above the terrain, m (default 30-150)")
     imp.add_argument("--climb", type=float, default=None, metavar="DEG",
@@ -576,13 +577,13 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
         if not (dem.is_file() or dem.is_dir()):
             raise InputError(args.dem, "--dem", "no such DEM file or folder of tiles")
         dem = str(dem)
-    s = replace(scenario, via=(), terrain=TerrainSpec(dem=dem),
+    # The mission's waypoints stay via points; the planner chooses the segments (each leg's
+    # count grows until it holds the band) unless --segments gives them.
+    planner = scenario.planner if args.segments is not None else \
+        replace(scenario.planner, auto_segments=True)
+    s = replace(scenario, terrain=TerrainSpec(dem=dem), planner=planner,
                 altitude=Altitude(min_agl=lo, max_agl=hi, max_climb_deg=climb,
                                   max_descent_deg=climb))
-    if scenario.via:
-        raise InputError("--dem", "", f"the mission's {len(scenario.via)} intermediate "
-                         "waypoints would be lost: via points over terrain are not supported "
-                         "yet (--no-via plans to the last waypoint only)")
     check_geometry(s)
     terrain = terrain_of(s)  # a DEM that does not cover the airspace is refused here
     import numpy as np

@@ -7,6 +7,7 @@ carries the best earlier passing track, with status FALLBACK and the reason.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -104,6 +105,8 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     from .geometry.simplify import simplified
 
     seed = checked_call(scenario, seed, settings)
+    if scenario.planner.auto_segments and not scenario.via:
+        return _auto_segments(scenario, seed, settings, initial_tracks, solvers)
     if scenario.via:  # one leg per pair of fixed points (via.py), each planned as below
         from .via import plan_via
 
@@ -141,6 +144,33 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
                       time.perf_counter() - t0, tuple(notes))
+
+
+#: `segments = "auto"`: each try has this many times the segments of the one before, up to
+#: AUTO_CEILING; the first plan that passes the audit is kept.
+AUTO_GROWTH = 1.5
+AUTO_CEILING = 96
+
+
+def _auto_segments(scenario: Scenario, seed: int, settings: PlanSettings, initial_tracks,
+                   solvers) -> PlanResult:
+    """The plan with the fewest segments (from the scenario's, growing by AUTO_GROWTH up to
+    AUTO_CEILING) that passes the audit; the last try where none does. A leg that cannot
+    hold a narrow band over rough terrain with n straight segments may with more."""
+    n, tried, res = scenario.planner.segments, [], None
+    t0 = time.perf_counter()
+    while True:
+        fixed = replace(scenario, planner=replace(scenario.planner, segments=n,
+                                                  auto_segments=False))
+        res = plan(fixed, seed, settings, initial_tracks, solvers)
+        tried.append(n)
+        if res.final.audit.flyable or n >= AUTO_CEILING:
+            break
+        n = min(int(math.ceil(n * AUTO_GROWTH)), AUTO_CEILING)
+    verdict = "passes" if res.final.audit.flyable else f"fails at the ceiling {AUTO_CEILING}"
+    note = (f"Segments chosen by the planner (segments = \"auto\"): tried "
+            f"{', '.join(map(str, tried))}; {n} {verdict}.")
+    return replace(res, notes=(note, *res.notes), seconds=time.perf_counter() - t0)
 
 
 def _graph_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, bound, seeds,

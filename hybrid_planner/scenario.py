@@ -111,6 +111,9 @@ class PlannerSettings:
     candidates: int = 2
     """How many coarse candidates of distinct homotopy classes are refined (besides the
     graph seed); 2 by measurement (benchmarks/bench_candidates.py)."""
+    auto_segments: bool = False
+    """`segments = "auto"` (over terrain): start from `segments` and add segments while the
+    plan cannot hold the band or a climb limit (pipeline.AUTO_SEGMENTS)."""
 
 
 @dataclass(frozen=True)
@@ -221,6 +224,8 @@ class Scenario:
             data["vehicle"].pop("cruise_speed")
         if self.heading is None:
             data.pop("heading")
+        if data["planner"].pop("auto_segments"):  # written as the file says it
+            data["planner"]["segments"] = AUTO_SEGMENTS
         return data
 
     @property
@@ -494,10 +499,12 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
                         bounds=bounds, threats=threats, zones=zones, constraints=constraints, cost=cost,
                         planner=planner, geo=geo, vehicle=vehicle, terrain=terrain,
                         altitude=altitude, source=source)
-    if terrain is not None and via:
-        raise InputError(source, "via", "via points over terrain are not supported yet (each "
-                                        "leg would need its altitude there): plan the legs as "
-                                        "separate scenarios")
+    if planner.auto_segments and via_nodes:
+        raise InputError(source, "planner.segments", "'auto' cannot keep via_nodes (they fix "
+                                                     "each leg's segments): give a number")
+    if planner.auto_segments and terrain is None:
+        raise InputError(source, "planner.segments", "'auto' applies over terrain (a [terrain] "
+                                                     "section): give a number of segments")
     if cost.w_agl and terrain is None:
         raise InputError(source, "cost.w_agl", "needs a [terrain] section (it weighs the "
                                                "height above the terrain)")
@@ -571,12 +578,21 @@ def _cost(r: _Reader, source: str) -> CostWeights:
     return cost
 
 
+#: `[planner] segments = "auto"`, and the count it starts from.
+AUTO_SEGMENTS = "auto"
+AUTO_START = 20
+
+
 def _planner(r: _Reader) -> PlannerSettings:
     """The [planner] table."""
     planner = PlannerSettings()
     if (p := r.table_of("planner", PLANNER_KEYS)) is not None:
+        auto = p.raw("segments", None) == AUTO_SEGMENTS
+        if auto:
+            p.used.add("segments")
         planner = PlannerSettings(
-            segments=p.integer("segments", 20, lo=2),
+            segments=AUTO_START if auto else p.integer("segments", 20, lo=2),
+            auto_segments=auto,
             algorithm=p.text("algorithm", "gpso", choices=ALGORITHM_NAMES),
             swarm=p.integer("swarm", 200, lo=4),
             iterations=p.integer("iterations", 250, lo=2),
@@ -866,7 +882,8 @@ def scenario_to_toml(s: Scenario) -> str:
     lines += [f"clearance_margin = {c.clearance_margin!r}", "",
               "[cost]", f"w_length = {s.cost.w_length!r}", f"w_threat = {s.cost.w_threat!r}",
               *([f"w_agl = {s.cost.w_agl!r}"] if s.cost.w_agl else []), "",
-              "[planner]", f"segments = {s.planner.segments}"]
+              "[planner]", "segments = " + (f'"{AUTO_SEGMENTS}"' if s.planner.auto_segments
+                                            else f"{s.planner.segments}")]
     defaults = PlannerSettings()
     for key in PLANNER_KEYS[1:]:  # the rest only where they differ from the defaults
         value = getattr(s.planner, key)

@@ -43,12 +43,29 @@ def fixed_nodes(scenario: Scenario, nodes: np.ndarray, tol: float = 1e-6) -> lis
     return out
 
 
+def via_agl(scenario: Scenario) -> float:
+    """Over terrain, the height above the terrain at every via point (m): the band's middle,
+    where both legs that meet there have the most room to climb or descend."""
+    alt = scenario.altitude
+    return (alt.min_agl + alt.max_agl) / 2
+
+
 def legs(scenario: Scenario) -> list[Scenario]:
-    """The leg scenarios, without segments, budgets and headings shared out yet."""
+    """The leg scenarios, without segments, budgets and headings shared out yet; over
+    terrain each leg ends at a via point at via_agl, so that the legs meet in height too."""
     points = [p for _, p in scenario.fixed_points()]
-    return [dataclasses.replace(scenario, name=f"{scenario.name} leg {i + 1}", start=a, goal=b,
-                                via=())
-            for i, (a, b) in enumerate(zip(points, points[1:]))]
+    out = []
+    for i, (a, b) in enumerate(zip(points, points[1:])):
+        leg = dataclasses.replace(scenario, name=f"{scenario.name} leg {i + 1}", start=a, goal=b,
+                                  via=())
+        if scenario.three_d:
+            alt = scenario.altitude
+            mid = via_agl(scenario)
+            leg = dataclasses.replace(leg, altitude=dataclasses.replace(
+                alt, start_agl=alt.start_agl if i == 0 else mid,
+                goal_agl=alt.goal_agl if i == len(points) - 2 else mid))
+        out.append(leg)
+    return out
 
 
 def share(total: int, weights: list[float], least=2) -> list[int]:
@@ -137,8 +154,11 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
         res = plan_leg(leg, seed + 7919 * i, settings, tuple(warm[i]))
         results.append(res)
         heading = _exit_heading(res.final.nodes) or heading
-    whole = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner,
-                                                                      segments=sum(segments)))
+    # Legs with segments = "auto" may have grown: the whole track has what they planned.
+    planned = [len(r.final.nodes) - 1 for r in results]
+    whole = dataclasses.replace(scenario, planner=dataclasses.replace(
+        scenario.planner, segments=sum(planned), auto_segments=False))
+    segments = planned
     model = CostModel.from_scenario(simplified(whole, "plan"))
     stages = []
     for j, first in enumerate(results[0].stages):

@@ -559,11 +559,14 @@ def test_import_with_a_dem_makes_a_3d_scenario_or_refuses_one_that_does_not_cove
     src = tmp_path / "flat.plan"
     src.write_text(json.dumps(flat))
     out = tmp_path / "imported.toml"
-    # Its waypoints would be lost (no via points over terrain yet): refused, naming them.
-    capsys.readouterr()
-    assert main(["import", str(src), "--out", str(out), "--dem", str(d / "hill.tif"),
-                 "--band", "30-150", "--climb", "12"]) == 2
-    assert "intermediate waypoints would be lost" in capsys.readouterr().err and not out.exists()
+    # Its waypoints stay via points over terrain, the segments the planner's to choose.
+    kept = tmp_path / "kept.toml"
+    assert main(["import", str(src), "--out", str(kept), "--dem", str(d / "hill.tif"),
+                 "--band", "30-150", "--climb", "12"]) == 0
+    with_via = hp.load_scenario(kept)
+    waypoints = sum(it["command"] == 16 for it in flat["mission"]["items"])
+    assert with_via.three_d and len(with_via.via) == waypoints - 1  # the last is T
+    assert with_via.planner.auto_segments and 'segments = "auto"' in kept.read_text()
     assert main(["import", str(src), "--out", str(out), "--dem", str(d / "hill.tif"),
                  "--band", "30-150", "--climb", "12", "--no-via"]) == 0
     sc = hp.load_scenario(out)

@@ -45,14 +45,16 @@ class Terrain3dSettings:
 
 
 class _Solver3d:
-    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings) -> None:
+    def __init__(self, n: int, k: int, K: int, m: int, settings: NlpSettings,
+                 heading: bool = False) -> None:
         nk, ns = n * k, n * m
         nz = 2 * (n - 1) + (n - 1) + 3 * nk + 2 * ns
         x = ca.SX.sym("x", nz)
         # goal(2), z ends(2), vertices, mask, rho, cos theta, lmin^2, lmax, L_min, then per sample
         # h0, gx, gy, px, py (terrain plane, unit coordinates), then band lo, hi, tan climb,
-        # tan descent.
-        npar = 2 + 2 + 3 * nk * K + nk + 4 + 5 * ns + 5
+        # tan descent; with a heading (mid-flight, a via leg), its direction (2) and the cosine
+        # of the turn limit (only then: the solvers without one stay as they were).
+        npar = 2 + 2 + 3 * nk * K + nk + 4 + 5 * ns + 5 + (3 if heading else 0)
         p = ca.SX.sym("p", npar)
         goal, zends = p[0:2], p[2:4]
         o = 4
@@ -67,6 +69,7 @@ class _Solver3d:
         plane = ca.reshape(p[o:o + 5 * ns], 5, ns)
         o += 5 * ns
         lo, hi, tan_c, tan_d, weight = p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4]
+        o += 5
         inner = ca.reshape(x[:2 * (n - 1)], 2, n - 1)
         heights = x[2 * (n - 1):3 * (n - 1)]
         normals = ca.reshape(x[3 * (n - 1):3 * (n - 1) + 2 * nk], 2, nk)
@@ -101,14 +104,17 @@ class _Solver3d:
         g_climb_dn = tan_d * length + dW
         g = ca.vertcat(g_end0, g_end1, g_vert, g_norm, g_turn.T, (l2 - lmin2).T, total - lmax,
                        horizontal - ltotal_min, agl.T + s_lo - lo, agl.T - s_hi - hi, g_climb_up.T, g_climb_dn.T)
+        if heading:  # the first segment within the turn limit of the heading flown into S
+            g = ca.vertcat(g, p[o] * U[0, 0] + p[o + 1] * U[1, 0] - p[o + 2] * length[0])
         inf = ca.inf
         self.nz, self.npar, self.n, self.k, self.K, self.m = nz, npar, n, k, K, m
+        self.heading = heading
         self.lbg = np.concatenate([np.zeros(2 * nk + nk * K), np.full(nk, -inf), np.zeros(n - 1),
                                    np.zeros(n), [-inf], [0.0], np.zeros(ns), np.full(ns, -inf),
-                                   np.zeros(2 * n)])
+                                   np.zeros(2 * n), np.zeros(1 if heading else 0)])
         self.ubg = np.concatenate([np.full(2 * nk + nk * K, inf), np.ones(nk), np.full(n - 1, inf),
                                    np.full(n, inf), [0.0], [inf], np.full(ns, inf), np.zeros(ns),
-                                   np.full(2 * n, inf)])
+                                   np.full(2 * n, inf), np.full(1 if heading else 0, inf)])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8,
                 "ipopt.mu_strategy": "adaptive", "error_on_fail": False,
@@ -142,8 +148,9 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         slots = problem.near_pairs(track[:, :2], settings.reach * L0)
         k = slot_count(slots)
         K = problem.pieces.vertices.shape[1]
-        sol = problem.solvers.get(("nlp3d", n, k, K, m, settings),
-                                  lambda: _Solver3d(n, k, K, m, settings))
+        heading = problem.heading is not None
+        key = ("nlp3d", n, k, K, m, settings) + (("heading",) if heading else ())
+        sol = problem.solvers.get(key, lambda: _Solver3d(n, k, K, m, settings, heading))
         with interrupts_kept():
             out = sol.solver(**_instance(problem, sol, track, slots, radius))
         stats = sol.solver.stats()
@@ -262,6 +269,7 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
         [(alt.min_agl + MARGIN_M) / 1000 / L0, (alt.max_agl - MARGIN_M) / 1000 / L0,
          math.tan(math.radians(min(alt.max_climb_deg, 89.999))),
          math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT],
+        [*problem.heading, math.cos(problem.max_turn)] if sol.heading else [],
     ])
     z_unit = problem.to_unit(xy)
     b0 = (offsets.ravel() - a @ problem.start) / L0

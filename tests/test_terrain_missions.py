@@ -1,0 +1,84 @@
+"""Missions over terrain (issue 27 §2-3): via points over the DEM, and segments = "auto".
+
+Each plan that passes is checked against the independent reference (tests/dem_reference.py:
+jacksboro.tif read whole by rasterio, sampled every metre along each segment)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hybrid_planner as hp
+from hybrid_planner.errors import InputError
+from hybrid_planner.scenario import parse_scenario, scenario_to_toml
+
+from dem_reference import SourceSurface
+
+ROOT = Path(__file__).resolve().parents[1]
+JACKSBORO = ROOT / "scenarios" / "terrain" / "jacksboro.tif"
+
+
+def jacksboro(**planner):
+    import tomllib
+
+    data = tomllib.loads((ROOT / "scenarios" / "jacksboro.toml").read_text())
+    data["terrain"]["dem"] = str(JACKSBORO)
+    data["planner"].update(planner)
+    return data
+
+
+@pytest.mark.slow
+def test_a_via_point_over_jacksboro_passes_the_exact_audit_and_the_dem():
+    data = jacksboro(segments="auto")
+    data["via"] = [[-2.0, -2.0]]
+    sc = parse_scenario(data, "via.toml")
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed and res.final.audit.flyable
+    nodes = res.final.nodes
+    # The via point is a node, at the band's middle above the terrain there.
+    k = int(np.argmin(np.linalg.norm(nodes[:, :2] - [-2.0, -2.0], axis=1)))
+    assert np.linalg.norm(nodes[k, :2] - [-2.0, -2.0]) < 1e-6 and 0 < k < len(nodes) - 1
+    ref = SourceSurface(JACKSBORO, *sc.geo.origin[:2])
+    assert nodes[k, 2] - ref.height(nodes[k:k + 1, :2])[0] == pytest.approx(90.0, abs=0.01)
+    lo, hi = ref.agl_range(nodes, step_m=1.0)
+    assert lo >= sc.altitude.min_agl and hi <= sc.altitude.max_agl
+    # The turn at the via point holds the limit (the second leg starts from the first's heading).
+    u, v = nodes[k, :2] - nodes[k - 1, :2], nodes[k + 1, :2] - nodes[k, :2]
+    turn = np.degrees(np.arccos(np.clip(u @ v / np.linalg.norm(u) / np.linalg.norm(v), -1, 1)))
+    assert turn <= sc.constraints.max_turn_angle_deg + 1e-6
+    # Each leg's count was the planner's: the notes say which it tried.
+    assert any('segments = "auto"' in n for n in res.notes)
+
+
+@pytest.mark.slow
+def test_auto_segments_adds_segments_until_the_band_holds():
+    # 10 fixed segments cannot hold Jacksboro's band; "auto" from 10 grows until one passes.
+    from dataclasses import replace
+
+    fixed = parse_scenario(jacksboro(segments=10), "j10.toml")
+    assert not hp.plan(fixed, seed=1).final.audit.passed
+    auto = replace(fixed, planner=replace(fixed.planner, auto_segments=True))
+    res = hp.plan(auto, seed=1)
+    assert res.final.audit.passed
+    assert len(res.final.nodes) - 1 > 10
+    assert res.notes[0].startswith('Segments chosen by the planner (segments = "auto"): tried 10, ')
+    lo, _ = SourceSurface(JACKSBORO, *auto.geo.origin[:2]).agl_range(res.final.nodes, step_m=1.0)
+    assert lo >= 30.0
+
+
+def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
+    sc = parse_scenario(jacksboro(segments="auto"), str(tmp_path / "s.toml"))
+    assert sc.planner.auto_segments
+    assert sc.to_dict()["planner"]["segments"] == "auto"
+    assert 'segments = "auto"' in scenario_to_toml(sc)
+    flat = {k: v for k, v in jacksboro(segments="auto").items() if k not in ("terrain", "altitude")}
+    with pytest.raises(InputError, match="'auto' applies over terrain"):
+        parse_scenario(flat, "flat.toml")
+    data = jacksboro(segments="auto")
+    data["via"], data["via_nodes"] = [[-2.0, -2.0]], [10]
+    with pytest.raises(InputError, match="via_nodes"):
+        parse_scenario(data, "v.toml")
+    with pytest.raises(InputError, match="planner.segments"):
+        parse_scenario(jacksboro(segments="many"), "m.toml")
