@@ -233,9 +233,19 @@ def _flight_scenario(scenario, history):
         return scenario
     from dataclasses import replace
 
-    done = float(np.linalg.norm(np.diff(history, axis=0), axis=1).sum())
+    from .track import flown_km
+
+    done = flown_km(history)
     c = scenario.constraints
-    return replace(scenario, start=tuple(map(float, history[0])), heading=None,
+    start = tuple(map(float, history[0, :2]))
+    if scenario.three_d:  # from the real home's height above the terrain
+        from .terrain import terrain_of
+
+        alt = scenario.altitude
+        agl = float(history[0, 2] - terrain_of(scenario).height(history[:1, :2])[0])
+        scenario = replace(scenario, altitude=replace(
+            alt, start_agl=min(max(agl, alt.min_agl), alt.max_agl)))
+    return replace(scenario, start=start, heading=None,
                    constraints=replace(c, max_track_length=c.max_track_length + done,
                                        min_track_length=c.min_track_length + done))
 

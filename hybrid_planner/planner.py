@@ -147,23 +147,37 @@ class Planner:
         if history is None or res.flown is None:
             return replace(res, history=res.flown)
         before = np.asarray(history, float)
-        if before.ndim != 2 or before.shape[1] != 2 or \
+        if before.ndim != 2 or before.shape[1] != np.asarray(nodes).shape[1] or \
                 np.linalg.norm(before[-1] - np.asarray(nodes, float)[0]) > 1e-9:
             raise ValueError("history must end where the re-planned track starts")
         return replace(res, history=np.vstack([before[:-1], res.flown]))
 
+    def _replan_over_terrain(self, scenario: Scenario, flown: np.ndarray, seed: int,
+                             t0: float) -> PlanResult:
+        """Over terrain the remainder is planned as a scenario of its own: from the UAV's
+        position and height (start_agl), leaving along its heading (the 3-D NLP holds the
+        turn from it), the segments the planner's to add where the band needs them."""
+        settings = replace(self.settings, global_search="swarm", graph_seed=True)
+        scenario = replace(scenario, planner=replace(scenario.planner, auto_segments=True))
+        res = plan(scenario, seed, settings, (), self.solvers)
+        if res.lower_bound is not None and not math.isfinite(res.lower_bound.length):
+            return _infeasible(scenario, flown[-1:], flown, "no way round the obstacles to "
+                               "the goal from the UAV's position", seed, time.perf_counter() - t0)
+        return replace(res, flown=flown, seconds=time.perf_counter() - t0)
+
     def _replan_track(self, scenario: Scenario, nodes, at: int, add: Iterable[dict] = (),
                       remove: Iterable[str] = (), seed: int = 1) -> PlanResult:
         t0 = time.perf_counter()
-        if scenario.three_d:
-            raise InputError(scenario.source or scenario.name, "terrain",
-                             "re-planning over terrain is not built yet: plan the remaining "
-                             "flight as a new scenario from the UAV's position")
         old = np.asarray(nodes, float)
+        if scenario.three_d and (old.ndim != 2 or old.shape[1] != 3):
+            raise InputError(scenario.source or scenario.name, "nodes",
+                             "the scenario has terrain: the track needs altitudes (x, y km, z m)")
         if not (isinstance(at, (int, np.integer)) and 1 <= at <= len(old) - 2):
             raise InputError("at", str(at), f"must be a node index from 1 to {len(old) - 2}")
         flown = old[:at + 1]
-        flown_length = float(np.linalg.norm(np.diff(flown, axis=0), axis=1).sum())
+        from .track import flown_km
+
+        flown_length = flown_km(flown)
         base = scenario
         add, remove = list(add), list(remove)
         try:
@@ -197,6 +211,8 @@ class Planner:
         bound = replace(bound, cost=bound_cost(scenario, bound.length))
         if len(remainder) != scenario.planner.segments + 1:
             remainder = resample(remainder, scenario.planner.segments)
+        if scenario.three_d:  # over terrain: the whole pipeline from the UAV's position
+            return self._replan_over_terrain(scenario, flown, seed, t0)
         res = _fast_replan(scenario, model, remainder, seed, self.settings, self.solvers, bound)
         wider = _more_segments(scenario) if res is None else None
         if wider is not None:
@@ -309,15 +325,22 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         (data["zones"] if is_zone else data["threats"]).append(_plain(entry))
     c = base.constraints
     budget = c.max_track_length - flown_length
-    data.update(start=[float(v) for v in old[at]], heading=[float(v) for v in _heading_into(old, at)],
+    flat = old[:, :2]
+    data.update(start=[float(v) for v in flat[at]], heading=[float(v) for v in _heading_into(flat, at)],
                 name=f"{base.name.split(' (re-plan at node')[0]} (re-plan at node {at})")
+    if base.three_d:  # from the UAV's height: its height above the terrain there
+        from .terrain import terrain_of
+
+        alt = base.altitude
+        agl = float(old[at, 2] - terrain_of(base).height(flat[at:at + 1])[0])
+        data["altitude"]["start_agl"] = min(max(agl, alt.min_agl), alt.max_agl)
     data["constraints"]["max_track_length"] = budget
     data["constraints"]["min_track_length"] = max(0.0, c.min_track_length - flown_length)
     data["planner"]["segments"] = replan_segments(base, at, budget)
     if base.via:  # the via points still ahead of the UAV (those it passed are behind it)
         from .via import fixed_nodes
 
-        reached = (fixed_nodes(base, old) or [])[:len(base.via)]
+        reached = (fixed_nodes(base, flat) or [])[:len(base.via)]
         ahead = [list(v) for k, v in enumerate(base.via) if k >= len(reached) or reached[k] > at]
         data["via"] = ahead
         data.pop("via_nodes", None)  # the segments left are shared out afresh
@@ -325,7 +348,7 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
             data.pop("via")
     if not data["zones"]:
         data.pop("zones")
-    direct = math.dist(old[at], base.goal)
+    direct = math.dist(flat[at], base.goal)
     if not check:
         data["constraints"]["max_track_length"] = max(budget, direct, 1e-9)
         data["constraints"]["min_segment_length"] = 0.0 if budget < direct else \

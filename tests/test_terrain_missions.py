@@ -82,3 +82,38 @@ def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
         parse_scenario(data, "v.toml")
     with pytest.raises(InputError, match="planner.segments"):
         parse_scenario(jacksboro(segments="many"), "m.toml")
+
+
+@pytest.mark.slow
+def test_replan_over_jacksboro_from_node_k_round_a_pop_up(tmp_path):
+    from hybrid_planner.cli import main
+    from hybrid_planner.loading import load_scenario
+
+    sc = load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    planner = hp.Planner(sc)
+    res = planner.plan(seed=1)
+    old = res.final.nodes
+    popup = {"name": "pop-up", "center": [float(old[16, 0]), float(old[16, 1]) + 0.3],
+             "radius": 1.0, "strength": 10.0}
+    new = planner.replan(res, at=10, add=[popup])
+    assert new.final.audit.passed
+    nodes = new.final.nodes
+    assert np.allclose(nodes[0], old[10])  # from the UAV's position and height
+    assert np.allclose(new.flown, old[:11])
+    # The pop-up is cleared by the margin along every segment (shapely, independently).
+    import shapely
+
+    line = shapely.LineString(nodes[:, :2])
+    assert line.distance(shapely.Point(popup["center"])) >= 1.0 + sc.constraints.clearance_margin - 1e-6
+    ref = SourceSurface(JACKSBORO, *sc.geo.origin[:2])
+    lo, hi = ref.agl_range(nodes, step_m=1.0)
+    assert lo >= 30.0 and hi <= 150.0
+    # The command line: re-plan, then export the whole flight; each audits as passing.
+    frag = tmp_path / "pop.toml"
+    frag.write_text('[[threats]]\nname = "pop-up"\ncenter = [3.0, 0.5]\nradius = 1.0\nstrength = 10.0\n')
+    out = tmp_path / "rep"
+    assert main(["replan", str(ROOT / "reports" / "jacksboro" / "result.json"), "--at", "10",
+                 "--add", str(frag), "--out", str(out)]) == 0
+    assert main(["export", str(out / "result.json"), "--format", "qgc", "--out",
+                 str(tmp_path / "whole.plan")]) == 0
+    assert main(["audit", str(tmp_path / "whole.plan"), "--quiet"]) == 0
