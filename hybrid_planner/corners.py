@@ -87,3 +87,28 @@ def flown_path(nodes: np.ndarray, radius: float, step: float = math.radians(5)) 
         pts.extend(f.points(step))
     pts.append(nodes[-1])
     return np.array(pts)
+
+
+def flown_path3d(nodes: np.ndarray, radius: float, step: float = math.radians(5)) -> np.ndarray:
+    """flown_path of a 3-D track (x, y km, z m): the straight parts keep the planned heights
+    (they lie on the planned segments) and each arc climbs linearly, by its angle, from the
+    height at its entry to the height at its exit."""
+    nodes = np.asarray(nodes, float)
+    if radius <= 0:
+        return nodes.copy()
+    xy, z = nodes[:, :2], nodes[:, 2]
+
+    def height_on(i: int, point: np.ndarray) -> float:
+        """The planned height at a point of segment i (nodes i -> i + 1)."""
+        length = float(np.linalg.norm(xy[i + 1] - xy[i]))
+        t = float(np.linalg.norm(point - xy[i])) / length if length > 0 else 0.0
+        return float(z[i] + t * (z[i + 1] - z[i]))
+
+    pts = [nodes[0]]
+    for f in fillets(xy, radius):
+        arc = f.points(step)
+        z_in, z_out = height_on(f.node - 1, f.entry), height_on(f.node, f.exit)
+        share = np.linspace(0.0, 1.0, len(arc))
+        pts.extend(np.column_stack([arc, z_in + share * (z_out - z_in)]))
+    pts.append(nodes[-1])
+    return np.array(pts)

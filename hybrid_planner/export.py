@@ -191,7 +191,13 @@ def run_export_cli(args) -> int:
                              "--fillet needs a vehicle turn radius > 0")
         # The verdict carried stays the nodes' audit, corners included (fillets are checked
         # there); the arcs' short chords are not judged against l_min.
-        nodes = merge_repeated(flown_path(nodes, scenario.vehicle.min_turn_radius))
+        if scenario.three_d:
+            flown = merge_repeated(_fillets3d(scenario, nodes, args.force))
+            if flown is None:
+                return 1
+            nodes = flown
+        else:
+            nodes = merge_repeated(flown_path(nodes, scenario.vehicle.min_turn_radius))
     text = export_track(args.format, scenario, nodes, origin, args.stage, args.altitude, audit,
                         args.frame)
     if args.format == "qgc" and scenario.mission and not args.force \
@@ -206,6 +212,23 @@ def run_export_cli(args) -> int:
     return 0
 
 
+def _fillets3d(scenario, nodes: np.ndarray, force: bool):
+    """Over terrain the arcs fly other heights above other ground than the corners they cut:
+    the filleted path is judged for the band and the climb limits exactly, as flown, and
+    refused (None) where it breaks one, unless forced."""
+    from .audit import ALTITUDE_CHECKS, audit_track
+    from .corners import flown_path3d
+
+    flown = flown_path3d(nodes, scenario.vehicle.min_turn_radius)
+    failures = [c for c in audit_track(scenario, flown).failures() if c.constraint in ALTITUDE_CHECKS]
+    if failures and not force:
+        print(f"hybrid-planner: export refused: the filleted path breaks "
+              f"{_describe(failures[0])} over the terrain (the arcs cut the corners at other "
+              "heights); --force writes it anyway", file=sys.stderr)
+        return None
+    return flown
+
+
 def _refuse_options(args, scenario, nodes: np.ndarray) -> None:
     """The options that do not apply to this track, each refused with its own reason, and an
     existing output file without --force."""
@@ -216,9 +239,6 @@ def _refuse_options(args, scenario, nodes: np.ndarray) -> None:
     if scenario.three_d and args.altitude is not None:
         raise InputError("--altitude", "", "does not apply to a 3-D track (it carries its own "
                          "altitudes)")
-    if scenario.three_d and args.fillet:
-        raise InputError("--fillet", "", "fillets over terrain are not supported yet (the "
-                         "arcs' heights above the terrain are not judged): export the nodes")
     if scenario.three_d and args.simplify:
         raise InputError("--simplify", "", "does not apply to a 3-D track (merging its "
                          "waypoints would change the heights flown over the terrain)")

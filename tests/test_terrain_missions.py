@@ -117,3 +117,43 @@ def test_replan_over_jacksboro_from_node_k_round_a_pop_up(tmp_path):
     assert main(["export", str(out / "result.json"), "--format", "qgc", "--out",
                  str(tmp_path / "whole.plan")]) == 0
     assert main(["audit", str(tmp_path / "whole.plan"), "--quiet"]) == 0
+
+
+@pytest.mark.slow
+def test_fillets_over_jacksboro_hold_the_band_over_the_dem(tmp_path):
+    import json
+    import tomllib
+
+    from hybrid_planner.cli import main
+    from hybrid_planner.corners import fillets, flown_path3d
+    from hybrid_planner.formats import qgc
+    from hybrid_planner.io import write_json
+    from hybrid_planner.pipeline import result_json
+
+    data = jacksboro()
+    data["vehicle"] = {"min_turn_radius": 0.15}
+    sc = parse_scenario(json.loads(json.dumps(data)), "r.toml")
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.flyable
+    nodes = res.final.nodes
+    flown = flown_path3d(nodes, 0.15)
+    # Where the path leaves a segment for an arc, it is at the segment's own height.
+    for f in fillets(nodes[:, :2], 0.15):
+        k = int(np.argmin(np.linalg.norm(flown[:, :2] - f.entry, axis=1)))
+        i = f.node - 1
+        t = np.linalg.norm(f.entry - nodes[i, :2]) / np.linalg.norm(nodes[i + 1, :2] - nodes[i, :2])
+        assert flown[k, 2] == pytest.approx(nodes[i, 2] + t * (nodes[i + 1, 2] - nodes[i, 2]), abs=1e-9)
+    result = tmp_path / "result.json"
+    write_json(result, result_json(res))
+    out = tmp_path / "f.plan"
+    assert main(["export", str(result), "--format", "qgc", "--fillet", "--out", str(out)]) == 0
+    air = qgc.read(json.loads(out.read_text()), str(out))
+    written = np.array([[w.lat, w.lon, w.alt] for w in air.path[1:]])  # after home
+    assert len(written) > len(nodes)
+    # Every metre of the written path (arcs included) holds the band over the DEM itself.
+    from hybrid_planner.frame import Origin, to_local
+
+    xy = to_local(written[:, 0], written[:, 1], Origin(*sc.geo.origin))
+    ref = SourceSurface(JACKSBORO, *sc.geo.origin[:2])
+    lo, hi = ref.agl_range(np.column_stack([xy, written[:, 2]]), step_m=1.0)
+    assert lo >= 30.0 - 1e-3 and hi <= 150.0 + 1e-3
