@@ -78,22 +78,51 @@ def coordinates(text: str | None, source: str, where: str, altitudes: list | Non
     return out
 
 
-def read(text: str, source: str) -> GeoFile:
-    root = parse(text, source)
-    out = GeoFile(source, "kml")
+def _refuse_links(root, source: str) -> None:
     for link in _descendants(root, "NetworkLink"):
         href = next((h.text for h in _descendants(link, "href") if h.text), "?")
         raise InputError(source, "NetworkLink", f"links to {href.strip()[:80]!r}, which is not "
                          "fetched: download it and pass that file (or merge it into this one)")
+
+
+def _meta(root, source: str, meta):
+    """Our exports' metadata (ExtendedData hybrid_planner), or `meta` where there is none."""
     for data in _descendants(root, "Data"):
         if data.get("name") == META_KEY:
             value = _child(data, "value")
             try:
-                meta = json.loads(value.text if value is not None and value.text else "",
-                                  parse_constant=_no_constant)
+                found = json.loads(value.text if value is not None and value.text else "",
+                                   parse_constant=_no_constant)
             except (json.JSONDecodeError, ValueError, RecursionError):
                 raise InputError(source, f"ExtendedData {META_KEY}", "is not valid JSON") from None
-            out.meta = meta if isinstance(meta, dict) else None
+            meta = found if isinstance(found, dict) else None
+    return meta
+
+
+def _polygons(polys, where: str, name: str, inclusion: bool, source: str) -> list:
+    """A placemark's Polygons as zones (one per Polygon, numbered where there are several)."""
+    out = []
+    for k, poly in enumerate(polys):
+        at = f"{where} ({name}) Polygon[{k}]"
+        if _descendants(poly, "innerBoundaryIs"):
+            raise InputError(source, at, "has holes, which zones do not support: split it")
+        outer = _child(poly, "outerBoundaryIs")
+        lr = _child(outer, "LinearRing") if outer is not None else None
+        coords = _child(lr, "coordinates") if lr is not None else None
+        if coords is None:
+            raise InputError(source, at, "has no outerBoundaryIs LinearRing coordinates")
+        pts = coordinates(coords.text, source, f"{at} coordinates")
+        out.append(Shape(name if len(polys) == 1 else f"{name} #{k + 1}", at,
+                         polygon=ring(pts, source, f"{at} coordinates"),
+                         inclusion=inclusion, kind="kml"))
+    return out
+
+
+def read(text: str, source: str) -> GeoFile:
+    root = parse(text, source)
+    out = GeoFile(source, "kml")
+    _refuse_links(root, source)
+    out.meta = _meta(root, source, out.meta)
     tracks, points, ignored = [], [], {}
     track_modes: dict[str, str] = {}
     for i, pm in enumerate(_descendants(root, "Placemark")):
@@ -106,19 +135,7 @@ def read(text: str, source: str) -> GeoFile:
             raise InputError(source, f"{where} ExtendedData inclusion",
                              f"must be true or false, got {inclusion!r}")
         polys = _descendants(pm, "Polygon")
-        for k, poly in enumerate(polys):
-            at = f"{where} ({name}) Polygon[{k}]"
-            if _descendants(poly, "innerBoundaryIs"):
-                raise InputError(source, at, "has holes, which zones do not support: split it")
-            outer = _child(poly, "outerBoundaryIs")
-            lr = _child(outer, "LinearRing") if outer is not None else None
-            coords = _child(lr, "coordinates") if lr is not None else None
-            if coords is None:
-                raise InputError(source, at, "has no outerBoundaryIs LinearRing coordinates")
-            pts = coordinates(coords.text, source, f"{at} coordinates")
-            out.shapes.append(Shape(name if len(polys) == 1 else f"{name} #{k + 1}", at,
-                                    polygon=ring(pts, source, f"{at} coordinates"),
-                                    inclusion=inclusion in ("true", "1"), kind="kml"))
+        out.shapes += _polygons(polys, where, name, inclusion in ("true", "1"), source)
         for line in _descendants(pm, "LineString"):
             coords = _child(line, "coordinates")
             tracks.append((name == "track", where, coords.text if coords is not None else None))
@@ -250,9 +267,28 @@ def volume_height_m(scenario, altitude: float) -> float:
     return float(scenario.altitude.max_agl) if scenario.altitude is not None else 2.0 * altitude
 
 
+def _airspace(scenario, ns: str, placemark, polygon, top: float) -> None:
+    """The threats and zones as placemarks, each a volume `top` m high, in its style."""
+    from .geojson import circle_ring, closed_ccw
+
+    margin = scenario.constraints.clearance_margin
+    drawn = f"; drawn to {top:g} m above the ground"
+    for t in scenario.threats:
+        pm = placemark(t.name, "threat", f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km"
+                       + drawn)
+        polygon(pm, circle_ring(t.center, t.radius))
+    for z in scenario.zones:
+        pm = placemark(z.name, "fence" if z.inclusion else "nofly",
+                       f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, "
+                       f"margin {margin:g} km" + drawn)
+        ext = ET.SubElement(pm, f"{{{ns}}}ExtendedData")
+        data = ET.SubElement(ext, f"{{{ns}}}Data", name="inclusion")
+        ET.SubElement(data, f"{{{ns}}}value").text = "true" if z.inclusion else "false"
+        polygon(pm, circle_ring(z.center, z.radius) if z.is_circle else closed_ccw(z.polygon))
+
+
 def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> str:
     from ..frame import to_geodetic
-    from .geojson import circle_ring, closed_ccw
 
     ns = NS
     ET.register_namespace("", ns)
@@ -317,18 +353,5 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
                 if heights is not None else f"{altitude:g} m above home")
         coords(ET.SubElement(placemark(name, "waypoint", text), f"{{{ns}}}Point"), [a], [b],
                altitude if heights is None else heights[i:i + 1])
-    margin = scenario.constraints.clearance_margin
-    drawn = f"; drawn to {top:g} m above the ground"
-    for t in scenario.threats:
-        pm = placemark(t.name, "threat", f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km"
-                       + drawn)
-        polygon(pm, circle_ring(t.center, t.radius))
-    for z in scenario.zones:
-        pm = placemark(z.name, "fence" if z.inclusion else "nofly",
-                       f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, "
-                       f"margin {margin:g} km" + drawn)
-        ext = ET.SubElement(pm, f"{{{ns}}}ExtendedData")
-        data = ET.SubElement(ext, f"{{{ns}}}Data", name="inclusion")
-        ET.SubElement(data, f"{{{ns}}}value").text = "true" if z.inclusion else "false"
-        polygon(pm, circle_ring(z.center, z.radius) if z.is_circle else closed_ccw(z.polygon))
+    _airspace(scenario, ns, placemark, polygon, top)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
