@@ -647,6 +647,8 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
     else:
         listed = None
         dem = t.text("dem")  # a file or a folder of tiles (refused here if not text)
+        if not dem.strip():
+            raise t.fail("dem", "must name a DEM file, a folder of tiles or \"auto\"")
     planned = t.text("sha256").lower() if t.has("sha256") else None
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):

@@ -195,6 +195,8 @@ def test_a_folder_without_tiles_and_bad_lists_are_refused(tmp_path):
         scenario(["a.hgt", 3], tmp_path)
     with pytest.raises(InputError, match="1 to"):
         scenario([], tmp_path)
+    with pytest.raises(InputError, match="must name a DEM file"):
+        scenario("", tmp_path)
 
 
 def test_auto_reads_the_tiles_under_the_bounds_from_the_cache(tmp_path, monkeypatch):
