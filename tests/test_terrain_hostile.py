@@ -37,7 +37,10 @@ def test_export_options_over_terrain_say_their_own_reason(hill_result, tmp_path,
     assert main(["export", result, "--format", "qgc", "--out", str(tmp_path / "f.plan"),
                  "--fillet"]) == 2
     err = capsys.readouterr().err
-    assert "--fillet" in err and "fillets over terrain" in err and "altitudes" not in err
+    # Fillets fly over terrain now (tests/test_terrain_missions.py); without a vehicle turn
+    # radius there are none to fly, and the refusal says so, not --altitude's reason.
+    assert "--fillet" in err and "turn radius" in err and "altitudes" not in err
+    assert not (tmp_path / "f.plan").exists()
 
 
 def test_an_export_onto_an_existing_file_is_refused_without_force(hill_result, tmp_path, capsys):
