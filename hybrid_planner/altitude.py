@@ -106,6 +106,24 @@ def segment_altitudes(terrain, nodes: np.ndarray, following=None) -> list[Segmen
     return out
 
 
+def _rate_checks(vehicle, rows, add, tolerance: float) -> None:
+    """[vehicle] max_climb_rate_ms / max_descent_rate_ms: each segment's steepest climb and
+    descent as vertical speeds at the cruise speed (speed x sin of the flight-path angle)."""
+    speed = vehicle.cruise_speed
+    tol = speed * tolerance if speed else 0.0  # d(rate) / d(angle) <= speed
+    for name, limit in (("max_climb_rate", vehicle.max_climb_rate_ms),
+                        ("max_descent_rate", vehicle.max_descent_rate_ms)):
+        if limit is None or not speed:
+            continue
+        for r in rows:
+            up = r.climb_deg if r.following else max(r.climb_deg, 0.0)
+            down = r.descent_deg if r.following else max(-r.climb_deg, 0.0)
+            angle = up if name == "max_climb_rate" else down
+            rate = speed * math.sin(math.radians(angle))
+            how = " (terrain frame)" if r.following else ""
+            add(name, f"segment {r.segment}{how} (m/s)", rate, limit, limit - rate, tol)
+
+
 def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, tolerance: float,
                     following=None) -> tuple[np.ndarray, tuple[SegmentAltitude, ...]]:
     """Adds the altitude checks of a 3-D track through `add`; returns its 3-D segment lengths
@@ -130,16 +148,17 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
         add("max_agl", f"segment {r.segment}{how} at {r.highest_at_km:.3f} km (m)", r.highest_agl,
             alt.max_agl, alt.max_agl - r.highest_agl, tol_m)
         if r.following:  # over the terrain it climbs and descends: both limits, steepest point
-            add("max_climb_angle", f"segment {r.segment}{how}", r.climb_deg, alt.max_climb_deg,
-                alt.max_climb_deg - r.climb_deg, tol_deg)
+            add("max_climb_angle", f"segment {r.segment}{how}", r.climb_deg, alt.climb_limit_deg,
+                alt.climb_limit_deg - r.climb_deg, tol_deg)
             add("max_descent_angle", f"segment {r.segment}{how}", r.descent_deg,
-                alt.max_descent_deg, alt.max_descent_deg - r.descent_deg, tol_deg)
+                alt.descent_limit_deg, alt.descent_limit_deg - r.descent_deg, tol_deg)
         elif r.climb_deg >= 0:
-            add("max_climb_angle", f"segment {r.segment}", r.climb_deg, alt.max_climb_deg,
-                alt.max_climb_deg - r.climb_deg, tol_deg)
+            add("max_climb_angle", f"segment {r.segment}", r.climb_deg, alt.climb_limit_deg,
+                alt.climb_limit_deg - r.climb_deg, tol_deg)
         else:
-            add("max_descent_angle", f"segment {r.segment}", -r.climb_deg, alt.max_descent_deg,
-                alt.max_descent_deg + r.climb_deg, tol_deg)
+            add("max_descent_angle", f"segment {r.segment}", -r.climb_deg, alt.descent_limit_deg,
+                alt.descent_limit_deg + r.climb_deg, tol_deg)
+    _rate_checks(scenario.vehicle, rows, add, tolerance)
     lengths = lengths_3d(nodes)
     for r in rows:
         if r.length_km is not None:
@@ -199,8 +218,8 @@ def search_terms_numpy(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray
     agl = pts[..., 2] - terrain.height(pts[..., :2])
     v = (np.maximum(alt.min_agl - agl, 0.0).sum(axis=(-1, -2))
          + np.maximum(agl - alt.max_agl, 0.0).sum(axis=(-1, -2))) / (band * SEARCH_SAMPLES)
-    rise = np.tan(np.radians(min(alt.max_climb_deg, 89.999))) * lh_m
-    fall = np.tan(np.radians(min(alt.max_descent_deg, 89.999))) * lh_m
+    rise = np.tan(np.radians(min(alt.climb_limit_deg, 89.999))) * lh_m
+    fall = np.tan(np.radians(min(alt.descent_limit_deg, 89.999))) * lh_m
     v = v + (np.maximum(dz_m - rise, 0.0) + np.maximum(-dz_m - fall, 0.0)).sum(axis=-1) / band
     if scenario.cost.w_agl:
         lengths = np.sqrt(lh_m ** 2 + dz_m ** 2) / 1000.0

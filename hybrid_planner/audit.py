@@ -19,13 +19,14 @@ from .tolerance import REPEATED_NODE_KM, TOLERANCE
 
 ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
          "min_agl", "max_agl", "max_climb_angle", "max_descent_angle",
-         "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
+         "max_climb_rate", "max_descent_rate", "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
          "bounds", "corner_fit", "fillet_clearance")
 #: Checks of the distance to threats and zones (the others are the paper's flight checks, the
 #: corner fit, and what a file itself shows).
 CLEARANCES = frozenset({"clearance", "loiter_clearance", "fillet_clearance"})
 #: The checks of a track's heights over the terrain (3-D scenarios).
-ALTITUDE_CHECKS = frozenset({"min_agl", "max_agl", "max_climb_angle", "max_descent_angle"})
+ALTITUDE_CHECKS = frozenset({"min_agl", "max_agl", "max_climb_angle", "max_descent_angle",
+                             "max_climb_rate", "max_descent_rate"})
 #: The loosest tolerance a caller may ask for (km, or radians for turns): beyond it a verdict
 #: would say PASSED for tracks that visibly break their limits.
 MAX_TOLERANCE = 1e-3

@@ -159,8 +159,8 @@ def altitude_terms(scenario, terrain, nodes: np.ndarray, samples: int
     alt, cost = scenario.altitude, scenario.cost
     nodes = np.ascontiguousarray(nodes, dtype=float)
     params = np.array([alt.min_agl, alt.max_agl,
-                       np.tan(np.radians(min(alt.max_climb_deg, 89.999))),
-                       np.tan(np.radians(min(alt.max_descent_deg, 89.999))),
+                       np.tan(np.radians(min(alt.climb_limit_deg, 89.999))),
+                       np.tan(np.radians(min(alt.descent_limit_deg, 89.999))),
                        cost.w_length, cost.w_agl, samples], float)
     out = np.empty((nodes.shape[0], 2))
     ny, nx = terrain.heights.shape

@@ -12,7 +12,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -147,6 +147,20 @@ class Altitude:
     start_agl: float | None = None
     """Height of S above its terrain (None: min_agl)."""
     goal_agl: float | None = None
+    rate_climb_deg: float | None = None
+    """The climb angle [vehicle] max_climb_rate_ms allows at the cruise speed (set by the
+    reader from [vehicle]; not a key of [altitude])."""
+    rate_descent_deg: float | None = None
+
+    @property
+    def climb_limit_deg(self) -> float:
+        """What every segment may climb: max_climb_deg, or less where a climb rate limits it."""
+        return min(self.max_climb_deg, 90.0 if self.rate_climb_deg is None else self.rate_climb_deg)
+
+    @property
+    def descent_limit_deg(self) -> float:
+        return min(self.max_descent_deg,
+                   90.0 if self.rate_descent_deg is None else self.rate_descent_deg)
 
     @property
     def start_height(self) -> float:
@@ -163,6 +177,9 @@ class Vehicle:
     """Smallest turn radius the vehicle can fly, km (0: corners are points)."""
     cruise_speed: float | None = None
     """Cruise speed over ground, m/s (None: unknown; reports then give no flight times)."""
+    max_climb_rate_ms: float | None = None
+    """Fastest climb, m/s, at the cruise speed (over terrain: a climb angle limit)."""
+    max_descent_rate_ms: float | None = None
 
 
 @dataclass(frozen=True)
@@ -214,8 +231,12 @@ class Scenario:
             data["terrain"]["sha256"] = self.terrain.sha256 or dem_digest(self.terrain.dem)
             if self.terrain.vertical_datum is None:  # older scenarios' hashes as they were
                 data["terrain"].pop("vertical_datum")
-        if self.altitude is not None:
-            data["altitude"] = {k: v for k, v in data["altitude"].items() if v is not None}
+        if self.altitude is not None:  # the rate angles are [vehicle]'s, derived
+            data["altitude"] = {k: v for k, v in data["altitude"].items()
+                                if v is not None and not k.startswith("rate_")}
+        for key in ("max_climb_rate_ms", "max_descent_rate_ms"):  # hashes as they were
+            if data["vehicle"][key] is None:
+                data["vehicle"].pop(key)
         if not self.zones:  # keeps the content hash of zone-free scenarios as it was
             data.pop("zones")
         else:
@@ -380,7 +401,7 @@ ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "star
 MAX_AGL = 20000.0
 PLANNER_KEYS = ("segments", "algorithm", "swarm", "iterations", "encoding", "candidates")
 GEO_KEYS = ("origin",)
-VEHICLE_KEYS = ("min_turn_radius", "cruise_speed")
+VEHICLE_KEYS = ("min_turn_radius", "cruise_speed", "max_climb_rate_ms", "max_descent_rate_ms")
 
 
 def _threats(r: _Reader) -> tuple[Threat, ...]:
@@ -491,6 +512,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     geo = _geo(r)
     vehicle = _vehicle(r)
     terrain, altitude = _terrain(r, geo, bounds)
+    if altitude is not None:
+        altitude = _rate_limits(altitude, vehicle)
     via_nodes = _via_nodes(r, via, planner.segments)
     r.close()
 
@@ -617,14 +640,30 @@ def _geo(r: _Reader) -> Geo | None:
     return geo
 
 
+def _rate_limits(altitude: Altitude, vehicle: Vehicle) -> Altitude:
+    """The climb and descent angles the vehicle's rates allow at its cruise speed:
+    vertical speed = speed x sin(flight-path angle)."""
+    def angle(rate):
+        return None if rate is None else \
+            math.degrees(math.asin(min(1.0, rate / vehicle.cruise_speed)))
+
+    return replace(altitude, rate_climb_deg=angle(vehicle.max_climb_rate_ms),
+                   rate_descent_deg=angle(vehicle.max_descent_rate_ms))
+
+
 def _vehicle(r: _Reader) -> Vehicle:
     """The [vehicle] table."""
     vehicle = Vehicle()
     if (v := r.table_of("vehicle", VEHICLE_KEYS)) is not None:
         speed = v.number("cruise_speed", lo=0.0, lo_open=True, hi=1e5) if v.has("cruise_speed") \
             else None
+        rates = {key: v.number(key, lo=0.0, lo_open=True, hi=1e4) if v.has(key) else None
+                 for key in ("max_climb_rate_ms", "max_descent_rate_ms")}
+        if speed is None and any(x is not None for x in rates.values()):
+            key = next(k for k, x in rates.items() if x is not None)
+            raise v.fail(key, "needs cruise_speed: a rate limits the climb angle at that speed")
         vehicle = Vehicle(min_turn_radius=v.number("min_turn_radius", 0.0, lo=0.0, hi=MAX_KM),
-                          cruise_speed=speed)
+                          cruise_speed=speed, **rates)
         v.close()
     return vehicle
 
@@ -903,12 +942,14 @@ def scenario_to_toml(s: Scenario) -> str:
         if s.terrain.vertical_datum is not None:
             lines.append(f"vertical_datum = {toml_string(s.terrain.vertical_datum)}")
         lines += ["", "[altitude]"]
-        lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items() if v is not None]
+        lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items()
+                  if v is not None and not k.startswith("rate_")]
         lines.append("")
     if s.vehicle.min_turn_radius or s.vehicle.cruise_speed is not None:
         lines += ["[vehicle]", f"min_turn_radius = {s.vehicle.min_turn_radius!r}"]
-        if s.vehicle.cruise_speed is not None:
-            lines.append(f"cruise_speed = {s.vehicle.cruise_speed!r}")
+        for key in VEHICLE_KEYS[1:]:
+            if getattr(s.vehicle, key) is not None:
+                lines.append(f"{key} = {getattr(s.vehicle, key)!r}")
         lines.append("")
     return "\n".join(lines)
 

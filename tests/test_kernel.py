@@ -186,6 +186,7 @@ def test_lateral_offsets_decoded_in_c_give_the_same_numbers(seed, heading):
 def _terrain_case(rng, ny, nx):
     from types import SimpleNamespace
 
+    from hybrid_planner.scenario import Altitude
     from hybrid_planner.terrain import Terrain
 
     heights = 300 + 200 * rng.random((ny, nx))
@@ -193,9 +194,9 @@ def _terrain_case(rng, ny, nx):
                       float(rng.uniform(0.03, 0.5)), float(rng.uniform(0.03, 0.5)), heights)
     lo = float(rng.uniform(0, 100))
     scenario = SimpleNamespace(
-        altitude=SimpleNamespace(min_agl=lo, max_agl=lo + float(rng.uniform(10, 200)),
-                                 max_climb_deg=float(rng.uniform(1, 90)),
-                                 max_descent_deg=float(rng.uniform(1, 90))),
+        altitude=Altitude(min_agl=lo, max_agl=lo + float(rng.uniform(10, 200)),
+                          max_climb_deg=float(rng.uniform(1, 90)),
+                          max_descent_deg=float(rng.uniform(1, 90))),
         cost=SimpleNamespace(w_length=float(rng.uniform(0, 2)),
                              w_agl=float(rng.choice([0.0, rng.uniform(0, 1)]))))
     return scenario, terrain
@@ -228,6 +229,7 @@ def test_compiled_altitude_terms_equal_numpy_reference(seed, ny, nx, pop, n):
 def test_altitude_terms_by_hand():
     from types import SimpleNamespace
 
+    from hybrid_planner.scenario import Altitude
     from hybrid_planner.terrain import Terrain
 
     # A plane rising 10 m per km east; a level 1 km segment 100 m up at its start, 90 m at
@@ -235,8 +237,8 @@ def test_altitude_terms_by_hand():
     # t = 0.5 are low, by 10 t - 5 m each.
     terrain = Terrain(0.0, 0.0, 1.0, 1.0, np.array([[0.0, 10.0, 20.0], [0.0, 10.0, 20.0]]))
     scenario = SimpleNamespace(
-        altitude=SimpleNamespace(min_agl=95.0, max_agl=150.0, max_climb_deg=10.0,
-                                 max_descent_deg=10.0),
+        altitude=Altitude(min_agl=95.0, max_agl=150.0, max_climb_deg=10.0,
+                          max_descent_deg=10.0),
         cost=SimpleNamespace(w_length=2.0, w_agl=0.5))
     nodes = np.array([[[0.0, 0.5, 100.0], [1.0, 0.5, 100.0]]])
     t = (np.arange(8) + 0.5) / 8

@@ -157,3 +157,32 @@ def test_fillets_over_jacksboro_hold_the_band_over_the_dem(tmp_path):
     ref = SourceSurface(JACKSBORO, *sc.geo.origin[:2])
     lo, hi = ref.agl_range(np.column_stack([xy, written[:, 2]]), step_m=1.0)
     assert lo >= 30.0 - 1e-3 and hi <= 150.0 + 1e-3
+
+
+@pytest.mark.slow
+def test_climb_and_descent_rates_limit_the_plan_and_are_audited():
+    import math
+
+    data = jacksboro(segments="auto")
+    data["vehicle"] = {"cruise_speed": 20.0, "max_climb_rate_ms": 2.0, "max_descent_rate_ms": 3.0}
+    sc = parse_scenario(data, "rates.toml")
+    assert sc.altitude.climb_limit_deg == pytest.approx(math.degrees(math.asin(0.1)))
+    assert sc.altitude.descent_limit_deg == pytest.approx(math.degrees(math.asin(0.15)))
+    res = hp.plan(sc, seed=1)
+    audit = res.final.audit
+    rates = [c for c in audit.checks if c.constraint == "max_climb_rate"]
+    assert len(rates) == len(res.final.nodes) - 1
+    # Each check's value is the segment's vertical speed at 20 m/s, computed here from the nodes.
+    nodes = res.final.nodes
+    horizontal = np.linalg.norm(np.diff(nodes[:, :2], axis=0), axis=1) * 1000
+    climb = np.degrees(np.arctan2(np.diff(nodes[:, 2]), horizontal))
+    want = 20.0 * np.sin(np.radians(np.maximum(climb, 0.0)))
+    got = {int(c.item.split()[1]): c.value for c in rates}
+    assert np.allclose([got[i + 1] for i in range(len(want))], want, atol=1e-6)
+    assert audit.passed and want.max() <= 2.0 + 1e-3
+    # The rates travel with the scenario; without a cruise speed they are refused.
+    assert sc.to_dict()["vehicle"]["max_climb_rate_ms"] == 2.0
+    assert "max_climb_rate_ms = 2.0" in scenario_to_toml(sc)
+    data["vehicle"] = {"max_climb_rate_ms": 2.0}
+    with pytest.raises(InputError, match="needs cruise_speed"):
+        parse_scenario(data, "rates.toml")

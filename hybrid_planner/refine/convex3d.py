@@ -153,8 +153,8 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         dirs = set_shared(sub, problem, xy, z, slots, geometry, rho)
         dz = np.diff(unit_z(track[:, 2]))
         sub.dirs3.value = _unit(np.column_stack([np.diff(z, axis=0), dz]))
-        sub.up.value = math.tan(math.radians(min(alt.max_climb_deg, 89.999))) * dirs
-        sub.down.value = math.tan(math.radians(min(alt.max_descent_deg, 89.999))) * dirs
+        sub.up.value = math.tan(math.radians(min(alt.climb_limit_deg, 89.999))) * dirs
+        sub.down.value = math.tan(math.radians(min(alt.descent_limit_deg, 89.999))) * dirs
         pts = (xy[:-1, None, :] + t[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]).reshape(-1, 2)
         grad = terrain.gradient(pts) / 1000  # m per km -> unit heights per unit length
         sub.g.value = grad

@@ -267,8 +267,8 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
         plane.ravel(),
         # The band (unit heights), tightened by MARGIN_M.
         [(alt.min_agl + MARGIN_M) / 1000 / L0, (alt.max_agl - MARGIN_M) / 1000 / L0,
-         math.tan(math.radians(min(alt.max_climb_deg, 89.999))),
-         math.tan(math.radians(min(alt.max_descent_deg, 89.999))), SLACK_WEIGHT],
+         math.tan(math.radians(min(alt.climb_limit_deg, 89.999))),
+         math.tan(math.radians(min(alt.descent_limit_deg, 89.999))), SLACK_WEIGHT],
         [*problem.heading, math.cos(problem.max_turn)] if sol.heading else [],
     ])
     z_unit = problem.to_unit(xy)

@@ -146,8 +146,8 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     lh = np.hypot(*np.diff(xy, axis=0).T)  # km
     zs, zt = end_heights(scenario, terrain)
     lo_band, hi_band = alt.min_agl + INFLATE_M, alt.max_agl - INFLATE_M
-    rise = np.tan(np.radians(min(alt.max_climb_deg, 89.999))) * lh * 1000 - INFLATE_M
-    fall = np.tan(np.radians(min(alt.max_descent_deg, 89.999))) * lh * 1000 - INFLATE_M
+    rise = np.tan(np.radians(min(alt.climb_limit_deg, 89.999))) * lh * 1000 - INFLATE_M
+    fall = np.tan(np.radians(min(alt.descent_limit_deg, 89.999))) * lh * 1000 - INFLATE_M
     below: list[list[tuple[float, float]]] = []  # per segment: (t, H) the line stays above
     above: list[list[tuple[float, float]]] = []  # ... and below (+ the band)
     means = np.zeros(n)

@@ -63,8 +63,8 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     valid = free[:, None] & (z[None, :] >= lo_z[:, None]) & (z[None, :] <= hi_z[:, None])
     ids = np.full(valid.shape, -1, np.int64)
     ids[valid] = np.arange(int(valid.sum()))
-    up = math.tan(math.radians(min(alt.max_climb_deg, 89.0)))
-    down = math.tan(math.radians(min(alt.max_descent_deg, 89.0)))
+    up = math.tan(math.radians(min(alt.climb_limit_deg, 89.0)))
+    down = math.tan(math.radians(min(alt.descent_limit_deg, 89.0)))
     index = np.arange(len(pts)).reshape(ny, nx)
     rows, cols, costs = [], [], []
     flyable = valid.any(axis=1)  # cells with at least one state: the only ones with edges

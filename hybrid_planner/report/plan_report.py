@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import platform
 from dataclasses import asdict
 from importlib import metadata
@@ -43,16 +44,19 @@ def _altitude_table(sc, stage) -> Table:
     rows, bad = [], set()
     for i, r in enumerate(stage.audit.altitudes):
         ok = alt.min_agl - 1e-3 <= r.lowest_agl and r.highest_agl <= alt.max_agl + 1e-3 and \
-            -alt.max_descent_deg - 1e-4 <= r.climb_deg <= alt.max_climb_deg + 1e-4
+            -alt.descent_limit_deg - 1e-4 <= r.climb_deg <= alt.climb_limit_deg + 1e-4
+        speed = sc.vehicle.cruise_speed  # the vertical speed, where the speed is known
+        rate = [f"{speed * math.sin(math.radians(r.climb_deg)):+.2f}"] if speed else []
         rows.append([str(r.segment), f"{r.lowest_agl:.2f}", f"{r.lowest_at_km:.3f}",
                      f"{r.highest_agl:.2f}", f"{r.highest_at_km:.3f}", f"{r.climb_deg:+.2f}",
+                     *rate,
                      f"{r.qgc_lowest_agl:.2f}", "yes" if r.qgc_lowest_agl >= 0 else "**collision**",
                      "yes" if ok else "**no**"])
         if not ok:
             bad.add(i)
     return Table(["segment", "lowest AGL m (exact)", "at km", "highest AGL m", "at km",
-                  "climb °", "QGC 30 m lowest AGL m", "QGC check", "band and climb held"],
-                 rows, bad)
+                  "climb °", *(["climb m/s"] if sc.vehicle.cruise_speed else []),
+                  "QGC 30 m lowest AGL m", "QGC check", "band and climb held"], rows, bad)
 
 
 def build(result, draw=draw_here) -> Document:
