@@ -133,6 +133,9 @@ class TerrainSpec:
     vertical_datum: str | None = None
     """What the DEM's heights are above (EGM96 for SRTM and most DEMs, as MAVLink's AMSL):
     stated in the audit; None: as the file says, else not stated."""
+    fill_voids: bool = False
+    """Fill voids of at most terrain.voids.MAX_VOID_PX pixels by harmonic interpolation
+    (stated in the audit); otherwise a void under the bounds is refused."""
 
 
 @dataclass(frozen=True)
@@ -231,6 +234,8 @@ class Scenario:
             data["terrain"]["sha256"] = self.terrain.sha256 or dem_digest(self.terrain.dem)
             if self.terrain.vertical_datum is None:  # older scenarios' hashes as they were
                 data["terrain"].pop("vertical_datum")
+            if not self.terrain.fill_voids:
+                data["terrain"].pop("fill_voids")
         if self.altitude is not None:  # the rate angles are [vehicle]'s, derived
             data["altitude"] = {k: v for k, v in data["altitude"].items()
                                 if v is not None and not k.startswith("rate_")}
@@ -394,7 +399,7 @@ ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
 CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
                    "min_track_length", "clearance_margin")
 COST_KEYS = ("w_length", "w_threat", "w_agl")
-TERRAIN_KEYS = ("dem", "sha256", "vertical_datum")
+TERRAIN_KEYS = ("dem", "sha256", "vertical_datum", "fill_voids")
 ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "start_agl",
                  "goal_agl")
 #: Heights above the terrain a band may ask for (m): beyond it is not low-altitude flight.
@@ -692,6 +697,9 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):
         raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
+    fill = t.raw("fill_voids", False)
+    if not isinstance(fill, bool):
+        raise t.fail("fill_voids", f"must be true or false, got {type(fill).__name__}")
     datum = t.text("vertical_datum").strip() if t.has("vertical_datum") else None
     if datum is not None and not 0 < len(datum) <= 80:  # (text() refuses control characters)
         raise t.fail("vertical_datum", "must name the heights' datum (EGM96, EGM2008, NAVD88, "
@@ -706,7 +714,7 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
 
         listed = [str(p) for p in auto_dem(r.source, Origin(*geo.origin), bounds)]
     if listed is not None:
-        return _tiles_spec(r, listed, folder, planned, datum), _altitude(r, a)
+        return _tiles_spec(r, listed, folder, planned, datum, fill), _altitude(r, a)
     path = Path(dem)
     if not path.is_absolute() and folder is not None:
         path = folder / path
@@ -715,7 +723,8 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
             raise InputError(r.source, "terrain.dem", f"{dem!r}: a folder with no DEM tiles "
                              f"({', '.join(DEM_SUFFIXES)})")
         _check_digest(r, path, planned)
-        return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), \
+        return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum,
+                           fill_voids=fill), \
             _altitude(r, a)
     # A report folder handed on with its DEM beside result.json: the DEM travels by name, but
     # only where the file carries its digest, so that a stranger of that name is not judged.
@@ -727,7 +736,8 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
         hint = f" (nor {path.name!r} beside it)" if beside not in (None, path) else ""
         raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{hint}")
     _check_digest(r, path, planned)
-    return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum), \
+    return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum,
+                       fill_voids=fill), \
         _altitude(r, a)
 
 
@@ -735,7 +745,8 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
 AUTO_DEM = "auto"
 
 
-def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum) -> TerrainSpec:
+def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum,
+                fill: bool = False) -> TerrainSpec:
     paths = []
     for k, name in enumerate(listed):
         path = Path(name)
@@ -747,7 +758,8 @@ def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum) -> Terrai
     if len(set(paths)) != len(paths):
         raise InputError(r.source, "terrain.dem", "names a tile twice")
     _check_digest(r, tuple(paths), planned)
-    return TerrainSpec(dem=tuple(str(p) for p in paths), sha256=planned, vertical_datum=datum)
+    return TerrainSpec(dem=tuple(str(p) for p in paths), sha256=planned, vertical_datum=datum,
+                       fill_voids=fill)
 
 
 def _check_digest(r: _Reader, dem, planned: str | None) -> None:
@@ -941,6 +953,8 @@ def scenario_to_toml(s: Scenario) -> str:
         lines += ["[terrain]", f"dem = {dem_text}"]
         if s.terrain.vertical_datum is not None:
             lines.append(f"vertical_datum = {toml_string(s.terrain.vertical_datum)}")
+        if s.terrain.fill_voids:
+            lines.append("fill_voids = true")
         lines += ["", "[altitude]"]
         lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items()
                   if v is not None and not k.startswith("rate_")]

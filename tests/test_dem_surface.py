@@ -406,3 +406,50 @@ def test_the_vertical_datum_key_is_checked_and_stated(tmp_path):
     assert "vertical datum EGM2008" in hp.audit_track(sc, nodes).terrain
     # Left out of the definition when absent: older scenarios keep their content hash.
     assert "vertical_datum" not in hp.load_scenario(path).to_dict()["terrain"]
+
+
+def test_small_voids_are_filled_by_harmonic_interpolation_when_asked(tmp_path):
+    # A plane is harmonic: filled, the void holds the plane itself (the reference: the same
+    # formula at pyproj's lon/lat); a void too large is refused by name; by default, refused.
+    (glon, glat), t = _lonlat_grid()
+    h = _plane(glon, glat).astype("float64")
+    h[140:150, 145:152] = -9999.0  # 70 pixels
+    path = _write(tmp_path / "void.tif", h[None], t, nodata=-9999.0)
+    with pytest.raises(InputError, match="fill_voids = true"):
+        load_terrain(path, BOUNDS, ORIGIN)
+    surface = load_terrain(path, BOUNDS, ORIGIN, fill_voids=True)
+    assert "70 void pixels in 1 voids filled by harmonic interpolation" in surface.describe
+    # Points over the void and round it.
+    lon0, lat0 = glon[140:150, 145:152].mean(), glat[140:150, 145:152].mean()
+    from hybrid_planner.frame import to_local
+
+    centre = to_local([lat0], [lon0], ORIGIN)[0]
+    pts = centre + np.random.default_rng(2).uniform(-0.4, 0.4, (200, 2))
+    lat, lon = to_geodetic(pts, ORIGIN)
+    assert np.allclose(surface.height(pts), _plane(lon, lat), atol=1e-6 + surface.error_m)
+    big = _plane(glon, glat).astype("float64")
+    big[100:130, 100:130] = -9999.0  # 900 pixels
+    with pytest.raises(InputError, match=r"terrain\.fill_voids: cannot fill a void of 900 pixels"):
+        load_terrain(_write(tmp_path / "big.tif", big[None], t, nodata=-9999.0), BOUNDS, ORIGIN,
+                     fill_voids=True)
+
+
+def test_fill_voids_is_a_key_of_terrain_that_travels_with_the_scenario(tmp_path):
+    from hybrid_planner.scenario import parse_scenario, scenario_to_toml
+
+    (glon, glat), t = _lonlat_grid()
+    h = _plane(glon, glat).astype("float64")
+    h[140:150, 145:152] = -9999.0
+    _write(tmp_path / "void.tif", h[None], t, nodata=-9999.0)
+    data = {"name": "v", "start": [-2.0, -2.0], "goal": [2.0, 2.0], "bounds": BOUNDS,
+            "geo": {"origin": [ORIGIN.lat, ORIGIN.lon, 0.0]},
+            "terrain": {"dem": "void.tif", "fill_voids": True},
+            "altitude": {"min_agl": 30.0, "max_agl": 150.0}}
+    sc = parse_scenario(data, str(tmp_path / "s.toml"))
+    assert sc.terrain.fill_voids and sc.to_dict()["terrain"]["fill_voids"] is True
+    assert "fill_voids = true" in scenario_to_toml(sc)
+    audit = hp.audit_track(sc, np.array([[-2.0, -2.0, 0.0], [2.0, 2.0, 0.0]]))
+    assert "filled by harmonic interpolation, not measured" in audit.terrain
+    data["terrain"]["fill_voids"] = "yes"
+    with pytest.raises(InputError, match="fill_voids: must be true or false"):
+        parse_scenario(data, str(tmp_path / "s.toml"))

@@ -24,15 +24,15 @@ def terrain_of(scenario) -> DemSurface:
     key = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) if f.is_file() else (str(f),)
                 for f in dem_files(dem))
     return _load(dem if isinstance(dem, tuple) else str(Path(dem)), key, scenario.bounds,
-                 tuple(scenario.geo.origin))
+                 tuple(scenario.geo.origin), scenario.terrain.fill_voids)
 
 
 @lru_cache(maxsize=8)
-def _load(path: str, stamp, bounds, origin) -> DemSurface:
+def _load(path: str, stamp, bounds, origin, fill_voids: bool = False) -> DemSurface:
     from ..frame import Origin
     from .dem import load_terrain
 
-    return load_terrain(path, bounds, Origin(*origin))
+    return load_terrain(path, bounds, Origin(*origin), fill_voids=fill_voids)
 
 
 def end_heights(scenario, terrain) -> tuple[float, float]:

@@ -57,8 +57,8 @@ class _Raster:
     """A mosaic's: what is missing to hold the pixel (col, row) (the tile, or the place)."""
 
 
-def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = "terrain.dem"
-                 ) -> DemSurface:
+def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = "terrain.dem",
+                 fill_voids: bool = False) -> DemSurface:
     """The DEM's own surface under `bounds` (local km, [[x0, y0], [x1, y1]]): of one file, or
     of tiles (a folder of them, or a tuple of paths) mosaicked on their common grid.
 
@@ -83,17 +83,18 @@ def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = 
     with contextlib.ExitStack() as stack:
         rasters = [stack.enter_context(_opener(p)(p)) for p in files]
         if len(files) == 1 and not Path(path).is_dir():
-            return _surface(rasters[0], bounds, origin, source)
+            return _surface(rasters[0], bounds, origin, source, fill_voids)
         from .mosaic import mosaic
 
-        return _surface(mosaic(rasters, files, source), bounds, origin, source)
+        return _surface(mosaic(rasters, files, source), bounds, origin, source, fill_voids)
 
 
 def _opener(p: Path):
     return {".hgt": _hgt, ".npz": _npz}.get(p.suffix.lower(), _geotiff)
 
 
-def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -> DemSurface:
+def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
+             fill_voids: bool = False) -> DemSurface:
     (x0, y0), (x1, y1) = bounds
     to_pixels = _exact_map(raster, origin, source)
     nx = min(max(int(math.ceil((x1 - x0) / LATTICE_KM)), 1) + 1, LATTICE_MAX_SIDE)
@@ -122,10 +123,22 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -
                                                 f"{c1 - c0:,} pixels, more than {MAX_WINDOW:,}: "
                                                 "give a coarser DEM or smaller bounds")
     window = raster.read(slice(r0, r1), slice(c0, c1))
+    filled = []
     if np.isnan(window).any():
         i, j = np.argwhere(np.isnan(window))[0]
-        raise InputError(source, "terrain.dem", f"has voids (no-data pixels) under the bounds, "
-                                                f"first at row {r0 + i}, column {c0 + j}: fill them first")
+        if not fill_voids:
+            raise InputError(source, "terrain.dem", f"has voids (no-data pixels) under the "
+                                                    f"bounds, first at row {r0 + i}, column "
+                                                    f"{c0 + j}: fill them first, or set "
+                                                    "[terrain] fill_voids = true for small ones")
+        from .voids import fill
+
+        try:
+            window, filled = fill(window)
+        except ValueError as exc:
+            raise InputError(source, "terrain.fill_voids", f"cannot fill {exc} (window rows "
+                                                           f"from {r0}, columns from {c0})") from None
+        filled = [(n, r0 + r, c0 + c) for n, r, c in filled]
     lo, hi = float(window.min()), float(window.max())
     if lo < HEIGHT_RANGE[0] or hi > HEIGHT_RANGE[1]:
         raise InputError(source, "terrain.dem", f"heights {lo:,.1f} to {hi:,.1f} cannot be metres "
@@ -134,7 +147,10 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str) -
     pixel_km = _pixel_km(P, xs, ys)
     lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
     describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m" + \
-        (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "")
+        (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "") + \
+        (f"; {sum(n for n, _, _ in filled):,} void pixels in {len(filled)} voids filled by "
+         f"harmonic interpolation, not measured (the largest {max(filled)[0]} px at row "
+         f"{max(filled)[1]}, column {max(filled)[2]})" if filled else "")
     surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
                          pixel_km=pixel_km, describe=describe, vertical=raster.vertical)
     surface.grid = _search_grid(surface, bounds, pixel_km, source)
