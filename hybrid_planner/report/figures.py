@@ -190,8 +190,12 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
         low = min(rows, key=lambda r: r.lowest_agl)
         at = legs[low.segment - 1] + low.lowest_at_km
         z = float(np.interp(at, dist, track))
+        # The label sits inside the axes (near either end it was cut off): across, the
+        # point's place kept off the edges; up, just under the legend.
+        across = min(max(at / float(dist[-1]), 0.18), 0.82) if dist[-1] > 0 else 0.5
         ax.annotate(f"lowest {low.lowest_agl:.1f} m AGL (segment {low.segment})", (at, z),
-                    xytext=(0, 28), textcoords="offset points", ha="center", fontsize=8,
+                    xytext=(across, 0.80), textcoords="axes fraction", ha="center", fontsize=8,
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "#999", "alpha": 0.9},
                     arrowprops={"arrowstyle": "->", "color": "#333", "lw": 0.8})
     ax.set_xlim(0, float(dist[-1]))
     ax.set_ylim(float(ground.min()) - 20, float(max(track.max(), (ground + alt.max_agl).max())) + 30)
