@@ -484,7 +484,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from .export import run_export_cli
+    from .commands.export import run_export_cli
 
     return run_export_cli(args)
 

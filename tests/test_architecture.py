@@ -149,3 +149,13 @@ def test_moved_names_keep_their_old_path():
     from hybrid_planner import loading, scenario
 
     assert scenario.load_scenario is loading.load_scenario
+    from hybrid_planner import export
+    from hybrid_planner.commands import export as export_command
+
+    assert export.run_export_cli is export_command.run_export_cli
+
+
+def test_library_modules_do_not_print():
+    # The command line's printing lives in cli.py and commands/ (and the reports' writers);
+    # the export library does not print: what it refuses, it raises.
+    assert "print(" not in (PKG / "export.py").read_text()
