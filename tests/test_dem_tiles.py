@@ -75,6 +75,13 @@ def test_a_folder_of_four_tiles_reads_as_the_plane_they_hold(tiles):
     sc = scenario("tiles", tiles.parent)
     surface = terrain_of(sc)
     assert "a mosaic of 4 tiles" in surface.describe
+    # The extent named is the bounds' own, in degrees (pyproj's, written out here).
+    from pyproj import Transformer
+
+    local = "+proj=aeqd +lat_0=37.0 +lon_0=-84.0 +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
+    lon, lat = Transformer.from_crs(local, "EPSG:4326", always_xy=True).transform(
+        [-6000.0, 6000.0], [-6000.0, 6000.0])
+    assert f"lat {min(lat):.5f} to {max(lat):.5f}" in surface.describe
     rng = np.random.default_rng(3)
     xy = rng.uniform(-6, 6, (2000, 2))
     got = surface.height(xy)

@@ -146,7 +146,14 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
     P = P - np.array([c0, r0], float)
     pixel_km = _pixel_km(P, xs, ys)
     lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
-    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m" + \
+    from ..frame import to_geodetic
+
+    corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
+    lat, lon = to_geodetic(corners, origin)
+    extent = (f"read under the bounds, lat {lat.min():.5f} to {lat.max():.5f}, lon "
+              f"{lon.min():.5f} to {lon.max():.5f}")
+    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m, " \
+        f"{extent}" + \
         (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "") + \
         (f"; {sum(n for n, _, _ in filled):,} void pixels in {len(filled)} voids filled by "
          f"harmonic interpolation, not measured (the largest {max(filled)[0]} px at row "
