@@ -106,6 +106,34 @@ def segment_altitudes(terrain, nodes: np.ndarray, following=None) -> list[Segmen
     return out
 
 
+def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float) -> None:
+    """Line-of-sight radars (SPEC §8): per segment and radar the seen length (m, proven: an
+    upper bound), the worst point and how it was proven; then the track's total against
+    [constraints] max_seen_km."""
+    radars = [t for t in scenario.threats if t.line_of_sight]
+    if not radars:
+        return
+    from .terrain.los import DEFAULT_K, LosRadar, sight, slope_bound
+
+    c = scenario.constraints
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    slope = slope_bound(terrain)
+    limit_m = c.max_seen_km * 1000.0
+    total = 0.0
+    for t in radars:
+        z_a = float(terrain.height(np.array([t.center], float))[0]) + t.antenna_agl
+        radar = LosRadar(t.name, tuple(t.center), z_a, t.radius)
+        for i, (p, q) in enumerate(zip(nodes[:-1], nodes[1:]), start=1):
+            s = sight(terrain, radar, p, q, k, c.los_margin_m, slope)
+            total += s.seen_km
+            worst = "" if not math.isfinite(s.worst_margin_m) else \
+                f"; worst margin {s.worst_margin_m:.1f} m at {s.worst_at:.3f} of it"
+            add("line_of_sight", f"segment {i} / {t.name} (seen m{worst}; {s.proven})",
+                s.seen_km * 1000.0, limit_m, limit_m - s.seen_km * 1000.0, tolerance * 1000.0)
+    add("line_of_sight", "track / all line-of-sight radars (seen km)", total, c.max_seen_km,
+        c.max_seen_km - total, tolerance)
+
+
 def _rate_checks(vehicle, rows, add, tolerance: float) -> None:
     """[vehicle] max_climb_rate_ms / max_descent_rate_ms: each segment's steepest climb and
     descent as vertical speeds at the cruise speed (speed x sin of the flight-path angle)."""
@@ -159,6 +187,7 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
             add("max_descent_angle", f"segment {r.segment}", -r.climb_deg, alt.descent_limit_deg,
                 alt.descent_limit_deg + r.climb_deg, tol_deg)
     _rate_checks(scenario.vehicle, rows, add, tolerance)
+    los_checks(scenario, terrain, nodes, add, tolerance)
     lengths = lengths_3d(nodes)
     for r in rows:
         if r.length_km is not None:

@@ -17,13 +17,14 @@ from .scenario import Scenario
 from .tolerance import REPEATED_NODE_KM, TOLERANCE
 
 
-ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", "loiter_clearance",
+ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", "line_of_sight",
+         "loiter_clearance",
          "min_agl", "max_agl", "max_climb_angle", "max_descent_angle",
          "max_climb_rate", "max_descent_rate", "max_turn_angle", "min_segment_length", "max_track_length", "min_track_length",
          "bounds", "corner_fit", "fillet_clearance")
 #: Checks of the distance to threats and zones (the others are the paper's flight checks, the
 #: corner fit, and what a file itself shows).
-CLEARANCES = frozenset({"clearance", "loiter_clearance", "fillet_clearance"})
+CLEARANCES = frozenset({"clearance", "line_of_sight", "loiter_clearance", "fillet_clearance"})
 #: The checks of a track's heights over the terrain (3-D scenarios).
 ALTITUDE_CHECKS = frozenset({"min_agl", "max_agl", "max_climb_angle", "max_descent_angle",
                              "max_climb_rate", "max_descent_rate"})
@@ -284,6 +285,8 @@ def _clearance_checks(scenario: Scenario, nodes: np.ndarray, segs, loiters, add,
         clearance = dist - radii
         min_clearance = float(clearance.min())
         for j, t in enumerate(scenario.threats):
+            if t.line_of_sight and scenario.three_d:
+                continue  # judged by what it sees over the terrain (altitude.los_checks)
             i = int(np.argmin(clearance[:, j]))
             add("clearance", f"segment {i + 1} / {t.name}", clearance[i, j],
                 c.clearance_margin, clearance[i, j] - c.clearance_margin, tolerance)

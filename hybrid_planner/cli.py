@@ -354,6 +354,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from .search import settings_for
 
     scenario = load_scenario(args.scenario)
+    if not scenario.three_d and any(t.line_of_sight for t in scenario.threats):
+        print("hybrid-planner: warning: antenna_agl is ignored without [terrain]: the radars "
+              "are discs", file=sys.stderr)
     model = None
     if args.objective == "spso":  # another scenario is refused before anything is planned
         from .spso.compare import model_of

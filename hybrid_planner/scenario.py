@@ -44,6 +44,13 @@ class Threat:
     """Effective radius R_j in km."""
     strength: float
     """K_j of the threat index K_j / d^4."""
+    antenna_agl: float | None = None
+    """m above the terrain at the centre: the radar sees along lines of sight over the DEM
+    (SPEC §8; the audit proves what it sees; the planner keeps off its disc for now)."""
+
+    @property
+    def line_of_sight(self) -> bool:
+        return self.antenna_agl is not None
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,11 @@ class Constraints:
     """L_min, km (0: none)."""
     clearance_margin: float = 1.0
     """Every point of every segment stays at least R_j + margin from c_j."""
+    los_margin_m: float = 0.0
+    """A point is hidden from a line-of-sight radar only where the terrain rises this far
+    above the sight line (m)."""
+    max_seen_km: float = 0.0
+    """Track length line-of-sight radars may see in all (km; 0: the track stays hidden)."""
 
     @property
     def max_turn_angle(self) -> float:
@@ -133,6 +145,8 @@ class TerrainSpec:
     vertical_datum: str | None = None
     """What the DEM's heights are above (EGM96 for SRTM and most DEMs, as MAVLink's AMSL):
     stated in the audit; None: as the file says, else not stated."""
+    refraction_k: float | None = None
+    """Effective earth-radius factor of line-of-sight radars' bulge (None: 4/3)."""
     fill_voids: bool = False
     """Fill voids of at most terrain.voids.MAX_VOID_PX pixels by harmonic interpolation
     (stated in the audit); otherwise a void under the bounds is refused."""
@@ -236,6 +250,8 @@ class Scenario:
                 data["terrain"].pop("vertical_datum")
             if not self.terrain.fill_voids:
                 data["terrain"].pop("fill_voids")
+            if self.terrain.refraction_k is None:
+                data["terrain"].pop("refraction_k")
         if self.altitude is not None:  # the rate angles are [vehicle]'s, derived
             data["altitude"] = {k: v for k, v in data["altitude"].items()
                                 if v is not None and not k.startswith("rate_")}
@@ -250,6 +266,12 @@ class Scenario:
             data["vehicle"].pop("cruise_speed")
         if self.heading is None:
             data.pop("heading")
+        for t in data["threats"]:  # disc threats' hashes as they were
+            if t["antenna_agl"] is None:
+                t.pop("antenna_agl")
+        for key in ("los_margin_m", "max_seen_km"):
+            if not data["constraints"][key]:
+                data["constraints"].pop(key)
         if data["planner"].pop("auto_segments"):  # written as the file says it
             data["planner"]["segments"] = AUTO_SEGMENTS
         return data
@@ -391,15 +413,15 @@ def _point(r: _Reader, key: str) -> tuple[float, float]:
     return (x, y)
 
 
-THREAT_KEYS = ("name", "kind", "center", "radius", "strength")
+THREAT_KEYS = ("name", "kind", "center", "radius", "strength", "antenna_agl")
 TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "via_nodes", "bounds", "threats",
             "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission", "terrain",
             "altitude")
 ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
 CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
-                   "min_track_length", "clearance_margin")
+                   "min_track_length", "clearance_margin", "los_margin_m", "max_seen_km")
 COST_KEYS = ("w_length", "w_threat", "w_agl")
-TERRAIN_KEYS = ("dem", "sha256", "vertical_datum", "fill_voids")
+TERRAIN_KEYS = ("dem", "sha256", "vertical_datum", "fill_voids", "refraction_k")
 ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "start_agl",
                  "goal_agl")
 #: Heights above the terrain a band may ask for (m): beyond it is not low-altitude flight.
@@ -407,6 +429,10 @@ MAX_AGL = 20000.0
 PLANNER_KEYS = ("segments", "algorithm", "swarm", "iterations", "encoding", "candidates")
 GEO_KEYS = ("origin",)
 VEHICLE_KEYS = ("min_turn_radius", "cruise_speed", "max_climb_rate_ms", "max_descent_rate_ms")
+
+
+#: The tallest antenna mast a line-of-sight radar may have above its terrain (m).
+MAX_ANTENNA_AGL = 1000.0
 
 
 def _threats(r: _Reader) -> tuple[Threat, ...]:
@@ -424,6 +450,8 @@ def _threats(r: _Reader) -> tuple[Threat, ...]:
             center=_point(t, "center"),
             radius=t.number("radius", lo=0.0, lo_open=True, hi=MAX_KM),
             strength=t.number("strength", 1.0e9, lo=0.0, hi=MAX_FACTOR),
+            antenna_agl=t.number("antenna_agl", lo=0.0, lo_open=True, hi=MAX_ANTENNA_AGL)
+            if t.has("antenna_agl") else None,
         ))
         t.close()
     return tuple(threats)
@@ -539,9 +567,16 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     if check:
         check_geometry(scenario)
         if scenario.three_d:  # the DEM is read now (and kept), so a bad one costs no search
+            import numpy as np
+
             from .terrain import terrain_of
 
-            terrain_of(scenario)
+            surface = terrain_of(scenario)
+            for i, t in enumerate(scenario.threats):
+                if t.line_of_sight and not surface.covers(np.array([t.center]))[0]:
+                    raise InputError(source, f"threats[{i}].center", f"{t.name}'s antenna "
+                                     "stands outside the DEM read under the bounds: its line of "
+                                     "sight cannot be judged (widen the bounds)")
     return scenario
 
 
@@ -588,6 +623,8 @@ def _constraints(r: _Reader) -> Constraints:
             min_track_length=c.number("min_track_length", 0.0, lo=0.0, hi=MAX_KM),
             clearance_margin=c.number("clearance_margin", Constraints.clearance_margin, lo=0.0,
                                       hi=MAX_KM),
+            los_margin_m=c.number("los_margin_m", 0.0, lo=0.0, hi=MAX_AGL),
+            max_seen_km=c.number("max_seen_km", 0.0, lo=0.0, hi=MAX_KM),
         )
         c.close()
     return constraints
@@ -697,6 +734,8 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):
         raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
+    refraction = t.number("refraction_k", lo=0.0, lo_open=True, hi=100.0) \
+        if t.has("refraction_k") else None
     fill = t.raw("fill_voids", False)
     if not isinstance(fill, bool):
         raise t.fail("fill_voids", f"must be true or false, got {type(fill).__name__}")
@@ -714,7 +753,7 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
 
         listed = [str(p) for p in auto_dem(r.source, Origin(*geo.origin), bounds)]
     if listed is not None:
-        return _tiles_spec(r, listed, folder, planned, datum, fill), _altitude(r, a)
+        return _tiles_spec(r, listed, folder, planned, datum, fill, refraction), _altitude(r, a)
     path = Path(dem)
     if not path.is_absolute() and folder is not None:
         path = folder / path
@@ -724,7 +763,7 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
                              f"({', '.join(DEM_SUFFIXES)})")
         _check_digest(r, path, planned)
         return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum,
-                           fill_voids=fill), \
+                           fill_voids=fill, refraction_k=refraction), \
             _altitude(r, a)
     # A report folder handed on with its DEM beside result.json: the DEM travels by name, but
     # only where the file carries its digest, so that a stranger of that name is not judged.
@@ -737,7 +776,7 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
         raise InputError(r.source, "terrain.dem", f"{dem!r}: no such file{hint}")
     _check_digest(r, path, planned)
     return TerrainSpec(dem=str(path.resolve()), sha256=planned, vertical_datum=datum,
-                       fill_voids=fill), \
+                       fill_voids=fill, refraction_k=refraction), \
         _altitude(r, a)
 
 
@@ -746,7 +785,7 @@ AUTO_DEM = "auto"
 
 
 def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum,
-                fill: bool = False) -> TerrainSpec:
+                fill: bool = False, refraction: float | None = None) -> TerrainSpec:
     paths = []
     for k, name in enumerate(listed):
         path = Path(name)
@@ -759,7 +798,7 @@ def _tiles_spec(r: _Reader, listed: list[str], folder, planned, datum,
         raise InputError(r.source, "terrain.dem", "names a tile twice")
     _check_digest(r, tuple(paths), planned)
     return TerrainSpec(dem=tuple(str(p) for p in paths), sha256=planned, vertical_datum=datum,
-                       fill_voids=fill)
+                       fill_voids=fill, refraction_k=refraction)
 
 
 def _check_digest(r: _Reader, dem, planned: str | None) -> None:
@@ -918,7 +957,8 @@ def scenario_to_toml(s: Scenario) -> str:
     for t in s.threats:
         lines += ["[[threats]]", f"name = {toml_string(t.name)}", f"kind = {toml_string(t.kind)}",
                   f"center = {vec(t.center)}", f"radius = {float(t.radius)!r}",
-                  f"strength = {float(t.strength)!r}", ""]
+                  f"strength = {float(t.strength)!r}",
+                  *([f"antenna_agl = {float(t.antenna_agl)!r}"] if t.line_of_sight else []), ""]
     for z in s.zones:
         lines += ["[[zones]]", f"name = {toml_string(z.name)}", f"kind = {toml_string(z.kind)}"]
         if z.is_circle:
@@ -932,7 +972,9 @@ def scenario_to_toml(s: Scenario) -> str:
               f"max_track_length = {c.max_track_length!r}"]
     if c.min_track_length:
         lines.append(f"min_track_length = {c.min_track_length!r}")
-    lines += [f"clearance_margin = {c.clearance_margin!r}", "",
+    lines += [f"clearance_margin = {c.clearance_margin!r}",
+              *([f"los_margin_m = {c.los_margin_m!r}"] if c.los_margin_m else []),
+              *([f"max_seen_km = {c.max_seen_km!r}"] if c.max_seen_km else []), "",
               "[cost]", f"w_length = {s.cost.w_length!r}", f"w_threat = {s.cost.w_threat!r}",
               *([f"w_agl = {s.cost.w_agl!r}"] if s.cost.w_agl else []), "",
               "[planner]", "segments = " + (f'"{AUTO_SEGMENTS}"' if s.planner.auto_segments
@@ -955,6 +997,8 @@ def scenario_to_toml(s: Scenario) -> str:
             lines.append(f"vertical_datum = {toml_string(s.terrain.vertical_datum)}")
         if s.terrain.fill_voids:
             lines.append("fill_voids = true")
+        if s.terrain.refraction_k is not None:
+            lines.append(f"refraction_k = {s.terrain.refraction_k!r}")
         lines += ["", "[altitude]"]
         lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items()
                   if v is not None and not k.startswith("rate_")]

@@ -1,0 +1,190 @@
+"""Radar line of sight over the DEM (SPEC §8): masking ceilings and proven seen lengths.
+
+A radar's antenna A = (c, h(c) + antenna_agl). A point P = (x, y, z) within slant range is
+seen iff for every t in (0, 1) the sight line clears the effective terrain:
+    z_A + t (z - z_A) > h(A + t (P - A)) + 1000 t (1 - t) D^2 / (2 k R_E) + margin,
+D the horizontal distance A -> P (km). The verdict is monotone in z: P is hidden exactly below
+its **masking ceiling**
+    M(P) = z_A + sup_t N(t) / t,  N(t) = h(A + t (P - A)) + bulge(t) + margin - z_A.
+On each piece of the sight line where the surface is a quadratic in t (`Surface.pieces`), N is
+a quadratic a t^2 + b t + c and N / t = a t + b + c / t is maximal at a piece end or at
+t = sqrt(c / a): the ceiling is exact (less the surface's error bound, so hidden is claimed
+only where the DEM itself hides).
+
+Along a segment the hidden margin m(s) = M(P(s)) - z(s) is Lipschitz in s: M's gradient is at
+most the terrain's steepest slope plus the bulge's 1000 D / (k R_E) (m per km), z is linear.
+`sight` samples s and bisects every interval whose margin the Lipschitz bound cannot settle,
+so a segment is proven hidden, or its seen length bounded above, never taken from samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Mean Earth radius (km) of the path-profile bulge.
+EARTH_RADIUS_KM = 6371.0
+#: The radar standard effective-earth factor.
+DEFAULT_K = 4.0 / 3.0
+#: Bisection stops at intervals this short (segment parameter); what is still unsettled
+#: there counts as seen.
+MIN_INTERVAL = 1.0 / 65536
+#: First samples per segment.
+SAMPLES = 64
+
+
+@dataclass(frozen=True)
+class LosRadar:
+    name: str
+    center: tuple[float, float]
+    """km, local frame."""
+    antenna_z: float
+    """m AMSL: the terrain at the centre plus antenna_agl."""
+    range_km: float
+    """Slant detection range, km."""
+
+
+def ceiling(surface, radar: LosRadar, xy: np.ndarray, k: float = DEFAULT_K,
+            margin_m: float = 0.0) -> np.ndarray:
+    """The masking ceiling M (m AMSL) above each point (n, 2) km: hidden below, seen above
+    (within range). Exact over the surface, lowered by its error bound."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    a = np.asarray(radar.center, float)
+    out = np.empty(len(xy))
+    for i, p in enumerate(xy):
+        out[i] = _ceiling_one(surface, a, radar.antenna_z, p, k, margin_m)
+    return out - getattr(surface, "error_m", 0.0)
+
+
+def _ceiling_one(surface, a: np.ndarray, z_a: float, p: np.ndarray, k: float,
+                 margin_m: float) -> float:
+    d = float(np.hypot(*(p - a)))
+    if d == 0.0:
+        return -math.inf  # above the antenna itself: nothing between
+    t, h3 = surface.pieces(a, p)
+    bulge = 1000.0 * d * d / (2.0 * k * EARTH_RADIUS_KM)  # times t (1 - t)
+    best = -math.inf
+    for (t0, t1), (h0, hm, h1) in zip(zip(t[:-1], t[1:]), h3):
+        # The terrain as a quadratic in t over the piece: through (t0, h0), (tm, hm), (t1, h1).
+        w = t1 - t0
+        if w <= 0:
+            continue
+        c2 = 2.0 * (h0 - 2.0 * hm + h1) / (w * w)
+        c1 = (h1 - h0) / w - c2 * (t0 + t1)
+        c0 = h0 - c1 * t0 - c2 * t0 * t0
+        # N(t) = terrain + bulge t (1 - t) + margin - z_A
+        qa, qb, qc = c2 - bulge, c1 + bulge, c0 + margin_m - z_a
+        cands = [t1]
+        if t0 > 0:
+            cands.append(t0)
+        elif qc >= 0:
+            return math.inf  # the antenna at or below the terrain plus margin: it sees nothing
+        if qa != 0 and qc / qa > 0:
+            ts = math.sqrt(qc / qa)
+            if t0 < ts < t1:
+                cands.append(ts)
+        for tt in cands:
+            if tt > 0:
+                best = max(best, qa * tt + qb + qc / tt)
+    return z_a + best
+
+
+def slope_bound(surface) -> float:
+    """An upper bound on the surface's slope (m per km): the steepest pixel-to-pixel rises
+    along columns and rows times the map's largest pixels per km (its lattice Jacobian,
+    taken 1% wide)."""
+    h = surface.heights
+    rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
+    rise_row = float(np.abs(np.diff(h, axis=0)).max()) if h.shape[0] > 1 else 0.0
+    if not hasattr(surface, "_jacobian"):  # a local grid (Terrain): cells of dx by dy km
+        return math.hypot(rise_col / surface.dx, rise_row / surface.dy) * 1.01
+    rise = rise_col + rise_row
+    ny, nx = surface.pixels.shape[:2]
+    gx, gy = np.meshgrid(surface.lx0 + surface.hx * (np.arange(nx - 1) + 0.25),
+                         surface.ly0 + surface.hy * (np.arange(ny - 1) + 0.75))
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    # One point in each of a lattice cell's two triangles (either side of its diagonal).
+    pts = np.vstack([pts, pts + [0.5 * surface.hx, -0.5 * surface.hy]])
+    du, dv = surface._jacobian(pts)
+    per_km = float(np.sqrt((du ** 2).sum(axis=-1) + (dv ** 2).sum(axis=-1)).max()) * 1.01
+    return rise * per_km
+
+
+@dataclass(frozen=True)
+class Sight:
+    """What one radar sees of one segment."""
+
+    seen_km: float
+    """Upper bound on the seen length (km): intervals proven seen plus those left unsettled."""
+    worst_margin_m: float
+    """The smallest hidden margin M - z found (m; negative where seen)."""
+    worst_at: float
+    """Segment parameter of that point."""
+    evaluations: int
+    proven: str
+    """How the verdict was made."""
+
+
+def sight(surface, radar: LosRadar, p: np.ndarray, q: np.ndarray, k: float = DEFAULT_K,
+          margin_m: float = 0.0, slope: float | None = None) -> Sight:
+    """The seen length of the segment p -> q (x, y km; z m) by one radar, proven: outside the
+    slant range exactly, inside it by Lipschitz-bounded bisection of the hidden margin."""
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    length = float(np.hypot(*(q[:2] - p[:2])))
+    lo, hi = _in_range(radar, p, q)
+    if lo >= hi:
+        return Sight(0.0, math.inf, 0.0, 0, "outside the slant range (exact)")
+    slope = slope_bound(surface) if slope is None else slope
+    a = np.asarray(radar.center, float)
+    reach = max(float(np.hypot(*(p[:2] - a))), float(np.hypot(*(q[:2] - a))))
+    lip_m = (slope + 1000.0 * reach / (k * EARTH_RADIUS_KM)) * length + abs(q[2] - p[2])
+
+    def margin(s: np.ndarray) -> np.ndarray:
+        pts = p[None, :2] + s[:, None] * (q[:2] - p[:2])
+        z = p[2] + s * (q[2] - p[2])
+        return ceiling(surface, radar, pts, k, margin_m) - z
+
+    s = np.linspace(lo, hi, SAMPLES + 1)
+    m = margin(s)
+    count = len(s)
+    seen = 0.0
+    worst = (float(m.min()), float(s[int(np.argmin(m))]))
+    stack = [(s[i], s[i + 1], m[i], m[i + 1]) for i in range(len(s) - 1)]
+    while stack:
+        s0, s1, m0, m1 = stack.pop()
+        w = s1 - s0
+        if (m0 + m1 - lip_m * w) / 2 > 0:
+            continue  # proven hidden on [s0, s1]
+        if m0 <= 0 and m1 <= 0 and (m0 + m1 + lip_m * w) / 2 <= 0:
+            seen += w  # proven seen on [s0, s1] (the margin's upper envelope stays <= 0)
+            continue
+        if w <= MIN_INTERVAL:
+            seen += w  # unsettled: counted as seen
+            continue
+        sm = (s0 + s1) / 2
+        mm = float(margin(np.array([sm]))[0])
+        count += 1
+        if mm < worst[0]:
+            worst = (mm, sm)
+        stack += [(s0, sm, m0, mm), (sm, s1, mm, m1)]
+    proven = (f"{count} ceilings along the segment, every interval settled by a Lipschitz "
+              f"bound of {lip_m:.4g} m per unit of the segment (slope and bulge)")
+    return Sight(seen * length, worst[0], worst[1], count, proven)
+
+
+def _in_range(radar: LosRadar, p: np.ndarray, q: np.ndarray) -> tuple[float, float]:
+    """The segment parameters [lo, hi] within the radar's slant range (exact: a quadratic)."""
+    a = np.array([*radar.center, radar.antenna_z / 1000.0])
+    p3 = np.array([p[0], p[1], p[2] / 1000.0])
+    d = np.array([q[0] - p[0], q[1] - p[1], (q[2] - p[2]) / 1000.0])
+    f = p3 - a
+    qa, qb, qc = float(d @ d), 2.0 * float(f @ d), float(f @ f) - radar.range_km ** 2
+    if qa == 0:
+        return (0.0, 1.0) if qc <= 0 else (1.0, 0.0)
+    disc = qb * qb - 4 * qa * qc
+    if disc < 0:
+        return 1.0, 0.0
+    r = math.sqrt(disc)
+    return max((-qb - r) / (2 * qa), 0.0), min((-qb + r) / (2 * qa), 1.0)
