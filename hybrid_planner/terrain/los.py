@@ -64,31 +64,28 @@ def _ceiling_one(surface, a: np.ndarray, z_a: float, p: np.ndarray, k: float,
     if d == 0.0:
         return -math.inf  # above the antenna itself: nothing between
     t, h3 = surface.pieces(a, p)
+    t0, t1 = t[:-1], t[1:]
+    w = t1 - t0
+    keep = w > 0
+    t0, t1, w, h3 = t0[keep], t1[keep], w[keep], h3[keep]
+    h0, hm, h1 = h3[:, 0], h3[:, 1], h3[:, 2]
+    # The terrain as a quadratic in t over each piece: through (t0, h0), (tm, hm), (t1, h1).
+    c2 = 2.0 * (h0 - 2.0 * hm + h1) / (w * w)
+    c1 = (h1 - h0) / w - c2 * (t0 + t1)
+    c0 = h0 - c1 * t0 - c2 * t0 * t0
     bulge = 1000.0 * d * d / (2.0 * k * EARTH_RADIUS_KM)  # times t (1 - t)
-    best = -math.inf
-    for (t0, t1), (h0, hm, h1) in zip(zip(t[:-1], t[1:]), h3):
-        # The terrain as a quadratic in t over the piece: through (t0, h0), (tm, hm), (t1, h1).
-        w = t1 - t0
-        if w <= 0:
-            continue
-        c2 = 2.0 * (h0 - 2.0 * hm + h1) / (w * w)
-        c1 = (h1 - h0) / w - c2 * (t0 + t1)
-        c0 = h0 - c1 * t0 - c2 * t0 * t0
-        # N(t) = terrain + bulge t (1 - t) + margin - z_A
-        qa, qb, qc = c2 - bulge, c1 + bulge, c0 + margin_m - z_a
-        cands = [t1]
-        if t0 > 0:
-            cands.append(t0)
-        elif qc >= 0:
-            return math.inf  # the antenna at or below the terrain plus margin: it sees nothing
-        if qa != 0 and qc / qa > 0:
-            ts = math.sqrt(qc / qa)
-            if t0 < ts < t1:
-                cands.append(ts)
-        for tt in cands:
-            if tt > 0:
-                best = max(best, qa * tt + qb + qc / tt)
-    return z_a + best
+    # N(t) = terrain + bulge t (1 - t) + margin - z_A = qa t^2 + qb t + qc on each piece.
+    qa, qb, qc = c2 - bulge, c1 + bulge, c0 + margin_m - z_a
+    if t0[0] == 0.0 and qc[0] >= 0:
+        return math.inf  # the antenna at or below the terrain plus margin: it sees nothing
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(qa != 0, qc / qa, -1.0)
+        ts = np.sqrt(np.where(ratio > 0, ratio, 0.0))
+        inner = (ratio > 0) & (ts > t0) & (ts < t1)
+        f_end = qa * t1 + qb + qc / t1
+        f_start = np.where(t0 > 0, qa * t0 + qb + qc / np.where(t0 > 0, t0, 1.0), -np.inf)
+        f_inner = np.where(inner, qa * ts + qb + qc / np.where(inner, ts, 1.0), -np.inf)
+    return z_a + float(max(f_end.max(), f_start.max(), f_inner.max()))
 
 
 def slope_bound(surface) -> float:
