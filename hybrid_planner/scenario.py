@@ -433,6 +433,8 @@ VEHICLE_KEYS = ("min_turn_radius", "cruise_speed", "max_climb_rate_ms", "max_des
 
 #: The tallest antenna mast a line-of-sight radar may have above its terrain (m).
 MAX_ANTENNA_AGL = 1000.0
+#: The smallest effective earth-radius factor taken (strong sub-refraction).
+MIN_REFRACTION_K = 0.5
 
 
 def _threats(r: _Reader) -> tuple[Threat, ...]:
@@ -734,7 +736,9 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
     if planned is not None and not (len(planned) == 64 and all(c in "0123456789abcdef"
                                                                 for c in planned)):
         raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
-    refraction = t.number("refraction_k", lo=0.0, lo_open=True, hi=100.0) \
+    # Below 0.5 the bulge would hide everything (a blind radar makes every track "hidden"):
+    # sub-refraction reaches about 0.5, super-refraction flattens the earth (large k).
+    refraction = t.number("refraction_k", lo=MIN_REFRACTION_K, hi=1000.0) \
         if t.has("refraction_k") else None
     fill = t.raw("fill_voids", False)
     if not isinstance(fill, bool):

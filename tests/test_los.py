@@ -171,9 +171,10 @@ def test_refraction_and_a_radar_off_the_dem_are_refused_by_name():
     from hybrid_planner.scenario import parse_scenario
 
     _, data = jacksboro_los(antenna_agl=15.0)
-    data["terrain"]["refraction_k"] = 0.0
-    with pytest.raises(InputError, match="refraction_k: must be > 0"):
-        parse_scenario(data, "los.toml")
+    for k in (0.0, 1e-9):  # a tiny k bulges the earth over every sight line: a blind radar
+        data["terrain"]["refraction_k"] = k
+        with pytest.raises(InputError, match="refraction_k: must be >= 0.5"):
+            parse_scenario(data, "los.toml")
     data["terrain"]["refraction_k"] = 1.3333
     data["threats"][0]["center"] = [40.0, 40.0]
     data["bounds"] = [[-13.5, -14.5], [13.5, 14.5]]
