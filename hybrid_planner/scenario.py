@@ -88,7 +88,7 @@ class Constraints:
     """Every point of every segment stays at least R_j + margin from c_j."""
     los_margin_m: float = 0.0
     """A point is hidden from a line-of-sight radar only where the terrain rises this far
-    above the sight line (m)."""
+    above the sight line (m): a larger margin claims less hidden (terrain/los.py)."""
     max_seen_km: float = 0.0
     """Track length line-of-sight radars may see in all (km; 0: the track stays hidden)."""
 

@@ -36,7 +36,7 @@ def seen_by_brute_force(ref, a_xy, z_a, p_xy, z, k=DEFAULT_K, margin=0.0, step_m
                                   np.geomspace(1e-6, 0.2, 20000)]))
     pts = np.asarray(a_xy) + t[:, None] * (np.asarray(p_xy) - a_xy)
     line = z_a + t * (z - z_a)
-    earth = ref.height(pts) + 1000 * t * (1 - t) * d * d / (2 * k * EARTH_RADIUS_KM) + margin
+    earth = ref.height(pts) + 1000 * t * (1 - t) * d * d / (2 * k * EARTH_RADIUS_KM) - margin
     return bool((line > earth).all())
 
 
@@ -68,8 +68,9 @@ def test_refraction_and_margin_raise_the_ceiling_as_the_formula_says(ground):
     radar = LosRadar("r", tuple(a), float(surface.height(a[None])[0]) + 15.0, 30.0)
     p = np.array([[9.0, -8.0]])
     base = ceiling(surface, radar, p)[0]
-    # A larger margin never lowers the ceiling; a flatter earth (larger k) never raises it.
-    assert ceiling(surface, radar, p, margin_m=10.0)[0] >= base
+    # A margin makes "hidden" harder to claim: it never raises the ceiling; nor does a
+    # flatter earth (larger k).
+    assert ceiling(surface, radar, p, margin_m=10.0)[0] <= base + 1e-9
     assert ceiling(surface, radar, p, k=100.0)[0] <= base + 1e-9
 
 
@@ -191,3 +192,17 @@ def test_refraction_and_a_radar_off_the_dem_are_refused_by_name():
 
     again = parse_scenario(tomllib.loads(scenario_to_toml(sc)), "again.toml")
     assert again.threats[0].antenna_agl == 15.0 and again.constraints.los_margin_m == 2.0
+
+
+def test_a_margin_claims_less_hidden_never_more(ground):
+    # The margin is the terrain's rise above the sight line a hidden point needs: a huge one
+    # leaves nothing hidden within range (a margin cannot be used to call a track hidden).
+    sc, surface, _ = ground
+    a = np.array([-3.0, 4.0])
+    radar = LosRadar("r", tuple(a), float(surface.height(a[None])[0]) + 15.0, 6.0)
+    xy = np.array([[-1.0, 3.0], [-5.0, 5.0]])
+    p, q = (np.array([*x, h + 40.0]) for x, h in zip(xy, surface.height(xy)))
+    plain = sight(surface, radar, p, q)
+    blind = sight(surface, radar, p, q, margin_m=5000.0)
+    length = float(np.hypot(*(q[:2] - p[:2])))
+    assert blind.seen_km >= plain.seen_km and blind.seen_km == pytest.approx(length, rel=1e-9)

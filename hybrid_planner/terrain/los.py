@@ -2,10 +2,13 @@
 
 A radar's antenna A = (c, h(c) + antenna_agl). A point P = (x, y, z) within slant range is
 seen iff for every t in (0, 1) the sight line clears the effective terrain:
-    z_A + t (z - z_A) > h(A + t (P - A)) + 1000 t (1 - t) D^2 / (2 k R_E) + margin,
-D the horizontal distance A -> P (km). The verdict is monotone in z: P is hidden exactly below
-its **masking ceiling**
-    M(P) = z_A + sup_t N(t) / t,  N(t) = h(A + t (P - A)) + bulge(t) + margin - z_A.
+    z_A + t (z - z_A) > h(A + t (P - A)) + 1000 t (1 - t) D^2 / (2 k R_E) - margin,
+D the horizontal distance A -> P (km). The margin (`los_margin_m`) is taken as SPEC §8's words
+say, "a point is hidden only where the terrain rises this far above the sight line": it is
+subtracted, so that it makes "hidden" harder to claim. (SPEC §8's formula adds it, which would
+let a large margin call every track hidden.) The verdict is monotone in z: P is hidden
+exactly below its **masking ceiling**
+    M(P) = z_A + sup_t N(t) / t,  N(t) = h(A + t (P - A)) + bulge(t) - margin - z_A.
 On each piece of the sight line where the surface is a quadratic in t (`Surface.pieces`), N is
 a quadratic a t^2 + b t + c and N / t = a t + b + c / t is maximal at a piece end or at
 t = sqrt(c / a): the ceiling is exact (less the surface's error bound, so hidden is claimed
@@ -74,10 +77,10 @@ def _ceiling_one(surface, a: np.ndarray, z_a: float, p: np.ndarray, k: float,
     c1 = (h1 - h0) / w - c2 * (t0 + t1)
     c0 = h0 - c1 * t0 - c2 * t0 * t0
     bulge = 1000.0 * d * d / (2.0 * k * EARTH_RADIUS_KM)  # times t (1 - t)
-    # N(t) = terrain + bulge t (1 - t) + margin - z_A = qa t^2 + qb t + qc on each piece.
-    qa, qb, qc = c2 - bulge, c1 + bulge, c0 + margin_m - z_a
+    # N(t) = terrain + bulge t (1 - t) - margin - z_A = qa t^2 + qb t + qc on each piece.
+    qa, qb, qc = c2 - bulge, c1 + bulge, c0 - margin_m - z_a
     if t0[0] == 0.0 and qc[0] >= 0:
-        return math.inf  # the antenna at or below the terrain plus margin: it sees nothing
+        return math.inf  # the antenna at or below the terrain (less the margin): it sees nothing
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(qa != 0, qc / qa, -1.0)
         ts = np.sqrt(np.where(ratio > 0, ratio, 0.0))
