@@ -34,8 +34,9 @@ DEFAULT_K = 4.0 / 3.0
 #: Bisection stops at intervals this short (segment parameter); what is still unsettled
 #: there counts as seen.
 MIN_INTERVAL = 1.0 / 65536
-#: First samples per segment.
-SAMPLES = 64
+#: First samples per segment; bisection adds what the Lipschitz bound needs (64 first
+#: samples took 5.5x the time on Jacksboro for the same verdicts: bench_los.py).
+SAMPLES = 8
 
 
 @dataclass(frozen=True)
