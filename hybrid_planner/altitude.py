@@ -50,6 +50,25 @@ def lengths_3d(nodes: np.ndarray) -> np.ndarray:
     return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (d[:, 2] / 1000.0) ** 2)
 
 
+def track_km(nodes: np.ndarray) -> float:
+    """The length of a track, km: of (x, y) km nodes, or in 3-D of (x, y km, z m) nodes."""
+    nodes = np.asarray(nodes, float)
+    if nodes.shape[1] == 3:
+        return float(lengths_3d(nodes).sum())
+    return float(np.linalg.norm(np.diff(nodes, axis=0), axis=1).sum())
+
+
+def start_agl_at(scenario, node: np.ndarray) -> float:
+    """The height above the terrain of a 3-D node (x, y km; z m), kept inside the band: the
+    start_agl of a flight that goes on from there (a re-plan, a whole flight exported)."""
+    from .terrain import terrain_of
+
+    alt = scenario.altitude
+    node = np.asarray(node, float)
+    agl = float(node[2] - terrain_of(scenario).height(node[None, :2])[0])
+    return min(max(agl, alt.min_agl), alt.max_agl)
+
+
 def following_leg(terrain, i: int, p: np.ndarray, q: np.ndarray) -> SegmentAltitude:
     """A leg flown at a height above the terrain interpolated between its ends' (what an
     autopilot holds in MAVLink's terrain frame): its band is its ends' heights, exactly; its

@@ -175,9 +175,9 @@ class Planner:
         if not (isinstance(at, (int, np.integer)) and 1 <= at <= len(old) - 2):
             raise InputError("at", str(at), f"must be a node index from 1 to {len(old) - 2}")
         flown = old[:at + 1]
-        from .track import flown_km
+        from .altitude import track_km
 
-        flown_length = flown_km(flown)
+        flown_length = track_km(flown)
         base = scenario
         add, remove = list(add), list(remove)
         try:
@@ -329,11 +329,9 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
     data.update(start=[float(v) for v in flat[at]], heading=[float(v) for v in _heading_into(flat, at)],
                 name=f"{base.name.split(' (re-plan at node')[0]} (re-plan at node {at})")
     if base.three_d:  # from the UAV's height: its height above the terrain there
-        from .terrain import terrain_of
+        from .altitude import start_agl_at
 
-        alt = base.altitude
-        agl = float(old[at, 2] - terrain_of(base).height(flat[at:at + 1])[0])
-        data["altitude"]["start_agl"] = min(max(agl, alt.min_agl), alt.max_agl)
+        data["altitude"]["start_agl"] = start_agl_at(base, old[at])
     data["constraints"]["max_track_length"] = budget
     data["constraints"]["min_track_length"] = max(0.0, c.min_track_length - flown_length)
     data["planner"]["segments"] = replan_segments(base, at, budget)

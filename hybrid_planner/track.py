@@ -245,11 +245,3 @@ def resample(path: np.ndarray, segments: int, shares=None) -> np.ndarray:
     out = np.column_stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])])
     out[0], out[-1] = path[0, :2], path[-1, :2]
     return out
-
-
-def flown_km(nodes: np.ndarray) -> float:
-    """The length of a polyline in km: of (x, y) km nodes, or of (x, y km, z m) nodes in 3-D."""
-    d = np.diff(np.asarray(nodes, float), axis=0)
-    if d.shape[1] == 3:
-        d = np.column_stack([d[:, :2], d[:, 2] / 1000.0])
-    return float(np.linalg.norm(d, axis=1).sum())

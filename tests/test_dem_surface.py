@@ -419,14 +419,19 @@ def test_small_voids_are_filled_by_harmonic_interpolation_when_asked(tmp_path):
         load_terrain(path, BOUNDS, ORIGIN)
     surface = load_terrain(path, BOUNDS, ORIGIN, fill_voids=True)
     assert "70 void pixels in 1 voids filled by harmonic interpolation" in surface.describe
-    # Points over the void and round it.
-    lon0, lat0 = glon[140:150, 145:152].mean(), glat[140:150, 145:152].mean()
-    from hybrid_planner.frame import to_local
+    # Points over the void and round it, taken to lon/lat by PROJ's aeqd written out here
+    # (not the project's frame), where the plane's formula gives the reference.
+    from pyproj import Transformer
 
-    centre = to_local([lat0], [lon0], ORIGIN)[0]
-    pts = centre + np.random.default_rng(2).uniform(-0.4, 0.4, (200, 2))
-    lat, lon = to_geodetic(pts, ORIGIN)
-    assert np.allclose(surface.height(pts), _plane(lon, lat), atol=1e-6 + surface.error_m)
+    aeqd = (f"+proj=aeqd +lat_0={ORIGIN.lat} +lon_0={ORIGIN.lon} +x_0=0 +y_0=0 "
+            "+ellps=WGS84 +units=m")
+    to_ll = Transformer.from_crs(aeqd, "EPSG:4326", always_xy=True)
+    lon0, lat0 = glon[140:150, 145:152].mean(), glat[140:150, 145:152].mean()
+    cx, cy = to_ll.transform(lon0, lat0, direction="INVERSE")
+    pts = np.array([cx, cy]) / 1000 + np.random.default_rng(2).uniform(-0.4, 0.4, (200, 2))
+    lon, lat = to_ll.transform(pts[:, 0] * 1000, pts[:, 1] * 1000)
+    assert np.allclose(surface.height(pts), _plane(np.asarray(lon), np.asarray(lat)),
+                       atol=1e-6 + surface.error_m)
     big = _plane(glon, glat).astype("float64")
     big[100:130, 100:130] = -9999.0  # 900 pixels
     with pytest.raises(InputError, match=r"terrain\.fill_voids: cannot fill a void of 900 pixels"):

@@ -26,6 +26,11 @@ def ground():
     return sc, terrain_of(sc), SourceSurface(JACKSBORO, *sc.geo.origin[:2])
 
 
+def radar_at(surface, center, antenna_agl=15.0, range_km=12.0, name="Radar 1"):
+    a = np.array(center, float)
+    return a, LosRadar(name, tuple(a), float(surface.height(a[None])[0]) + antenna_agl, range_km)
+
+
 def seen_by_brute_force(ref, a_xy, z_a, p_xy, z, k=DEFAULT_K, margin=0.0, step_m=5.0):
     """The SPEC's condition sampled along the sight line every step_m."""
     d = float(np.hypot(*(np.asarray(p_xy) - a_xy)))
@@ -43,8 +48,7 @@ def seen_by_brute_force(ref, a_xy, z_a, p_xy, z, k=DEFAULT_K, margin=0.0, step_m
 @pytest.mark.slow
 def test_the_ceiling_separates_seen_from_hidden_as_the_sight_lines_do(ground):
     sc, surface, ref = ground
-    a = np.array([-3.0, 4.0])
-    radar = LosRadar("Radar 1", tuple(a), float(surface.height(a[None])[0]) + 15.0, 12.0)
+    a, radar = radar_at(surface, (-3.0, 4.0))
     rng = np.random.default_rng(1)
     pts = rng.uniform(-12, 12, (60, 2))
     M = ceiling(surface, radar, pts)
@@ -77,8 +81,7 @@ def test_refraction_and_margin_raise_the_ceiling_as_the_formula_says(ground):
 @pytest.mark.slow
 def test_a_proven_hidden_segment_is_hidden_at_every_sample_and_a_seen_one_is_seen(ground):
     sc, surface, ref = ground
-    a = np.array([-3.0, 4.0])
-    radar = LosRadar("Radar 1", tuple(a), float(surface.height(a[None])[0]) + 15.0, 12.0)
+    a, radar = radar_at(surface, (-3.0, 4.0))
     rng = np.random.default_rng(7)
     hidden = seen_some = 0
     for _ in range(12):

@@ -117,18 +117,14 @@ def _flight_scenario(scenario, history):
         return scenario
     from dataclasses import replace
 
-    from ..track import flown_km
+    from ..altitude import start_agl_at, track_km
 
-    done = flown_km(history)
+    done = track_km(history)
     c = scenario.constraints
     start = tuple(map(float, history[0, :2]))
     if scenario.three_d:  # from the real home's height above the terrain
-        from ..terrain import terrain_of
-
-        alt = scenario.altitude
-        agl = float(history[0, 2] - terrain_of(scenario).height(history[:1, :2])[0])
         scenario = replace(scenario, altitude=replace(
-            alt, start_agl=min(max(agl, alt.min_agl), alt.max_agl)))
+            scenario.altitude, start_agl=start_agl_at(scenario, history[0])))
     return replace(scenario, start=start, heading=None,
                    constraints=replace(c, max_track_length=c.max_track_length + done,
                                        min_track_length=c.min_track_length + done))
@@ -156,10 +152,9 @@ def _simplified(scenario, nodes: np.ndarray, audit):
     return nodes, audit
 
 
-def _heights_as_written_pass(text: str, fmt: str, out: str, scenario, frame: str) -> bool:
-    """Heights above home or above the terrain are flown otherwise than the planned AMSL
-    lines (a terrain-frame leg follows the terrain): the file is judged as `audit` will judge
-    it, and refused where what it flies breaks a limit."""
+def _written_passes(text: str, fmt: str, out: str, scenario, why: str) -> bool:
+    """The file as it would be written, judged as `audit` will judge it (read back through its
+    format's reader); where it fails, one line says why it flies otherwise than the track."""
     import json
 
     from ..formats import qgc, wpl
@@ -168,25 +163,21 @@ def _heights_as_written_pass(text: str, fmt: str, out: str, scenario, frame: str
     air = qgc.read(json.loads(text), out) if fmt == "qgc" else wpl.read(text, out)
     written = audit_file(track_of(air, scenario))
     if not written.flyable:
-        first = written.failures()[0]
-        print(f"hybrid-planner: export refused: in the {frame} frame the track flies otherwise "
-              f"(the autopilot holds the height {'above the terrain along each leg' if frame == 'terrain' else 'above home'}) "
-              f"and fails the audit ({_describe(first)}); --force writes it anyway", file=sys.stderr)
+        print(f"hybrid-planner: export refused: {why} and fails the audit "
+              f"({_describe(written.failures()[0])}); --force writes it anyway", file=sys.stderr)
     return written.flyable
+
+
+def _heights_as_written_pass(text: str, fmt: str, out: str, scenario, frame: str) -> bool:
+    """Heights above home or above the terrain are flown otherwise than the planned AMSL
+    lines (a terrain-frame leg follows the terrain)."""
+    held = "above the terrain along each leg" if frame == "terrain" else "above home"
+    return _written_passes(text, fmt, out, scenario, f"in the {frame} frame the track flies "
+                           f"otherwise (the autopilot holds the height {held})")
 
 
 def _mission_as_written_passes(text: str, out: str, scenario) -> bool:
-    """The mission written holds more than the track (its RTL, loiters, jumps): it is judged
-    as `audit` will judge the file, before it is written."""
-    import json
-
-    from ..formats import qgc
-    from ..trackio import audit_file, track_of
-
-    written = audit_file(track_of(qgc.read(json.loads(text), out), scenario))
-    if not written.flyable:
-        first = written.failures()[0]
-        print(f"hybrid-planner: export refused: the mission as it would be written fails "
-              f"the audit ({_describe(first)}): its own items (an RTL, a loiter) fly where "
-              "the track does not; --force writes it anyway", file=sys.stderr)
-    return written.flyable
+    """The mission written holds more than the track (its RTL, loiters, jumps)."""
+    return _written_passes(text, "qgc", out, scenario, "the mission as it would be written "
+                           "holds its own items (an RTL, a loiter) that fly where the track "
+                           "does not")
