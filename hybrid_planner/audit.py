@@ -278,19 +278,18 @@ def _clearance_checks(scenario: Scenario, nodes: np.ndarray, segs, loiters, add,
     c = scenario.constraints
     min_clearance = math.inf
     blind: list[str] = []
-    if scenario.threats:
-        centres = shapely.points([t.center for t in scenario.threats])
+    discs = scenario.disc_threats  # line-of-sight radars: by what they see (altitude.los_checks)
+    if discs:
+        centres = shapely.points([t.center for t in discs])
         dist = shapely.distance(segs[:, None], centres[None, :])  # (n, m)
-        radii = np.array([t.radius for t in scenario.threats])
+        radii = np.array([t.radius for t in discs])
         clearance = dist - radii
         min_clearance = float(clearance.min())
-        for j, t in enumerate(scenario.threats):
-            if t.line_of_sight and scenario.three_d:
-                continue  # judged by what it sees over the terrain (altitude.los_checks)
+        for j, t in enumerate(discs):
             i = int(np.argmin(clearance[:, j]))
             add("clearance", f"segment {i + 1} / {t.name}", clearance[i, j],
                 c.clearance_margin, clearance[i, j] - c.clearance_margin, tolerance)
-        blind = _blind_crossings(scenario, nodes, segs, clearance)
+        blind = _blind_crossings(discs, nodes, clearance)
     for name, values in _zone_clearances(scenario, segs):
         i = int(np.argmin(values))
         min_clearance = min(min_clearance, float(values[i]))
@@ -335,7 +334,8 @@ def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, a
     for f in fs:
         if f.center is None:
             continue
-        gaps = [(arc_distance(f, np.array(t.center)) - t.radius, t.name) for t in scenario.threats]
+        gaps = [(arc_distance(f, np.array(t.center)) - t.radius, t.name)
+                for t in scenario.disc_threats]
         if scenario.zones:
             # Zones against the arc as a polyline whose chords sag at most `sag` from it:
             # the arc's clearance is at least the polyline's less the sag.
@@ -385,7 +385,7 @@ def _zone_clearances(scenario: Scenario, segs: np.ndarray):
 def _point_clearances(scenario: Scenario, p: np.ndarray):
     """(name, signed clearance) of one point from every threat, exclusion zone and the
     geofences' union (negative inside a threat or zone, outside the fences)."""
-    for t in scenario.threats:
+    for t in scenario.disc_threats:
         yield t.name, math.dist(p, t.center) - t.radius
     point = shapely.linestrings([[p, p]])
     for name, values in _zone_clearances(scenario, point):
@@ -405,12 +405,11 @@ def _signed(seg, region, outside: bool) -> float:
     return -float(shapely.distance(pts, region.boundary).max())
 
 
-def _blind_crossings(scenario: Scenario, nodes: np.ndarray, segs: np.ndarray,
-                     clearance: np.ndarray) -> list[str]:
+def _blind_crossings(discs, nodes: np.ndarray, clearance: np.ndarray) -> list[str]:
     """Pairs whose segment enters the disc although no 3-point sample (eq. 4) lies inside."""
     out = []
     for i, j in zip(*np.nonzero(clearance < 0)):
-        t = scenario.threats[j]
+        t = discs[j]
         p, q = nodes[i], nodes[i + 1]
         samples = [p + f * (q - p) for f in (0.2, 0.5, 0.8)]
         if all(math.dist(s, t.center) > t.radius for s in samples):

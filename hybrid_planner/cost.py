@@ -79,12 +79,13 @@ class CostModel:
 
     @classmethod
     def from_scenario(cls, s: Scenario, penalty: float = PENALTY) -> CostModel:
-        m = len(s.threats)
+        discs = s.disc_threats  # a line-of-sight radar costs only where it sees (none hidden)
+        m = len(discs)
         zones = obstacle_pieces(s, include_threats=False) if s.zones else Pieces.empty()
         return cls(
-            centers=np.array([t.center for t in s.threats], float).reshape(m, 2),
-            radii=np.array([t.radius for t in s.threats], float),
-            strengths=np.array([t.strength for t in s.threats], float),
+            centers=np.array([t.center for t in discs], float).reshape(m, 2),
+            radii=np.array([t.radius for t in discs], float),
+            strengths=np.array([t.strength for t in discs], float),
             w_length=s.cost.w_length, w_threat=s.cost.w_threat,
             min_segment=s.constraints.min_segment_length,
             max_turn=s.constraints.max_turn_angle,

@@ -102,6 +102,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
+    from .geometry.masking import for_planning
     from .geometry.simplify import simplified
 
     seed = checked_call(scenario, seed, settings)
@@ -116,7 +117,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     t0 = time.perf_counter()
     # The stages plan round outer simplifications of large polygons; audits judge the
     # scenario as given, the bound an inner simplification (geometry/simplify.py).
-    work = simplified(scenario, "plan")
+    work = simplified(for_planning(scenario), "plan")
     model = CostModel.from_scenario(work)
     settings = replace(settings, search=settings.search or settings_for(scenario),
                        candidates=settings.candidates or scenario.planner.candidates)

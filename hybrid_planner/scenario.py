@@ -282,6 +282,13 @@ class Scenario:
         return self.terrain is not None
 
     @property
+    def disc_threats(self) -> tuple[Threat, ...]:
+        """The threats that are discs (prisms over terrain): all of them in 2-D; over terrain
+        those without antenna_agl. A line-of-sight radar (SPEC §8) is no obstacle of its own:
+        it is judged by what it sees (altitude.los_checks) and planned round by its viewshed."""
+        return tuple(t for t in self.threats if not (self.three_d and t.line_of_sight))
+
+    @property
     def exclusions(self) -> tuple[Zone, ...]:
         return tuple(z for z in self.zones if not z.inclusion)
 

@@ -362,7 +362,7 @@ def obstacle_pieces(scenario, include_threats: bool = True, outside_fence: str =
         reflex.update({(owner, x, y): e for (x, y), e in reflex_corners(shape).items()})
 
     if include_threats:
-        for t in scenario.threats:
+        for t in scenario.disc_threats:
             items.append((np.array([t.center]), t.radius, len(names)))
             names.append(t.name)
     for z in scenario.zones:

@@ -90,7 +90,7 @@ def _others(scenario: Scenario, z: Zone) -> list:
     import shapely
 
     out = [shapely.Point(v) for v in scenario.via]
-    out += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.threats]
+    out += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.disc_threats]
     for o in scenario.zones:
         if o is z:
             continue

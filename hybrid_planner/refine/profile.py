@@ -163,6 +163,10 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         below.append(keep(up, err))
         above.append(keep(dn, -err))
         means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
+    los = _Ceilings.of(scenario, terrain)
+    if los is not None:
+        for i in range(n):  # z <= the raster's ceiling at samples; the exact cut follows
+            above[i] += los.rows(xy[i], xy[i + 1], hi_band, first=i == 0, last=i == n - 1)
     limits = _Limits(lh, zs, zt, rise, fall, c.max_track_length, w_len, w_agl, means)
     status, message, z_val, rounds = Status.FAILED, "", None, 0
     for rounds in range(1, ROUNDS + 1):
@@ -209,6 +213,11 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
                 h = float(terrain.height(xy[i] + band.highest_at * (xy[i + 1] - xy[i])))
                 above[i].append((band.highest_at, h - err))
                 added = True
+        if los is not None and not added:  # the band holds: now what the radars see
+            cuts = los.cuts(track, hi_band)
+            for i, row in cuts:
+                above[i].append(row)
+            added = bool(cuts)
         status = Status.OPTIMAL
         message = f"profile: {rounds} round{'s' if rounds > 1 else ''}"
         if not added:
@@ -216,6 +225,61 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     else:
         status, message = Status.FAILED, f"profile: the band still fails after {ROUNDS} rounds"
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
+
+
+#: The profile keeps this far (m) under a line-of-sight radar's masking ceiling, so that its
+#: solver's tolerance leaves the audit's proof a margin to settle quickly.
+CEILING_SAFETY_M = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class _Ceilings:
+    """Masking ceilings for the profile: rows z(t) <= ceiling - CEILING_SAFETY_M at the
+    raster's samples, and cuts at the worst point the exact proof finds seen."""
+
+    scenario: object
+    terrain: object
+    raster: object
+    radars: tuple
+
+    @classmethod
+    def of(cls, scenario, terrain):
+        if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+            return None
+        from ..terrain.los import ceilings_of, radars_of
+
+        return cls(scenario, terrain, ceilings_of(scenario, terrain), radars_of(scenario, terrain))
+
+    def rows(self, p, q, hi_band: float, first: bool, last: bool) -> list[tuple[float, float]]:
+        from ..terrain.los import FREE
+
+        lh = float(np.hypot(*(q - p)))
+        count = max(int(math.ceil(2 * lh / self.raster.step)), 1)
+        t = np.linspace(0.0, 1.0, count + 1)
+        keep = (t > 0 if first else t >= 0) & (t < 1 if last else t <= 1)
+        t = t[keep]
+        ceiling = self.raster.at(p + t[:, None] * (q - p))
+        near = ceiling < FREE / 2
+        return [(float(tk), float(ck) - CEILING_SAFETY_M - hi_band)
+                for tk, ck in zip(t[near], ceiling[near])]
+
+    def cuts(self, track: np.ndarray, hi_band: float) -> list[tuple[int, tuple[float, float]]]:
+        """(segment, row) where some radar sees the segment, at its worst point (the exact
+        ceiling there), by the proof the audit runs."""
+        from ..terrain.los import DEFAULT_K, ceiling, sight, slope_bound
+
+        s, c = self.scenario, self.scenario.constraints
+        k = s.terrain.refraction_k or DEFAULT_K
+        slope = slope_bound(self.terrain)
+        out = []
+        for i, (p, q) in enumerate(zip(track[:-1], track[1:])):
+            for radar in self.radars:
+                seen = sight(self.terrain, radar, p, q, k, c.los_margin_m, slope)
+                if seen.seen_km > 0 or seen.worst_margin_m < 0:
+                    at = p[:2] + seen.worst_at * (q[:2] - p[:2])
+                    m = float(ceiling(self.terrain, radar, at[None], k, c.los_margin_m)[0])
+                    out.append((i, (float(seen.worst_at), m - CEILING_SAFETY_M - hi_band)))
+        return out
 
 
 def _unflyable(alt, segment: int) -> str:

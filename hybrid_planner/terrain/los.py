@@ -92,10 +92,24 @@ def _ceiling_one(surface, a: np.ndarray, z_a: float, p: np.ndarray, k: float,
     return z_a + float(max(f_end.max(), f_start.max(), f_inner.max()))
 
 
+_SLOPES: dict = {}
+
+
 def slope_bound(surface) -> float:
     """An upper bound on the surface's slope (m per km): the steepest pixel-to-pixel rises
     along columns and rows times the map's largest pixels per km (its lattice Jacobian,
-    taken 1% wide)."""
+    taken 1% wide). Computed once per surface."""
+    hit = _SLOPES.get(id(surface))
+    if hit is not None and hit[0] is surface:
+        return hit[1]
+    if len(_SLOPES) > 16:
+        _SLOPES.clear()
+    value = _slope_bound(surface)
+    _SLOPES[id(surface)] = (surface, value)
+    return value
+
+
+def _slope_bound(surface) -> float:
     h = surface.heights
     rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
     rise_row = float(np.abs(np.diff(h, axis=0)).max()) if h.shape[0] > 1 else 0.0
@@ -189,3 +203,127 @@ def _in_range(radar: LosRadar, p: np.ndarray, q: np.ndarray) -> tuple[float, flo
         return 1.0, 0.0
     r = math.sqrt(disc)
     return max((-qb - r) / (2 * qa), 0.0), min((-qb + r) / (2 * qa), 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class CeilingRaster:
+    """Masking ceilings on a regular local grid (the search's and the profile's guide, not a
+    proof): `values[r, c]` (m AMSL) above (x0 + c step, y0 + r step), the lowest over the
+    radars, FREE where no radar reaches. Bilinear between nodes."""
+
+    x0: float
+    y0: float
+    step: float
+    """km."""
+    values: np.ndarray
+
+    def at(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        ny, nx = self.values.shape
+        u = np.clip((xy[:, 0] - self.x0) / self.step, 0, nx - 1.000001)
+        v = np.clip((xy[:, 1] - self.y0) / self.step, 0, ny - 1.000001)
+        c, r = u.astype(int), v.astype(int)
+        fu, fv = u - c, v - r
+        g = self.values
+        return ((1 - fv) * ((1 - fu) * g[r, c] + fu * g[r, c + 1])
+                + fv * ((1 - fu) * g[r + 1, c] + fu * g[r + 1, c + 1]))
+
+
+#: The ceiling where no radar reaches (m AMSL): finite so that bilinear blends stay numbers.
+FREE = 1e6
+
+
+def ceiling_rays(surface, radar: LosRadar, k: float = DEFAULT_K, margin_m: float = 0.0,
+                 step_km: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The masking ceiling along rays from the radar, by a sweep: on a ray the sight line to
+    the point at distance D clears every sample before it iff its slope beats the running
+    maximum G(D) of (h(s) - margin - z_A - 1000 s^2 / (2 k R_E)) / s over s < D, so
+    M(D) = z_A + D G(D) + 1000 D^2 / (2 k R_E) (the bulge written out of the path profile).
+    Sampled at `step_km` (the DEM's cell): the terrain between samples is missed, so this
+    guides and `sight` proves. Returns (angles (a,), distances (d,), ceilings (a, d))."""
+    step = step_km or surface.cell_km
+    n_d = max(int(math.ceil(radar.range_km / step)), 2)
+    n_a = max(int(math.ceil(2 * math.pi * radar.range_km / step)), 8)
+    angles = np.linspace(0.0, 2 * math.pi, n_a, endpoint=False)
+    dist = np.linspace(0.0, radar.range_km, n_d + 1)
+    c = np.asarray(radar.center, float)
+    pts = c + dist[None, 1:, None] * np.stack([np.cos(angles), np.sin(angles)], -1)[:, None, :]
+    flat = pts.reshape(-1, 2)
+    h = np.full(len(flat), -1e9)  # off the DEM: no terrain in the way
+    inside = surface.covers(flat)
+    h[inside] = surface.height(flat[inside])
+    h = h.reshape(n_a, n_d) + getattr(surface, "error_m", 0.0)
+    curve = 1000.0 / (2.0 * k * EARTH_RADIUS_KM)  # m per km^2
+    s = dist[1:]
+    slope = (h - margin_m - radar.antenna_z - curve * s * s) / s
+    running = np.maximum.accumulate(slope, axis=1)
+    g = np.concatenate([np.full((n_a, 1), -np.inf), running[:, :-1]], axis=1)  # s < D only
+    with np.errstate(invalid="ignore"):
+        m = radar.antenna_z + s * g + curve * s * s
+    m = np.where(np.isfinite(m), m, -np.inf)
+    return angles, dist, np.concatenate([np.full((n_a, 1), -np.inf), m], axis=1)
+
+
+def ceiling_raster(surface, radars, k: float = DEFAULT_K, margin_m: float = 0.0,
+                   step_km: float | None = None, extent=None) -> CeilingRaster:
+    """The lowest masking ceiling over `radars` on a grid of `step_km` covering `extent`
+    (x0, y0, x1, y1; default the surface's), from each radar's rays (`ceiling_rays`),
+    nearest ray and bilinear in distance. Beyond a radar's range it does not count."""
+    step = step_km or surface.cell_km
+    x0, y0, x1, y1 = extent or surface.extent
+    xs = np.arange(x0, x1 + step, step)
+    ys = np.arange(y0, y1 + step, step)
+    gx, gy = np.meshgrid(xs, ys)
+    out = np.full(gx.shape, FREE)
+    for radar in radars:
+        angles, dist, m = ceiling_rays(surface, radar, k, margin_m, step)
+        dx, dy = gx - radar.center[0], gy - radar.center[1]
+        d = np.hypot(dx, dy)
+        near = d <= radar.range_km
+        if not near.any():
+            continue
+        # A ray's neighbours bound a sector: the lower of the two rays' ceilings there.
+        a = np.mod(np.arctan2(dy[near], dx[near]), 2 * math.pi) / (2 * math.pi) * len(angles)
+        a0 = np.floor(a).astype(int) % len(angles)
+        a1 = (a0 + 1) % len(angles)
+        u = d[near] / dist[-1] * (len(dist) - 1)
+        j = np.minimum(u.astype(int), len(dist) - 2)
+        f = u - j
+        along = lambda row: (1 - f) * m[row, j] + f * m[row, j + 1]
+        here = np.minimum(along(a0), along(a1))
+        out[near] = np.minimum(out[near], here)
+    return CeilingRaster(float(xs[0]), float(ys[0]), step, out)
+
+
+def radars_of(scenario, terrain) -> tuple[LosRadar, ...]:
+    """The scenario's line-of-sight radars, each antenna at its terrain plus antenna_agl."""
+    out = []
+    for t in scenario.threats:
+        if t.line_of_sight:
+            z_a = float(terrain.height(np.array([t.center], float))[0]) + t.antenna_agl
+            out.append(LosRadar(t.name, (float(t.center[0]), float(t.center[1])), z_a, t.radius))
+    return tuple(out)
+
+
+_RASTERS: dict = {}
+
+
+def ceilings_of(scenario, terrain) -> CeilingRaster | None:
+    """The lowest masking ceiling of the scenario's LOS radars over its bounds, less its
+    los_margin_m, on the DEM's cell (computed once per terrain, radars, k, margin and
+    bounds); None without LOS radars."""
+    radars = radars_of(scenario, terrain)
+    if not radars:
+        return None
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    margin = scenario.constraints.los_margin_m
+    (x0, y0), (x1, y1) = scenario.bounds
+    key = (id(terrain), radars, k, margin, (x0, y0, x1, y1))
+    hit = _RASTERS.get(key)
+    if hit is not None and hit[0] is terrain:
+        return hit[1]
+    if len(_RASTERS) > 16:
+        _RASTERS.clear()
+    raster = ceiling_raster(terrain, radars, k, margin, extent=(x0, y0, x1, y1))
+    _RASTERS[key] = (terrain, raster)
+    return raster

@@ -1,0 +1,107 @@
+"""Line-of-sight radars as the planning stages see them (SPEC §8): their viewsheds as zones.
+
+A point above (x, y) is hidden exactly below its masking ceiling (terrain/los.py), so where
+the ceiling lies below the terrain plus min_agl no height of the band hides the vehicle: that
+ground (the radar's viewshed at min_agl) is a no-fly zone for the horizontal stages, planned
+round with the clearance margin like any zone. Over the rest of a radar's range the heights
+are the altitude profile's to keep under the ceiling (refine/profile.py). Neither is trusted:
+the audit proves what each radar sees (altitude.los_checks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..scenario import Scenario, Zone
+
+#: Zone name prefix of a viewshed (reports and messages name the radar after it).
+PREFIX = "viewshed of "
+#: At most this many viewshed parts a radar: more are merged by closing (a superset).
+MAX_PARTS = 40
+
+
+def viewshed(scenario: Scenario, terrain, agl: float):
+    """The ground over which a vehicle `agl` m above the terrain is seen by some LOS radar,
+    by radar name: {name: shapely geometry} from the ceiling raster (a guide on the DEM's
+    cell; every part grown by one cell so that the raster's smoothing does not leave a seen
+    corner out)."""
+    import shapely
+    from affine import Affine
+    from rasterio import features
+
+    from ..terrain.los import DEFAULT_K, ceiling_raster, radars_of
+
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    margin = scenario.constraints.los_margin_m
+    (x0, y0), (x1, y1) = scenario.bounds
+    out = {}
+    for radar in radars_of(scenario, terrain):
+        r = radar.range_km
+        cx, cy = radar.center
+        box = (max(x0, cx - r), max(y0, cy - r), min(x1, cx + r), min(y1, cy + r))
+        if box[0] >= box[2] or box[1] >= box[3]:
+            continue
+        raster = ceiling_raster(terrain, [radar], k, margin, extent=box)
+        ny, nx = raster.values.shape
+        gx, gy = np.meshgrid(raster.x0 + raster.step * np.arange(nx),
+                             raster.y0 + raster.step * np.arange(ny))
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        ground = np.full(len(pts), -np.inf)  # off the DEM: outside the bounds, never flown
+        on = terrain.covers(pts)
+        ground[on] = terrain.height(pts[on])
+        seen = (raster.values < ground.reshape(ny, nx) + agl).astype(np.uint8)
+        if not seen.any():
+            continue
+        step = raster.step
+        move = Affine(step, 0, raster.x0 - step / 2, 0, step, raster.y0 - step / 2)
+        cells = [shapely.geometry.shape(g) for g, _ in features.shapes(seen, mask=seen.astype(bool),
+                                                                        transform=move)]
+        region = shapely.union_all(cells).buffer(step, join_style="mitre")
+        out[radar.name] = region
+    return out
+
+
+def for_planning(scenario: Scenario) -> Scenario:
+    """The scenario the horizontal stages plan: each LOS radar's viewshed at min_agl added as
+    exclusion zones (holes filled, a margin-wide disc round S, T and the via points left
+    open: an end the radar sees fails the audit, not the search). Unchanged in 2-D or
+    without LOS radars."""
+    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+        return scenario
+    import shapely
+
+    from ..terrain import terrain_of
+
+    terrain = terrain_of(scenario)
+    keep = max(scenario.constraints.clearance_margin, 0.0) + 2 * terrain.cell_km
+    ends = shapely.union_all([shapely.Point(p).buffer(keep, quad_segs=8)
+                              for p in (scenario.start, scenario.goal, *scenario.via)])
+    zones = []
+    for name, region in viewshed(scenario, terrain, scenario.altitude.min_agl).items():
+        parts = _parts(region.difference(ends), terrain.cell_km)
+        for i, part in enumerate(parts, start=1):
+            ring = [(float(x), float(y)) for x, y in list(part.exterior.coords)[:-1]]
+            if len(ring) >= 3:
+                zones.append(Zone(name=f"{PREFIX}{name} ({i})", polygon=tuple(ring),
+                                  kind="viewshed"))
+    return dataclasses.replace(scenario, zones=scenario.zones + tuple(zones))
+
+
+def _parts(region, cell: float) -> list:
+    """The region's polygons, holes filled, simplified within half a cell (after growing by
+    it, so still a superset), merged by closing until at most MAX_PARTS remain."""
+    import shapely
+
+    grow = cell
+    while True:
+        shape = region.buffer(cell / 2, join_style="mitre").simplify(cell / 2)
+        polys = [shapely.Polygon(g.exterior) for g in getattr(shape, "geoms", [shape])
+                 if g.geom_type == "Polygon" and not g.is_empty]
+        if len(polys) <= MAX_PARTS:
+            merged = shapely.union_all(polys)
+            return [shapely.Polygon(g.exterior) for g in getattr(merged, "geoms", [merged])
+                    if g.geom_type == "Polygon" and not g.is_empty]
+        region = region.buffer(grow, join_style="mitre")
+        grow *= 2
