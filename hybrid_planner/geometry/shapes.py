@@ -132,6 +132,30 @@ class Pieces:
         return out
 
 
+def points_clear(pts: np.ndarray, pieces: Pieces, need: np.ndarray) -> np.ndarray:
+    """(n,) True where a point lies at least need[p] from every piece p (km): the pairs an
+    R-tree (shapely's STRtree) finds within reach, then each pair's distance to the piece's
+    hull less its dilation, exact as `segment_pieces` is for a point outside. The dense
+    kernel costs n x P x K, hundreds of times this on a seed's grid against a viewshed's
+    hundreds of pieces."""
+    import shapely
+
+    pts = np.asarray(pts, float).reshape(-1, 2)
+    clear = np.ones(len(pts), bool)
+    if not len(pieces):
+        return clear
+    need = np.broadcast_to(np.asarray(need, float), (len(pieces),))
+    hulls = [shapely.MultiPoint(pieces.vertices[p, :pieces.count[p]]).convex_hull
+             for p in range(len(pieces))]
+    points = shapely.points(pts)
+    tree = shapely.STRtree(hulls)
+    reach = float((need + pieces.radius).max())
+    i, j = tree.query(points, predicate="dwithin", distance=reach)
+    gap = shapely.distance(points[i], np.array(hulls, dtype=object)[j]) - pieces.radius[j]
+    clear[i[gap < need[j]]] = False
+    return clear
+
+
 # --- kernels -------------------------------------------------------------------------------------
 
 

@@ -27,7 +27,7 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    from ..geometry.shapes import segment_pieces
+    from ..geometry.shapes import points_clear
     from ..terrain import end_heights
     from ..track import resample
 
@@ -41,8 +41,7 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     ny, nx = gx.shape
     free = np.ones(len(pts), bool)
     if len(pieces):
-        signed, _ = segment_pieces(pts, pts, pieces)
-        free = (signed - clearance[None, :] - step / 2 >= 0).all(axis=1)
+        free = points_clear(pts, pieces, clearance + step / 2)
     # The terrain over each cell's footprint (a cell reaches half a step round its centre):
     # sampled on a grid ~4x finer, then the max / min over the footprint.
     fine = 4
