@@ -1,0 +1,199 @@
+"""Terrain masking in the planner (SPEC §8; issue 28, items 2-4): ceiling rasters, viewsheds as
+zones, LOS radars that are no discs over terrain, and a scenario whose discs close every way
+planned hidden. References: the exact ceiling (tests/test_los.py holds it to brute-force sight
+lines over jacksboro.tif read whole), shapely's own connectivity for "the discs close every
+way", the committed Jacksboro plan as a proven-hidden witness, and the DEM read whole."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hybrid_planner as hp
+from hybrid_planner.geometry.masking import for_planning, viewshed
+from hybrid_planner.geometry.shapes import Pieces, points_clear, segment_pieces
+from hybrid_planner.terrain import terrain_of
+from hybrid_planner.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling,
+                                        ceiling_rays, ceiling_raster, radars_of, sight,
+                                        slope_bound)
+
+from dem_reference import SourceSurface
+
+ROOT = Path(__file__).resolve().parents[1]
+MASKING = ROOT / "scenarios" / "jacksboro-masking.toml"
+
+
+@pytest.fixture(scope="module")
+def masked():
+    sc = hp.load_scenario(MASKING)
+    return sc, terrain_of(sc)
+
+
+def test_the_sweep_is_the_running_maximum_written_out(masked):
+    # Along each ray the sweep's ceiling at sample D is, by the definition, the least height
+    # whose sight line clears every earlier sample: computed here pair by pair (O(n^2)).
+    sc, surface = masked
+    radar = radars_of(sc, surface)[1]
+    angles, dist, m = ceiling_rays(surface, radar, step_km=0.2)
+    curve = 1000.0 / (2 * DEFAULT_K * EARTH_RADIUS_KM)
+    for a in angles[::17]:
+        ray = np.array(radar.center) + dist[:, None] * [math.cos(a), math.sin(a)]
+        h = surface.height(ray[1:]) + surface.error_m
+        row = m[list(angles).index(a)]
+        for i in range(2, len(dist), 5):
+            d = dist[i]
+            s = dist[1:i]
+            # hidden iff some earlier sample s: h(s) + bulge >= z_A + (z - z_A) s / d
+            need = radar.antenna_z + (h[:i - 1] + curve * s * (d - s) - radar.antenna_z) * d / s
+            assert row[i] == pytest.approx(need.max(), abs=1e-6)
+
+
+def test_the_raster_guides_within_metres_of_the_exact_ceiling(masked):
+    sc, surface = masked
+    radar = radars_of(sc, surface)[1]
+    raster = ceiling_raster(surface, [radar], extent=(-8, -8, 6, 5))
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([-8, -8], [6, 5], (400, 2))
+    pts = pts[np.hypot(*(pts - radar.center).T) < radar.range_km - 0.2]
+    exact = ceiling(surface, radar, pts)
+    guide = raster.at(pts)
+    over = guide - exact
+    # The raster samples the terrain on each ray, so it misses rises between samples (it
+    # lies low, the safe side); above the exact ceiling it may be by its interpolation.
+    assert np.median(np.abs(over)) < 15.0
+    assert (over > 2.0).mean() < 0.03
+    far = np.array([[radar.center[0] + radar.range_km + 0.5, radar.center[1]]])
+    assert ceiling_raster(surface, [radar], extent=(-13, -14, 13, 14)).at(far)[0] > 1e5
+
+
+def test_a_viewshed_holds_the_ground_the_radar_sees_at_min_agl(masked):
+    # The superset property: points the exact ceiling calls clearly seen at min_agl (5 m
+    # below the vehicle) lie in the viewshed; points clearly hidden (5 m above) mostly not.
+    sc, surface = masked
+    radar = radars_of(sc, surface)[1]
+    region = viewshed(sc, surface, sc.altitude.min_agl)[radar.name]
+    rng = np.random.default_rng(5)
+    pts = radar.center + rng.uniform(-6.5, 6.5, (500, 2))
+    pts = pts[np.hypot(*(pts - radar.center).T) < radar.range_km - 0.1]
+    m = ceiling(surface, radar, pts)
+    z = surface.height(pts) + sc.altitude.min_agl
+    inside = shapely.contains_xy(region, pts[:, 0], pts[:, 1])
+    seen = m < z - 5.0
+    hidden = m > z + 5.0
+    assert seen.sum() > 20 and hidden.sum() > 20
+    assert inside[seen].mean() >= 0.98
+    assert inside[hidden].mean() < 0.2
+
+
+def test_line_of_sight_radars_are_no_discs_over_terrain_and_discs_in_2d(masked):
+    sc, _ = masked
+    assert sc.disc_threats == ()
+    flat = dataclasses.replace(sc, terrain=None)
+    assert flat.disc_threats == flat.threats
+    plain = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    assert plain.disc_threats == plain.threats  # no antenna_agl: still the prisms of §6
+    work = for_planning(sc)
+    names = [z.name for z in work.zones]
+    assert names and all(n.startswith("viewshed of Radar") for n in names)
+    assert for_planning(plain) is plain
+
+
+def test_as_discs_the_scenario_has_no_way_and_masking_opens_one(masked):
+    sc, surface = masked
+    # The discs (grown by the clearance margin) separate S from T inside the bounds: shapely
+    # finds them in different parts of the box less the discs.
+    m = sc.constraints.clearance_margin
+    box = shapely.box(*sc.bounds[0], *sc.bounds[1])
+    free = box.difference(shapely.union_all([shapely.Point(t.center).buffer(t.radius + m, 256)
+                                             for t in sc.threats]))
+    parts = getattr(free, "geoms", [free])
+    part_of = lambda p: next(i for i, g in enumerate(parts) if g.covers(shapely.Point(p)))
+    assert part_of(sc.start) != part_of(sc.goal)
+    discs = dataclasses.replace(sc, threats=tuple(dataclasses.replace(t, antenna_agl=None)
+                                                  for t in sc.threats))
+    from hybrid_planner.refine.bound import lower_bound
+
+    assert not math.isfinite(lower_bound(discs).length)
+    assert math.isfinite(lower_bound(sc).length)  # LOS radars drop out of the bound (§8)
+    # The witness: the committed Jacksboro plan flies hidden from all three, proven.
+    nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
+                     ["stages"][-1]["nodes"])
+    slope = slope_bound(surface)
+    for radar in radars_of(sc, surface):
+        assert sum(sight(surface, radar, p, q, slope=slope).seen_km
+                   for p, q in zip(nodes[:-1], nodes[1:])) == 0.0
+
+
+@pytest.mark.slow
+def test_the_masked_plan_passes_hidden_over_the_dem_itself(masked):
+    sc, surface = masked
+    res = hp.plan(sc, seed=1)
+    audit = res.final.audit
+    assert audit.passed
+    los = [c for c in audit.checks if c.constraint == "line_of_sight"]
+    assert los and all(c.value == 0.0 for c in los)
+    nodes = res.final.nodes
+    # Independent: the DEM read whole, every 10 m along the track, and sight lines to the
+    # antennas sampled every 20 m (a seen point would fail the SPEC's condition somewhere).
+    ref = SourceSurface(ROOT / "scenarios" / "terrain" / "jacksboro.tif", *sc.geo.origin[:2])
+    pts, zs = [], []
+    for p, q in zip(nodes[:-1], nodes[1:]):
+        n = int(math.hypot(*(q[:2] - p[:2])) * 100) + 1
+        t = np.linspace(0, 1, n + 1)
+        pts.append(p[:2] + t[:, None] * (q[:2] - p[:2]))
+        zs.append(p[2] + t * (q[2] - p[2]))
+    pts, zs = np.vstack(pts), np.concatenate(zs)
+    agl = zs - ref.height(pts)
+    assert agl.min() >= sc.altitude.min_agl - 1e-3
+    curve = 1000.0 / (2 * DEFAULT_K * EARTH_RADIUS_KM)
+    for t in sc.threats:
+        a = np.array(t.center)
+        z_a = float(ref.height(a[None])[0]) + t.antenna_agl
+        for p, z in zip(pts[::10], zs[::10]):
+            d = float(np.hypot(*(p - a)))
+            if math.hypot(d, (z - z_a) / 1000) > t.radius:
+                continue
+            s = np.linspace(0, 1, max(int(d * 50), 8) + 1)[1:-1]
+            line = z_a + s * (z - z_a)
+            earth = ref.height(a + s[:, None] * (p - a)) + 1000 * s * (1 - s) * d * d * curve
+            assert (line <= earth).any(), f"{t.name} sees {p} at {z:.1f} m"
+
+
+pieces_strategy = st.lists(
+    st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0.0, 3.0),
+              st.integers(1, 6), st.integers(0, 10_000)), min_size=1, max_size=12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(pieces_strategy, st.floats(0.0, 2.0), st.integers(0, 10_000))
+def test_the_r_tree_agrees_with_the_dense_kernel(spec, need, seed):
+    items = []
+    for cx, cy, r, k, s in spec:
+        rng = np.random.default_rng(s)
+        if k < 3:  # a disc
+            items.append((np.array([[cx, cy]]), max(r, 0.1), len(items)))
+        else:
+            v = np.array([cx, cy]) + rng.uniform(-3, 3, (k, 2))
+            hull = shapely.MultiPoint(v).convex_hull
+            if hull.geom_type != "Polygon":
+                continue
+            ring = np.asarray(shapely.geometry.polygon.orient(hull).exterior.coords)[:-1]
+            items.append((ring, 0.0, len(items)))
+    if not items:
+        return
+    pieces = Pieces.build(items, tuple(f"p{i}" for i in range(len(items))))
+    pts = np.random.default_rng(seed).uniform(-25, 25, (300, 2))
+    signed, _ = segment_pieces(pts, pts, pieces)
+    gap = signed - need
+    dense = (gap >= 0).all(axis=1)
+    tree = points_clear(pts, pieces, np.full(len(pieces), need))
+    ties = (np.abs(gap) < 1e-9).any(axis=1)  # on the boundary: either rounding is right
+    assert (tree == dense)[~ties].all()
