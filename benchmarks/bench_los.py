@@ -1,21 +1,27 @@
 """Radar line of sight (issue 28): the exact masking ceiling against brute-force sampling of
 the sight line (the reference the tests use: every 5 m, and geometrically finer towards the
-antenna), and the proof of the committed Jacksboro track against its three threats made
-line-of-sight radars (antenna 15 m), in one process.
-Usage: python benchmarks/bench_los.py
+antenna); the proof of the committed Jacksboro track against its three threats made
+line-of-sight radars (antenna 15 m); the ceiling raster of one 10 km radar over a 1,000 x 1,000
+grid; and the Jacksboro plan with its two radars line-of-sight against the same plan with
+discs (medians of 3, alternating, warm solvers), all in one process.
+Usage: python benchmarks/bench_los.py [--no-plans]
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import statistics
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 import hybrid_planner as hp
-from hybrid_planner.terrain import terrain_of
-from hybrid_planner.terrain.los import DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling, sight, slope_bound
+from hybrid_planner.terrain import Terrain, terrain_of
+from hybrid_planner.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling,
+                                        ceiling_raster, sight, slope_bound)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -63,6 +69,51 @@ def main() -> None:
     dt = time.perf_counter() - t0
     print(f"proof: {len(nodes) - 1} segments x {len(radars)} radars ({inside} pairs within range, "
           f"{evals} ceilings) in {dt:.2f} s; seen {seen * 1000:.0f} m in all")
+    raster_timing()
+    if "--no-plans" not in sys.argv:
+        plans_los_against_discs()
+
+
+def raster_timing() -> None:
+    """One radar of 10 km range over a 1,000 x 1,000 grid of 20 m cells (rough synthetic
+    terrain: sums of random ridges), rays at the grid's cell."""
+    rng = np.random.default_rng(0)
+    x = np.linspace(0, 20, 1000)
+    gx, gy = np.meshgrid(x, x)
+    h = sum(rng.uniform(20, 80) * np.sin(rng.uniform(0.2, 2) * gx + rng.uniform(0, 6))
+            * np.cos(rng.uniform(0.2, 2) * gy + rng.uniform(0, 6)) for _ in range(12)) + 500
+    grid = Terrain(0.0, 0.0, x[1] - x[0], x[1] - x[0], h)
+    radar = LosRadar("r", (10.0, 10.0), float(grid.height(np.array([[10.0, 10.0]]))[0]) + 15, 10.0)
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        raster = ceiling_raster(grid, [radar])
+        times.append(time.perf_counter() - t0)
+    print(f"ceiling raster: {raster.values.shape[0]} x {raster.values.shape[1]} nodes, one radar of "
+          f"10 km: median {statistics.median(times):.3f} s (of 5)")
+
+
+def plans_los_against_discs() -> None:
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    los = dataclasses.replace(sc, threats=tuple(
+        dataclasses.replace(t, antenna_agl=15.0) if t.kind == "radar" else t for t in sc.threats))
+    hp.plan(sc, seed=1)  # solver builds out of the timing
+    hp.plan(los, seed=1)
+    times = {"discs": [], "line of sight": []}
+    results = {}
+    for _ in range(3):
+        for name, s in (("discs", sc), ("line of sight", los)):
+            t0 = time.perf_counter()
+            results[name] = hp.plan(s, seed=1)
+            times[name].append(time.perf_counter() - t0)
+    for name, res in results.items():
+        seen = sum(c.value for c in res.final.audit.checks if c.constraint == "line_of_sight"
+                   and c.item.startswith("track"))
+        print(f"Jacksboro, radars as {name}: median {statistics.median(times[name]):.2f} s, "
+              f"{res.final.audit.track_length:.2f} km, J {res.final.cost:.2f}, audit "
+              f"{'passed' if res.final.audit.passed else 'FAILED'}, seen {seen:.3f} km")
+    ratio = statistics.median(times["line of sight"]) / statistics.median(times["discs"])
+    print(f"line of sight / discs: {ratio:.2f}x (target <= 2x)")
 
 
 if __name__ == "__main__":

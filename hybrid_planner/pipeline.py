@@ -243,6 +243,7 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
             # the 3-D NLP (measured on Jacksboro, 10 of 10 seeds): refine only the seed.
             seeds = [s for s in seeds if not (s[0] == "swarm" and s[1] == sig)]
             seeds.append(("terrain", sig, laid))
+        seeds += _disc_seed(scenario, problem, model)
     if laid is None and (settings.graph_seed or not seeds) and np.isfinite(bound.length):
         nodes = resample(bound.path, scenario.planner.segments)
         sig = _signature(model, nodes)
@@ -265,6 +266,26 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
     if not seeds:  # nothing to refine (no way round the obstacles): the coarse track itself
         seeds.append(("initial", _signature(model, search.nodes), search.nodes))
     return seeds
+
+
+def _disc_seed(scenario: Scenario, problem, model: CostModel) -> list:
+    """With line-of-sight radars, the terrain seed laid round their discs as well (a track
+    that clears a disc is hidden from its radar): where the masked seed's way through a
+    radar's range cannot hold the band, the way round often can. Kept whatever its class
+    (the viewsheds' winding numbers do not tell round a radar from through its range); []
+    without LOS radars or where the discs close every way."""
+    if not any(t.line_of_sight for t in scenario.threats):
+        return []
+    from .geometry.masking import as_discs
+    from .geometry.simplify import simplified
+    from .refine.common import RefineProblem
+    from .refine.terrain_seed import terrain_seed
+
+    discs = RefineProblem.from_scenario(simplified(as_discs(scenario), "plan"), problem.solvers)
+    laid = terrain_seed(discs.scenario, problem.terrain, discs.pieces, discs.clearance)
+    if laid is None:
+        return []
+    return [("terrain round the discs", _signature(model, laid), laid)]
 
 
 def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSettings,
@@ -300,7 +321,12 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
         # The last stage polishes within a homotopy class (rarely by more than 0.1%): a
         # candidate already clearly worse than the best polished one is not worth the solve.
         # Best candidates first, so the bar is set early.
-        order = sorted(range(len(inputs)), key=lambda i: (not latest(i).audit.flyable, latest(i).cost))
+        # Over terrain, of the tracks not flyable yet the closest to it first: the cheapest
+        # is often the one through a ridge the band cannot hold (a masked radar's range).
+        order = sorted(range(len(inputs)), key=lambda i: (
+            not latest(i).audit.flyable,
+            _excess(latest(i)) if scenario.three_d and not latest(i).audit.flyable else (0.0, 0.0),
+            latest(i).cost))
         best = np.inf
         for i in order:
             prev = latest(i)
@@ -315,7 +341,7 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
                                               f"{prev.cost / best - 1:.2%} above the best candidate")
                 continue
             budget = stage_settings
-            if last and best < np.inf and not prev.audit.flyable and not scenario.three_d \
+            if last and best < np.inf and not prev.audit.flyable \
                     and getattr(stage_settings, "max_iter", 0) > REPAIR_ITERATIONS:
                 budget = replace(stage_settings, max_iter=REPAIR_ITERATIONS)
             out = _guarded(run, problem, latest(i, flyable=True).nodes, budget)

@@ -20,6 +20,10 @@ from ..scenario import Scenario, Zone
 PREFIX = "viewshed of "
 #: At most this many viewshed parts a radar: more are merged by closing (a superset).
 MAX_PARTS = 40
+#: The zones are the viewsheds this high (m) above min_agl (at most a quarter of the band):
+#: where the hidden layer above min_agl is thinner, the climb limits rarely let a track keep
+#: inside it, and candidates sent there fail the profile.
+HEADROOM_M = 30.0
 
 
 def viewshed(scenario: Scenario, terrain, agl: float):
@@ -79,7 +83,9 @@ def for_planning(scenario: Scenario) -> Scenario:
     ends = shapely.union_all([shapely.Point(p).buffer(keep, quad_segs=8)
                               for p in (scenario.start, scenario.goal, *scenario.via)])
     zones = []
-    for name, region in viewshed(scenario, terrain, scenario.altitude.min_agl).items():
+    alt = scenario.altitude
+    agl = alt.min_agl + min(HEADROOM_M, (alt.max_agl - alt.min_agl) / 4)
+    for name, region in viewshed(scenario, terrain, agl).items():
         parts = _parts(region.difference(ends), terrain.cell_km)
         for i, part in enumerate(parts, start=1):
             ring = [(float(x), float(y)) for x, y in list(part.exterior.coords)[:-1]]
@@ -105,3 +111,13 @@ def _parts(region, cell: float) -> list:
                     if g.geom_type == "Polygon" and not g.is_empty]
         region = region.buffer(grow, join_style="mitre")
         grow *= 2
+
+
+def as_discs(scenario: Scenario) -> Scenario:
+    """The same scenario with every antenna_agl removed: the radars as the discs of §1 (SPEC
+    §8's reference comparison). Outside a disc a radar sees nothing (the slant range is at
+    least the horizontal one), so a track that clears the discs is hidden from them."""
+    if not any(t.line_of_sight for t in scenario.threats):
+        return scenario
+    return dataclasses.replace(scenario, threats=tuple(
+        dataclasses.replace(t, antenna_agl=None) for t in scenario.threats))

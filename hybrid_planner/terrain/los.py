@@ -225,8 +225,14 @@ class CeilingRaster:
         c, r = u.astype(int), v.astype(int)
         fu, fv = u - c, v - r
         g = self.values
-        return ((1 - fv) * ((1 - fu) * g[r, c] + fu * g[r, c + 1])
-                + fv * ((1 - fu) * g[r + 1, c] + fu * g[r + 1, c + 1]))
+        corners = np.stack([g[r, c], g[r, c + 1], g[r + 1, c], g[r + 1, c + 1]])
+        blend = ((1 - fv) * ((1 - fu) * corners[0] + fu * corners[1])
+                 + fv * ((1 - fu) * corners[2] + fu * corners[3]))
+        # At a range's edge a blend with FREE would raise the ceiling hundreds of metres:
+        # there the lowest corner within range stands (the safe side).
+        reached = corners < FREE / 2
+        edge = reached.any(axis=0) & ~reached.all(axis=0)
+        return np.where(edge, np.where(reached, corners, np.inf).min(axis=0), blend)
 
 
 #: The ceiling where no radar reaches (m AMSL): finite so that bilinear blends stay numbers.
