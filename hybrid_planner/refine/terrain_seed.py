@@ -3,7 +3,8 @@
 Neither the searches' sampled band nor the 2-D refinement sees which valleys a track can fly
 within its band and climb limits. A shortest path over (grid cell, altitude level) states
 can: a state is kept when its altitude lies in the band over every point of its cell (the
-cell's highest terrain + min_agl up to its lowest + max_agl), an edge joins neighbouring
+cell's highest terrain + min_agl up to its lowest + max_agl, and under the masking ceiling of
+every line-of-sight radar: hidden), an edge joins neighbouring
 cells' states whose climb or descent is within the limits, and cells inside an obstacle grown
 by the margin and half a cell are left out. The path's cells, resampled to n segments, are one
 more candidate; whether it can be flown is the exact profile's verdict, not this grid's.
@@ -17,6 +18,9 @@ import numpy as np
 
 #: Grid cells across the straight distance S-T (fewer where the DEM itself is coarser).
 CELLS_ACROSS = 120
+#: A state under a line-of-sight radar's ceiling keeps this far below it (m): the raster is
+#: a guide, the profile and the proof settle the rest.
+HIDDEN_MARGIN_M = 5.0
 #: The eight neighbours of a cell.
 MOVES = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
@@ -55,6 +59,13 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     high = windows.max(axis=(-1, -2))[:ny, :nx].ravel()
     low = windows.min(axis=(-1, -2))[:ny, :nx].ravel()
     lo_z, hi_z = high + alt.min_agl, low + alt.max_agl
+    from ..terrain.los import ceilings_of
+
+    masking = ceilings_of(scenario, terrain)
+    if masking is not None:  # hidden states only: under every LOS radar's ceiling over the cell
+        ceiling = masking.at(np.stack([fgx, fgy], axis=-1).reshape(-1, 2)).reshape(hf.shape)
+        cover = np.lib.stride_tricks.sliding_window_view(ceiling, (fine + 1, fine + 1))[::fine, ::fine]
+        hi_z = np.minimum(hi_z, cover.min(axis=(-1, -2))[:ny, :nx].ravel() - HIDDEN_MARGIN_M)
     level = min(alt.max_agl - alt.min_agl, 400.0) / 4  # several levels across the band
     base = float(lo_z[free].min()) if free.any() else 0.0
     count = int(math.ceil((float(hi_z.max()) - base) / level)) + 1
