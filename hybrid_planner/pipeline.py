@@ -143,6 +143,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
         candidates += run_stages(scenario, model, problem, settings, [rescue])
     winner, stages, notes = choose_final(candidates, coarse)
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
+    notes += _disc_reference(scenario, stages[-1])
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
                       time.perf_counter() - t0, tuple(notes))
 
@@ -266,6 +267,29 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
     if not seeds:  # nothing to refine (no way round the obstacles): the coarse track itself
         seeds.append(("initial", _signature(model, search.nodes), search.nodes))
     return seeds
+
+
+def _disc_reference(scenario: Scenario, final: Stage) -> list[str]:
+    """SPEC §8's reference comparison: the radars as discs (every antenna_agl removed), by
+    their lower bound: whether they close every way, and if not how long the way round is."""
+    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+        return []
+    from .geometry.masking import as_discs
+    from .geometry.simplify import simplified
+    from .refine.bound import lower_bound
+
+    discs = lower_bound(simplified(as_discs(scenario), "bound"))
+    seen = [c.value for c in final.audit.checks
+            if c.constraint == "line_of_sight" and c.item.startswith("track")]
+    flown = f"{final.audit.track_length:.2f} km, " + (
+        "proven hidden" if seen and seen[0] == 0.0 else
+        f"seen over {seen[0]:.3f} km" if seen else "its sight not judged")
+    if not np.isfinite(discs.length):
+        return [f"Terrain masking: as discs (every antenna_agl removed) the radars close every "
+                f"way from S to T (the lower bound finds no path round them); masked, the plan "
+                f"flies {flown}."]
+    return [f"Terrain masking: as discs the way round the radars is at least "
+            f"{discs.length:.2f} km (lower bound); masked, the plan flies {flown}."]
 
 
 def _disc_seed(scenario: Scenario, problem, model: CostModel) -> list:

@@ -80,7 +80,12 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
     margin = scenario.constraints.clearance_margin
     if scenario.three_d:
         _hillshade(ax, scenario)
+    _viewsheds(ax, scenario)
     for t in scenario.threats:
+        if t.line_of_sight and scenario.three_d:  # its range; what it sees: _viewsheds
+            ax.add_patch(Circle(t.center, t.radius, fill=False, ec="#b55", lw=0.8, ls="--"))
+            ax.annotate(t.name, t.center, ha="center", va="center", fontsize=7, color="#733")
+            continue
         ax.add_patch(Circle(t.center, t.radius, fc="#fdd" if t.kind == "radar" else "#fec",
                             ec="#b55", lw=0.8, alpha=0.6 if scenario.three_d else 1.0))
         if margin > 0:
@@ -98,8 +103,8 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
     for i, p in enumerate(refined.nodes if tooltips else ()):
         # One artist per waypoint, so that the SVG can carry its data as a hover title.
         ax.plot([p[0]], [p[1]], "o", ms=7, mfc="none", mec="none", gid=f"wp-{i}")
-    # Mark the closest approach of the final track to each threat.
-    for t in scenario.threats:
+    # Mark the closest approach of the final track to each disc.
+    for t in scenario.disc_threats:
         c = np.array(t.center)
         flat = refined.nodes[:, :2]
         p0, d = flat[:-1], np.diff(flat, axis=0)
@@ -126,6 +131,26 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
 
         svg = svg.replace(f'<g id="wp-{i}">', f'<g id="wp-{i}" class="wp"><title>{html.escape(text)}</title>', 1)
     return svg
+
+
+def _viewsheds(ax, scenario) -> None:
+    """Each line-of-sight radar's viewshed (SPEC §8): the ground over which it sees a vehicle
+    at min_agl (filled) and at max_agl (outlined), from the ceiling raster."""
+    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+        return
+    from ..geometry.masking import viewshed
+    from ..terrain import terrain_of
+
+    terrain = terrain_of(scenario)
+    alt = scenario.altitude
+    for agl, style in ((alt.max_agl, {"fill": False, "ec": "#c33", "lw": 0.6, "ls": "-"}),
+                       (alt.min_agl, {"fc": "#e44", "ec": "none", "alpha": 0.35})):
+        label = f"seen at {agl:g} m AGL"
+        for region in viewshed(scenario, terrain, agl).values():
+            for part in getattr(region, "geoms", [region]):
+                ax.add_patch(Polygon(np.asarray(part.exterior.coords), closed=True, label=label,
+                                     **style))
+                label = None  # one legend entry a height
 
 
 def _hillshade(ax, scenario) -> None:
@@ -180,6 +205,7 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
     ax.fill_between(dist, ground + alt.min_agl, ground + alt.max_agl, color="#9ecae1",
                     alpha=0.35, lw=0, label=f"band {alt.min_agl:g}–{alt.max_agl:g} m AGL")
     ax.plot(dist, track, color="#d62728", lw=1.6, label=f"{stage.name} track")
+    _ceiling_line(ax, scenario, terrain, stage.nodes, dist)
     nodes = stage.nodes
     legs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes[:, :2], axis=0).T))])
     ax.plot(legs, nodes[:, 2], "o", color="#d62728", ms=3)
@@ -209,6 +235,29 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
         svg = svg.replace(f'<g id="node-{i}">',
                           f'<g id="node-{i}" class="wp"><title>{html.escape(text)}</title>', 1)
     return svg
+
+
+def _ceiling_line(ax, scenario, terrain, nodes: np.ndarray, dist: np.ndarray) -> None:
+    """The lowest masking ceiling of the line-of-sight radars above the track (exact, at up
+    to 300 points): below it the track is hidden."""
+    from ..terrain.los import DEFAULT_K, ceiling, radars_of
+
+    radars = radars_of(scenario, terrain) if scenario.three_d else ()
+    if not radars:
+        return
+    legs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes[:, :2], axis=0).T))])
+    at = np.linspace(0.0, float(legs[-1]), 300)
+    xy = np.column_stack([np.interp(at, legs, nodes[:, 0]), np.interp(at, legs, nodes[:, 1])])
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    low = np.full(len(at), np.inf)
+    for r in radars:
+        near = np.hypot(*(xy - r.center).T) <= r.range_km
+        if near.any():
+            low[near] = np.minimum(low[near], ceiling(terrain, r, xy[near], k,
+                                                      scenario.constraints.los_margin_m))
+    shown = np.where(np.isfinite(low), low, np.nan)
+    if np.isfinite(shown).any():
+        ax.plot(at, shown, color="#7a0177", lw=1.0, ls="--", label="masking ceiling (LOS radars)")
 
 
 def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:
@@ -342,7 +391,7 @@ def clearance(scenario, stages) -> str:
     """Smallest clearance per threat and zone per stage, on an axis that is linear from below
     the worst violation to a few margins (small violations stay visible) and logarithmic above."""
     fig, ax = _figure(bottom=0.3)
-    names = [t.name for t in scenario.threats] + [z.name for z in scenario.exclusions]
+    names = [t.name for t in scenario.disc_threats] + [z.name for z in scenario.exclusions]
     if scenario.fences:
         names.append(scenario.fences[0].name if len(scenario.fences) == 1 else "geofences")
     x = np.arange(len(names))
