@@ -231,6 +231,9 @@ def _generate_args(command) -> None:
     gen.add_argument("--terrain", action="store_true",
                      help="3-D scenarios over generated hills (a GeoTIFF beside each), 30-150 m "
                           "band, 12 deg climb limits")
+    gen.add_argument("--radars", action="store_true",
+                     help="with --terrain: line-of-sight radars whose discs close every way "
+                          "while a certified track flies hidden from them (SPEC §8)")
 
 
 #: Each command's arguments, in the order `--help` lists the commands.
@@ -515,9 +518,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             raise InputError("--terrain", "", "cannot be combined with --zones yet")
         from .generate_terrain import write_terrain_suite
 
-        paths = write_terrain_suite(args.out, args.count, args.seed)
+        paths = write_terrain_suite(args.out, args.count, args.seed, radars=args.radars)
         print(f"wrote {len(paths)} terrain scenarios (each with its DEM) to {args.out}")
         return 0
+    if args.radars:
+        raise InputError("--radars", "", "needs --terrain (line of sight is over a DEM)")
     paths = write_suite(args.out, args.count, args.seed, zones)
     print(f"wrote {len(paths)} scenarios to {args.out}")
     return 0

@@ -81,8 +81,9 @@ def terrain_scenario(rng: np.random.Generator, name: str, folder: Path) -> Scena
                           max_descent_deg=CLIMB_DEG, start_agl=50.0, goal_agl=50.0))
 
 
-def certify(s: Scenario) -> bool:
-    """Whether the terrain seed with its exact profile passes the audit."""
+def witness(s: Scenario) -> np.ndarray | None:
+    """The terrain seed with its exact profile when it passes the audit (the certificate that
+    a track exists), else None."""
     from .audit import audit_track
     from .refine.common import RefineProblem
     from .refine.profile import lift
@@ -91,12 +92,76 @@ def certify(s: Scenario) -> bool:
     problem = RefineProblem.from_scenario(s)
     laid = terrain_seed(s, problem.terrain, problem.pieces, problem.clearance)
     if laid is None:
-        return False
-    return audit_track(s, lift(s, problem.terrain, laid).nodes).passed
+        return None
+    nodes = lift(s, problem.terrain, laid).nodes
+    return nodes if audit_track(s, nodes).passed else None
 
 
-def write_terrain_suite(folder: str | Path, count: int, seed: int) -> list[Path]:
-    """`count` certified 3-D scenarios and their DEMs in `folder` (DEMs named like them)."""
+def certify(s: Scenario) -> bool:
+    """Whether the terrain seed with its exact profile passes the audit."""
+    return witness(s) is not None
+
+
+#: `--radars`: line-of-sight radars of this range (km) at most, antennas this high (m).
+RADAR_RANGE_KM = (4.0, 6.0)
+ANTENNA_AGL = (3.0, 12.0)
+
+
+def masking_radars(s: Scenario, track: np.ndarray, rng: np.random.Generator
+                   ) -> tuple[Threat, ...] | None:
+    """Line-of-sight radars across the way from S to T whose discs close every way (shapely:
+    S and T in different parts of the bounds less the discs grown by the margin) while the
+    witness `track` is proven hidden from each (terrain/los.py's `sight`): sites are drawn
+    near the perpendicular bisector of S-T and kept where the track is hidden from them, then
+    chained along it. None when no such chain is found."""
+    import shapely
+
+    from .terrain import terrain_of
+    from .terrain.los import LosRadar, sight, slope_bound
+
+    terrain = terrain_of(s)
+    slope = slope_bound(terrain)
+    a, b = np.array(s.start), np.array(s.goal)
+    mid, along = (a + b) / 2, (b - a) / np.linalg.norm(b - a)
+    across = np.array([-along[1], along[0]])
+    reach = float(rng.uniform(*RADAR_RANGE_KM))
+    sites = []
+    for t in np.arange(-SIZE_KM, SIZE_KM + 1e-9, reach / 3):
+        c = mid + t * across + rng.uniform(-1.0, 1.0) * along
+        if not terrain.covers(c[None])[0] or min(np.linalg.norm(c - a), np.linalg.norm(c - b)) < reach + 1:
+            continue
+        agl = float(rng.uniform(*ANTENNA_AGL))
+        radar = LosRadar("", (float(c[0]), float(c[1])), float(terrain.height(c[None])[0]) + agl, reach)
+        if all(sight(terrain, radar, p, q, slope=slope).seen_km == 0.0
+               for p, q in zip(track[:-1], track[1:])):
+            sites.append((t, c, agl))
+    (x0, y0), (x1, y1) = s.bounds
+    box = shapely.box(x0, y0, x1, y1)
+    grow = s.constraints.clearance_margin
+    chosen: list = []
+    for t, c, agl in sites:  # greedy chain: the farthest next site whose disc still overlaps
+        if chosen and t - chosen[-1][0] < 1.6 * reach and any(t2 > t and t2 - chosen[-1][0] < 1.6 * reach
+                                                              for t2, _, _ in sites):
+            continue
+        chosen.append((t, c, agl))
+    discs = shapely.union_all([shapely.Point(c).buffer(reach + grow, 64) for _, c, _ in chosen]) \
+        if chosen else shapely.Polygon()
+    free = box.difference(discs)
+    parts = list(getattr(free, "geoms", [free]))
+    where = lambda p: next((i for i, g in enumerate(parts) if g.covers(shapely.Point(p))), -1)
+    if not chosen or where(a) < 0 or where(a) == where(b):
+        return None
+    return tuple(Threat(f"Radar {k}", "radar", (round(float(c[0]), 3), round(float(c[1]), 3)),
+                        round(reach, 3), 10.0, antenna_agl=round(agl, 1))
+                 for k, (_, c, agl) in enumerate(chosen, start=1))
+
+
+def write_terrain_suite(folder: str | Path, count: int, seed: int, radars: bool = False
+                        ) -> list[Path]:
+    """`count` certified 3-D scenarios and their DEMs in `folder` (DEMs named like them).
+    With `radars`, each has line-of-sight radars in place of its discs, certified twice: as
+    discs they close every way, and the witness track is proven hidden from them (and
+    passes the audit with them)."""
     from .errors import InputError
     from .io import write_text
     from .scenario import check_geometry, scenario_to_toml
@@ -110,11 +175,22 @@ def write_terrain_suite(folder: str | Path, count: int, seed: int) -> list[Path]
         if attempts > 20 * count:
             raise InputError("generate", "", f"only {len(paths)} certified terrain scenarios in "
                              f"{attempts - 1} attempts: try another seed")
-        name = f"terrain-{seed}-{len(paths) + 1:02d}"
+        name = f"{'masking' if radars else 'terrain'}-{seed}-{len(paths) + 1:02d}"
         s = terrain_scenario(rng, name, folder)
         try:
             check_geometry(s)
-            ok = certify(s)
+            track = witness(replace(s, threats=()) if radars else s)
+            ok = track is not None
+            if ok and radars:
+                from .audit import audit_track
+
+                los = masking_radars(s, track, rng)
+                ok = los is not None
+                if ok:
+                    s = replace(s, threats=los, description="generated by hybrid-planner "
+                                "generate --terrain --radars: as discs the radars close every "
+                                "way; a hidden track exists (certified)")
+                    ok = audit_track(s, track).passed
         except InputError:
             ok = False
         if not ok:

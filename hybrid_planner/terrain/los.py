@@ -266,8 +266,10 @@ def ceiling_rays(surface, radar: LosRadar, k: float = DEFAULT_K, margin_m: float
     g = np.concatenate([np.full((n_a, 1), -np.inf), running[:, :-1]], axis=1)  # s < D only
     with np.errstate(invalid="ignore"):
         m = radar.antenna_z + s * g + curve * s * s
-    m = np.where(np.isfinite(m), m, -np.inf)
-    return angles, dist, np.concatenate([np.full((n_a, 1), -np.inf), m], axis=1)
+    # At the antenna nothing lies between: seen at any height (-FREE: finite, so that
+    # bilinear blends stay numbers).
+    m = np.where(np.isfinite(m), m, -FREE)
+    return angles, dist, np.concatenate([np.full((n_a, 1), -FREE), m], axis=1)
 
 
 def ceiling_raster(surface, radars, k: float = DEFAULT_K, margin_m: float = 0.0,
