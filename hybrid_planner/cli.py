@@ -456,7 +456,8 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     first = audit.failures()[0] if not ok else None
     lines.append(f"audit {verdict} {judged}: min segment {audit.min_segment_length:.3f} km, "
                  f"max turn {audit.max_turn_angle_deg:.3f} deg, length {audit.track_length:.3f} "
-                 f"km, min clearance {audit.min_clearance:.4f} km"
+                 + (f"km, min clearance {audit.min_clearance:.4f} km" if math.isfinite(audit.min_clearance)
+                    else "km, no disc or zone to clear")
                  + (f"; first failure: {first.constraint} at {first.item}" if first else "")
                  + (f"; {len(track.differences)} differences between what the file shows and "
                     "carries" if track.differences else ""))

@@ -31,7 +31,9 @@ def verdict(audit: Audit) -> dict:
     first = next(iter(audit.failures()), None)
     return {"passed": audit.passed, "flyable": audit.flyable,
             "first_failure": None if first is None else _describe(first),
-            "min_clearance_km": audit.min_clearance, "max_turn_angle_deg": audit.max_turn_angle_deg,
+            # None: nothing to clear (line-of-sight radars only, judged by what they see)
+            "min_clearance_km": audit.min_clearance if math.isfinite(audit.min_clearance) else None,
+            "max_turn_angle_deg": audit.max_turn_angle_deg,
             "track_length_km": audit.track_length}
 
 

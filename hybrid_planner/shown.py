@@ -81,7 +81,7 @@ def _carried_exclusions(scenario: Scenario, grow: float):
     import shapely
 
     regions = [shapely.Point(t.center).buffer(t.radius + grow, quad_segs=_QUAD)
-               for t in scenario.threats]
+               for t in scenario.disc_threats]
     regions += [_region(z, grow) for z in scenario.exclusions]
     return shapely.union_all(regions) if regions else None
 
@@ -94,13 +94,29 @@ def _tolerance(scenario: Scenario, shown: list[Zone]) -> float:
 
 def _in_a_disc(z: Zone, scenario: Scenario, m: float) -> bool:
     """Exactly: does one carried threat or circular zone, grown by the margin, hold z?"""
-    discs = [(t.center, t.radius + m) for t in scenario.threats]
+    discs = [(t.center, t.radius + m) for t in scenario.disc_threats]
     discs += [(c.center, c.radius + m) for c in scenario.exclusions if c.is_circle]
     for center, radius in discs:
         if z.is_circle:
             if math.dist(z.center, center) + z.radius <= radius + COVER_TOL_KM:
                 return True
         elif max(math.dist(v, center) for v in z.polygon) <= radius + COVER_TOL_KM:
+            return True
+    return False
+
+
+def _a_range(z: Zone, scenario: Scenario) -> bool:
+    """Is z a line-of-sight radar's range circle, as the exports draw it (every vertex on
+    the circle within the polygon's sag)? Only that circle: a zone drawn inside a range is
+    a zone."""
+    for t in scenario.threats:
+        if not (t.line_of_sight and scenario.three_d):
+            continue
+        slack = COVER_TOL_KM + 2e-3 * t.radius
+        if z.is_circle:
+            if math.dist(z.center, t.center) <= slack and abs(z.radius - t.radius) <= slack:
+                return True
+        elif all(abs(math.dist(v, t.center) - t.radius) <= slack for v in z.polygon):
             return True
     return False
 
@@ -114,6 +130,8 @@ def split(scenario: Scenario, shown: list[Zone]) -> tuple[list[Zone], list[Zone]
     grown = None
     covered, uncovered, words = [], [], []
     for z in (z for z in shown if not z.inclusion):
+        if _a_range(z, scenario):
+            continue  # a line-of-sight radar's range as exported: judged by what it sees
         if _in_a_disc(z, scenario, m):
             covered.append(z)
             continue
@@ -151,7 +169,7 @@ def _not_shown(scenario: Scenario, shown: list[Zone]) -> list[str]:
     union = shapely.union_all(excl) if excl else None
     out = []
     inner = [(t.name, shapely.Point(t.center).buffer(t.radius, quad_segs=_QUAD), t.radius)
-             for t in scenario.threats]
+             for t in scenario.disc_threats]
     inner += [(z.name, _region(z), z.radius or 0.0) for z in scenario.exclusions]
     for name, region, radius in inner:
         slack = COVER_TOL_KM + 2e-3 * radius

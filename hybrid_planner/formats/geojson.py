@@ -50,13 +50,17 @@ def read(data: dict, source: str) -> GeoFile:
                 out.not_airspace.append((f"{where}.geometry.type", kind))
         elif kind == "Point":
             _point(out, points, geom, props, name, source, where)
+        elif kind in ("Polygon", "MultiPolygon") and props.get("kind") == "viewshed":
+            ignored["viewshed"] = ignored.get("viewshed", 0) + 1  # derived from the radars
         elif kind in ("Polygon", "MultiPolygon"):
             _polygons(out, geom, props, name, source, where)
         else:
             ignored[kind] = ignored.get(kind, 0) + 1
             out.not_airspace.append((f"{where}.geometry.type", str(kind)))
     for kind, n in ignored.items():
-        out.ignored.append(f"{count(n, repr(kind) + ' feature')} (not airspace or a track)")
+        out.ignored.append(f"{count(n, 'viewshed Polygon')} (derived from the radars, not "
+                           f"airspace)" if kind == "viewshed" else
+                           f"{count(n, repr(kind) + ' feature')} (not airspace or a track)")
     zones = sum(1 for s in out.shapes if not s.is_threat)
     threats = len(out.shapes) - zones
     if out.shapes:
@@ -192,7 +196,9 @@ STYLE = {"track": {"stroke": "#ffff00", "stroke-width": 3, "stroke-opacity": 1.0
          "waypoint": {"marker-color": "#ffff00", "marker-size": "small"},
          "threat": {"stroke": "#ff0000", "stroke-width": 2, "fill": "#ff0000", "fill-opacity": 0.25},
          "nofly": {"stroke": "#ff8000", "stroke-width": 2, "fill": "#ff8000", "fill-opacity": 0.25},
-         "fence": {"stroke": "#00c000", "stroke-width": 2, "fill-opacity": 0.0}}
+         "fence": {"stroke": "#00c000", "stroke-width": 2, "fill-opacity": 0.0},
+         "viewshed": {"stroke": "#c00060", "stroke-width": 1, "fill": "#c00060",
+                      "fill-opacity": 0.2}}
 
 
 def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
@@ -245,5 +251,13 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> d
         feats.append({"type": "Feature", "geometry": {"type": "Polygon",
                                                       "coordinates": [positions(shape)]},
                       "properties": props})
+    from ..geometry.masking import viewshed_rings
+
+    for radar, agl, ring in viewshed_rings(scenario):  # derived: read back as nothing
+        feats.append({"type": "Feature", "geometry": {"type": "Polygon",
+                                                      "coordinates": [positions(ring)]},
+                      "properties": {"name": f"{radar} viewshed at {agl:g} m AGL",
+                                     "kind": "viewshed", "radar": radar, "agl_m": agl,
+                                     "stage": stage, **STYLE["viewshed"]}})
     # RFC 7946 §6.1 allows foreign members: readers ignore it, `audit` takes the scenario.
     return {"type": "FeatureCollection", "features": feats, META_KEY: meta}

@@ -130,6 +130,9 @@ def read(text: str, source: str) -> GeoFile:
         name = name_text(_text(_child(pm, "name")), f"Zone {i + 1}")
         data = {d.get("name"): (_text(_child(d, "value")) or "").strip()
                 for d in _descendants(pm, "Data")}
+        if data.get("role") == "viewshed":  # derived from the radars: not airspace
+            ignored["viewshed Placemark"] = ignored.get("viewshed Placemark", 0) + 1
+            continue
         inclusion = data.get("inclusion", "false").lower()
         if inclusion not in ("true", "false", "1", "0"):
             raise InputError(source, f"{where} ExtendedData inclusion",
@@ -240,7 +243,7 @@ def _agree(out: GeoFile, points: list) -> None:
 #: Earth and QGIS show the track, threats, no-fly zones and fences apart.
 STYLES = {"track": ("ff00ffff", 3, "4000ffff"), "threat": ("ff0000ff", 2, "400000ff"),
           "nofly": ("ff0080ff", 2, "400080ff"), "fence": ("ff00c000", 2, None),
-          "waypoint": ("ff00ffff", 1, None)}
+          "waypoint": ("ff00ffff", 1, None), "viewshed": ("ff6000c0", 1, "336000c0")}
 
 
 def _styles(doc: ET.Element, ns: str) -> None:
@@ -267,8 +270,9 @@ def volume_height_m(scenario, altitude: float) -> float:
     return float(scenario.altitude.max_agl) if scenario.altitude is not None else 2.0 * altitude
 
 
-def _airspace(scenario, ns: str, placemark, polygon, top: float) -> None:
-    """The threats and zones as placemarks, each a volume `top` m high, in its style."""
+def _airspace(scenario, ns: str, placemark, polygon, top: float, flat) -> None:
+    """The threats and zones as placemarks, each a volume `top` m high, in its style; the
+    line-of-sight radars' viewsheds `flat` on the ground."""
     from .geojson import circle_ring, closed_ccw
 
     margin = scenario.constraints.clearance_margin
@@ -277,6 +281,16 @@ def _airspace(scenario, ns: str, placemark, polygon, top: float) -> None:
         pm = placemark(t.name, "threat", f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km"
                        + drawn)
         polygon(pm, circle_ring(t.center, t.radius))
+    from ..geometry.masking import viewshed_rings
+
+    for radar, agl, ring in viewshed_rings(scenario):
+        pm = placemark(f"{radar} viewshed at {agl:g} m AGL", "viewshed",
+                       f"the ground over which {radar} sees a vehicle {agl:g} m above it "
+                       f"(line of sight over the DEM)")
+        ext = ET.SubElement(pm, f"{{{ns}}}ExtendedData")
+        data = ET.SubElement(ext, f"{{{ns}}}Data", name="role")
+        ET.SubElement(data, f"{{{ns}}}value").text = "viewshed"
+        flat(pm, ring)
     for z in scenario.zones:
         pm = placemark(z.name, "fence" if z.inclusion else "nofly",
                        f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, "
@@ -340,6 +354,14 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
         ET.SubElement(lr, f"{{{ns}}}coordinates").text = " ".join(
             f"{rd(b)},{rd(a)},{top:g}" for a, b in zip(rlat, rlon))
 
+    def flat(pm: ET.Element, shape_km: np.ndarray) -> None:  # on the ground (clampToGround)
+        poly = ET.SubElement(pm, f"{{{ns}}}Polygon")
+        ET.SubElement(poly, f"{{{ns}}}altitudeMode").text = "clampToGround"
+        lr = ET.SubElement(ET.SubElement(poly, f"{{{ns}}}outerBoundaryIs"), f"{{{ns}}}LinearRing")
+        rlat, rlon = to_geodetic(shape_km, origin)
+        ET.SubElement(lr, f"{{{ns}}}coordinates").text = " ".join(
+            f"{rd(b)},{rd(a)}" for a, b in zip(rlat, rlon))
+
     line = ET.SubElement(placemark("track", "track"), f"{{{ns}}}LineString")
     coords(line, lat, lon, altitude if heights is None else heights, extrude=True)
     ground = None
@@ -353,5 +375,5 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> s
                 if heights is not None else f"{altitude:g} m above home")
         coords(ET.SubElement(placemark(name, "waypoint", text), f"{{{ns}}}Point"), [a], [b],
                altitude if heights is None else heights[i:i + 1])
-    _airspace(scenario, ns, placemark, polygon, top)
+    _airspace(scenario, ns, placemark, polygon, top, flat)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"

@@ -711,7 +711,9 @@ def _geofence(scenario, origin) -> tuple[list, list]:
                            "radius": ground_radius_m(np.array(center), radius_km)},
                 "inclusion": inclusion, "version": 1}
 
-    for t in scenario.threats:  # the threat with its margin: a fence the track clears
+    # The threat with its margin: a fence the track clears. Not a line-of-sight radar's
+    # range: a masked track flies inside it hidden, and a fence there would stop it.
+    for t in scenario.disc_threats:
         circles.append(circle(t.center, t.radius + margin, False))
     for z in scenario.zones:  # zones as they are: the same fence as an imported plan
         if z.is_circle:

@@ -121,3 +121,22 @@ def as_discs(scenario: Scenario) -> Scenario:
         return scenario
     return dataclasses.replace(scenario, threats=tuple(
         dataclasses.replace(t, antenna_agl=None) for t in scenario.threats))
+
+
+def viewshed_rings(scenario: Scenario) -> list[tuple[str, float, np.ndarray]]:
+    """(radar name, height above the ground m, exterior ring (k, 2) km) of each LOS radar's
+    viewshed at min_agl and at max_agl, for the exports (what Google Earth and QGIS users
+    open); [] in 2-D or without LOS radars."""
+    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+        return []
+    from ..terrain import terrain_of
+
+    terrain = terrain_of(scenario)
+    out = []
+    for agl in (scenario.altitude.min_agl, scenario.altitude.max_agl):
+        for name, region in viewshed(scenario, terrain, agl).items():
+            shape = region.simplify(terrain.cell_km / 2)
+            for part in getattr(shape, "geoms", [shape]):
+                if part.geom_type == "Polygon" and not part.is_empty:
+                    out.append((name, float(agl), np.asarray(part.exterior.coords)))
+    return out
