@@ -197,3 +197,100 @@ def test_the_r_tree_agrees_with_the_dense_kernel(spec, need, seed):
     tree = points_clear(pts, pieces, np.full(len(pieces), need))
     ties = (np.abs(gap) < 1e-9).any(axis=1)  # on the boundary: either rounding is right
     assert (tree == dense)[~ties].all()
+
+
+# --- exports of a hidden track --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hidden_exports(masked, tmp_path_factory):
+    """The committed Jacksboro plan (proven hidden above) exported against the masking
+    scenario, in every format that carries it."""
+    from hybrid_planner.audit import audit_track
+    from hybrid_planner.export import export_track
+    from hybrid_planner.frame import Origin
+
+    sc, _ = masked
+    nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
+                     ["stages"][-1]["nodes"])
+    audit = audit_track(sc, nodes)
+    assert audit.passed
+    out = tmp_path_factory.mktemp("masking")
+    for fmt in ("geojson", "kml", "qgc"):
+        (out / f"t.{fmt}").write_text(export_track(fmt, sc, nodes, Origin(*sc.geo.origin),
+                                                   audit=audit))
+    return sc, nodes, out
+
+
+@pytest.mark.parametrize("fmt", ["geojson", "kml", "qgc"])
+def test_a_hidden_track_exported_passes_its_own_audit(hidden_exports, fmt, capsys):
+    from hybrid_planner.cli import main
+
+    _, _, out = hidden_exports
+    assert main(["audit", str(out / f"t.{fmt}")]) == 0
+    assert "audit PASSED" in capsys.readouterr().out
+
+
+def test_the_qgc_fence_leaves_out_the_line_of_sight_ranges(hidden_exports):
+    # A fence round a LOS radar's range would stop the vehicle where it flies hidden.
+    sc, _, out = hidden_exports
+    fence = json.loads((out / "t.qgc").read_text())["geoFence"]
+    assert fence["circles"] == [] and len(sc.disc_threats) == 0
+
+
+def test_the_viewsheds_travel_as_polygons_and_read_back_as_nothing(hidden_exports):
+    from hybrid_planner.frame import Origin, to_local
+    from hybrid_planner.formats import read_geofile
+
+    sc, _, out = hidden_exports
+    data = json.loads((out / "t.geojson").read_text())
+    sheds = [f for f in data["features"] if f["properties"].get("kind") == "viewshed"]
+    assert {f["properties"]["agl_m"] for f in sheds} == {sc.altitude.min_agl, sc.altitude.max_agl}
+    origin = Origin(*sc.geo.origin)
+    for f in sheds:  # each inside its radar's range (and a cell of growth)
+        ring = np.array(f["geometry"]["coordinates"][0])
+        xy = to_local(ring[:, 1], ring[:, 0], origin)
+        radar = next(t for t in sc.threats if t.name == f["properties"]["radar"])
+        assert np.hypot(*(xy - radar.center).T).max() <= radar.radius + 0.3
+    for fmt in ("geojson", "kml"):
+        air = read_geofile(out / f"t.{fmt}")
+        assert len(air.shapes) == len(sc.threats)  # the three range circles, no viewshed
+        assert any("viewshed" in text for text in air.ignored)
+
+
+def test_a_zone_drawn_inside_a_range_is_still_judged(hidden_exports, tmp_path, capsys):
+    # Hostile edit: a no-fly square across the track inside Radar C's range. The range
+    # circle is not an obstacle; this square is one.
+    from hybrid_planner.cli import main
+    from hybrid_planner.frame import Origin, to_geodetic
+
+    sc, nodes, out = hidden_exports
+    data = json.loads((out / "t.geojson").read_text())
+    radar = next(t for t in sc.threats if t.name == "Radar C")
+    inside = [p for p in nodes[:, :2] if np.hypot(*(p - radar.center)) < radar.radius - 1]
+    c = inside[len(inside) // 2]
+    square = c + np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3]])
+    lat, lon = to_geodetic(square, Origin(*sc.geo.origin))
+    data["features"].append({"type": "Feature", "properties": {"name": "edited no-fly"},
+                             "geometry": {"type": "Polygon",
+                                          "coordinates": [[[b, a] for a, b in zip(lat, lon)]]}})
+    edited = tmp_path / "edited.geojson"
+    edited.write_text(json.dumps(data))
+    assert main(["audit", str(edited)]) != 0
+    assert "edited no-fly" in capsys.readouterr().out
+
+
+def test_generate_radars_writes_certified_masking_scenarios(tmp_path, capsys):
+    from hybrid_planner.cli import main
+    from hybrid_planner.refine.bound import lower_bound
+    from hybrid_planner.geometry.masking import as_discs
+
+    assert main(["generate", "--terrain", "--radars", "--count", "1", "--seed", "3",
+                 "--out", str(tmp_path)]) == 0
+    (path,) = sorted(tmp_path.glob("*.toml"))
+    sc = hp.load_scenario(path)
+    assert sc.threats and all(t.line_of_sight for t in sc.threats)
+    assert not math.isfinite(lower_bound(as_discs(sc)).length)  # as discs: no way at all
+    assert math.isfinite(lower_bound(sc).length)
+    assert main(["generate", "--radars", "--out", str(tmp_path / "x")]) == 2
+    assert "--radars" in capsys.readouterr().err
