@@ -246,60 +246,71 @@ def ceiling_rays(surface, radar: LosRadar, k: float = DEFAULT_K, margin_m: float
     maximum G(D) of (h(s) - margin - z_A - 1000 s^2 / (2 k R_E)) / s over s < D, so
     M(D) = z_A + D G(D) + 1000 D^2 / (2 k R_E) (the bulge written out of the path profile).
     Sampled at `step_km` (the DEM's cell): the terrain between samples is missed, so this
-    guides and `sight` proves. Returns (angles (a,), distances (d,), ceilings (a, d))."""
+    guides and `sight` proves. Returns (angles (a,), distances (d,), ceilings (a, d)); at the
+    antenna and one step from it nothing lies between: -FREE, seen at any height (finite, so
+    that bilinear blends stay numbers)."""
     step = step_km or surface.cell_km
     n_d = max(int(math.ceil(radar.range_km / step)), 2)
     n_a = max(int(math.ceil(2 * math.pi * radar.range_km / step)), 8)
     angles = np.linspace(0.0, 2 * math.pi, n_a, endpoint=False)
     dist = np.linspace(0.0, radar.range_km, n_d + 1)
-    c = np.asarray(radar.center, float)
-    pts = c + dist[None, 1:, None] * np.stack([np.cos(angles), np.sin(angles)], -1)[:, None, :]
-    flat = pts.reshape(-1, 2)
-    h = np.full(len(flat), -1e9)  # off the DEM: no terrain in the way
-    inside = surface.covers(flat)
-    h[inside] = surface.height(flat[inside])
-    h = h.reshape(n_a, n_d) + getattr(surface, "error_m", 0.0)
-    curve = 1000.0 / (2.0 * k * EARTH_RADIUS_KM)  # m per km^2
     s = dist[1:]
-    slope = (h - margin_m - radar.antenna_z - curve * s * s) / s
-    running = np.maximum.accumulate(slope, axis=1)
-    g = np.concatenate([np.full((n_a, 1), -np.inf), running[:, :-1]], axis=1)  # s < D only
-    with np.errstate(invalid="ignore"):
-        m = radar.antenna_z + s * g + curve * s * s
-    # At the antenna nothing lies between: seen at any height (-FREE: finite, so that
-    # bilinear blends stay numbers).
-    m = np.where(np.isfinite(m), m, -FREE)
-    return angles, dist, np.concatenate([np.full((n_a, 1), -FREE), m], axis=1)
+    cx, cy = radar.center
+    px = cx + np.cos(angles)[:, None] * s[None, :]
+    py = cy + np.sin(angles)[:, None] * s[None, :]
+    pts = np.stack([px.ravel(), py.ravel()], -1)
+    x0, y0, x1, y1 = surface.extent
+    if px.min() >= x0 and px.max() <= x1 and py.min() >= y0 and py.max() <= y1:
+        h = surface.height(pts).reshape(n_a, n_d)
+    else:
+        h = np.full(len(pts), -1e9)  # off the DEM: no terrain in the way
+        inside = surface.covers(pts)
+        h[inside] = surface.height(pts[inside])
+        h = h.reshape(n_a, n_d)
+    curve = 1000.0 / (2.0 * k * EARTH_RADIUS_KM)  # m per km^2
+    # In place, on the one (a, d) array: the slope to each sample, then its running maximum.
+    h += (getattr(surface, "error_m", 0.0) - margin_m - radar.antenna_z) - curve * s * s
+    h *= 1.0 / s
+    np.maximum.accumulate(h, axis=1, out=h)
+    out = np.empty((n_a, n_d + 1))
+    out[:, :2] = -FREE
+    out[:, 2:] = h[:, :-1] * s[1:] + (radar.antenna_z + curve * s[1:] * s[1:])  # s < D only
+    return angles, dist, out
 
 
 def ceiling_raster(surface, radars, k: float = DEFAULT_K, margin_m: float = 0.0,
                    step_km: float | None = None, extent=None) -> CeilingRaster:
     """The lowest masking ceiling over `radars` on a grid of `step_km` covering `extent`
-    (x0, y0, x1, y1; default the surface's), from each radar's rays (`ceiling_rays`),
-    nearest ray and bilinear in distance. Beyond a radar's range it does not count."""
+    (x0, y0, x1, y1; default the surface's), from each radar's rays (`ceiling_rays`): for
+    each node the lower of its two neighbouring rays, each linear in distance. Beyond a
+    radar's range it does not count (FREE)."""
     step = step_km or surface.cell_km
     x0, y0, x1, y1 = extent or surface.extent
     xs = np.arange(x0, x1 + step, step)
     ys = np.arange(y0, y1 + step, step)
-    gx, gy = np.meshgrid(xs, ys)
-    out = np.full(gx.shape, FREE)
+    out = np.full((len(ys), len(xs)), FREE)
     for radar in radars:
         angles, dist, m = ceiling_rays(surface, radar, k, margin_m, step)
-        dx, dy = gx - radar.center[0], gy - radar.center[1]
-        d = np.hypot(dx, dy)
-        near = d <= radar.range_km
-        if not near.any():
+        cx, cy = radar.center
+        r = radar.range_km
+        c0, c1 = np.searchsorted(xs, [cx - r, cx + r])  # only the nodes the range reaches
+        r0, r1 = np.searchsorted(ys, [cy - r, cy + r])
+        if c0 >= c1 or r0 >= r1:
             continue
-        # A ray's neighbours bound a sector: the lower of the two rays' ceilings there.
-        a = np.mod(np.arctan2(dy[near], dx[near]), 2 * math.pi) / (2 * math.pi) * len(angles)
-        a0 = np.floor(a).astype(int) % len(angles)
+        dx = np.broadcast_to((xs[c0:c1] - cx)[None, :], (r1 - r0, c1 - c0))
+        dy = np.broadcast_to((ys[r0:r1] - cy)[:, None], dx.shape)
+        d = np.hypot(dx, dy)
+        near = d <= r
+        a = np.arctan2(dy[near], dx[near]) * (len(angles) / (2 * math.pi))
+        a0 = np.floor(a).astype(np.int64) % len(angles)
         a1 = (a0 + 1) % len(angles)
-        u = d[near] / dist[-1] * (len(dist) - 1)
-        j = np.minimum(u.astype(int), len(dist) - 2)
+        u = d[near] * ((len(dist) - 1) / dist[-1])
+        j = np.minimum(u.astype(np.int64), len(dist) - 2)
         f = u - j
-        along = lambda row: (1 - f) * m[row, j] + f * m[row, j + 1]
-        here = np.minimum(along(a0), along(a1))
-        out[near] = np.minimum(out[near], here)
+        flat, w = m.ravel(), m.shape[1]
+        along = lambda ray: (1 - f) * flat.take(ray * w + j) + f * flat.take(ray * w + j + 1)
+        block = out[r0:r1, c0:c1]
+        block[near] = np.minimum(block[near], np.minimum(along(a0), along(a1)))
     return CeilingRaster(float(xs[0]), float(ys[0]), step, out)
 
 
