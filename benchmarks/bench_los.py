@@ -72,6 +72,7 @@ def main() -> None:
     raster_timing()
     if "--no-plans" not in sys.argv:
         plans_los_against_discs()
+        replans_los_against_discs()
 
 
 def raster_timing() -> None:
@@ -114,6 +115,32 @@ def plans_los_against_discs() -> None:
               f"{'passed' if res.final.audit.passed else 'FAILED'}, seen {seen:.3f} km")
     ratio = statistics.median(times["line of sight"]) / statistics.median(times["discs"])
     print(f"line of sight / discs: {ratio:.2f}x (target <= 2x)")
+
+
+def replans_los_against_discs() -> None:
+    """Jacksboro's committed plan re-planned from node 8 round a 3 km pop-up radar beside node
+    14, as a disc and as line of sight (10 m antenna), medians of 3, one Planner."""
+    from hybrid_planner.planner import Planner
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
+                     ["stages"][-1]["nodes"])
+    p = nodes[14, :2]
+    disc = {"name": "Pop-up", "kind": "radar", "center": [float(p[0]) + 0.5, float(p[1])],
+            "radius": 3.0, "strength": 10.0}
+    planner = Planner(sc)
+    times = {"disc": [], "line of sight": []}
+    for _ in range(3):
+        for name, popup in (("disc", disc), ("line of sight", {**disc, "antenna_agl": 10.0})):
+            t0 = time.perf_counter()
+            res = planner.replan_track(sc, nodes, 8, [popup])
+            times[name].append(time.perf_counter() - t0)
+            ok = res.final.audit.passed
+    for name, ts in times.items():
+        print(f"re-plan round a pop-up {name}: median {statistics.median(ts):.2f} s")
+    print(f"pop-up line of sight / disc: "
+          f"{statistics.median(times['line of sight']) / statistics.median(times['disc']):.2f}x "
+          f"(last audit {'passed' if ok else 'FAILED'})")
 
 
 if __name__ == "__main__":

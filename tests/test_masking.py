@@ -294,3 +294,29 @@ def test_generate_radars_writes_certified_masking_scenarios(tmp_path, capsys):
     assert math.isfinite(lower_bound(sc).length)
     assert main(["generate", "--radars", "--out", str(tmp_path / "x")]) == 2
     assert "--radars" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_pop_up_line_of_sight_radar_is_re_planned_round_hidden():
+    from hybrid_planner.errors import InputError
+    from hybrid_planner.planner import Planner
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
+                     ["stages"][-1]["nodes"])
+    p = nodes[14, :2]
+    popup = {"name": "Pop-up", "kind": "radar", "center": [float(p[0]) + 0.5, float(p[1])],
+             "radius": 3.0, "strength": 10.0, "antenna_agl": 10.0}
+    planner = Planner(sc)
+    res = planner.replan_track(sc, nodes, 8, [popup])
+    assert res.final.audit.passed
+    seen = [c for c in res.final.audit.checks if c.constraint == "line_of_sight"]
+    assert any("Pop-up" in c.item for c in seen) and all(c.value == 0.0 for c in seen)
+    # The new radar's disc crosses the old remainder: hidden now means the proof said so.
+    from hybrid_planner.terrain.los import radars_of
+
+    surface = terrain_of(res.scenario)
+    (radar,) = radars_of(res.scenario, surface)
+    assert np.hypot(*(nodes[8:, :2] - radar.center).T).min() < radar.range_km
+    with pytest.raises(InputError, match="center"):
+        planner.replan_track(sc, nodes, 8, [{**popup, "center": [40.0, 0.0]}])
