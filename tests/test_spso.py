@@ -163,6 +163,10 @@ def test_compare_on_mycost_puts_spso_the_swarms_and_the_hybrid_in_one_table():
     assert by["hybrid"]["audit_passed"] and by["hybrid"]["feasible"]
     doc, summary, _ = spso_compare.document(sc, records)
     assert "MyCost" in doc.markdown() and summary["spso"]["runs"] == 1
+    assert "Best MyCost reached at equal wall time" in doc.markdown()
+    for r in records:  # every run's times rise to its own wall time
+        assert len(r["times"]) == len(r["history"])
+        assert np.all(np.diff(r["times"]) >= 0) and r["times"][-1] == pytest.approx(r["seconds"])
     assert model.heights.shape == (879, 1045)
 
 
@@ -323,3 +327,17 @@ def test_structural_moves_leave_the_basin_the_hops_stay_in():
     assert math.isfinite(alone.cost) and moved.cost < alone.cost - 3.0
     assert hp.audit_track(judged_scenario(sc), moved.nodes).passed
     assert "move" in moved.start
+
+
+def test_the_best_reached_at_equal_time_by_hand():
+    from hybrid_planner.spso.compare import at_equal_time, reached
+
+    spso = {"algorithm": "spso", "seconds": 4.0, "times": [1.0, 2.0, 3.0, 4.0],
+            "history": [10.0, 8.0, 8.0, 7.0]}
+    slow = {"algorithm": "hybrid", "seconds": 10.0, "times": [6.0, 10.0], "history": [9.0, 5.0]}
+    assert reached(spso, 0.5) == math.inf and reached(spso, 1.0) == 10.0
+    assert reached(spso, 2.5) == 8.0 and reached(spso, 99) == 7.0
+    assert reached(slow, 5.9) == math.inf and reached(slow, 6.0) == 9.0
+    times, medians = at_equal_time([spso, slow], shares=(0.5, 1.0))
+    assert times == [2.0, 4.0, 10.0]  # half and all of SPSO's time, and the hybrid's own
+    assert medians == {"spso": [8.0, 7.0, 7.0], "hybrid": [math.inf, math.inf, 5.0]}

@@ -466,6 +466,34 @@ def convergence_bands(histories: dict[str, list[np.ndarray]]) -> str:
     return _svg(fig)
 
 
+def anytime(runs: dict[str, list[tuple[list[float], list[float]]]], ylabel: str) -> str:
+    """Best so far against wall time (log): every run a thin step line, the median over runs
+    a thick one, a colour a method."""
+    fig, ax = _figure(height=4.0)
+    top = max((t[-1] for rs in runs.values() for t, _ in rs if len(t)), default=1.0)
+    grid = np.geomspace(top / 1000, top, 200)
+    for k, (name, rs) in enumerate(runs.items()):
+        color = f"C{k}"
+        curves = []
+        for times, history in rs:
+            best = np.minimum.accumulate(np.asarray(history, float))
+            ax.step(times, best, where="post", color=color, lw=0.5, alpha=0.3)
+            idx = np.searchsorted(np.asarray(times, float), grid, side="right")
+            curves.append(np.where(idx > 0, best[np.maximum(idx - 1, 0)], np.nan))
+        if curves:
+            stack = np.vstack(curves)
+            # The median where at least half the runs have a value (before that: none yet).
+            enough = np.isfinite(stack).sum(axis=0) * 2 >= len(stack)
+            filled = np.where(np.isfinite(stack), stack, np.inf)
+            median = np.where(enough, np.median(filled, axis=0), np.nan)
+            ax.plot(grid, median, color=color, lw=2, label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("seconds since the run started")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=9)
+    return _svg(fig)
+
+
 def boxplot(values: dict[str, list[float]], ylabel: str) -> str:
     fig, ax = _figure(6.4, 3.4)
     names = list(values)

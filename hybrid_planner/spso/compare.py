@@ -10,6 +10,7 @@ every point of every segment. Every `best_cost` is a MyCost.
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -73,30 +74,58 @@ def one_run(scenario, model, algorithm: str, seed: int, particles: int, iteratio
                                                    res.final.nodes,
                                                    Origin(*scenario.geo.origin))[0].nodes,
                              Origin(*scenario.geo.origin))
+        planned_at = time.perf_counter() - t0
         best = refine_mycost(model, scenario, starts(scenario, res, seed), seed=seed)
         if best is None:
             return {"algorithm": algorithm, "seed": seed, "best_cost": float("inf"),
                     "feasible": False, "convergence_generation": 1, "generations": 0,
                     "evaluations": res.search.evaluations, "seconds": time.perf_counter() - t0,
-                    "history": [planned], "audit_passed": False}
+                    "history": [planned], "times": [planned_at], "audit_passed": False}
         # Judged again here, apart from the search for it: MyCost from the track alone, and
         # the exact audit against the benchmark's discs.
         cost = track_cost(model, best.nodes, Origin(*scenario.geo.origin))
         passed = hp.audit_track(judged_scenario(scenario), best.nodes).passed
+        seconds = time.perf_counter() - t0
         return {"algorithm": algorithm, "seed": seed, "best_cost": cost,
                 "feasible": bool(np.isfinite(cost)) and passed, "convergence_generation": 1,
                 "generations": res.search.generations, "evaluations": res.search.evaluations,
-                "seconds": time.perf_counter() - t0, "history": [planned, cost],
+                "seconds": seconds, "history": [planned, min(cost, planned)],
+                "times": [planned_at, seconds],
                 "audit_passed": passed, "start": best.start,
                 "nodes": best.nodes.tolist()}
     else:
         r = search(model, algorithm, seed, particles, iterations)
         cost, history, evaluations, generations = r.cost, r.history, r.evaluations, r.generations
+    seconds = time.perf_counter() - t0
+    # Each generation evaluates the same number of tracks: its end is taken as its share of
+    # the run's time (the searches do not stamp their generations).
     return {"algorithm": algorithm, "seed": seed, "best_cost": float(cost),
             "feasible": bool(np.isfinite(cost)),
             "convergence_generation": convergence_generation(np.asarray(history)),
             "generations": generations, "evaluations": evaluations,
-            "seconds": time.perf_counter() - t0, "history": [float(h) for h in history]}
+            "seconds": seconds, "history": [float(h) for h in history],
+            "times": [seconds * (k + 1) / len(history) for k in range(len(history))]}
+
+
+def reached(record: dict, t: float) -> float:
+    """The best MyCost a run had reached `t` seconds after it started (inf before its first)."""
+    times, history = record.get("times") or [], record.get("history") or []
+    k = int(np.searchsorted(np.asarray(times, float), t, side="right"))
+    return float(np.min(history[:k])) if k else math.inf
+
+
+def at_equal_time(records: list[dict], shares=(0.25, 0.5, 1.0, 2.0, 4.0)):
+    """(the times: shares of SPSO's median run time, or of the fastest method's, and each
+    method's own median run time; per algorithm the median over runs of the best MyCost
+    reached by each time)."""
+    by: dict[str, list[dict]] = {}
+    for r in records:
+        by.setdefault(r["algorithm"], []).append(r)
+    own = {a: float(np.median([r["seconds"] for r in rs])) for a, rs in by.items()}
+    unit = own.get("spso", min(own.values()))
+    times = sorted({round(share * unit, 3) for share in shares} | {round(t, 3) for t in own.values()})
+    return times, {a: [float(np.median([reached(r, t) for r in rs])) for t in times]
+                   for a, rs in by.items()}
 
 
 def run(scenario, algorithms: list[str], runs: int, first_seed: int, particles: int = 500,
@@ -142,6 +171,20 @@ def document(scenario, records: list[dict]):
     doc.add(Heading("Rank-sum tests (Mann-Whitney U, two-sided; significant: p < 0.05)"))
     doc.add(Table(["pair", "p (best MyCost)"],
                   [[f"{t['a']} – {t['b']}", _p(t["best_cost_p"])] for t in tests]))
+    times, medians = at_equal_time(records)
+    doc.add(Heading("Best MyCost reached at equal wall time"))
+    doc.add(Para("The median over runs of the best MyCost each method had reached by each time "
+                 "(seconds after its run started; `inf`: nothing yet). The times are shares "
+                 "of SPSO's median run time and each method's own median run time. A search's generation is taken to end at its "
+                 "share of the run's time; the hybrid has its plan's track once its plan is "
+                 "done, and the NLP's track at its end."))
+    doc.add(Table(["algorithm", *[f"{t:.2f} s" for t in times]],
+                  [[a, *[f"{v:,.2f}" if np.isfinite(v) else "inf" for v in vals]]
+                   for a, vals in medians.items()]))
+    doc.add(Figure("anytime", figures.anytime(
+        {a: [(r["times"], r["history"]) for r in records if r["algorithm"] == a]
+         for a in summary}, "best MyCost so far"),
+        "Best MyCost so far against wall time, every run (thin) and the median (thick)."))
     doc.add(Figure("best_cost", figures.boxplot(
         {a: [r["best_cost"] for r in records if r["algorithm"] == a] for a in summary},
         "best MyCost"), "Best MyCost per run."))
