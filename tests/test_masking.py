@@ -320,3 +320,36 @@ def test_a_pop_up_line_of_sight_radar_is_re_planned_round_hidden():
     assert np.hypot(*(nodes[8:, :2] - radar.center).T).min() < radar.range_km
     with pytest.raises(InputError, match="center"):
         planner.replan_track(sc, nodes, 8, [{**popup, "center": [40.0, 0.0]}])
+
+
+def test_the_waypoint_table_gives_each_hidden_margin_as_the_sight_lines_do(hidden_exports):
+    # Independent: the DEM read whole and each sight line sampled (tests/test_los.py's brute
+    # force): 3 m above the margin a waypoint is seen, 3 m below it hidden.
+    from hybrid_planner.report.waypoints import csv_text, waypoints
+
+    from test_los import seen_by_brute_force
+
+    sc, nodes, _ = hidden_exports
+    ref = SourceSurface(ROOT / "scenarios" / "terrain" / "jacksboro.tif", *sc.geo.origin[:2])
+    wps = waypoints(sc, nodes)
+    finite = [(i, w.hidden) for i, w in enumerate(wps) if np.isfinite(w.hidden)]
+    assert finite and all(m > 0 for _, m in finite)  # the witness is hidden at every node
+    assert any(np.isnan(w.hidden) for w in wps)      # and out of every range at some
+    checked = 0
+    for i, margin in finite:
+        p, z = nodes[i, :2], nodes[i, 2]
+        near = []
+        for t in sc.threats:
+            a = np.array(t.center)
+            z_a = float(ref.height(a[None])[0]) + t.antenna_agl
+            top = math.hypot(float(np.hypot(*(p - a))), (z + margin + 3.0 - z_a) / 1000.0)
+            if top < t.radius:  # the point 3 m over the margin is still within slant range
+                near.append((a, z_a))
+        if not near:
+            continue
+        # The lowest ceiling's radar sees the point 3 m above; none sees it 3 m below.
+        assert any(seen_by_brute_force(ref, a, z_a, p, z + margin + 3.0) for a, z_a in near)
+        assert not any(seen_by_brute_force(ref, a, z_a, p, z + margin - 3.0) for a, z_a in near)
+        checked += 1
+    assert checked >= 1
+    assert csv_text(wps).splitlines()[0].endswith(",hidden_margin_m")

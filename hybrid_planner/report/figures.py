@@ -100,6 +100,7 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
         style = STAGE_STYLE.get(st.name, {})
         ax.plot(*st.nodes[:, :2].T, marker="o", ms=2.5, label=f"{st.name} J={st.cost:,.0f}", **style)
     refined = stages[-1]
+    _seen_segments(ax, scenario, refined.nodes)
     for i, p in enumerate(refined.nodes if tooltips else ()):
         # One artist per waypoint, so that the SVG can carry its data as a hover title.
         ax.plot([p[0]], [p[1]], "o", ms=7, mfc="none", mec="none", gid=f"wp-{i}")
@@ -151,6 +152,27 @@ def _viewsheds(ax, scenario) -> None:
                 ax.add_patch(Polygon(np.asarray(part.exterior.coords), closed=True, label=label,
                                      **style))
                 label = None  # one legend entry a height
+
+
+def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
+    """The final track's segments a line-of-sight radar sees (by the audit's proof), drawn
+    over it thick and dashed; none when the track is hidden."""
+    if not scenario.three_d or nodes.shape[1] != 3 or \
+            not any(t.line_of_sight for t in scenario.threats):
+        return
+    from ..terrain import terrain_of
+    from ..terrain.los import DEFAULT_K, radars_of, sight, slope_bound
+
+    terrain = terrain_of(scenario)
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    slope = slope_bound(terrain)
+    label = "seen by a radar"
+    for p, q in zip(nodes[:-1], nodes[1:]):
+        if any(sight(terrain, r, p, q, k, scenario.constraints.los_margin_m, slope).seen_km > 0
+               for r in radars_of(scenario, terrain)):
+            ax.plot([p[0], q[0]], [p[1], q[1]], color="#e00", lw=3.5, ls="--", label=label,
+                    zorder=5)
+            label = None
 
 
 def _hillshade(ax, scenario) -> None:

@@ -156,7 +156,9 @@ def _waypoint_table(doc: Document, sc, wps) -> None:
     geo = "true bearing (WGS84)" if sc.geo is not None else "grid bearing"
     doc.add(Table(["WP", "lat °", "lon °", "x km", "y km", "leg km", f"{geo} °", "turn °",
                    "to go km", "ETA h:mm:ss"]
-                  + (["AMSL m", "AGL m", "climb °"] if sc.three_d else []), table_rows(wps)))
+                  + (["AMSL m", "AGL m", "climb °"] if sc.three_d else [])
+                  + (["hidden margin m"] if wps and wps[0].hidden is not None else []),
+                  table_rows(wps)))
     doc.add(Para("Also in `waypoints.csv` beside this report. Bearings are those of the leg that "
                  "leaves the waypoint; turns are L(eft) or R(ight); ETA from S at the cruise "
                  "speed" + (f" ({speed:g} m/s)." if speed else " (set `[vehicle] cruise_speed`, "

@@ -14,6 +14,8 @@ COLUMNS = ("wp", "lat_deg", "lon_deg", "x_km", "y_km", "leg_km", "bearing_deg", 
            "to_go_km", "eta_s")
 #: 3-D tracks add these: altitude AMSL and above the terrain, and the leg's climb angle.
 ALTITUDE_COLUMNS = ("amsl_m", "agl_m", "climb_deg")
+#: ... and with line-of-sight radars, how far under the lowest masking ceiling the waypoint is.
+HIDDEN_COLUMN = "hidden_margin_m"
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,10 @@ class Waypoint:
     """3-D: height above the terrain under the waypoint, m."""
     climb: float | None = None
     """3-D: flight-path angle of the leg that leaves here, degrees (None at T)."""
+    hidden: float | None = None
+    """With line-of-sight radars: the lowest masking ceiling above the waypoint less its
+    altitude, m (negative: a radar sees it; inf: hidden at any height; nan: no radar within
+    slant range); None without them."""
 
 
 def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
@@ -74,6 +80,7 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     turns = np.concatenate([[0.0], np.degrees(np.arctan2(cross, dot)), [0.0]])
     turns[np.abs(turns) < 5e-4] = 0.0  # no "-0.000" for straight-through nodes
     speed = scenario.vehicle.cruise_speed
+    hidden = _hidden_margins(scenario, nodes, heights)
     out = []
     for i in range(len(nodes)):
         name = "T" if i == len(nodes) - 1 else ("S" if first == 0 else f"WP{first} (UAV)") \
@@ -86,7 +93,29 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
                             None if speed is None else float(done[i]) * 1000.0 / speed,
                             *((None, None, None) if heights is None else
                               (float(heights[i]), float(heights[i] - ground[i]),
-                               float(climbs[i]) if i < len(nodes) - 1 else None))))
+                               float(climbs[i]) if i < len(nodes) - 1 else None)),
+                            None if hidden is None else float(hidden[i])))
+    return out
+
+
+def _hidden_margins(scenario, xy: np.ndarray, heights) -> np.ndarray | None:
+    """Per waypoint, the exact masking ceiling of the nearest-to-seeing LOS radar less the
+    altitude (m): the margin the audit's proof has there."""
+    if heights is None or not any(t.line_of_sight for t in scenario.threats):
+        return None
+    from ..terrain import terrain_of
+    from ..terrain.los import DEFAULT_K, _in_range, ceiling, radars_of
+
+    terrain = terrain_of(scenario)
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    out = np.full(len(xy), np.nan)
+    for radar in radars_of(scenario, terrain):
+        for i, (p, z) in enumerate(zip(xy, heights)):
+            point = np.array([p[0], p[1], z])
+            lo, hi = _in_range(radar, point, point)
+            if lo < hi:  # within the slant range
+                m = float(ceiling(terrain, radar, p[None], k, scenario.constraints.los_margin_m)[0])
+                out[i] = m - z if np.isnan(out[i]) else min(out[i], m - z)
     return out
 
 
@@ -114,6 +143,10 @@ def table_rows(wps: list[Waypoint]) -> list[list[str]]:
     if wps and wps[0].amsl is not None:
         for row, w in zip(rows, wps):
             row += [f"{w.amsl:.1f}", f"{w.agl:.1f}", "–" if w.climb is None else f"{w.climb:+.2f}"]
+    if wps and wps[0].hidden is not None:
+        for row, w in zip(rows, wps):
+            row.append("out of range" if math.isnan(w.hidden) else
+                       "hidden at any height" if w.hidden == math.inf else f"{w.hidden:.1f}")
     return rows
 
 
@@ -121,7 +154,8 @@ def csv_text(wps: list[Waypoint]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     three_d = bool(wps) and wps[0].amsl is not None
-    w.writerow(COLUMNS + (ALTITUDE_COLUMNS if three_d else ()))
+    hidden = bool(wps) and wps[0].hidden is not None
+    w.writerow(COLUMNS + (ALTITUDE_COLUMNS if three_d else ()) + ((HIDDEN_COLUMN,) if hidden else ()))
     for p in wps:
         row = [p.name, "" if p.lat is None else f"{p.lat:.9f}",
                "" if p.lon is None else f"{p.lon:.9f}", f"{p.x:.6f}", f"{p.y:.6f}",
@@ -129,6 +163,8 @@ def csv_text(wps: list[Waypoint]) -> str:
                f"{p.turn:.3f}", f"{p.to_go:.6f}", "" if p.eta is None else f"{p.eta:.1f}"]
         if three_d:
             row += [f"{p.amsl:.3f}", f"{p.agl:.3f}", "" if p.climb is None else f"{p.climb:.3f}"]
+        if hidden:  # empty where no radar reaches the waypoint, inf where hidden at any height
+            row.append("" if math.isnan(p.hidden) else f"{p.hidden:.3f}")
         w.writerow(row)
     return buf.getvalue()
 
