@@ -28,7 +28,6 @@ MOVES = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     """(n+1, 2) horizontal track from S to T through flyable (cell, altitude) states, or
     None when the grid has no such path."""
-    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
     from ..geometry.shapes import points_clear
@@ -42,30 +41,10 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    ny, nx = gx.shape
     free = np.ones(len(pts), bool)
     if len(pieces):
         free = points_clear(pts, pieces, clearance + step / 2)
-    # The terrain over each cell's footprint (a cell reaches half a step round its centre):
-    # sampled on a grid ~4x finer, then the max / min over the footprint.
-    fine = 4
-    fx = np.linspace(x0 - step / 2, xs[-1] + step / 2, nx * fine + 1)
-    fy = np.linspace(y0 - step / 2, ys[-1] + step / 2, ny * fine + 1)
-    fgx, fgy = np.meshgrid(np.clip(fx, *terrain.extent[0::2]), np.clip(fy, *terrain.extent[1::2]))
-    hf = terrain.height(np.stack([fgx, fgy], axis=-1))
-    # Cell (i, j)'s footprint is rows 4i..4i+4, columns 4j..4j+4 of the fine grid (a window
-    # view: no copy, and no scipy.ndimage import, which costs more than this whole seed).
-    windows = np.lib.stride_tricks.sliding_window_view(hf, (fine + 1, fine + 1))[::fine, ::fine]
-    high = windows.max(axis=(-1, -2))[:ny, :nx].ravel()
-    low = windows.min(axis=(-1, -2))[:ny, :nx].ravel()
-    lo_z, hi_z = high + alt.min_agl, low + alt.max_agl
-    from ..terrain.los import ceilings_of
-
-    masking = ceilings_of(scenario, terrain)
-    if masking is not None:  # hidden states only: under every LOS radar's ceiling over the cell
-        ceiling = masking.at(np.stack([fgx, fgy], axis=-1).reshape(-1, 2)).reshape(hf.shape)
-        cover = np.lib.stride_tricks.sliding_window_view(ceiling, (fine + 1, fine + 1))[::fine, ::fine]
-        hi_z = np.minimum(hi_z, cover.min(axis=(-1, -2))[:ny, :nx].ravel() - HIDDEN_MARGIN_M)
+    lo_z, hi_z = _cell_band(scenario, terrain, xs, ys, step)
     level = min(alt.max_agl - alt.min_agl, 400.0) / 4  # several levels across the band
     base = float(lo_z[free].min()) if free.any() else 0.0
     count = int(math.ceil((float(hi_z.max()) - base) / level)) + 1
@@ -73,9 +52,72 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     valid = free[:, None] & (z[None, :] >= lo_z[:, None]) & (z[None, :] <= hi_z[:, None])
     ids = np.full(valid.shape, -1, np.int64)
     ids[valid] = np.arange(int(valid.sum()))
+    graph = _graph(alt, ids, valid, gx.shape, step, level, count)
+    if graph is None:
+        return None
+    zs, zt = end_heights(scenario, terrain)
+
+    def state(p: np.ndarray, height: float) -> int:
+        c = int(np.argmin(np.where(valid.any(axis=1), np.linalg.norm(pts - p, axis=1), np.inf)))
+        k = int(np.argmin(np.where(valid[c], np.abs(z - height), np.inf)))
+        return int(ids[c, k])
+
+    s_id, t_id = state(start, zs), state(goal, zt)
+    if s_id < 0 or t_id < 0:
+        return None
+    dist, pred = dijkstra(graph, indices=s_id, return_predecessors=True)
+    if not np.isfinite(dist[t_id]):
+        return None
+    cell_of = np.nonzero(valid)[0]  # state id -> cell
+    path = [t_id]
+    while path[-1] != s_id:
+        path.append(int(pred[path[-1]]))
+    poly = np.vstack([start, pts[cell_of[path[::-1]]], goal])
+    return resample(poly, scenario.planner.segments)
+
+
+def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(lowest, highest) altitude of a state in each cell (flattened row by row): over its
+    whole footprint (half a step round its centre) in the band, and hidden under every
+    line-of-sight radar's ceiling."""
+    from ..terrain.los import ceilings_of
+
+    alt = scenario.altitude
+    ny, nx = len(ys), len(xs)
+    (x0, y0), _ = scenario.bounds
+    # The terrain over each cell's footprint, sampled on a grid ~4x finer, then the max / min
+    # over the footprint.
+    fine = 4
+    fx = np.linspace(x0 - step / 2, xs[-1] + step / 2, nx * fine + 1)
+    fy = np.linspace(y0 - step / 2, ys[-1] + step / 2, ny * fine + 1)
+    fgx, fgy = np.meshgrid(np.clip(fx, *terrain.extent[0::2]), np.clip(fy, *terrain.extent[1::2]))
+    hf = terrain.height(np.stack([fgx, fgy], axis=-1))
+
+    def over_cells(values: np.ndarray, reduce) -> np.ndarray:
+        # Cell (i, j)'s footprint is rows 4i..4i+4, columns 4j..4j+4 of the fine grid (a
+        # window view: no copy, and no scipy.ndimage import, which costs more than the seed).
+        windows = np.lib.stride_tricks.sliding_window_view(values, (fine + 1, fine + 1))[::fine, ::fine]
+        return reduce(windows, axis=(-1, -2))[:ny, :nx].ravel()
+
+    lo_z, hi_z = over_cells(hf, np.max) + alt.min_agl, over_cells(hf, np.min) + alt.max_agl
+    masking = ceilings_of(scenario, terrain)
+    if masking is not None:  # hidden states only: under every LOS radar's ceiling over the cell
+        ceiling = masking.at(np.stack([fgx, fgy], axis=-1).reshape(-1, 2)).reshape(hf.shape)
+        hi_z = np.minimum(hi_z, over_cells(ceiling, np.min) - HIDDEN_MARGIN_M)
+    return lo_z, hi_z
+
+
+def _graph(alt, ids: np.ndarray, valid: np.ndarray, shape: tuple[int, int], step: float,
+           level: float, count: int):
+    """The state graph: an edge joins neighbouring cells' states whose climb or descent is
+    within the limits, weighted by its 3-D length (km); None without states or edges."""
+    from scipy.sparse import csr_matrix
+
+    ny, nx = shape
     up = math.tan(math.radians(min(alt.climb_limit_deg, 89.0)))
     down = math.tan(math.radians(min(alt.descent_limit_deg, 89.0)))
-    index = np.arange(len(pts)).reshape(ny, nx)
+    index = np.arange(ny * nx).reshape(ny, nx)
     rows, cols, costs = [], [], []
     flyable = valid.any(axis=1)  # cells with at least one state: the only ones with edges
     for di, dj in MOVES:
@@ -97,24 +139,5 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     states = int(valid.sum())
     if not states or not rows:
         return None
-    graph = csr_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(states, states))
-    zs, zt = end_heights(scenario, terrain)
-
-    def state(p: np.ndarray, height: float) -> int:
-        c = int(np.argmin(np.where(valid.any(axis=1), np.linalg.norm(pts - p, axis=1), np.inf)))
-        k = int(np.argmin(np.where(valid[c], np.abs(z - height), np.inf)))
-        return int(ids[c, k])
-
-    s_id, t_id = state(start, zs), state(goal, zt)
-    if s_id < 0 or t_id < 0:
-        return None
-    dist, pred = dijkstra(graph, indices=s_id, return_predecessors=True)
-    if not np.isfinite(dist[t_id]):
-        return None
-    cell_of = np.nonzero(valid)[0]  # state id -> cell
-    path = [t_id]
-    while path[-1] != s_id:
-        path.append(int(pred[path[-1]]))
-    poly = np.vstack([start, pts[cell_of[path[::-1]]], goal])
-    return resample(poly, scenario.planner.segments)
+    return csr_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(states, states))
