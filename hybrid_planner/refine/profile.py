@@ -134,66 +134,29 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     `objective`, when given, is minimised instead of J's altitude terms under the same exact
     band and limits: a `LegsAndTarget` (stated to Clarabel directly), or any `objective(cp, z)`
     returning a convex cvxpy expression of the n+1 altitudes z (m AMSL)."""
-    import scipy.sparse as sp
-
     t0 = time.perf_counter()
     xy = np.asarray(nodes, float)[:, :2]
     n = len(xy) - 1
     alt = scenario.altitude
     c = scenario.constraints
-    w_len = scenario.cost.w_length
     w_agl = scenario.cost.w_agl if w_agl is None else w_agl
     lh = np.hypot(*np.diff(xy, axis=0).T)  # km
     zs, zt = end_heights(scenario, terrain)
     lo_band, hi_band = alt.min_agl + INFLATE_M, alt.max_agl - INFLATE_M
     rise = np.tan(np.radians(min(alt.climb_limit_deg, 89.999))) * lh * 1000 - INFLATE_M
     fall = np.tan(np.radians(min(alt.descent_limit_deg, 89.999))) * lh * 1000 - INFLATE_M
-    below: list[list[tuple[float, float]]] = []  # per segment: (t, H) the line stays above
-    above: list[list[tuple[float, float]]] = []  # ... and below (+ the band)
-    means = np.zeros(n)
-    err = getattr(terrain, "error_m", 0.0)
-    for i in range(n):
-        t, h = _segment_points(terrain, np.r_[xy[i], 0.0], np.r_[xy[i + 1], 0.0])
-        up, dn = _hull(t, h, True), _hull(t, h, False)
-        # S and T sit at their given heights, which may be the band's very edge: the
-        # tightened band does not apply at them (the audit judges them within its tolerance).
-        keep = lambda idx, e: [(t[j], h[j] + e) for j in idx
-                               if not ((i == 0 and t[j] == 0.0) or (i == n - 1 and t[j] == 1.0))]
-        # The surface asked is within error_m of the DEM's: the band is held that much inside.
-        below.append(keep(up, err))
-        above.append(keep(dn, -err))
-        means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
+    below, above, means = _hull_points(terrain, xy)
     los = _Ceilings.of(scenario, terrain)
     if los is not None:
         for i in range(n):  # z <= the raster's ceiling at samples; the exact cut follows
             above[i] += los.rows(xy[i], xy[i + 1], hi_band, first=i == 0, last=i == n - 1)
-    limits = _Limits(lh, zs, zt, rise, fall, c.max_track_length, w_len, w_agl, means)
+    limits = _Limits(lh, zs, zt, rise, fall, c.max_track_length, scenario.cost.w_length, w_agl,
+                     means)
+    err = getattr(terrain, "error_m", 0.0)
     status, message, z_val, rounds = Status.FAILED, "", None, 0
     for rounds in range(1, ROUNDS + 1):
-        rows, cols, vals, lo_rhs, kinds = [], [], [], [], []
-
-        def point_rows(table, sign):
-            for i, pts in enumerate(table):
-                for t, h in pts:
-                    r = len(lo_rhs)
-                    rows.extend([r, r])
-                    cols.extend([i, i + 1])
-                    vals.extend([sign * (1 - t), sign * t])
-                    lo_rhs.append(sign * (h + (lo_band if sign > 0 else hi_band)))
-                    kinds.append(i)
-
-        point_rows(below, 1.0)    # z(t) - H >= min
-        point_rows(above, -1.0)   # -(z(t) - H) >= -max
-        A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
-        b = np.array(lo_rhs)
-        direct = objective is None or isinstance(objective, LegsAndTarget)
-        solved = _direct(limits, A, b, kinds, alt, objective) if direct else None
-        if solved is None:
-            from .cvxpy_import import load_cvxpy
-
-            stated = objective.cvxpy if isinstance(objective, LegsAndTarget) else objective
-            solved = _with_cvxpy(load_cvxpy(), limits, A, b, stated, kinds, alt)
-        z_val, failed, why = solved
+        A, b, kinds = _band_rows(below, above, n, lo_band, hi_band)
+        z_val, failed, why = _solved(limits, A, b, kinds, alt, objective)
         if failed is not None:
             if z_val is None:
                 z_val = _fallback(xy, terrain, zs, zt, alt)
@@ -225,6 +188,64 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     else:
         status, message = Status.FAILED, f"profile: the band still fails after {ROUNDS} rounds"
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
+
+
+def _hull_points(terrain, xy: np.ndarray):
+    """Per segment the (t, H) points its line must stay above (the upper hull of the terrain
+    under it, + error_m) and below (the lower hull, - error_m), and its mean terrain."""
+    n = len(xy) - 1
+    below: list[list[tuple[float, float]]] = []  # per segment: (t, H) the line stays above
+    above: list[list[tuple[float, float]]] = []  # ... and below (+ the band)
+    means = np.zeros(n)
+    err = getattr(terrain, "error_m", 0.0)
+    for i in range(n):
+        t, h = _segment_points(terrain, np.r_[xy[i], 0.0], np.r_[xy[i + 1], 0.0])
+        up, dn = _hull(t, h, True), _hull(t, h, False)
+        # S and T sit at their given heights, which may be the band's very edge: the
+        # tightened band does not apply at them (the audit judges them within its tolerance).
+        keep = lambda idx, e: [(t[j], h[j] + e) for j in idx
+                               if not ((i == 0 and t[j] == 0.0) or (i == n - 1 and t[j] == 1.0))]
+        # The surface asked is within error_m of the DEM's: the band is held that much inside.
+        below.append(keep(up, err))
+        above.append(keep(dn, -err))
+        means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
+    return below, above, means
+
+
+def _band_rows(below, above, n: int, lo_band: float, hi_band: float):
+    """The band as rows A z >= b over the n+1 altitudes (one per hull point, from the two
+    nodes of its segment), and each row's segment."""
+    import scipy.sparse as sp
+
+    rows, cols, vals, lo_rhs, kinds = [], [], [], [], []
+
+    def point_rows(table, sign):
+        for i, pts in enumerate(table):
+            for t, h in pts:
+                r = len(lo_rhs)
+                rows.extend([r, r])
+                cols.extend([i, i + 1])
+                vals.extend([sign * (1 - t), sign * t])
+                lo_rhs.append(sign * (h + (lo_band if sign > 0 else hi_band)))
+                kinds.append(i)
+
+    point_rows(below, 1.0)    # z(t) - H >= min
+    point_rows(above, -1.0)   # -(z(t) - H) >= -max
+    A = sp.csr_matrix((vals, (rows, cols)), shape=(len(lo_rhs), n + 1))
+    return A, np.array(lo_rhs), kinds
+
+
+def _solved(limits: _Limits, A, b, kinds, alt, objective):
+    """(altitudes, failed status or None, why): Clarabel directly where it can state the
+    objective, else (or when it reports neither) cvxpy."""
+    direct = objective is None or isinstance(objective, LegsAndTarget)
+    solved = _direct(limits, A, b, kinds, alt, objective) if direct else None
+    if solved is None:
+        from .cvxpy_import import load_cvxpy
+
+        stated = objective.cvxpy if isinstance(objective, LegsAndTarget) else objective
+        solved = _with_cvxpy(load_cvxpy(), limits, A, b, stated, kinds, alt)
+    return solved
 
 
 #: The profile keeps this far (m) under a line-of-sight radar's masking ceiling, so that its
