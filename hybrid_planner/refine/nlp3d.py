@@ -132,7 +132,6 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     track = with_heights(scenario, terrain, nodes)
     n = len(track) - 1
     L0 = problem.scale
-    zs = track[0, 2]
     cell = terrain.cell_km
     m = terrain_settings.samples
     status, message, iterations = Status.FAILED, "", 0
@@ -166,28 +165,11 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
             if radius < cell / 8:
                 break
             continue
-        xs = np.array(out["x"]).ravel()
-        inner = xs[:2 * (n - 1)].reshape(n - 1, 2)
-        xy = problem.track_from_unit(np.vstack([problem.to_unit(track[:1, :2]), inner,
-                                                problem.to_unit(track[-1:, :2])]))
-        zz = np.concatenate([[zs], xs[2 * (n - 1):3 * (n - 1)] * L0 * 1000 + zs, [track[-1, 2]]])
-        trial = np.column_stack([xy, zz])
-        score = (_violation(terrain, alt, trial), _cost(trial))
+        trial = _answer(problem, np.array(out["x"]).ravel(), track)
+        xy = trial[:, :2]
         clear = not (problem.clearances(xy) < -1e-9).any()
-        # Trust region on the true terrain: a step is kept when it lowers the exact band
-        # violation (or keeps it nil and lowers J); otherwise the linearisation was too far out.
-        better = score[0] < current[0] - 1e-3 or (score[0] <= 1e-3 and score[1] < current[1])
-        if radius >= BOUNDLESS and clear:
-            better = True  # the first step out of an obstacle is kept whatever the band says
-        lifted = None
-        if clear and not better and score[0] <= RESCUE_M:
-            # The solver's heights miss the band a little between its samples, but the
-            # horizontal step may still be good: the exact profile re-chooses the heights.
-            lifted = lift(scenario, terrain, xy)
-            if lifted.status is Status.OPTIMAL:
-                lifted_score = (_violation(terrain, alt, lifted.nodes), _cost(lifted.nodes))
-                if lifted_score[0] <= 1e-3 and lifted_score[1] < current[1]:
-                    trial, score, better = lifted.nodes, lifted_score, True
+        trial, score, better, lifted = _judged(scenario, terrain, trial, current, clear,
+                                               radius >= BOUNDLESS)
         if not (better and clear):
             radius /= 2
             if radius < cell / 8:
@@ -215,6 +197,40 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     return StageResult(nodes=best, status=Status.OPTIMAL, iterations=iterations,
                        seconds=time.perf_counter() - t0,
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
+
+
+def _answer(problem: RefineProblem, xs: np.ndarray, track: np.ndarray) -> np.ndarray:
+    """The solver's variables as a track (x, y km; z m AMSL), its ends as they were."""
+    n, L0, zs = len(track) - 1, problem.scale, track[0, 2]
+    inner = xs[:2 * (n - 1)].reshape(n - 1, 2)
+    xy = problem.track_from_unit(np.vstack([problem.to_unit(track[:1, :2]), inner,
+                                            problem.to_unit(track[-1:, :2])]))
+    zz = np.concatenate([[zs], xs[2 * (n - 1):3 * (n - 1)] * L0 * 1000 + zs, [track[-1, 2]]])
+    return np.column_stack([xy, zz])
+
+
+def _judged(scenario, terrain, trial: np.ndarray, current: tuple[float, float], clear: bool,
+            boundless: bool):
+    """(track, (band violation, J), whether the step is kept, its exact profile if taken).
+    Trust region on the true terrain: a step is kept when it lowers the exact band violation
+    (or keeps it nil and lowers J); otherwise the linearisation was too far out."""
+    from .profile import lift
+
+    alt = scenario.altitude
+    score = (_violation(terrain, alt, trial), _cost(trial))
+    better = score[0] < current[0] - 1e-3 or (score[0] <= 1e-3 and score[1] < current[1])
+    if boundless and clear:
+        better = True  # the first step out of an obstacle is kept whatever the band says
+    lifted = None
+    if clear and not better and score[0] <= RESCUE_M:
+        # The solver's heights miss the band a little between its samples, but the
+        # horizontal step may still be good: the exact profile re-chooses the heights.
+        lifted = lift(scenario, terrain, trial[:, :2])
+        if lifted.status is Status.OPTIMAL:
+            lifted_score = (_violation(terrain, alt, lifted.nodes), _cost(lifted.nodes))
+            if lifted_score[0] <= 1e-3 and lifted_score[1] < current[1]:
+                trial, score, better = lifted.nodes, lifted_score, True
+    return trial, score, better, lifted
 
 
 #: A step whose heights miss the exact band by at most this much in all (m) is judged by its
