@@ -103,6 +103,37 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
 
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     pieces = _outermost(pieces, grow)
+    centers, radii, cone_lo, cone_width = _circles(pieces, grow)
+    free = _Free(pieces, grow, max(1.0, float(np.abs(np.vstack([centers, [start, goal]])).max())),
+                 box)
+    pts, node_circle, node_angle, rows, cols, weights = _tangent_edges(
+        start, goal, centers, radii, cone_lo, cone_width, free)
+    arcs = _arc_edges(centers, radii, node_circle, node_angle, free, rows, cols, weights)
+    # Zero-length edges are dropped by sparse matrices: nudge them so they stay edges.
+    weights = np.maximum(np.concatenate(weights), 1e-12)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    n_pts = len(pts)
+    # A circle with two tangent points has two arcs between them; a sparse matrix would add
+    # their weights (the whole circumference, and a bound too high): keep the lighter.
+    by_weight = np.argsort(weights, kind="stable")
+    _, first = np.unique(rows[by_weight] * n_pts + cols[by_weight], return_index=True)
+    pick = by_weight[first]
+    graph = coo_matrix((weights[pick], (rows[pick], cols[pick])), shape=(n_pts, n_pts)).tocsr()
+    dist_all, pred = dijkstra(graph, indices=0, return_predecessors=True, min_only=False)
+    length = float(dist_all[1])
+    if not math.isfinite(length):
+        return math.inf, np.array([start, goal])
+    order = [1]
+    while order[-1] != 0:
+        order.append(int(pred[order[-1]]))
+    order.reverse()
+    return length, _walk(order, pts, arcs, centers, radii, node_angle, arc_step)
+
+
+def _circles(pieces: Pieces, grow: float):
+    """The circles of radius r + grow round every vertex of every piece (shared vertices
+    once; reflex corners no shortest path touches left out), each with the cone of angles
+    (start, width) where its arc lies on the grown piece's boundary."""
     cc, cr, cone_lo, cone_width = [], [], [], []
     seen = set()
     for p in range(len(pieces)):
@@ -132,15 +163,17 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
             hi = math.atan2(-e_out[0], e_out[1])
             cone_lo.append(lo)
             cone_width.append((hi - lo) % (2 * math.pi))
-    centers = np.array(cc, float).reshape(-1, 2)
-    radii = np.array(cr, float)
+    return (np.array(cc, float).reshape(-1, 2), np.array(cr, float), np.array(cone_lo),
+            np.array(cone_width))
+
+
+def _tangent_edges(start, goal, centers, radii, lo, width, free):
+    """The graph's nodes (0 = S, 1 = T, then both ends of every tangent segment that touches
+    a circle on its boundary arc) and its free straight edges: (points, each node's circle
+    (-1: S or T) and angle, and the edge lists rows, cols, weights to extend)."""
     m = len(radii)
-    free = _Free(pieces, grow, max(1.0, float(np.abs(np.vstack([centers, [start, goal]])).max())),
-                 box)
-    # Nodes: 0 = S, 1 = T, then both ends of every tangent segment that touch a circle.
     ca, aa, cb, ab = _tangent_nodes(start, goal, centers, radii) if m else (np.zeros(0, int),) * 4
     if m:  # tangent points off their circle's boundary arc are inside its own grown piece
-        lo, width = np.array(cone_lo), np.array(cone_width)
 
         def on_arc(circle, angle):
             # Within 1e-9 rad at both ends: the tangent along an edge touches its two circles
@@ -168,15 +201,17 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
     ok = free.segments(pts[seg_a], pts[seg_b])
     d = pts[seg_b] - pts[seg_a]
     w = np.hypot(d[ok, 0], d[ok, 1])
-    rows = [seg_a[ok], seg_b[ok]]
-    cols = [seg_b[ok], seg_a[ok]]
-    weights = [w, w]
-    arcs = None  # (circle, end node, other end node, from angle, to angle) of every arc
-    # Arcs join consecutive tangent points round each circle; all their midpoints are tested
-    # in one call. Zero-length arcs stay: they join tangent points that coincide (every tangent
-    # point of a zero-radius circle, a polygon vertex without margin, is the vertex itself).
+    return pts, node_circle, node_angle, [seg_a[ok], seg_b[ok]], [seg_b[ok], seg_a[ok]], [w, w]
+
+
+def _arc_edges(centers, radii, node_circle, node_angle, free, rows, cols, weights):
+    """Adds the free arcs joining consecutive tangent points round each circle to the edge
+    lists; returns them as (circle, end node, other end node, from angle, to angle), or None.
+    All their midpoints are tested in one call. Zero-length arcs stay: they join tangent
+    points that coincide (every tangent point of a zero-radius circle, a polygon vertex
+    without margin, is the vertex itself)."""
     parts = []
-    for i in range(m):
+    for i in range(len(radii)):
         nodes = np.nonzero(node_circle == i)[0]
         if len(nodes) < 2:
             continue
@@ -184,35 +219,23 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
         a0 = node_angle[order]
         a1 = np.concatenate([a0[1:], [a0[0] + 2 * math.pi]])
         parts.append((np.full(len(order), i), order, np.concatenate([order[1:], order[:1]]), a0, a1))
-    if parts:
-        ci, k0, k1, a0, a1 = (np.concatenate(x) for x in zip(*parts))
-        mid = (a0 + a1) / 2
-        good = free.points(centers[ci] + radii[ci, None] * np.column_stack([np.cos(mid), np.sin(mid)]))
-        good &= ~_arcs_in_other_circles(ci, a0, a1, centers, radii)
-        ci, k0, k1, a0, a1 = ci[good], k0[good], k1[good], a0[good], a1[good]
-        wa = radii[ci] * (a1 - a0)
-        rows += [k0, k1]
-        cols += [k1, k0]
-        weights += [wa, wa]
-        arcs = (ci, k0, k1, a0, a1)
-    # Zero-length edges are dropped by sparse matrices: nudge them so they stay edges.
-    weights = np.maximum(np.concatenate(weights), 1e-12)
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    n_pts = len(pts)
-    # A circle with two tangent points has two arcs between them; a sparse matrix would add
-    # their weights (the whole circumference, and a bound too high): keep the lighter.
-    by_weight = np.argsort(weights, kind="stable")
-    _, first = np.unique(rows[by_weight] * n_pts + cols[by_weight], return_index=True)
-    pick = by_weight[first]
-    graph = coo_matrix((weights[pick], (rows[pick], cols[pick])), shape=(n_pts, n_pts)).tocsr()
-    dist_all, pred = dijkstra(graph, indices=0, return_predecessors=True, min_only=False)
-    length = float(dist_all[1])
-    if not math.isfinite(length):
-        return math.inf, np.array([start, goal])
-    order = [1]
-    while order[-1] != 0:
-        order.append(int(pred[order[-1]]))
-    order.reverse()
+    if not parts:
+        return None
+    ci, k0, k1, a0, a1 = (np.concatenate(x) for x in zip(*parts))
+    mid = (a0 + a1) / 2
+    good = free.points(centers[ci] + radii[ci, None] * np.column_stack([np.cos(mid), np.sin(mid)]))
+    good &= ~_arcs_in_other_circles(ci, a0, a1, centers, radii)
+    ci, k0, k1, a0, a1 = ci[good], k0[good], k1[good], a0[good], a1[good]
+    wa = radii[ci] * (a1 - a0)
+    rows += [k0, k1]
+    cols += [k1, k0]
+    weights += [wa, wa]
+    return ci, k0, k1, a0, a1
+
+
+def _walk(order, pts, arcs, centers, radii, node_angle, arc_step: float) -> np.ndarray:
+    """The polyline of the graph path `order`: straight edges as they are, arcs sampled every
+    `arc_step` rad, repeated points dropped."""
     poly = [pts[order[0]]]
     for a, b in zip(order, order[1:]):
         arc = _arc_between(arcs, a, b)
@@ -229,7 +252,7 @@ def pieces_shortest_path(start, goal, pieces: Pieces, grow: float, arc_step: flo
     for q in poly[1:]:  # zero-length arcs leave repeated points
         if np.linalg.norm(q - out[-1]) > 0:
             out.append(q)
-    return length, np.array(out)
+    return np.array(out)
 
 
 def _arc_between(arcs, a: int, b: int) -> tuple[int, float, float] | None:
