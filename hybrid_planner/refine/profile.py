@@ -339,16 +339,56 @@ def _clarabel(d: _Limits, A, b, least: bool, objective: LegsAndTarget | None = N
     import clarabel
     import scipy.sparse as sp
 
-    lh, w_len, max_length = d.lh, d.w_len, d.max_length
-    n = len(lh)
+    n = len(d.lh)
     m = n + 1
     nb = A.shape[0]
-    soc = max_length < math.inf
+    soc = d.max_length < math.inf
     legs = objective if not least else None
     # Columns: z (m AMSL); t_i >= |(lh_i, dz_i)| (km) per segment for the length budget; then
     # the band slacks (least), or the objective's leg epigraphs (n) and |z_j - target_j| (n - 1).
     k0 = m + (n if soc else 0)
     k = k0 + (nb if least else 0) + (2 * n - 1 if legs is not None else 0)
+    P, q = _objective(d, k, k0, least, legs)
+    rows, cols, vals, rhs, r = _linear_rows(d, A, b, k0, least, legs)
+    nonneg = r - 2
+    cones = [clarabel.ZeroConeT(2)]
+    seg = np.arange(n)
+    if soc:
+        rows += [r] * n
+        cols += list(m + seg)
+        vals += [1.0] * n
+        rhs.append(d.max_length - 2e-6)
+        r += 1
+        nonneg += 1
+    cones.append(clarabel.NonnegativeConeT(nonneg))
+    if soc:
+        for i in range(n):  # s = (t_i, lh_i, (z_{i+1} - z_i) / 1000)
+            rows += [r, r + 2, r + 2]
+            cols += [m + i, i, i + 1]
+            vals += [-1.0, 1e-3, -1e-3]
+            rhs += [0.0, d.lh[i], 0.0]
+            r += 3
+            cones.append(clarabel.SecondOrderConeT(3))
+    if legs is not None:
+        r = _leg_cones(legs, n, k0, r, rows, cols, vals, rhs, cones, clarabel.SecondOrderConeT)
+    M = sp.csc_matrix((vals, (rows, cols)), shape=(r, k))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(P, q, M, np.array(rhs, float), cones, settings).solve()
+    if sol.status != clarabel.SolverStatus.Solved:
+        return sol.status
+    x = np.array(sol.x, float)
+    return (x[:m], x[k0:]) if least else x[:m]
+
+
+def _objective(d: _Limits, k: int, k0: int, least: bool, legs):
+    """1/2 x'Px + q'x over the k columns: the band slacks' sum (least), the legs' and
+    targets' weights (a LegsAndTarget), or J's altitude terms."""
+    import scipy.sparse as sp
+
+    lh, w_len = d.lh, d.w_len
+    n = len(lh)
+    m = n + 1
     seg = np.arange(n)
     q = np.zeros(k)
     if least:
@@ -367,9 +407,16 @@ def _clarabel(d: _Limits, A, b, least: bool, objective: LegsAndTarget | None = N
                           shape=(k, k))
         if d.w_agl:
             q[:m] += 1000.0 * d.w_agl * (np.r_[lh, 0.0] + np.r_[0.0, lh]) / 2
-    # Clarabel: A x + s = b, s in the cones: the fixed ends (zero cone); climbs, descents, the
-    # band points (with their slacks), the slacks' signs, the objective's |.| rows and the
-    # length budget (s >= 0); then the second-order cones.
+    return P, q
+
+
+def _linear_rows(d: _Limits, A, b, k0: int, least: bool, legs):
+    """Clarabel's A x + s = b, s in the cones, as triplets: the fixed ends (zero cone);
+    climbs, descents, the band points (with their slacks), the slacks' signs and the
+    objective's |.| rows (s >= 0). Returns (rows, cols, vals, rhs, rows so far)."""
+    n = len(d.lh)
+    nb = A.shape[0]
+    seg = np.arange(n)
     band = A.tocoo()
     rows, cols, vals, rhs = [0, 1], [0, n], [1.0, 1.0], [d.zs, d.zt]
     r = 2
@@ -402,53 +449,33 @@ def _clarabel(d: _Limits, A, b, least: bool, objective: LegsAndTarget | None = N
         vals += [1.0] * (n - 1) + [-1.0] * (n - 1) + [-1.0] * (n - 1) + [-1.0] * (n - 1)
         rhs += [*legs.target, *(-np.asarray(legs.target, float))]
         r += 2 * (n - 1)
-    nonneg = r - 2
-    cones = [clarabel.ZeroConeT(2)]
-    if soc:
-        rows += [r] * n
-        cols += list(m + seg)
-        vals += [1.0] * n
-        rhs.append(max_length - 2e-6)
-        r += 1
-        nonneg += 1
-    cones.append(clarabel.NonnegativeConeT(nonneg))
-    if soc:
-        for i in range(n):  # s = (t_i, lh_i, (z_{i+1} - z_i) / 1000)
-            rows += [r, r + 2, r + 2]
-            cols += [m + i, i, i + 1]
-            vals += [-1.0, 1e-3, -1e-3]
-            rhs += [0.0, lh[i], 0.0]
-            r += 3
-            cones.append(clarabel.SecondOrderConeT(3))
-    if legs is not None:
-        for i in range(n):  # s = (w_i, flat_i, e_{i+1} - e_i), the ends given
-            rows.append(r)
-            cols.append(k0 + i)
+    return rows, cols, vals, rhs, r
+
+
+def _leg_cones(legs, n: int, k0: int, r: int, rows, cols, vals, rhs, cones, soc_cone) -> int:
+    """The LegsAndTarget's second-order cones, s = (w_i, flat_i, e_{i+1} - e_i) with the
+    ends given, appended to the triplets; returns the rows so far."""
+    for i in range(n):
+        rows.append(r)
+        cols.append(k0 + i)
+        vals.append(-1.0)
+        rise = 0.0
+        if i + 1 < n:
+            rows.append(r + 2)
+            cols.append(i + 1)
             vals.append(-1.0)
-            rise = 0.0
-            if i + 1 < n:
-                rows.append(r + 2)
-                cols.append(i + 1)
-                vals.append(-1.0)
-            else:
-                rise += legs.ends[1]
-            if i > 0:
-                rows.append(r + 2)
-                cols.append(i)
-                vals.append(1.0)
-            else:
-                rise -= legs.ends[0]
-            rhs += [0.0, float(legs.flat[i]), rise]
-            r += 3
-            cones.append(clarabel.SecondOrderConeT(3))
-    M = sp.csc_matrix((vals, (rows, cols)), shape=(r, k))
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    sol = clarabel.DefaultSolver(P, q, M, np.array(rhs, float), cones, settings).solve()
-    if sol.status != clarabel.SolverStatus.Solved:
-        return sol.status
-    x = np.array(sol.x, float)
-    return (x[:m], x[k0:]) if least else x[:m]
+        else:
+            rise += legs.ends[1]
+        if i > 0:
+            rows.append(r + 2)
+            cols.append(i)
+            vals.append(1.0)
+        else:
+            rise -= legs.ends[0]
+        rhs += [0.0, float(legs.flat[i]), rise]
+        r += 3
+        cones.append(soc_cone(3))
+    return r
 
 
 def _with_cvxpy(cp, d: _Limits, A, b, objective, kinds, alt):
