@@ -159,3 +159,15 @@ def test_library_modules_do_not_print():
     # The command line's printing lives in cli.py and commands/ (and the reports' writers);
     # the export library does not print: what it refuses, it raises.
     assert "print(" not in (PKG / "export.py").read_text()
+
+
+def test_no_function_reaches_80_lines():
+    # Functions that read alone (issue 26): split by job where one grows past this.
+    long = []
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines >= 80:
+                    long.append(f"{path.relative_to(PKG)}:{node.name} ({lines} lines)")
+    assert not long, long

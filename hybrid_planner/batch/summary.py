@@ -41,6 +41,26 @@ def summarise(rows: Iterable[dict]) -> list[dict]:
     return out
 
 
+def _summary_table(summary: list[dict]):
+    """One row per scenario and algorithm; the rows with failed runs marked."""
+    from ..report.document import Table
+
+    def f(x, spec=",.1f"):
+        return "–" if x is None else format(x, spec)
+
+    return Table(["scenario", "algorithm", "runs", "failed", "coarse feasible", "refined passed",
+                  "coarse J mean", "coarse J median", "coarse J std", "coarse J best",
+                  "refined J mean", "refined J median", "refined J std", "refined J best",
+                  "gap mean", "gap max", "s/run"],
+                 [[s["scenario"], s["algorithm"], str(s["runs"]), str(s["failed"]),
+                   f(s["coarse_feasible"], ".0%"), f(s["refined_passed"], ".0%"),
+                   f(s["coarse_mean"]), f(s["coarse_median"]), f(s["coarse_std"]),
+                   f(s["coarse_best"]), f(s["refined_mean"]), f(s["refined_median"]),
+                   f(s["refined_std"]), f(s["refined_best"]), f(s["gap_mean"], ".3%"),
+                   f(s["gap_max"], ".3%"), f(s["seconds_mean"], ".2f")] for s in summary],
+                 {i for i, s in enumerate(summary) if s["failed"]})
+
+
 def write_summaries(store: Store, out: Path, reports: bool = False,
                     keys: set[str] | None = None) -> list[dict]:
     """Write summary.csv, summary.md and index.html over the rows with these keys (the runs of
@@ -60,9 +80,6 @@ def write_summaries(store: Store, out: Path, reports: bool = False,
         w.writeheader()
         w.writerows(summary)
     write_text(out / "summary.csv", buf.getvalue())
-
-    def f(x, spec=",.1f"):
-        return "–" if x is None else format(x, spec)
 
     doc = Document(f"Batch summary: {len(rows)} runs")
     scope = ("every run in the store" if keys is None else
@@ -84,17 +101,7 @@ def write_summaries(store: Store, out: Path, reports: bool = False,
                       [[k, *v] for k, v in wins.items()]))
     else:
         doc.add(Para("No finished runs."))
-    doc.add(Table(["scenario", "algorithm", "runs", "failed", "coarse feasible", "refined passed",
-                   "coarse J mean", "coarse J median", "coarse J std", "coarse J best",
-                   "refined J mean", "refined J median", "refined J std", "refined J best",
-                   "gap mean", "gap max", "s/run"],
-                  [[s["scenario"], s["algorithm"], str(s["runs"]), str(s["failed"]),
-                    f(s["coarse_feasible"], ".0%"), f(s["refined_passed"], ".0%"),
-                    f(s["coarse_mean"]), f(s["coarse_median"]), f(s["coarse_std"]),
-                    f(s["coarse_best"]), f(s["refined_mean"]), f(s["refined_median"]),
-                    f(s["refined_std"]), f(s["refined_best"]), f(s["gap_mean"], ".3%"),
-                    f(s["gap_max"], ".3%"), f(s["seconds_mean"], ".2f")] for s in summary],
-                  {i for i, s in enumerate(summary) if s["failed"]}))
+    doc.add(_summary_table(summary))
     if failed:
         doc.add(Heading("Failed runs"))
         doc.add(Table(["scenario", "algorithm", "seed", "status", "error"],
