@@ -353,3 +353,22 @@ def test_the_waypoint_table_gives_each_hidden_margin_as_the_sight_lines_do(hidde
         checked += 1
     assert checked >= 1
     assert csv_text(wps).splitlines()[0].endswith(",hidden_margin_m")
+
+
+def test_a_radar_of_absurd_range_costs_what_the_map_does(masked):
+    # Hostile: the radius validation allows 1e7 km. The rays stop at the DEM's farthest
+    # corner and the raster keeps at most MAX_NODES_SIDE nodes a side.
+    from hybrid_planner.terrain.los import MAX_NODES_SIDE, MAX_RAY_STEPS
+
+    sc, surface = masked
+    radar = radars_of(sc, surface)[1]
+    huge = LosRadar(radar.name, radar.center, radar.antenna_z, 1.0e7)
+    angles, dist, m = ceiling_rays(surface, huge)
+    assert len(dist) <= MAX_RAY_STEPS + 1 and dist[-1] < 30.0
+    raster = ceiling_raster(surface, [huge], extent=(-500, -500, 500, 500))
+    assert max(raster.values.shape) <= MAX_NODES_SIDE + 1
+    # Within the DEM the huge range agrees with a range that reaches the far corner.
+    near = LosRadar(radar.name, radar.center, radar.antenna_z, float(dist[-1]))
+    a = ceiling_raster(surface, [huge], extent=(-8, -8, 6, 5)).values
+    b = ceiling_raster(surface, [near], extent=(-8, -8, 6, 5)).values
+    assert np.array_equal(a, b)

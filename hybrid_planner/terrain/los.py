@@ -237,6 +237,9 @@ class CeilingRaster:
 
 #: The ceiling where no radar reaches (m AMSL): finite so that bilinear blends stay numbers.
 FREE = 1e6
+#: Bounds on a ceiling raster's work: samples along a ray, nodes along a side.
+MAX_RAY_STEPS = 1000
+MAX_NODES_SIDE = 2000
 
 
 def ceiling_rays(surface, radar: LosRadar, k: float = DEFAULT_K, margin_m: float = 0.0,
@@ -249,17 +252,21 @@ def ceiling_rays(surface, radar: LosRadar, k: float = DEFAULT_K, margin_m: float
     guides and `sight` proves. Returns (angles (a,), distances (d,), ceilings (a, d)); at the
     antenna and one step from it nothing lies between: -FREE, seen at any height (finite, so
     that bilinear blends stay numbers)."""
-    step = step_km or surface.cell_km
-    n_d = max(int(math.ceil(radar.range_km / step)), 2)
-    n_a = max(int(math.ceil(2 * math.pi * radar.range_km / step)), 8)
-    angles = np.linspace(0.0, 2 * math.pi, n_a, endpoint=False)
-    dist = np.linspace(0.0, radar.range_km, n_d + 1)
-    s = dist[1:]
+    # Beyond the DEM's farthest corner no ray meets terrain or a node: the range is cut there
+    # (a hostile range of 1e7 km costs what the map does), and at most MAX_RAY_STEPS a ray.
     cx, cy = radar.center
+    x0, y0, x1, y1 = surface.extent
+    far = max(math.hypot(x - cx, y - cy) for x in (x0, x1) for y in (y0, y1))
+    reach = min(radar.range_km, far)
+    step = max(step_km or surface.cell_km, reach / MAX_RAY_STEPS)
+    n_d = max(int(math.ceil(reach / step)), 2)
+    n_a = max(int(math.ceil(2 * math.pi * reach / step)), 8)
+    angles = np.linspace(0.0, 2 * math.pi, n_a, endpoint=False)
+    dist = np.linspace(0.0, reach, n_d + 1)
+    s = dist[1:]
     px = cx + np.cos(angles)[:, None] * s[None, :]
     py = cy + np.sin(angles)[:, None] * s[None, :]
     pts = np.stack([px.ravel(), py.ravel()], -1)
-    x0, y0, x1, y1 = surface.extent
     if px.min() >= x0 and px.max() <= x1 and py.min() >= y0 and py.max() <= y1:
         h = surface.height(pts).reshape(n_a, n_d)
     else:
@@ -284,8 +291,9 @@ def ceiling_raster(surface, radars, k: float = DEFAULT_K, margin_m: float = 0.0,
     (x0, y0, x1, y1; default the surface's), from each radar's rays (`ceiling_rays`): for
     each node the lower of its two neighbouring rays, each linear in distance. Beyond a
     radar's range it does not count (FREE)."""
-    step = step_km or surface.cell_km
     x0, y0, x1, y1 = extent or surface.extent
+    # At most MAX_NODES_SIDE nodes a side: a guide need not be finer on a large map.
+    step = max(step_km or surface.cell_km, max(x1 - x0, y1 - y0) / MAX_NODES_SIDE)
     xs = np.arange(x0, x1 + step, step)
     ys = np.arange(y0, y1 + step, step)
     out = np.full((len(ys), len(xs)), FREE)
@@ -300,7 +308,7 @@ def ceiling_raster(surface, radars, k: float = DEFAULT_K, margin_m: float = 0.0,
         dx = np.broadcast_to((xs[c0:c1] - cx)[None, :], (r1 - r0, c1 - c0))
         dy = np.broadcast_to((ys[r0:r1] - cy)[:, None], dx.shape)
         d = np.hypot(dx, dy)
-        near = d <= r
+        near = d <= min(r, dist[-1])  # the rays end at the DEM's farthest corner
         a = np.arctan2(dy[near], dx[near]) * (len(angles) / (2 * math.pi))
         a0 = np.floor(a).astype(np.int64) % len(angles)
         a1 = (a0 + 1) % len(angles)
