@@ -15,6 +15,9 @@ hybrid-planner plan scenarios/jacksboro.toml --out reports/jacksboro
 rm -f reports/jacksboro/mission.plan
 hybrid-planner export reports/jacksboro/result.json --format qgc --out reports/jacksboro/mission.plan
 hybrid-planner plan scenarios/jacksboro.toml --convex-terrain --out reports/jacksboro-convex-terrain
+hybrid-planner plan scenarios/jacksboro-masking.toml --out reports/jacksboro-masking
+rm -f reports/jacksboro-masking/mission.kml
+hybrid-planner export reports/jacksboro-masking/result.json --format kml --out reports/jacksboro-masking/mission.kml
 hybrid-planner plan scenarios/spso-christmas.toml --out reports/spso-christmas
 hybrid-planner plan scenarios/spso-christmas.toml --objective spso --out reports/spso-christmas-mycost
 hybrid-planner replan reports/paper/result.json --at 5 --add scenarios/popup-fragment.toml --out reports/replan
