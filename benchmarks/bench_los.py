@@ -55,20 +55,21 @@ def main() -> None:
           f"(it misses peaks between its samples), higher by at most {max(-diff.min(), 0):.4f} m")
     nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
                      ["stages"][-1]["nodes"])
-    slope = slope_bound(surface)
     radars = [LosRadar(t.name, t.center, float(surface.height(np.array([t.center]))[0]) + 15.0,
                        t.radius * 2) for t in sc.threats]  # twice the disc: segments in range
-    t0 = time.perf_counter()
-    seen, evals, inside = 0.0, 0, 0
-    for r in radars:
-        for p, q in zip(nodes[:-1], nodes[1:]):
-            s = sight(surface, r, p, q, slope=slope)
-            seen += s.seen_km
-            evals += s.evaluations
-            inside += s.evaluations > 0
-    dt = time.perf_counter() - t0
-    print(f"proof: {len(nodes) - 1} segments x {len(radars)} radars ({inside} pairs within range, "
-          f"{evals} ceilings) in {dt:.2f} s; seen {seen * 1000:.0f} m in all")
+    for label, slope in (("the whole map's slope", slope_bound(surface)),
+                         ("the slope over each sight-line triangle (default)", None)):
+        t0 = time.perf_counter()
+        seen, evals, inside = 0.0, 0, 0
+        for r in radars:
+            for p, q in zip(nodes[:-1], nodes[1:]):
+                s = sight(surface, r, p, q, slope=slope)
+                seen += s.seen_km
+                evals += s.evaluations
+                inside += s.evaluations > 0
+        dt = time.perf_counter() - t0
+        print(f"proof with {label}: {len(nodes) - 1} segments x {len(radars)} radars ({inside} "
+              f"pairs within range, {evals} ceilings) in {dt:.3f} s; seen {seen * 1000:.0f} m")
     raster_timing()
     if "--no-plans" not in sys.argv:
         plans_los_against_discs()

@@ -132,16 +132,15 @@ def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float) -> N
     radars = [t for t in scenario.threats if t.line_of_sight]
     if not radars:
         return
-    from .terrain.los import DEFAULT_K, radars_of, sight, slope_bound
+    from .terrain.los import DEFAULT_K, radars_of, sight
 
     c = scenario.constraints
     k = scenario.terrain.refraction_k or DEFAULT_K
-    slope = slope_bound(terrain)
     limit_m = c.max_seen_km * 1000.0
     total = 0.0
     for t, radar in zip(radars, radars_of(scenario, terrain)):
         for i, (p, q) in enumerate(zip(nodes[:-1], nodes[1:]), start=1):
-            s = sight(terrain, radar, p, q, k, c.los_margin_m, slope)
+            s = sight(terrain, radar, p, q, k, c.los_margin_m)
             total += s.seen_km
             worst = "" if not math.isfinite(s.worst_margin_m) else \
                 f"; worst margin {s.worst_margin_m:.1f} m at {s.worst_at:.3f} of it"

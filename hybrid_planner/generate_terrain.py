@@ -117,10 +117,9 @@ def masking_radars(s: Scenario, track: np.ndarray, rng: np.random.Generator
     import shapely
 
     from .terrain import terrain_of
-    from .terrain.los import LosRadar, sight, slope_bound
+    from .terrain.los import LosRadar, sight
 
     terrain = terrain_of(s)
-    slope = slope_bound(terrain)
     a, b = np.array(s.start), np.array(s.goal)
     mid, along = (a + b) / 2, (b - a) / np.linalg.norm(b - a)
     across = np.array([-along[1], along[0]])
@@ -132,7 +131,7 @@ def masking_radars(s: Scenario, track: np.ndarray, rng: np.random.Generator
             continue
         agl = float(rng.uniform(*ANTENNA_AGL))
         radar = LosRadar("", (float(c[0]), float(c[1])), float(terrain.height(c[None])[0]) + agl, reach)
-        if all(sight(terrain, radar, p, q, slope=slope).seen_km == 0.0
+        if all(sight(terrain, radar, p, q).seen_km == 0.0
                for p, q in zip(track[:-1], track[1:])):
             sites.append((t, c, agl))
     (x0, y0), (x1, y1) = s.bounds

@@ -372,3 +372,28 @@ def test_a_radar_of_absurd_range_costs_what_the_map_does(masked):
     a = ceiling_raster(surface, [huge], extent=(-8, -8, 6, 5)).values
     b = ceiling_raster(surface, [near], extent=(-8, -8, 6, 5)).values
     assert np.array_equal(a, b)
+
+
+def test_the_slope_near_a_triangle_bounds_the_dem_s_own_gradient_there(masked):
+    # Independent: jacksboro.tif read whole (tests/dem_reference.py), its gradient by central
+    # differences 1 m apart at random points inside triangles; the bound holds them all and
+    # is at most the whole map's.
+    from hybrid_planner.terrain.los import slope_near
+
+    sc, surface = masked
+    ref = SourceSurface(ROOT / "scenarios" / "terrain" / "jacksboro.tif", *sc.geo.origin[:2])
+    rng = np.random.default_rng(11)
+    whole = slope_bound(surface)
+    tighter = 0
+    for _ in range(12):
+        tri = rng.uniform([-12, -13], [12, 13], (3, 2))
+        bound = slope_near(surface, tri)
+        w = rng.dirichlet([1, 1, 1], 300)
+        pts = w @ tri
+        e = 0.001
+        gx = (ref.height(pts + [e, 0]) - ref.height(pts - [e, 0])) / (2 * e)
+        gy = (ref.height(pts + [0, e]) - ref.height(pts - [0, e])) / (2 * e)
+        assert np.hypot(gx, gy).max() <= bound
+        assert bound <= whole + 1e-9
+        tighter += bound < 0.8 * whole
+    assert tighter > 0  # somewhere it is the tighter bound it is for

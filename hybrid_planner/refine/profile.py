@@ -287,15 +287,14 @@ class _Ceilings:
     def cuts(self, track: np.ndarray, hi_band: float) -> list[tuple[int, tuple[float, float]]]:
         """(segment, row) where some radar sees the segment, at its worst point (the exact
         ceiling there), by the proof the audit runs."""
-        from ..terrain.los import DEFAULT_K, ceiling, sight, slope_bound
+        from ..terrain.los import DEFAULT_K, ceiling, sight
 
         s, c = self.scenario, self.scenario.constraints
         k = s.terrain.refraction_k or DEFAULT_K
-        slope = slope_bound(self.terrain)
         out = []
         for i, (p, q) in enumerate(zip(track[:-1], track[1:])):
             for radar in self.radars:
-                seen = sight(self.terrain, radar, p, q, k, c.los_margin_m, slope)
+                seen = sight(self.terrain, radar, p, q, k, c.los_margin_m)
                 if seen.seen_km > 0 or seen.worst_margin_m < 0:
                     at = p[:2] + seen.worst_at * (q[:2] - p[:2])
                     m = float(ceiling(self.terrain, radar, at[None], k, c.los_margin_m)[0])

@@ -161,14 +161,13 @@ def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
             not any(t.line_of_sight for t in scenario.threats):
         return
     from ..terrain import terrain_of
-    from ..terrain.los import DEFAULT_K, radars_of, sight, slope_bound
+    from ..terrain.los import DEFAULT_K, radars_of, sight
 
     terrain = terrain_of(scenario)
     k = scenario.terrain.refraction_k or DEFAULT_K
-    slope = slope_bound(terrain)
     label = "seen by a radar"
     for p, q in zip(nodes[:-1], nodes[1:]):
-        if any(sight(terrain, r, p, q, k, scenario.constraints.los_margin_m, slope).seen_km > 0
+        if any(sight(terrain, r, p, q, k, scenario.constraints.los_margin_m).seen_km > 0
                for r in radars_of(scenario, terrain)):
             ax.plot([p[0], q[0]], [p[1], q[1]], color="#e00", lw=3.5, ls="--", label=label,
                     zorder=5)

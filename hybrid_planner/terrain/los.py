@@ -34,9 +34,10 @@ DEFAULT_K = 4.0 / 3.0
 #: Bisection stops at intervals this short (segment parameter); what is still unsettled
 #: there counts as seen.
 MIN_INTERVAL = 1.0 / 65536
-#: First samples per segment; bisection adds what the Lipschitz bound needs (64 first
-#: samples took 5.5x the time on Jacksboro for the same verdicts: bench_los.py).
-SAMPLES = 8
+#: First samples per segment; bisection adds what the Lipschitz bound needs (on Jacksboro,
+#: bench_los.py: 64 first samples took 5.5x the time of 8 for the same verdicts; with the
+#: slope taken over each sight-line triangle, 4 took 0.055 s against 0.074 s for 8).
+SAMPLES = 4
 
 
 @dataclass(frozen=True)
@@ -109,13 +110,54 @@ def slope_bound(surface) -> float:
     return value
 
 
-def _slope_bound(surface) -> float:
+_RISES: dict = {}
+
+
+def slope_near(surface, corners: np.ndarray) -> float:
+    """An upper bound on the surface's slope (m per km) over the convex hull of `corners`
+    (local km): the steepest pixel-to-pixel rises over the pixels its pixel-space bounding
+    box covers (two pixels round it: the local -> pixel map is affine only per lattice
+    triangle), times the map's largest pixels per km, as `slope_bound` takes them over the
+    whole map. The sight lines from an antenna to a segment lie in the triangle (antenna,
+    ends): the ceiling's Lipschitz bound needs the terrain there only."""
     h = surface.heights
-    rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
-    rise_row = float(np.abs(np.diff(h, axis=0)).max()) if h.shape[0] > 1 else 0.0
-    if not hasattr(surface, "_jacobian"):  # a local grid (Terrain): cells of dx by dy km
-        return math.hypot(rise_col / surface.dx, rise_row / surface.dy) * 1.01
-    rise = rise_col + rise_row
+    hit = _RISES.get(id(surface))
+    if hit is None or hit[0] is not surface:
+        if len(_RISES) > 16:
+            _RISES.clear()
+        rise_col = np.abs(np.diff(h, axis=1)) if h.shape[1] > 1 else np.zeros((h.shape[0], 1))
+        rise_row = np.abs(np.diff(h, axis=0)) if h.shape[0] > 1 else np.zeros((1, h.shape[1]))
+        hit = (surface, rise_col, rise_row)
+        _RISES[id(surface)] = hit
+    _, rise_col, rise_row = hit
+    corners = np.asarray(corners, float).reshape(-1, 2)
+    if hasattr(surface, "to_pixels"):
+        cr = surface.to_pixels(corners)
+        pad = 2
+    else:  # a local grid (Terrain): column, row of the point
+        cr = np.column_stack([(corners[:, 0] - surface.x0) / surface.dx,
+                              (corners[:, 1] - surface.y0) / surface.dy])
+        pad = 1
+    rows, cols = h.shape
+    c0 = max(int(math.floor(cr[:, 0].min())) - pad, 0)
+    c1 = min(int(math.ceil(cr[:, 0].max())) + pad, cols - 1)
+    r0 = max(int(math.floor(cr[:, 1].min())) - pad, 0)
+    r1 = min(int(math.ceil(cr[:, 1].max())) + pad, rows - 1)
+    if c0 > c1 or r0 > r1:
+        return slope_bound(surface)
+    col = float(rise_col[r0:r1 + 1, c0:max(c1, c0 + 1)].max()) if rise_col.size else 0.0
+    row = float(rise_row[r0:max(r1, r0 + 1), c0:c1 + 1].max()) if rise_row.size else 0.0
+    if not hasattr(surface, "_jacobian"):
+        return math.hypot(col / surface.dx, row / surface.dy) * 1.01
+    global_rise = slope_bound(surface) / _per_km(surface)
+    return min(col + row, global_rise) * _per_km(surface)
+
+
+def _per_km(surface) -> float:
+    """The local -> pixel map's largest pixels per km (1% wide), over the whole lattice."""
+    hit = _SLOPES.get(("per_km", id(surface)))
+    if hit is not None and hit[0] is surface:
+        return hit[1]
     ny, nx = surface.pixels.shape[:2]
     gx, gy = np.meshgrid(surface.lx0 + surface.hx * (np.arange(nx - 1) + 0.25),
                          surface.ly0 + surface.hy * (np.arange(ny - 1) + 0.75))
@@ -123,8 +165,18 @@ def _slope_bound(surface) -> float:
     # One point in each of a lattice cell's two triangles (either side of its diagonal).
     pts = np.vstack([pts, pts + [0.5 * surface.hx, -0.5 * surface.hy]])
     du, dv = surface._jacobian(pts)
-    per_km = float(np.sqrt((du ** 2).sum(axis=-1) + (dv ** 2).sum(axis=-1)).max()) * 1.01
-    return rise * per_km
+    value = float(np.sqrt((du ** 2).sum(axis=-1) + (dv ** 2).sum(axis=-1)).max()) * 1.01
+    _SLOPES[("per_km", id(surface))] = (surface, value)
+    return value
+
+
+def _slope_bound(surface) -> float:
+    h = surface.heights
+    rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
+    rise_row = float(np.abs(np.diff(h, axis=0)).max()) if h.shape[0] > 1 else 0.0
+    if not hasattr(surface, "_jacobian"):  # a local grid (Terrain): cells of dx by dy km
+        return math.hypot(rise_col / surface.dx, rise_row / surface.dy) * 1.01
+    return (rise_col + rise_row) * _per_km(surface)
 
 
 @dataclass(frozen=True)
@@ -151,8 +203,9 @@ def sight(surface, radar: LosRadar, p: np.ndarray, q: np.ndarray, k: float = DEF
     lo, hi = _in_range(radar, p, q)
     if lo >= hi:
         return Sight(0.0, math.inf, 0.0, 0, "outside the slant range (exact)")
-    slope = slope_bound(surface) if slope is None else slope
     a = np.asarray(radar.center, float)
+    if slope is None:  # over the triangle the sight lines to the segment sweep
+        slope = slope_near(surface, np.array([a, p[:2], q[:2]]))
     reach = max(float(np.hypot(*(p[:2] - a))), float(np.hypot(*(q[:2] - a))))
     lip_m = (slope + 1000.0 * reach / (k * EARTH_RADIUS_KM)) * length + abs(q[2] - p[2])
 
