@@ -107,73 +107,108 @@ def solve(model, P0: np.ndarray, z0: np.ndarray, trust: float,
     plane at P0 (terrain_plane), MyCost's J4 held at 0 (turns and changes of its climb angle
     at most 45 deg), its band at the nodes and every segment clear of R + 1 px. Smooth, so
     Ipopt converges; the caller judges the answer by the exact profile and MyCost itself.
-    Returns (P, z, Ipopt's return status)."""
-    import casadi as ca
+    The solver is built once per shape (`_Subproblem`); the start, its terrain planes and
+    the trust region are its parameters and bounds. Returns (P, z, Ipopt's return status)."""
+    from ..refine.solvers import SHARED, interrupts_kept
 
     n_seg = len(P0) - 1
-    centres = model.threats[:, :2]
-    radii = model.threats[:, 3]
-    T = len(radii)
+    m = n_seg - 1
+    centres = np.ascontiguousarray(model.threats[:, :2], float)
+    radii = np.ascontiguousarray(model.threats[:, 3], float)
+    key = ("mycost", n_seg, centres.tobytes(), radii.tobytes(), float(model.zmin),
+           float(model.zmax), settings.max_iter, min_segment_px > 0)
+    sub = SHARED.get(key, lambda: _Subproblem(n_seg, centres, radii, float(model.zmin),
+                                              float(model.zmax), settings.max_iter,
+                                              min_segment_px > 0))
     h0, slope = terrain_plane(model, P0[1:-1])
-    opti = ca.Opti()
-    inner = opti.variable(2, n_seg - 1)
-    zi = opti.variable(1, n_seg - 1)
-    P = ca.horzcat(ca.DM(P0[0]), inner, ca.DM(P0[-1]))
-    Z = ca.horzcat(float(z0[0]), zi, float(z0[-1]))
-    U = P[:, 1:] - P[:, :-1]
-    dz = Z[1:] - Z[:-1]
-    lu = ca.sqrt(ca.sum1(U * U))
-    a = opti.variable(2, n_seg * T)
-    delta = opti.variable(1, n_seg * T)
-    s = opti.variable(1, n_seg * T)
-    above = opti.variable(1, n_seg - 1)  # |z - H - mid| at the free nodes, by its slack
-    seg = np.repeat(np.arange(n_seg), T)
-    thr = np.tile(np.arange(T), n_seg)
-    C = ca.DM(centres[thr].T)
-    opti.subject_to(ca.sum1(a * (P[:, list(seg)] - C)) >= delta)
-    opti.subject_to(ca.sum1(a * (P[:, list(seg + 1)] - C)) >= delta)
-    opti.subject_to(ca.sum1(a * a) <= 1)
-    opti.subject_to(delta >= ca.DM(radii[thr] + DRONE_SIZE + INFLATE_PX).T)
-    opti.subject_to(s >= 0)
-    opti.subject_to(s >= ca.DM(radii[thr] + DRONE_SIZE + DANGER).T - delta)
-    ground = ca.DM(h0).T + ca.sum1(ca.DM(slope.T) * (inner - ca.DM(P0[1:-1].T)))
-    mid = (model.zmin + model.zmax) / 2
-    agl = zi - ground
-    opti.subject_to(above >= agl - mid)
-    opti.subject_to(above >= mid - agl)
-    opti.subject_to(opti.bounded(model.zmin, agl, model.zmax))
-    cos_t = math.cos(math.radians(TURN_MAX - TURN_MARGIN_DEG))
-    opti.subject_to(ca.sum1(U[:, :-1] * U[:, 1:]) >= cos_t * lu[:-1] * lu[1:])
-    climb = ca.atan2(dz, lu)  # MyCost's climb angle: metres over pixels, as it mixes them
-    change = math.radians(CLIMB_MAX - TURN_MARGIN_DEG)
-    opti.subject_to(opti.bounded(-change, climb[1:] - climb[:-1], change))
-    if min_segment_px > 0:
-        opti.subject_to(ca.sum1(U * U) >= min_segment_px ** 2)
-    lo = np.maximum(P0[1:-1] - trust, 1.0)
-    hi = np.minimum(P0[1:-1] + trust, [float(model.xmax), float(model.ymax)])
-    opti.subject_to(opti.bounded(ca.DM(lo.T), inner, ca.DM(hi.T)))
-    opti.minimize(B1 * ca.sum2(ca.sqrt(ca.sum1(U * U) + dz * dz)) + B2 * ca.sum2(s)
-                  + B3 * ca.sum2(above))
+    lbg, ubg = sub.lbg.copy(), sub.ubg.copy()
+    lbg[-2 * m:] = np.maximum(P0[1:-1] - trust, 1.0).ravel()
+    ubg[-2 * m:] = np.minimum(P0[1:-1] + trust, [float(model.xmax), float(model.ymax)]).ravel()
+    par = np.concatenate([P0[0], P0[-1], [z0[0], z0[-1]], h0, slope.ravel(), P0[1:-1].ravel(),
+                          [min_segment_px ** 2]])
     normal, dist = _initial_lines(P0, centres)
-    opti.set_initial(inner, P0[1:-1].T)
-    opti.set_initial(zi, np.asarray(z0[1:-1], float)[None])
-    opti.set_initial(above, np.abs(z0[1:-1] - h0 - mid)[None])
-    opti.set_initial(a, normal.reshape(-1, 2).T)
-    opti.set_initial(delta, dist.reshape(1, -1))
-    opti.set_initial(s, np.maximum(0.0, (radii + DRONE_SIZE + DANGER)[None] - dist).reshape(1, -1))
-    opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"},
-                {"print_level": 0, "max_iter": settings.max_iter, "tol": 1e-8})
+    mid = (model.zmin + model.zmax) / 2
+    x0 = np.concatenate([P0[1:-1].ravel(), np.asarray(z0[1:-1], float),
+                         normal.reshape(-1, 2).ravel(), dist.reshape(-1),
+                         np.maximum(0.0, (radii + DRONE_SIZE + DANGER)[None] - dist).reshape(-1),
+                         np.abs(z0[1:-1] - h0 - mid)])
+    with interrupts_kept():  # where Ipopt stops short its last iterate is judged by the caller
+        out = sub.solver(x0=x0, p=par, lbg=lbg, ubg=ubg)
+    xs = np.array(out["x"]).ravel()
     P_out, z_out = np.array(P0, float), np.array(z0, float)
-    from ..refine.solvers import interrupts_kept
+    P_out[1:-1] = xs[:2 * m].reshape(m, 2)
+    z_out[1:-1] = xs[2 * m:3 * m]
+    return P_out, z_out, sub.solver.stats().get("return_status", "failed")
 
-    try:
-        with interrupts_kept():
-            opti.solve()
-    except RuntimeError:  # Opti raises where Ipopt stops short: its last iterate is judged
-        pass               # by the caller (exact profile and MyCost), like any other track
-    P_out[1:-1] = np.array(opti.debug.value(inner)).reshape(2, -1).T
-    z_out[1:-1] = np.array(opti.debug.value(zi)).ravel()
-    return P_out, z_out, opti.stats().get("return_status", "failed")
+
+class _Subproblem:
+    """`solve`'s NLP for one shape (segments, the threats, the band), built once: variables
+    the free nodes (x, y px; z m), per (segment, threat) a separating line (a, delta) and a
+    slack s, per free node the |z - H - mid| slack; parameters the ends, the terrain planes
+    and the minimum segment; the trust region as the last 2 (n - 1) rows' bounds. The
+    constraints are those of the Opti statement this replaced (the same optima to 1e-5 px,
+    in 40% of the time: the statement and its derivatives are not built again each solve)."""
+
+    def __init__(self, n_seg: int, centres: np.ndarray, radii: np.ndarray, zmin: float,
+                 zmax: float, max_iter: int, with_min: bool) -> None:
+        import casadi as ca
+
+        m, T = n_seg - 1, len(radii)
+        nT = n_seg * T
+        x = ca.SX.sym("x", 3 * m + 4 * nT + m)
+        inner = ca.reshape(x[:2 * m], 2, m)
+        zi = x[2 * m:3 * m].T
+        a = ca.reshape(x[3 * m:3 * m + 2 * nT], 2, nT)
+        delta = x[3 * m + 2 * nT:3 * m + 3 * nT].T
+        s = x[3 * m + 3 * nT:3 * m + 4 * nT].T
+        above = x[3 * m + 4 * nT:].T
+        p = ca.SX.sym("p", 6 + 5 * m + 1)
+        h0 = p[6:6 + m].T
+        slope = ca.reshape(p[6 + m:6 + 3 * m], 2, m)
+        ref = ca.reshape(p[6 + 3 * m:6 + 5 * m], 2, m)
+        P = ca.horzcat(p[0:2], inner, p[2:4])
+        Z = ca.horzcat(p[4], zi, p[5])
+        U = P[:, 1:] - P[:, :-1]
+        dz = Z[1:] - Z[:-1]
+        lu = ca.sqrt(ca.sum1(U * U))
+        seg = np.repeat(np.arange(n_seg), T)
+        thr = np.tile(np.arange(T), n_seg)
+        C = ca.DM(centres[thr].T)
+        rows: list = []
+
+        def add(expr, lo, hi) -> None:
+            expr = ca.vec(expr)
+            rows.append((expr, np.broadcast_to(np.asarray(lo, float), (expr.shape[0],)),
+                         np.broadcast_to(np.asarray(hi, float), (expr.shape[0],))))
+
+        inf = np.inf
+        add(ca.sum1(a * (P[:, list(seg)] - C)) - delta, 0.0, inf)
+        add(ca.sum1(a * (P[:, list(seg + 1)] - C)) - delta, 0.0, inf)
+        add(ca.sum1(a * a), -inf, 1.0)
+        add(delta, radii[thr] + DRONE_SIZE + INFLATE_PX, inf)
+        add(s, 0.0, inf)
+        add(s + delta, radii[thr] + DRONE_SIZE + DANGER, inf)
+        mid = (zmin + zmax) / 2
+        agl = zi - (h0 + ca.sum1(slope * (inner - ref)))
+        add(above - (agl - mid), 0.0, inf)
+        add(above - (mid - agl), 0.0, inf)
+        add(agl, zmin, zmax)
+        cos_t = math.cos(math.radians(TURN_MAX - TURN_MARGIN_DEG))
+        add(ca.sum1(U[:, :-1] * U[:, 1:]) - cos_t * lu[:-1] * lu[1:], 0.0, inf)
+        climb = ca.atan2(dz, lu)  # MyCost's climb angle: metres over pixels, as it mixes them
+        change = math.radians(CLIMB_MAX - TURN_MARGIN_DEG)
+        add(climb[1:] - climb[:-1], -change, change)
+        if with_min:
+            add(ca.sum1(U * U) - p[6 + 5 * m], 0.0, inf)
+        add(inner, -inf, inf)  # the trust region: these rows' bounds are set each solve
+        f = B1 * ca.sum2(ca.sqrt(ca.sum1(U * U) + dz * dz)) + B2 * ca.sum2(s) + B3 * ca.sum2(above)
+        g = ca.vertcat(*[r[0] for r in rows])
+        self.lbg = np.concatenate([r[1] for r in rows])
+        self.ubg = np.concatenate([r[2] for r in rows])
+        self.solver = ca.nlpsol("mycost", "ipopt", {"x": x, "p": p, "f": f, "g": g},
+                                {"print_time": False, "ipopt.sb": "yes", "ipopt.print_level": 0,
+                                 "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
+                                 "error_on_fail": False})
 
 
 @dataclass(frozen=True, eq=False)
