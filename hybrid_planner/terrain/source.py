@@ -14,10 +14,14 @@ steepest pixel-to-pixel rise); every band widens by it, so the guarantee holds a
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 
 from .surface import Surface, Terrain
 
+#: Segments whose pieces a surface keeps (least recently asked dropped): a few MB.
+PIECES_KEPT = 4096
 #: Local lattice step (km) on which the local -> pixel map is projected exactly.
 LATTICE_KM = 0.1
 #: Most lattice nodes a side: a larger window gets a coarser lattice (the measured map error
@@ -128,8 +132,25 @@ class DemSurface(Surface):
     def pieces(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The segment p -> q (km) cut where its pixel-space polyline crosses a lattice
         triangle's edge or a pixel line: breakpoints t (k+1,) and the surface's quadratic on
-        each piece, as heights at its start, middle and end (k, 3)."""
+        each piece, as heights at its start, middle and end (k, 3). Kept for the last
+        PIECES_KEPT segments asked (read-only): the profile, the audit and the proofs ask the
+        same segments again, and a structural move changes only a few of a track's."""
         p, q = np.asarray(p, float)[:2], np.asarray(q, float)[:2]
+        key = p.tobytes() + q.tobytes()
+        kept = self.__dict__.setdefault("_pieces_kept", OrderedDict())
+        hit = kept.get(key)
+        if hit is not None:
+            kept.move_to_end(key)
+            return hit
+        t, h = self._pieces(p, q)
+        t.setflags(write=False)
+        h.setflags(write=False)
+        kept[key] = (t, h)
+        if len(kept) > PIECES_KEPT:
+            kept.popitem(last=False)
+        return t, h
+
+    def _pieces(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u0, v0 = (p[0] - self.lx0) / self.hx, (p[1] - self.ly0) / self.hy
         u1, v1 = (q[0] - self.lx0) / self.hx, (q[1] - self.ly0) / self.hy
         # Lattice lines u = k, v = k and the triangles' diagonals u - v = k.
