@@ -244,7 +244,8 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
             # the 3-D NLP (measured on Jacksboro, 10 of 10 seeds): refine only the seed.
             seeds = [s for s in seeds if not (s[0] == "swarm" and s[1] == sig)]
             seeds.append(("terrain", sig, laid))
-        seeds += _disc_seed(scenario, problem, model)
+        if settings.graph_seed or not seeds:
+            seeds += _disc_seed(scenario, problem, model)
     if laid is None and (settings.graph_seed or not seeds) and np.isfinite(bound.length):
         nodes = resample(bound.path, scenario.planner.segments)
         sig = _signature(model, nodes)
