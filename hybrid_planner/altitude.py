@@ -125,10 +125,12 @@ def segment_altitudes(terrain, nodes: np.ndarray, following=None) -> list[Segmen
     return out
 
 
-def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float) -> None:
+def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float,
+               following=None) -> None:
     """Line-of-sight radars (SPEC §8): per segment and radar the seen length (m, proven: an
     upper bound), the worst point and how it was proven; then the track's total against
-    [constraints] max_seen_km."""
+    [constraints] max_seen_km. A terrain-frame leg (`following`) is judged as flown: at its
+    height above the terrain, not along the straight line between its ends."""
     radars = [t for t in scenario.threats if t.line_of_sight]
     if not radars:
         return
@@ -140,11 +142,13 @@ def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float) -> N
     total = 0.0
     for t, radar in zip(radars, radars_of(scenario, terrain)):
         for i, (p, q) in enumerate(zip(nodes[:-1], nodes[1:]), start=1):
-            s = sight(terrain, radar, p, q, k, c.los_margin_m)
+            along = bool(following is not None and following[i - 1])
+            s = sight(terrain, radar, p, q, k, c.los_margin_m, following=along)
             total += s.seen_km
             worst = "" if not math.isfinite(s.worst_margin_m) else \
                 f"; worst margin {s.worst_margin_m:.1f} m at {s.worst_at:.3f} of it"
-            add("line_of_sight", f"segment {i} / {t.name} (seen m{worst}; {s.proven})",
+            how = " (terrain frame)" if along else ""
+            add("line_of_sight", f"segment {i}{how} / {t.name} (seen m{worst}; {s.proven})",
                 s.seen_km * 1000.0, limit_m, limit_m - s.seen_km * 1000.0, tolerance * 1000.0)
     add("line_of_sight", "track / all line-of-sight radars (seen km)", total, c.max_seen_km,
         c.max_seen_km - total, tolerance)
@@ -203,7 +207,7 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
             add("max_descent_angle", f"segment {r.segment}", -r.climb_deg, alt.descent_limit_deg,
                 alt.descent_limit_deg + r.climb_deg, tol_deg)
     _rate_checks(scenario.vehicle, rows, add, tolerance)
-    los_checks(scenario, terrain, nodes, add, tolerance)
+    los_checks(scenario, terrain, nodes, add, tolerance, following)
     lengths = lengths_3d(nodes)
     for r in rows:
         if r.length_km is not None:

@@ -397,3 +397,40 @@ def test_the_slope_near_a_triangle_bounds_the_dem_s_own_gradient_there(masked):
         assert bound <= whole + 1e-9
         tighter += bound < 0.8 * whole
     assert tighter > 0  # somewhere it is the tighter bound it is for
+
+
+@pytest.mark.slow
+def test_a_terrain_frame_leg_is_judged_as_flown_against_brute_force_sight_lines(masked):
+    # Independent: the DEM read whole, the flown path (the terrain plus the height above it
+    # interpolated between the ends) sampled every 50 m, each point's sight line by brute
+    # force. The proof's seen length bounds the sampled one; where it proves a leg hidden no
+    # sample is seen; and high legs are seen somewhere (the check can fail).
+    from test_los import seen_by_brute_force
+
+    sc, surface = masked
+    ref = SourceSurface(ROOT / "scenarios" / "terrain" / "jacksboro.tif", *sc.geo.origin[:2])
+    nodes = np.array(json.loads((ROOT / "reports" / "jacksboro-masking" / "result.json")
+                                .read_text())["stages"][-1]["nodes"])
+    seen_somewhere = 0
+    for agl in (40.0, 150.0):
+        for i in range(8, 16):
+            p, q = nodes[i].copy(), nodes[i + 1].copy()
+            p[2] = float(surface.height(p[None, :2])[0]) + agl
+            q[2] = float(surface.height(q[None, :2])[0]) + agl
+            for radar, t in zip(radars_of(sc, surface), sc.threats):
+                proof = sight(surface, radar, p, q, following=True)
+                length = float(np.hypot(*(q[:2] - p[:2])))
+                s = np.linspace(0, 1, max(int(length * 20), 2) + 1)
+                flown = p[:2] + s[:, None] * (q[:2] - p[:2])
+                z = ref.height(flown) + agl
+                a = np.array(radar.center)
+                z_a = float(ref.height(a[None])[0]) + t.antenna_agl
+                seen = [math.hypot(float(np.hypot(*(f - a))), (zz - z_a) / 1000) <= radar.range_km
+                        and seen_by_brute_force(ref, a, z_a, f, zz, step_m=20.0)
+                        for f, zz in zip(flown, z)]
+                sampled = np.mean(seen) * length
+                if proof.seen_km == 0.0:
+                    assert not any(seen), (i, radar.name, agl)
+                assert sampled <= proof.seen_km + 2 * length / len(s) + 1e-9
+                seen_somewhere += proof.seen_km > 0
+    assert seen_somewhere > 0

@@ -195,23 +195,35 @@ class Sight:
 
 
 def sight(surface, radar: LosRadar, p: np.ndarray, q: np.ndarray, k: float = DEFAULT_K,
-          margin_m: float = 0.0, slope: float | None = None) -> Sight:
+          margin_m: float = 0.0, slope: float | None = None, following: bool = False) -> Sight:
     """The seen length of the segment p -> q (x, y km; z m) by one radar, proven: outside the
-    slant range exactly, inside it by Lipschitz-bounded bisection of the hidden margin."""
+    slant range exactly, inside it by Lipschitz-bounded bisection of the hidden margin.
+    `following`: the leg is flown at a height above the terrain interpolated between its
+    ends' (MAVLink's terrain frame), so z follows the terrain under it; then the horizontal
+    range bounds the slant one, and the terrain's slope along the leg joins the bound."""
     p, q = np.asarray(p, float), np.asarray(q, float)
     length = float(np.hypot(*(q[:2] - p[:2])))
-    lo, hi = _in_range(radar, p, q)
+    lo, hi = _in_range(radar, p, q) if not following else _in_horizontal_range(radar, p, q)
     if lo >= hi:
         return Sight(0.0, math.inf, 0.0, 0, "outside the slant range (exact)")
     a = np.asarray(radar.center, float)
     if slope is None:  # over the triangle the sight lines to the segment sweep
         slope = slope_near(surface, np.array([a, p[:2], q[:2]]))
     reach = max(float(np.hypot(*(p[:2] - a))), float(np.hypot(*(q[:2] - a))))
-    lip_m = (slope + 1000.0 * reach / (k * EARTH_RADIUS_KM)) * length + abs(q[2] - p[2])
+    lip_m = (slope + 1000.0 * reach / (k * EARTH_RADIUS_KM)) * length
+    if following:
+        ends = surface.height(np.array([p[:2], q[:2]]))
+        a0, a1 = float(p[2] - ends[0]), float(q[2] - ends[1])
+        lip_m += slope_near(surface, np.array([p[:2], q[:2]])) * length + abs(a1 - a0)
+    else:
+        lip_m += abs(q[2] - p[2])
 
     def margin(s: np.ndarray) -> np.ndarray:
         pts = p[None, :2] + s[:, None] * (q[:2] - p[:2])
-        z = p[2] + s * (q[2] - p[2])
+        if following:
+            z = surface.height(pts) + a0 + s * (a1 - a0)
+        else:
+            z = p[2] + s * (q[2] - p[2])
         return ceiling(surface, radar, pts, k, margin_m) - z
 
     s = np.linspace(lo, hi, SAMPLES + 1)
@@ -240,6 +252,14 @@ def sight(surface, radar: LosRadar, p: np.ndarray, q: np.ndarray, k: float = DEF
     proven = (f"{count} ceilings along the segment, every interval settled by a Lipschitz "
               f"bound of {lip_m:.4g} m per unit of the segment (slope and bulge)")
     return Sight(seen * length, worst[0], worst[1], count, proven)
+
+
+def _in_horizontal_range(radar: LosRadar, p: np.ndarray, q: np.ndarray) -> tuple[float, float]:
+    """The segment parameters [lo, hi] within the radar's range horizontally: the slant
+    range is never shorter, so outside this interval nothing is seen (exact, a quadratic)."""
+    flat = lambda v: np.array([v[0], v[1], 0.0])
+    ground = LosRadar(radar.name, radar.center, 0.0, radar.range_km)
+    return _in_range(ground, flat(p), flat(q))
 
 
 def _in_range(radar: LosRadar, p: np.ndarray, q: np.ndarray) -> tuple[float, float]:
