@@ -102,7 +102,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
-    from .geometry.masking import for_planning
+    from .geometry.masking import for_planning, seen_end
     from .geometry.simplify import simplified
 
     seed = checked_call(scenario, seed, settings)
@@ -125,9 +125,10 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     warm = [np.asarray(t, float) if len(t) == n + 1 else resample(np.asarray(t, float), n)
             for t in initial_tracks]
     search, coarse = run_coarse(scenario, work, model, settings, seed, warm)
-    if not settings.refine:
+    hopeless = seen_end(scenario)  # an end a line-of-sight radar sees: proven, no refinement
+    if not settings.refine or hopeless:
         return PlanResult(scenario, seed, (coarse,), None, search, (), 0, settings,
-                          time.perf_counter() - t0)
+                          time.perf_counter() - t0, (hopeless,) if hopeless else ())
 
     from .refine.bound import lower_bound
     from .refine.common import RefineProblem

@@ -434,3 +434,27 @@ def test_a_terrain_frame_leg_is_judged_as_flown_against_brute_force_sight_lines(
                 assert sampled <= proof.seen_km + 2 * length / len(s) + 1e-9
                 seen_somewhere += proof.seen_km > 0
     assert seen_somewhere > 0
+
+
+def test_an_end_a_radar_sees_is_a_certificate_that_no_track_passes(masked):
+    # A 200 m mast 0.7 km from S: S is seen, so every track is seen near it. The plan says so
+    # at once (no refinement stages) and the audit's own proof agrees on the coarse track:
+    # it is seen from S for at least the length the certificate claims for every track.
+    import re
+
+    from hybrid_planner.scenario import Threat
+
+    sc, surface = masked
+    mast = Threat("Mast", "radar", (-10.5, 7.5), 3.0, 10.0, antenna_agl=200.0)
+    bad = dataclasses.replace(sc, threats=sc.threats + (mast,))
+    res = hp.plan(bad, seed=1)
+    assert [s.name for s in res.stages] == ["coarse"] and not res.final.audit.passed
+    (note,) = [n for n in res.notes if "no plan can pass" in n]
+    assert note.startswith("S is seen by Mast")
+    least_m = float(re.search(r"at least (\d+) m", note).group(1))
+    radar = [r for r in radars_of(bad, surface) if r.name == "Mast"][0]
+    first = sight(surface, radar, res.final.nodes[0], res.final.nodes[1])
+    assert first.seen_km * 1000 >= least_m
+    assert hp.plan(dataclasses.replace(bad, constraints=dataclasses.replace(
+        bad.constraints, max_seen_km=1.0)), seed=1, settings=hp.PlanSettings(refine=False)
+    ).notes == ()  # allowed to be seen over a km: no certificate

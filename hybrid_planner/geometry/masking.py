@@ -140,3 +140,43 @@ def viewshed_rings(scenario: Scenario) -> list[tuple[str, float, np.ndarray]]:
                 if part.geom_type == "Polygon" and not part.is_empty:
                     out.append((name, float(agl), np.asarray(part.exterior.coords)))
     return out
+
+
+def seen_end(scenario: Scenario) -> str | None:
+    """Why no track can pass when S or T is seen, or None. The hidden margin M - z is
+    Lipschitz along any track, at most the map's steepest slope plus the bulge plus the
+    steepest climb or descent (m per km flown), so where an end is seen by `m` metres every
+    track is seen over at least m / that from it (or until it leaves the slant range):
+    longer than max_seen_km, and no plan can pass. (Via points are the ends of their legs.)"""
+    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+        return None
+    import math
+
+    from ..terrain import end_heights, terrain_of
+    from ..terrain.los import DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slope_bound
+    from ..tolerance import TOLERANCE
+
+    terrain = terrain_of(scenario)
+    alt, c = scenario.altitude, scenario.constraints
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    steep = math.radians(min(max(alt.climb_limit_deg, alt.descent_limit_deg), 89.0))
+    zs, zt = end_heights(scenario, terrain)
+    for label, xy, z in (("S", scenario.start, zs), ("T", scenario.goal, zt)):
+        p = np.asarray(xy, float)
+        for radar in radars_of(scenario, terrain):
+            slant = math.hypot(math.dist(p, radar.center), (z - radar.antenna_z) / 1000.0)
+            if slant >= radar.range_km:
+                continue
+            m = float(ceiling(terrain, radar, p[None], k, c.los_margin_m)[0]) - z
+            if not m < 0:
+                continue
+            lip = (slope_bound(terrain) + 1000.0 * radar.range_km / (k * EARTH_RADIUS_KM)
+                   + 1000.0 * math.tan(steep))  # m of margin per km flown
+            least = min(-m / lip, (radar.range_km - slant) * math.cos(steep))
+            if least > c.max_seen_km + TOLERANCE:
+                return (f"{label} is seen by {radar.name} ({-m:.1f} m above its masking "
+                        f"ceiling, within its range): every track is seen over at least "
+                        f"{least * 1000:.0f} m from it, more than max_seen_km = "
+                        f"{c.max_seen_km:g} km allows, so no plan can pass. Move {label} "
+                        f"lower or out of sight, or allow max_seen_km.")
+    return None
