@@ -458,3 +458,26 @@ def test_an_end_a_radar_sees_is_a_certificate_that_no_track_passes(masked):
     assert hp.plan(dataclasses.replace(bad, constraints=dataclasses.replace(
         bad.constraints, max_seen_km=1.0)), seed=1, settings=hp.PlanSettings(refine=False)
     ).notes == ()  # allowed to be seen over a km: no certificate
+
+
+def test_a_polygon_marked_viewshed_that_no_carried_radar_casts_is_a_zone(hidden_exports, tmp_path,
+                                                                         capsys):
+    # Hostile edit: a no-fly square across the track, marked as a viewshed of a radar the
+    # carried scenario does not have. It is judged as the zone it is, not read as nothing.
+    from hybrid_planner.cli import main
+    from hybrid_planner.frame import Origin, to_geodetic
+
+    sc, nodes, out = hidden_exports
+    data = json.loads((out / "t.geojson").read_text())
+    c = nodes[12, :2]
+    square = c + np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3]])
+    lat, lon = to_geodetic(square, Origin(*sc.geo.origin))
+    data["features"].append({"type": "Feature",
+                             "properties": {"name": "fake shed", "kind": "viewshed",
+                                            "radar": "Nobody"},
+                             "geometry": {"type": "Polygon",
+                                          "coordinates": [[[b, a] for a, b in zip(lat, lon)]]}})
+    edited = tmp_path / "edited.geojson"
+    edited.write_text(json.dumps(data))
+    assert main(["audit", str(edited)]) != 0
+    assert "fake shed" in capsys.readouterr().out

@@ -264,3 +264,14 @@ def project(shapes, origin) -> tuple[list[dict], list[dict]]:
         threats.append({"name": z.name, "kind": z.kind, "strength": z.strength, **shape,
                         "where": z.where})
     return zones, threats
+
+
+def carried_los_radar(meta, name) -> bool:
+    """Whether the scenario a file carries (its meta) has a line-of-sight radar of this name:
+    only then is a viewshed feature the file shows derived, and read as nothing. A polygon
+    marked as a viewshed in any other file (or naming no such radar) is judged as a zone."""
+    scenario = meta.get("scenario") if isinstance(meta, dict) else None
+    threats = scenario.get("threats") if isinstance(scenario, dict) else None
+    return isinstance(name, str) and isinstance(threats, list) and any(
+        isinstance(t, dict) and t.get("name") == name and t.get("antenna_agl") is not None
+        for t in threats)

@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, count, flag, lonlat,
+from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried_los_radar, count,
+                     flag, lonlat,
                      name_text, number, radius_m, rd, ring, strength)
 
 
@@ -50,7 +51,8 @@ def read(data: dict, source: str) -> GeoFile:
                 out.not_airspace.append((f"{where}.geometry.type", kind))
         elif kind == "Point":
             _point(out, points, geom, props, name, source, where)
-        elif kind in ("Polygon", "MultiPolygon") and props.get("kind") == "viewshed":
+        elif kind in ("Polygon", "MultiPolygon") and props.get("kind") == "viewshed" \
+                and carried_los_radar(out.meta, props.get("radar")):
             ignored["viewshed"] = ignored.get("viewshed", 0) + 1  # derived from the radars
         elif kind in ("Polygon", "MultiPolygon"):
             _polygons(out, geom, props, name, source, where)
@@ -253,9 +255,9 @@ def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> d
                       "properties": props})
     from ..geometry.masking import viewshed_rings
 
-    for radar, agl, ring in viewshed_rings(scenario):  # derived: read back as nothing
+    for radar, agl, outline in viewshed_rings(scenario):  # derived: read back as nothing
         feats.append({"type": "Feature", "geometry": {"type": "Polygon",
-                                                      "coordinates": [positions(ring)]},
+                                                      "coordinates": [positions(outline)]},
                       "properties": {"name": f"{radar} viewshed at {agl:g} m AGL",
                                      "kind": "viewshed", "radar": radar, "agl_m": agl,
                                      "stage": stage, **STYLE["viewshed"]}})

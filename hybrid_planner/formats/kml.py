@@ -16,7 +16,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import InputError
-from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, check_latlon, count,
+from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried_los_radar,
+                     check_latlon, count,
                      name_text, rd, ring)
 
 NS = "http://www.opengis.net/kml/2.2"
@@ -130,7 +131,8 @@ def read(text: str, source: str) -> GeoFile:
         name = name_text(_text(_child(pm, "name")), f"Zone {i + 1}")
         data = {d.get("name"): (_text(_child(d, "value")) or "").strip()
                 for d in _descendants(pm, "Data")}
-        if data.get("role") == "viewshed":  # derived from the radars: not airspace
+        if data.get("role") == "viewshed" and carried_los_radar(out.meta, data.get("radar")):
+            # derived from the radars: not airspace
             ignored["viewshed Placemark"] = ignored.get("viewshed Placemark", 0) + 1
             continue
         inclusion = data.get("inclusion", "false").lower()
@@ -283,14 +285,15 @@ def _airspace(scenario, ns: str, placemark, polygon, top: float, flat) -> None:
         polygon(pm, circle_ring(t.center, t.radius))
     from ..geometry.masking import viewshed_rings
 
-    for radar, agl, ring in viewshed_rings(scenario):
+    for radar, agl, outline in viewshed_rings(scenario):
         pm = placemark(f"{radar} viewshed at {agl:g} m AGL", "viewshed",
                        f"the ground over which {radar} sees a vehicle {agl:g} m above it "
                        f"(line of sight over the DEM)")
         ext = ET.SubElement(pm, f"{{{ns}}}ExtendedData")
-        data = ET.SubElement(ext, f"{{{ns}}}Data", name="role")
-        ET.SubElement(data, f"{{{ns}}}value").text = "viewshed"
-        flat(pm, ring)
+        for key, value in (("role", "viewshed"), ("radar", radar)):
+            data = ET.SubElement(ext, f"{{{ns}}}Data", name=key)
+            ET.SubElement(data, f"{{{ns}}}value").text = value
+        flat(pm, outline)
     for z in scenario.zones:
         pm = placemark(z.name, "fence" if z.inclusion else "nofly",
                        f"{'geofence (inclusion)' if z.inclusion else 'no-fly zone'}, "

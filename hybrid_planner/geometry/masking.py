@@ -153,7 +153,8 @@ def seen_end(scenario: Scenario) -> str | None:
     import math
 
     from ..terrain import end_heights, terrain_of
-    from ..terrain.los import DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slope_bound
+    from ..terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slant_km,
+                               slope_bound)
     from ..tolerance import TOLERANCE
 
     terrain = terrain_of(scenario)
@@ -164,7 +165,7 @@ def seen_end(scenario: Scenario) -> str | None:
     for label, xy, z in (("S", scenario.start, zs), ("T", scenario.goal, zt)):
         p = np.asarray(xy, float)
         for radar in radars_of(scenario, terrain):
-            slant = math.hypot(math.dist(p, radar.center), (z - radar.antenna_z) / 1000.0)
+            slant = slant_km(radar, p, z)
             if slant >= radar.range_km:
                 continue
             m = float(ceiling(terrain, radar, p[None], k, c.los_margin_m)[0]) - z

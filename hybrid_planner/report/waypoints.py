@@ -104,16 +104,14 @@ def _hidden_margins(scenario, xy: np.ndarray, heights) -> np.ndarray | None:
     if heights is None or not any(t.line_of_sight for t in scenario.threats):
         return None
     from ..terrain import terrain_of
-    from ..terrain.los import DEFAULT_K, _in_range, ceiling, radars_of
+    from ..terrain.los import DEFAULT_K, ceiling, radars_of, slant_km
 
     terrain = terrain_of(scenario)
     k = scenario.terrain.refraction_k or DEFAULT_K
     out = np.full(len(xy), np.nan)
     for radar in radars_of(scenario, terrain):
         for i, (p, z) in enumerate(zip(xy, heights)):
-            point = np.array([p[0], p[1], z])
-            lo, hi = _in_range(radar, point, point)
-            if lo < hi:  # within the slant range
+            if slant_km(radar, p, z) <= radar.range_km:
                 m = float(ceiling(terrain, radar, p[None], k, scenario.constraints.los_margin_m)[0])
                 out[i] = m - z if np.isnan(out[i]) else min(out[i], m - z)
     return out

@@ -254,6 +254,11 @@ def sight(surface, radar: LosRadar, p: np.ndarray, q: np.ndarray, k: float = DEF
     return Sight(seen * length, worst[0], worst[1], count, proven)
 
 
+def slant_km(radar: LosRadar, xy, z: float) -> float:
+    """The slant distance (km) from the antenna to the point (x, y km; z m AMSL)."""
+    return math.hypot(math.dist(xy, radar.center), (z - radar.antenna_z) / 1000.0)
+
+
 def _in_horizontal_range(radar: LosRadar, p: np.ndarray, q: np.ndarray) -> tuple[float, float]:
     """The segment parameters [lo, hi] within the radar's range horizontally: the slant
     range is never shorter, so outside this interval nothing is seen (exact, a quadratic)."""
