@@ -4,7 +4,8 @@ Three sources: GeoTIFF in any CRS (rasterio: band scale and offset, GDAL's mask 
 band or alpha -, feet, compound CRSs, rotated geotransforms, datum shifts through pyproj), SRTM
 `.hgt` tiles (1" and 3", voids -32768) and `.npz` lon/lat grids (matplotlib's Jacksboro sample:
 keys `elevation`, `xmin`, `xmax`, `ymin`, `ymax`, the outer edges, row 0 at `ymin`). Only the
-window under the scenario's bounds is read, at native resolution. The exact stages and the
+window under the scenario's bounds is read, at native resolution (to disk where it is larger
+than memory should hold: terrain/window.py). The exact stages and the
 audit ask the source grid's bilinear surface; the searches and figures a regular local grid
 sampled from it (`DemSurface.grid`).
 """
@@ -30,8 +31,8 @@ from .surface import Terrain
 HEIGHT_RANGE = (-500.0, 9000.0)
 #: Largest side (nodes) of the searches' local grid copy (the exact surface is never thinned).
 MAX_SIDE = 2400
-#: Source pixels read at most (a float64 window of 320 MB).
-MAX_WINDOW = 40_000_000
+#: Source pixels read at most (a larger window than .window.IN_MEMORY_PX is read to disk).
+MAX_WINDOW = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -122,10 +123,17 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
         raise InputError(source, "terrain.dem", f"the window under the bounds is {r1 - r0:,} x "
                                                 f"{c1 - c0:,} pixels, more than {MAX_WINDOW:,}: "
                                                 "give a coarser DEM or smaller bounds")
-    window = raster.read(slice(r0, r1), slice(c0, c1))
-    filled = []
-    if np.isnan(window).any():
-        i, j = np.argwhere(np.isnan(window))[0]
+    from . import window as windows
+
+    try:
+        read = windows.read(raster.read, slice(r0, r1), slice(c0, c1))
+    except OSError as exc:
+        raise InputError(source, "terrain.dem", f"cannot read the window under the bounds "
+                                                f"({exc})") from None
+    window, filled = read.heights, []
+    void = windows.first_void(window)
+    if void is not None:
+        i, j = void
         if not fill_voids:
             raise InputError(source, "terrain.dem", f"has voids (no-data pixels) under the "
                                                     f"bounds, first at row {r0 + i}, column "
@@ -134,12 +142,12 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
         from .voids import fill
 
         try:
-            window, filled = fill(window)
+            window, filled = fill(window, in_place=read.on_disk)
         except ValueError as exc:
             raise InputError(source, "terrain.fill_voids", f"cannot fill {exc} (window rows "
                                                            f"from {r0}, columns from {c0})") from None
         filled = [(n, r0 + r, c0 + c) for n, r, c in filled]
-    lo, hi = float(window.min()), float(window.max())
+    lo, hi = windows.height_range(window)
     if lo < HEIGHT_RANGE[0] or hi > HEIGHT_RANGE[1]:
         raise InputError(source, "terrain.dem", f"heights {lo:,.1f} to {hi:,.1f} cannot be metres "
                                                 "above sea level")
@@ -155,11 +163,13 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
     describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m, " \
         f"{extent}" + \
         (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "") + \
+        (f", a window of {window.size:,} px held on disk" if read.on_disk else "") + \
         (f"; {sum(n for n, _, _ in filled):,} void pixels in {len(filled)} voids filled by "
          f"harmonic interpolation, not measured (the largest {max(filled)[0]} px at row "
          f"{max(filled)[1]}, column {max(filled)[2]})" if filled else "")
     surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
-                         pixel_km=pixel_km, describe=describe, vertical=raster.vertical)
+                         pixel_km=pixel_km, describe=describe, vertical=raster.vertical,
+                         rises=windows.max_rises(window))
     surface.grid = _search_grid(surface, bounds, pixel_km, source)
     return surface
 

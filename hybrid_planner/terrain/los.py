@@ -110,26 +110,15 @@ def slope_bound(surface) -> float:
     return value
 
 
-_RISES: dict = {}
-
-
 def slope_near(surface, corners: np.ndarray) -> float:
     """An upper bound on the surface's slope (m per km) over the convex hull of `corners`
     (local km): the steepest pixel-to-pixel rises over the pixels its pixel-space bounding
     box covers (two pixels round it: the local -> pixel map is affine only per lattice
     triangle), times the map's largest pixels per km, as `slope_bound` takes them over the
     whole map. The sight lines from an antenna to a segment lie in the triangle (antenna,
-    ends): the ceiling's Lipschitz bound needs the terrain there only."""
+    ends): the ceiling's Lipschitz bound needs the terrain there only. The rises are taken
+    over the box alone, so a window held on disk is read only there."""
     h = surface.heights
-    hit = _RISES.get(id(surface))
-    if hit is None or hit[0] is not surface:
-        if len(_RISES) > 16:
-            _RISES.clear()
-        rise_col = np.abs(np.diff(h, axis=1)) if h.shape[1] > 1 else np.zeros((h.shape[0], 1))
-        rise_row = np.abs(np.diff(h, axis=0)) if h.shape[0] > 1 else np.zeros((1, h.shape[1]))
-        hit = (surface, rise_col, rise_row)
-        _RISES[id(surface)] = hit
-    _, rise_col, rise_row = hit
     corners = np.asarray(corners, float).reshape(-1, 2)
     if hasattr(surface, "to_pixels"):
         cr = surface.to_pixels(corners)
@@ -145,8 +134,12 @@ def slope_near(surface, corners: np.ndarray) -> float:
     r1 = min(int(math.ceil(cr[:, 1].max())) + pad, rows - 1)
     if c0 > c1 or r0 > r1:
         return slope_bound(surface)
-    col = float(rise_col[r0:r1 + 1, c0:max(c1, c0 + 1)].max()) if rise_col.size else 0.0
-    row = float(rise_row[r0:max(r1, r0 + 1), c0:c1 + 1].max()) if rise_row.size else 0.0
+    # The rises from each pixel of the box to its next (at least one, where the box is one
+    # pixel wide).
+    across = h[r0:r1 + 1, c0:max(c1, c0 + 1) + 1]
+    down = h[r0:max(r1, r0 + 1) + 1, c0:c1 + 1]
+    col = float(np.abs(np.diff(across, axis=1)).max()) if across.shape[1] > 1 else 0.0
+    row = float(np.abs(np.diff(down, axis=0)).max()) if down.shape[0] > 1 else 0.0
     if not hasattr(surface, "_jacobian"):
         return math.hypot(col / surface.dx, row / surface.dy) * 1.01
     global_rise = slope_bound(surface) / _per_km(surface)
@@ -171,9 +164,9 @@ def _per_km(surface) -> float:
 
 
 def _slope_bound(surface) -> float:
-    h = surface.heights
-    rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
-    rise_row = float(np.abs(np.diff(h, axis=0)).max()) if h.shape[0] > 1 else 0.0
+    from .window import max_rises
+
+    rise_col, rise_row = getattr(surface, "rises", None) or max_rises(surface.heights)
     if not hasattr(surface, "_jacobian"):  # a local grid (Terrain): cells of dx by dy km
         return math.hypot(rise_col / surface.dx, rise_row / surface.dy) * 1.01
     return (rise_col + rise_row) * _per_km(surface)

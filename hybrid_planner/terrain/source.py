@@ -42,7 +42,10 @@ class DemSurface(Surface):
 
     def __init__(self, heights: np.ndarray, lattice: tuple[float, float, float, float],
                  pixels: np.ndarray, map_error_px: float, grid: Terrain, source: str = "",
-                 pixel_km: float = 0.0, describe: str = "", vertical: str = "") -> None:
+                 pixel_km: float = 0.0, describe: str = "", vertical: str = "",
+                 rises: tuple[float, float] | None = None) -> None:
+        from .window import max_rises
+
         h = np.ascontiguousarray(heights, dtype=float)
         h.setflags(write=False)
         self.heights = h
@@ -57,11 +60,9 @@ class DemSurface(Surface):
         self.describe = describe
         self.vertical = vertical
         """The vertical datum the file names (a compound CRS's), or ""."""
-        # The steepest rise between neighbouring pixel centres, along columns and along rows:
-        # the bilinear surface's derivative in pixel units never exceeds these.
-        rise_col = float(np.abs(np.diff(h, axis=1)).max()) if h.shape[1] > 1 else 0.0
-        rise_row = float(np.abs(np.diff(h, axis=0)).max()) if h.shape[0] > 1 else 0.0
-        self.error_m = self.map_error_px * (rise_col + rise_row)
+        self.rises = rises if rises is not None else max_rises(h)
+        """The steepest rises (m) between neighbouring pixel centres along columns and rows."""
+        self.error_m = self.map_error_px * sum(self.rises)
 
     @property
     def extent(self) -> tuple[float, float, float, float]:

@@ -12,15 +12,16 @@ import numpy as np
 MAX_VOID_PX = 400
 
 
-def fill(window: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
-    """The window with its voids (NaN) filled, and each void as (pixels, row, col) of its first
-    pixel; ValueError naming the first void that is too large or touches no measured pixel."""
+def fill(window: np.ndarray, in_place: bool = False) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
+    """The window with its voids (NaN) filled (the window itself where `in_place`: a window
+    on disk is not copied), and each void as (pixels, row, col) of its first pixel;
+    ValueError naming the first void that is too large or touches no measured pixel."""
     from scipy import ndimage, sparse
     from scipy.sparse.linalg import spsolve
 
     void = np.isnan(window)
     labels, count = ndimage.label(void)  # 4-connected regions
-    out = window.copy()
+    out = window if in_place else window.copy()
     regions = []
     for k, where in enumerate(ndimage.find_objects(labels), start=1):
         cells = np.argwhere(labels[where] == k) + [where[0].start, where[1].start]
