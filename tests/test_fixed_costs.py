@@ -1,5 +1,5 @@
 """The `plan` command's fixed costs were cut three ways; each cut must leave behaviour intact:
-cvxpy loads without scipy.stats (and both still work), log-axis ticks are plain text, and the
+cvxpy loads without scipy.stats and scipy.optimize (and all still work), log-axis ticks are plain text, and the
 console script's quick exit still delivers its output and exit status."""
 
 import math
@@ -42,6 +42,41 @@ def test_convex_stage_loads_cvxpy_without_scipy_stats_and_both_still_work():
     real, entropy = lines["real"].split()
     assert real == "True" and math.isclose(float(entropy), math.log(2), rel_tol=1e-12)
     assert [float(v) for v in lines["solve"].split()] == [0.0, 1.0]
+
+
+@pytest.mark.slow
+def test_cvxpy_loads_without_scipy_optimize_and_its_scipy_solver_still_runs():
+    proc = _python("""
+        import sys
+        import hybrid_planner.refine.convex  # loads cvxpy
+        import cvxpy as cp
+        print("optimize loaded:", "scipy.optimize" in sys.modules)
+        print("listed:", "SCIPY" in cp.installed_solvers())
+        import scipy.optimize
+        print("real:", type(scipy.optimize).__name__, hasattr(scipy.optimize, "linprog"))
+        # cvxpy's SCIPY interface (linprog) on an LP solved by hand: min x + y, x + 2y >= 2,
+        # x, y >= 0 gives y = 1, x = 0.
+        x = cp.Variable(2)
+        p = cp.Problem(cp.Minimize(cp.sum(x)), [x[0] + 2 * x[1] >= 2, x >= 0])
+        print("lp:", round(p.solve(solver="SCIPY"), 9))
+    """)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(": ", 1) for line in proc.stdout.splitlines())
+    assert lines["optimize loaded"] == "False" and lines["listed"] == "True"
+    assert lines["real"] == "module True" and float(lines["lp"]) == 1.0
+
+
+@pytest.mark.parametrize("first", ["scipy.stats", "scipy.optimize"])
+def test_cvxpy_loaded_after_scipy_stats_or_optimize_leaves_them_alone(first):
+    proc = _python(f"""
+        import {first}, sys
+        real = sys.modules["{first}"]
+        from hybrid_planner.refine.cvxpy_import import load_cvxpy
+        load_cvxpy()
+        print(sys.modules["{first}"] is real)
+    """)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "True"
 
 
 def test_cvxpy_loaded_after_scipy_stats_is_left_alone():
