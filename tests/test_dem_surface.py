@@ -458,3 +458,42 @@ def test_fill_voids_is_a_key_of_terrain_that_travels_with_the_scenario(tmp_path)
     data["terrain"]["fill_voids"] = "yes"
     with pytest.raises(InputError, match="fill_voids: must be true or false"):
         parse_scenario(data, str(tmp_path / "s.toml"))
+
+
+def test_filled_voids_are_placed_and_marked_on_the_map(tmp_path):
+    """Each filled void's first pixel, placed in the local frame by inverting the lattice map,
+    against the pixel's centre from the raster's own geotransform taken to the local frame by
+    PROJ's aeqd written out here; the report's map marks them and says how many pixels."""
+    from matplotlib.figure import Figure
+    from pyproj import Transformer
+
+    from hybrid_planner.report.figures import _hillshade
+    from hybrid_planner.scenario import parse_scenario
+
+    (glon, glat), t = _lonlat_grid()
+    h = _plane(glon, glat).astype("float64")
+    h[140:150, 145:152] = -9999.0  # 70 pixels, first at row 140, column 145
+    h[100, 100] = -9999.0  # and one more pixel
+    _write(tmp_path / "void.tif", h[None], t, nodata=-9999.0)
+    surface = load_terrain(tmp_path / "void.tif", BOUNDS, ORIGIN, fill_voids=True)
+    aeqd = (f"+proj=aeqd +lat_0={ORIGIN.lat} +lon_0={ORIGIN.lon} +x_0=0 +y_0=0 "
+            "+ellps=WGS84 +units=m")
+    to_local = Transformer.from_crs("EPSG:4326", aeqd, always_xy=True)
+    expected = {}
+    for n, row, col in ((70, 140, 145), (1, 100, 100)):
+        lon, lat = t * (col + 0.5, row + 0.5)  # the pixel's centre by its geotransform
+        x, y = to_local.transform(lon, lat)
+        expected[n] = (x / 1000, y / 1000)
+    assert sorted(v[0] for v in surface.filled_voids) == [1, 70]
+    for n, x, y in surface.filled_voids:
+        assert math.hypot(x - expected[n][0], y - expected[n][1]) * 1000 < 0.5  # m
+    data = {"name": "v", "start": [-2.0, -2.0], "goal": [2.0, 2.0], "bounds": BOUNDS,
+            "geo": {"origin": [ORIGIN.lat, ORIGIN.lon, 0.0]},
+            "terrain": {"dem": "void.tif", "fill_voids": True},
+            "altitude": {"min_agl": 30.0, "max_agl": 150.0}}
+    sc = parse_scenario(data, str(tmp_path / "s.toml"))
+    ax = Figure().add_subplot()
+    _hillshade(ax, sc)
+    marks = [line for line in ax.get_lines() if line.get_label().startswith("filled voids")]
+    assert len(marks) == 1 and marks[0].get_label() == "filled voids (71 px interpolated)"
+    assert sorted(zip(*marks[0].get_data())) == sorted((x, y) for _, x, y in surface.filled_voids)

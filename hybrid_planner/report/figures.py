@@ -180,7 +180,13 @@ def _hillshade(ax, scenario) -> None:
 
     from ..terrain import terrain_of
 
-    terrain = terrain_of(scenario).grid  # a regular local grid of the DEM, for shading
+    surface = terrain_of(scenario)
+    terrain = surface.grid  # a regular local grid of the DEM, for shading
+    voids = getattr(surface, "filled_voids", ())
+    if voids:  # heights there are interpolated, not measured: the reader should see where
+        ax.plot([v[1] for v in voids], [v[2] for v in voids], "X", ms=7, mfc="#d0d",
+                mec="white", mew=0.6, zorder=6, ls="none",
+                label=f"filled voids ({sum(v[0] for v in voids):,} px interpolated)")
     h = terrain.heights
     # The raster goes into the SVG as it is (interpolation "none"); ~500 px is as fine as the
     # map shows it.

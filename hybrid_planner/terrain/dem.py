@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..frame import Origin
+from . import window as windows
 from .files import DEM_SUFFIXES as SUFFIXES
 from .source import LATTICE_KM, LATTICE_MAX_SIDE, MAP_CHECK_STRIDE, MAP_ERROR_SAFETY, DemSurface
 from .surface import Terrain
@@ -123,10 +124,44 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
         raise InputError(source, "terrain.dem", f"the window under the bounds is {r1 - r0:,} x "
                                                 f"{c1 - c0:,} pixels, more than {MAX_WINDOW:,}: "
                                                 "give a coarser DEM or smaller bounds")
-    from . import window as windows
+    window, filled, on_disk = _window(raster, slice(r0, r1), slice(c0, c1), source, fill_voids)
+    lo, hi = windows.height_range(window)
+    if lo < HEIGHT_RANGE[0] or hi > HEIGHT_RANGE[1]:
+        raise InputError(source, "terrain.dem", f"heights {lo:,.1f} to {hi:,.1f} cannot be metres "
+                                                "above sea level")
+    P = P - np.array([c0, r0], float)
+    pixel_km = _pixel_km(P, xs, ys)
+    lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
+    from ..frame import to_geodetic
 
+    corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
+    lat, lon = to_geodetic(corners, origin)
+    extent = (f"read under the bounds, lat {lat.min():.5f} to {lat.max():.5f}, lon "
+              f"{lon.min():.5f} to {lon.max():.5f}")
+    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m, " \
+        f"{extent}" + \
+        (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "") + \
+        (f", a window of {window.size:,} px held on disk" if on_disk else "") + \
+        (f"; {sum(n for n, _, _ in filled):,} void pixels in {len(filled)} voids filled by "
+         f"harmonic interpolation, not measured (the largest {max(filled)[0]} px at row "
+         f"{max(filled)[1]}, column {max(filled)[2]})" if filled else "")
+    surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
+                         pixel_km=pixel_km, describe=describe, vertical=raster.vertical,
+                         rises=windows.max_rises(window))
+    if filled:  # where the report marks them: each void's first pixel, in the local frame
+        at = surface.to_local(np.array([[c - c0, r - r0] for _, r, c in filled], float))
+        surface.filled_voids = tuple((n, float(x), float(y)) for (n, _, _), (x, y) in
+                                     zip(filled, at))
+    surface.grid = _search_grid(surface, bounds, pixel_km, source)
+    return surface
+
+
+def _window(raster: _Raster, rows: slice, cols: slice, source: str, fill_voids: bool):
+    """The source window's heights (in memory or on disk), its filled voids as (pixels, row,
+    col) in the file's pixels, and whether it is on disk; InputError for voids not filled."""
+    r0, c0 = rows.start, cols.start
     try:
-        read = windows.read(raster.read, slice(r0, r1), slice(c0, c1))
+        read = windows.read(raster.read, rows, cols)
     except OSError as exc:
         raise InputError(source, "terrain.dem", f"cannot read the window under the bounds "
                                                 f"({exc})") from None
@@ -147,31 +182,7 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
             raise InputError(source, "terrain.fill_voids", f"cannot fill {exc} (window rows "
                                                            f"from {r0}, columns from {c0})") from None
         filled = [(n, r0 + r, c0 + c) for n, r, c in filled]
-    lo, hi = windows.height_range(window)
-    if lo < HEIGHT_RANGE[0] or hi > HEIGHT_RANGE[1]:
-        raise InputError(source, "terrain.dem", f"heights {lo:,.1f} to {hi:,.1f} cannot be metres "
-                                                "above sea level")
-    P = P - np.array([c0, r0], float)
-    pixel_km = _pixel_km(P, xs, ys)
-    lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
-    from ..frame import to_geodetic
-
-    corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
-    lat, lon = to_geodetic(corners, origin)
-    extent = (f"read under the bounds, lat {lat.min():.5f} to {lat.max():.5f}, lon "
-              f"{lon.min():.5f} to {lon.max():.5f}")
-    describe = f"{raster.crs.name}, {cols:,} x {rows:,} px of {pixel_km * 1000:.1f} m, " \
-        f"{extent}" + \
-        (f", a mosaic of {raster.tiles} tiles" if raster.tiles > 1 else "") + \
-        (f", a window of {window.size:,} px held on disk" if read.on_disk else "") + \
-        (f"; {sum(n for n, _, _ in filled):,} void pixels in {len(filled)} voids filled by "
-         f"harmonic interpolation, not measured (the largest {max(filled)[0]} px at row "
-         f"{max(filled)[1]}, column {max(filled)[2]})" if filled else "")
-    surface = DemSurface(window, lattice, P, map_error, grid=None, source=source,
-                         pixel_km=pixel_km, describe=describe, vertical=raster.vertical,
-                         rises=windows.max_rises(window))
-    surface.grid = _search_grid(surface, bounds, pixel_km, source)
-    return surface
+    return window, filled, read.on_disk
 
 
 def _exact_map(raster: _Raster, origin: Origin, source: str):

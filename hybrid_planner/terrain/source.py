@@ -63,6 +63,9 @@ class DemSurface(Surface):
         self.rises = rises if rises is not None else max_rises(h)
         """The steepest rises (m) between neighbouring pixel centres along columns and rows."""
         self.error_m = self.map_error_px * sum(self.rises)
+        self.filled_voids: tuple[tuple[int, float, float], ...] = ()
+        """Voids filled by interpolation ([terrain] fill_voids): (pixels, x km, y km) of each
+        void's first pixel."""
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -89,6 +92,26 @@ class DemSurface(Surface):
         """Fractional (col, row) of local points (..., 2) km: affine on each lattice triangle."""
         fu, fv, lower, a, b, c = self._triangle(np.asarray(xy, float))
         return np.where(lower, a + fu * (b - a) + fv * (c - b), a + fv * (b - a) + fu * (c - b))
+
+    def to_local(self, cr: np.ndarray) -> np.ndarray:
+        """Local km (n, 2) of fractional (col, row) pixels (n, 2): the lattice map inverted by
+        Newton's method from the nearest lattice node (the map is affine on each triangle, so
+        a few steps land exactly on it)."""
+        cr = np.asarray(cr, float).reshape(-1, 2)
+        P = self.pixels.reshape(-1, 2)
+        nx = self.pixels.shape[1]
+        out = np.empty_like(cr)
+        for k, target in enumerate(cr):
+            i, j = divmod(int(np.argmin(((P - target) ** 2).sum(axis=1))), nx)
+            xy = np.array([self.lx0 + j * self.hx, self.ly0 + i * self.hy])
+            for _ in range(8):
+                du, dv = self._jacobian(xy)
+                step = np.linalg.solve(np.column_stack([du, dv]), target - self.to_pixels(xy))
+                xy = xy + step
+                if np.abs(step).max() < 1e-12:
+                    break
+            out[k] = xy
+        return out
 
     def _jacobian(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d(col, row)/dx and d(col, row)/dy (pixels per km) of the map at local points."""
