@@ -236,9 +236,17 @@ def _generate_args(command) -> None:
                           "while a certified track flies hidden from them (SPEC §8)")
 
 
+def _keys_args(command) -> None:
+    """The `keys` command's arguments."""
+    keys = command("keys", "list the scenario file's keys: type, default, range and meaning")
+    keys.add_argument("table", nargs="?", default=None,
+                      help="one table (threats, zones, constraints, cost, planner, geo, "
+                           "vehicle, terrain, altitude); default: all")
+
+
 #: Each command's arguments, in the order `--help` lists the commands.
 COMMAND_ARGS = (_plan_args, _compare_args, _batch_args, _audit_args, _export_args, _import_args,
-                _replan_args, _generate_args)
+                _replan_args, _generate_args, _keys_args)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -496,6 +504,24 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return run_export_cli(args)
 
 
+def _cmd_keys(args: argparse.Namespace) -> int:
+    from .errors import InputError
+    from .schema import describe
+    from .scenario import TABLES, TOP_KEYS
+
+    if args.table is not None and args.table not in TABLES:
+        raise InputError("keys", "table", f"unknown table {args.table!r} (one of "
+                                          f"{', '.join(TABLES)})")
+    if args.table is None:
+        print("top level: " + ", ".join(k for k in TOP_KEYS if k not in TABLES))
+    for name, cls in TABLES.items():
+        if args.table in (None, name):
+            print(f"[[{name}]]" if name in ("threats", "zones") else f"[{name}]")
+            for line in describe(cls):
+                print("  " + line)
+    return 0
+
+
 def _cmd_generate(args: argparse.Namespace) -> int:
     from .generate import MAX_COUNT, MAX_ZONES, write_suite
     from .io import check_output_dir
@@ -658,4 +684,5 @@ def _cmd_replan(args: argparse.Namespace) -> int:
 
 
 _COMMANDS = {"import": _cmd_import, "replan": _cmd_replan, "plan": _cmd_plan, "audit": _cmd_audit, "compare": _cmd_compare,
-             "batch": _cmd_batch, "export": _cmd_export, "generate": _cmd_generate}
+             "batch": _cmd_batch, "export": _cmd_export, "generate": _cmd_generate,
+             "keys": _cmd_keys}

@@ -7,7 +7,6 @@ here, before any optimisation, so a bad file never costs a search.
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
@@ -17,36 +16,35 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import schema
 from .errors import InputError
-from .io import control_character
-from .terrain.files import DEM_SUFFIXES, MAX_TILES, dem_digest, dem_files
 from .registry import ALGORITHMS
+from .schema import MAX_AGL, MAX_FACTOR, MAX_KM, Reader as _Reader, toml_string
+from .schema import key as _key
+from .terrain.files import DEM_SUFFIXES, MAX_TILES, dem_digest, dem_files
 
 PAPER_SCENARIO = "paper"
-#: No coordinate or length may exceed this (km): ten times round the Earth, far beyond any
-#: mission, yet small enough that squares and fourth powers of it stay finite.
-MAX_KM = 1.0e7
-#: Strengths and weights stay below this, so that costs stay finite.
-MAX_FACTOR = 1.0e30
 #: Coarse search algorithms a scenario may name: the registry's.
 ALGORITHM_NAMES = tuple(ALGORITHMS)
+#: The tallest antenna mast a line-of-sight radar may have above its terrain (m).
+MAX_ANTENNA_AGL = 1000.0
+#: The smallest effective earth-radius factor taken (strong sub-refraction).
+MIN_REFRACTION_K = 0.5
 
 
 @dataclass(frozen=True)
 class Threat:
-    name: str
-    """Display name, e.g. "Radar 1"."""
-    kind: str
-    """Free text: radar, artillery, ..."""
-    center: tuple[float, float]
-    """Centre c_j in km."""
-    radius: float
-    """Effective radius R_j in km."""
-    strength: float
-    """K_j of the threat index K_j / d^4."""
-    antenna_agl: float | None = None
-    """m above the terrain at the centre: the radar sees along lines of sight over the DEM
-    (SPEC §8; the audit proves what it sees; the planner keeps off its disc for now)."""
+    name: str = _key("text", file_default="Threat N", doc='display name, e.g. "Radar 1"')
+    kind: str = _key("text", file_default="threat", doc="free text: radar, artillery, ...")
+    center: tuple[float, float] = _key("point", doc="centre c_j, km")
+    radius: float = _key("number", lo=0.0, lo_open=True, hi=MAX_KM,
+                         doc="effective radius R_j, km (a line-of-sight radar's slant range)")
+    strength: float = _key("number", file_default=1.0e9, lo=0.0, hi=MAX_FACTOR,
+                           doc="K_j of the threat index K_j / d^4")
+    antenna_agl: float | None = _key(
+        "number", None, lo=0.0, lo_open=True, hi=MAX_ANTENNA_AGL, written="given",
+        hashed="given", doc="m above the terrain at the centre: the radar sees along lines of "
+                            "sight over the DEM (SPEC §8)")
 
     @property
     def line_of_sight(self) -> bool:
@@ -57,17 +55,19 @@ class Threat:
 class Zone:
     """A hard no-fly zone or geofence (SPEC §4): no threat cost, the clearance margin applies."""
 
-    name: str
-    polygon: tuple[tuple[float, float], ...] | None = None
-    """Vertices in local km of a simple polygon (convex or not), or None for a circle."""
-    center: tuple[float, float] | None = None
-    """Centre of a circular zone, km."""
-    radius: float | None = None
-    """Radius of a circular zone, km."""
-    inclusion: bool = False
-    """True: a geofence; the whole track stays inside (the union of) them by the margin."""
-    kind: str = "zone"
-    """Free text (e.g. the source file's type)."""
+    # Read by _zones (a polygon or a circle, not both); hashed where given.
+    name: str = _key("text", file_default="Zone N", hashed="given", doc="display name")
+    polygon: tuple[tuple[float, float], ...] | None = _key(
+        "polygon", None, hashed="given",
+        doc="vertices in local km of a simple polygon (convex or not); or center and radius")
+    center: tuple[float, float] | None = _key("point", None, hashed="given",
+                                              doc="centre of a circular zone, km")
+    radius: float | None = _key("number", None, lo=0.0, lo_open=True, hi=MAX_KM,
+                                hashed="given", doc="radius of a circular zone, km")
+    inclusion: bool = _key("flag", False, hashed="given",
+                           doc="true: a geofence; the whole track stays inside (the union of) "
+                               "them by the margin")
+    kind: str = _key("text", "zone", hashed="given", doc="free text (e.g. the source file's type)")
 
     @property
     def is_circle(self) -> bool:
@@ -76,21 +76,22 @@ class Zone:
 
 @dataclass(frozen=True)
 class Constraints:
-    min_segment_length: float = 20.0
-    """l_min, km."""
-    max_turn_angle_deg: float = 60.0
-    """theta_max, degrees, in (0, 180)."""
-    max_track_length: float = 1800.0
-    """L_max, km."""
-    min_track_length: float = 0.0
-    """L_min, km (0: none)."""
-    clearance_margin: float = 1.0
-    """Every point of every segment stays at least R_j + margin from c_j."""
-    los_margin_m: float = 0.0
-    """A point is hidden from a line-of-sight radar only where the terrain rises this far
-    above the sight line (m): a larger margin claims less hidden (terrain/los.py)."""
-    max_seen_km: float = 0.0
-    """Track length line-of-sight radars may see in all (km; 0: the track stays hidden)."""
+    min_segment_length: float = _key("number", 20.0, lo=0.0, hi=MAX_KM, doc="l_min, km")
+    max_turn_angle_deg: float = _key("number", 60.0, lo=0.0, hi=180.0, lo_open=True,
+                                     hi_open=True, doc="theta_max, degrees")
+    max_track_length: float = _key("number", 1800.0, lo=0.0, lo_open=True, hi=MAX_KM,
+                                   doc="L_max, km")
+    min_track_length: float = _key("number", 0.0, lo=0.0, hi=MAX_KM, written="set",
+                                   doc="L_min, km (0: none)")
+    clearance_margin: float = _key("number", 1.0, lo=0.0, hi=MAX_KM,
+                                   doc="every point of every segment stays at least R_j + "
+                                       "margin from c_j, km")
+    los_margin_m: float = _key("number", 0.0, lo=0.0, hi=MAX_AGL, written="set", hashed="set",
+                               doc="a point is hidden from a line-of-sight radar only where the "
+                                   "terrain rises this far above the sight line, m")
+    max_seen_km: float = _key("number", 0.0, lo=0.0, hi=MAX_KM, written="set", hashed="set",
+                              doc="track length line-of-sight radars may see in all, km (0: "
+                                  "the track stays hidden)")
 
     @property
     def max_turn_angle(self) -> float:
@@ -100,29 +101,29 @@ class Constraints:
 
 @dataclass(frozen=True)
 class CostWeights:
-    w_length: float = 1.0
-    """omega_1, weight of sum l_i^2."""
-    w_threat: float = 1.0
-    """omega_2, weight of the threat cost."""
-    w_agl: float = 0.0
-    """3-D only: adds w_agl * sum_i l_i * mean AGL_i / 1000 (flying low, SPEC §6)."""
+    w_length: float = _key("number", 1.0, lo=0.0, hi=MAX_FACTOR,
+                           doc="omega_1, weight of sum l_i^2")
+    w_threat: float = _key("number", 1.0, lo=0.0, hi=MAX_FACTOR,
+                           doc="omega_2, weight of the threat cost")
+    w_agl: float = _key("number", 0.0, lo=0.0, hi=MAX_FACTOR, written="set", hashed="set",
+                        doc="3-D only: adds w_agl * sum_i l_i * mean AGL_i / 1000 (flying low, "
+                            "SPEC §6)")
 
 
 @dataclass(frozen=True)
 class PlannerSettings:
-    segments: int = 20
-    """n, the number of track segments."""
-    algorithm: str = "gpso"
-    """Coarse search algorithm (a key of hybrid_planner.search.ALGORITHMS)."""
-    swarm: int = 200
-    """Population size."""
-    iterations: int = 250
-    """Generations; the evaluation budget is swarm x iterations."""
-    encoding: str = "lateral"
-    """'lateral' (offsets across S->T) or 'free' (2-D nodes)."""
-    candidates: int = 2
-    """How many coarse candidates of distinct homotopy classes are refined (besides the
-    graph seed); 2 by measurement (benchmarks/bench_candidates.py)."""
+    segments: int = _key("integer", 20, lo=2,
+                         doc='n, the number of track segments, or "auto" (over terrain)')
+    algorithm: str = _key("text", "gpso", choices=ALGORITHM_NAMES, written="changed",
+                          doc="the coarse search")
+    swarm: int = _key("integer", 200, lo=4, written="changed", doc="population size")
+    iterations: int = _key("integer", 250, lo=2, written="changed",
+                           doc="generations; the evaluation budget is swarm x iterations")
+    encoding: str = _key("text", "lateral", choices=("lateral", "free"), written="changed",
+                         doc="lateral (offsets across S->T) or free (2-D nodes)")
+    candidates: int = _key("integer", 2, lo=1, written="changed",
+                           doc="coarse candidates of distinct homotopy classes refined (besides "
+                               "the graph seed); 2 by measurement (bench_candidates.py)")
     auto_segments: bool = False
     """`segments = "auto"` (over terrain): start from `segments` and add segments while the
     plan cannot hold the band or a climb limit (pipeline.AUTO_SEGMENTS)."""
@@ -130,40 +131,50 @@ class PlannerSettings:
 
 @dataclass(frozen=True)
 class Geo:
-    origin: tuple[float, float, float]
-    """Latitude, longitude (deg) and altitude (m) of the local (0, 0); x east, y north, km."""
+    origin: tuple[float, float, float] = _key(
+        "lat, lon, alt", doc="latitude, longitude (deg) and altitude (m) of the local (0, 0); "
+                             "x east, y north, km")
 
 
 @dataclass(frozen=True)
 class TerrainSpec:
-    dem: str | tuple[str, ...]
-    """Path of the DEM (GeoTIFF, SRTM .hgt, .npz), of a folder of tiles, or a tuple of tile
-    paths, resolved against the scenario's folder; tiles are mosaicked at native resolution."""
-    sha256: str | None = None
-    """The DEM's SHA-256 as the scenario was planned over it (carried scenarios: result.json
-    and exports hold it, so that an audit elsewhere is judged over the same terrain)."""
-    vertical_datum: str | None = None
-    """What the DEM's heights are above (EGM96 for SRTM and most DEMs, as MAVLink's AMSL):
-    stated in the audit; None: as the file says, else not stated."""
-    refraction_k: float | None = None
-    """Effective earth-radius factor of line-of-sight radars' bulge (None: 4/3)."""
-    fill_voids: bool = False
-    """Fill voids of at most terrain.voids.MAX_VOID_PX pixels by harmonic interpolation
-    (stated in the audit); otherwise a void under the bounds is refused."""
+    # Read by _terrain (a path, a list of tiles or "auto", resolved and digested).
+    dem: str | tuple[str, ...] = _key(
+        "path", doc="the DEM (GeoTIFF, SRTM .hgt, .npz), a folder of tiles, a list of tiles, "
+                    "or \"auto\" (the tile cache); relative to the scenario's folder")
+    sha256: str | None = _key("text", None, written="never",
+                              doc="the DEM's SHA-256 as the scenario was planned over it "
+                                  "(carried scenarios hold it)")
+    vertical_datum: str | None = _key("text", None, written="given", hashed="given",
+                                      doc="what the heights are above (EGM96, EGM2008, NAVD88, "
+                                          "...): stated in the audit")
+    fill_voids: bool = _key("flag", False, written="set", hashed="set",
+                            doc="fill voids of at most 400 pixels by harmonic interpolation")
+    refraction_k: float | None = _key("number", None, lo=MIN_REFRACTION_K, hi=1000.0,
+                                      written="given", hashed="given",
+                                      doc="effective earth-radius factor of line-of-sight "
+                                          "radars' bulge (default 4/3)")
 
 
 @dataclass(frozen=True)
 class Altitude:
     """The altitude band and climb limits of a 3-D scenario (SPEC §6), metres and degrees."""
 
-    min_agl: float
-    max_agl: float
-    max_climb_deg: float = 90.0
-    """Flight-path angle of every segment, up (90: no limit)."""
-    max_descent_deg: float = 90.0
-    start_agl: float | None = None
-    """Height of S above its terrain (None: min_agl)."""
-    goal_agl: float | None = None
+    min_agl: float = _key("number", lo=0.0, hi=MAX_AGL, written="given", hashed="given",
+                          doc="the band's floor above the terrain, m")
+    max_agl: float = _key("number", lo=0.0, lo_open=True, hi=MAX_AGL, written="given",
+                          hashed="given", doc="the band's ceiling above the terrain, m")
+    max_climb_deg: float = _key("number", 90.0, lo=0.0, hi=90.0, lo_open=True, written="given",
+                                hashed="given",
+                                doc="flight-path angle of every segment, up (90: no limit)")
+    max_descent_deg: float = _key("number", 90.0, lo=0.0, hi=90.0, lo_open=True,
+                                  written="given", hashed="given", doc="likewise, down")
+    start_agl: float | None = _key("number", None, lo=0.0, hi=MAX_AGL, written="given",
+                                   hashed="given", doc="height of S above its terrain "
+                                                       "(default min_agl)")
+    goal_agl: float | None = _key("number", None, lo=0.0, hi=MAX_AGL, written="given",
+                                  hashed="given", doc="height of T above its terrain "
+                                                      "(default min_agl)")
     rate_climb_deg: float | None = None
     """The climb angle [vehicle] max_climb_rate_ms allows at the cruise speed (set by the
     reader from [vehicle]; not a key of [altitude])."""
@@ -190,13 +201,20 @@ class Altitude:
 
 @dataclass(frozen=True)
 class Vehicle:
-    min_turn_radius: float = 0.0
-    """Smallest turn radius the vehicle can fly, km (0: corners are points)."""
-    cruise_speed: float | None = None
-    """Cruise speed over ground, m/s (None: unknown; reports then give no flight times)."""
-    max_climb_rate_ms: float | None = None
-    """Fastest climb, m/s, at the cruise speed (over terrain: a climb angle limit)."""
-    max_descent_rate_ms: float | None = None
+    min_turn_radius: float = _key("number", 0.0, lo=0.0, hi=MAX_KM,
+                                  doc="smallest turn radius the vehicle can fly, km (0: corners "
+                                      "are points)")
+    cruise_speed: float | None = _key("number", None, lo=0.0, lo_open=True, hi=1e5,
+                                      written="given", hashed="given",
+                                      doc="cruise speed over ground, m/s (reports give flight "
+                                          "times)")
+    max_climb_rate_ms: float | None = _key("number", None, lo=0.0, lo_open=True, hi=1e4,
+                                           written="given", hashed="given",
+                                           doc="fastest climb at the cruise speed, m/s (over "
+                                               "terrain: a climb angle limit)")
+    max_descent_rate_ms: float | None = _key("number", None, lo=0.0, lo_open=True, hi=1e4,
+                                             written="given", hashed="given",
+                                             doc="fastest descent at the cruise speed, m/s")
 
 
 @dataclass(frozen=True)
@@ -237,42 +255,27 @@ class Scenario:
                 ("goal", self.goal)]
 
     def to_dict(self) -> dict[str, Any]:
+        """The definition as the content hash counts it: each table's keys kept by their
+        schema's `hashed` rule, so that keys added later leave older scenarios' hashes as
+        they were."""
         data = asdict(self)
         data.pop("source")
-        for key in ("via", "via_nodes", "mission", "terrain", "altitude"):  # absent keys keep older
-            if not data[key]:                                 # scenarios' hashes as they were
-                data.pop(key)
-        if not self.cost.w_agl:
-            data["cost"].pop("w_agl")
-        if self.terrain is not None:  # the bytes planned over travel with the definition
-            data["terrain"]["sha256"] = self.terrain.sha256 or dem_digest(self.terrain.dem)
-            if self.terrain.vertical_datum is None:  # older scenarios' hashes as they were
-                data["terrain"].pop("vertical_datum")
-            if not self.terrain.fill_voids:
-                data["terrain"].pop("fill_voids")
-            if self.terrain.refraction_k is None:
-                data["terrain"].pop("refraction_k")
-        if self.altitude is not None:  # the rate angles are [vehicle]'s, derived
-            data["altitude"] = {k: v for k, v in data["altitude"].items()
-                                if v is not None and not k.startswith("rate_")}
-        for key in ("max_climb_rate_ms", "max_descent_rate_ms"):  # hashes as they were
-            if data["vehicle"][key] is None:
-                data["vehicle"].pop(key)
-        if not self.zones:  # keeps the content hash of zone-free scenarios as it was
-            data.pop("zones")
-        else:
-            data["zones"] = [{k: v for k, v in z.items() if v is not None} for z in data["zones"]]
-        if self.vehicle.cruise_speed is None:  # likewise for a vehicle without a speed
-            data["vehicle"].pop("cruise_speed")
+        for name in ("via", "via_nodes", "mission", "terrain", "altitude", "zones"):
+            if not data[name]:
+                data.pop(name)
         if self.heading is None:
             data.pop("heading")
-        for t in data["threats"]:  # disc threats' hashes as they were
-            if t["antenna_agl"] is None:
-                t.pop("antenna_agl")
-        for key in ("los_margin_m", "max_seen_km"):
-            if not data["constraints"][key]:
-                data["constraints"].pop(key)
-        if data["planner"].pop("auto_segments"):  # written as the file says it
+        for name, cls in (("constraints", Constraints), ("cost", CostWeights),
+                          ("planner", PlannerSettings), ("vehicle", Vehicle),
+                          ("terrain", TerrainSpec), ("altitude", Altitude)):
+            if name in data:
+                data[name] = schema.hashed(cls, data[name])
+        data["threats"] = [schema.hashed(Threat, t) for t in data["threats"]]
+        if self.zones:
+            data["zones"] = [schema.hashed(Zone, z) for z in data["zones"]]
+        if self.terrain is not None:  # the bytes planned over travel with the definition
+            data["terrain"]["sha256"] = self.terrain.sha256 or dem_digest(self.terrain.dem)
+        if self.planner.auto_segments:  # written as the file says it
             data["planner"]["segments"] = AUTO_SEGMENTS
         return data
 
@@ -309,139 +312,28 @@ class Scenario:
 # --- reading -----------------------------------------------------------------------------------
 
 
-class _Reader:
-    """Typed access to one TOML table that remembers where it is, for error messages.
-
-    `known` lists the table's keys: an unknown one is reported before anything else (a typo
-    must never surface as "required" or fall back to a default), with the nearest known key.
-    """
-
-    def __init__(self, source: str, table: dict[str, Any], prefix: str = "",
-                 known: tuple[str, ...] | None = None) -> None:
-        self.source, self.table, self.prefix = source, table, prefix
-        self.used: set[str] = set()
-        if known is not None:
-            for key in table:
-                if key not in known:
-                    raise self.unknown(key, known)
-
-    def path(self, key: str) -> str:
-        return f"{self.prefix}.{key}" if self.prefix else key
-
-    def fail(self, key: str, reason: str) -> InputError:
-        return InputError(self.source, self.path(key), reason)
-
-    def unknown(self, key: str, known: tuple[str, ...]) -> InputError:
-        """An unknown key is named in the reason; the field is the table that holds it."""
-        return InputError(self.source, self.prefix, unknown_key_reason(key, known))
-
-    def has(self, key: str) -> bool:
-        return key in self.table
-
-    def raw(self, key: str, default: Any = ...) -> Any:
-        self.used.add(key)
-        if key not in self.table:
-            if default is ...:
-                raise self.fail(key, "is required")
-            return default
-        return self.table[key]
-
-    def number(self, key: str, default: Any = ..., *, lo: float | None = None,
-               hi: float | None = None, lo_open: bool = False, hi_open: bool = False) -> float:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {type(value).__name__}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, f"must be finite, got {value}")
-        if lo is not None and (value < lo or (lo_open and value == lo)):
-            raise self.fail(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {value:g}")
-        if hi is not None and (value > hi or (hi_open and value == hi)):
-            raise self.fail(key, f"must be {'<' if hi_open else '<='} {hi:g}, got {value:g}")
-        return value
-
-    def integer(self, key: str, default: Any = ..., *, lo: int | None = None) -> int:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be an integer, got {type(value).__name__}")
-        if lo is not None and value < lo:
-            raise self.fail(key, f"must be >= {lo}, got {value}")
-        return value
-
-    def text(self, key: str, default: Any = ..., *, choices: tuple[str, ...] = (),
-             multiline: bool = False) -> str:
-        value = self.raw(key, default)
-        if not isinstance(value, str):
-            raise self.fail(key, f"must be a string, got {type(value).__name__}")
-        bad = control_character(value, allow="\n\t" if multiline else "")
-        if bad is not None:
-            raise self.fail(key, f"contains the control character {bad!r}")
-        if choices and value not in choices:
-            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
-        return value
-
-    def vector(self, key: str, size: int, default: Any = ...) -> tuple[float, ...]:
-        value = self.raw(key, default)
-        if not isinstance(value, list) or len(value) != size:
-            raise self.fail(key, f"must be a list of {size} numbers")
-        out = []
-        for i, item in enumerate(value):
-            if isinstance(item, bool) or not isinstance(item, (int, float)):
-                raise self.fail(f"{key}[{i}]", f"must be a number, got {type(item).__name__}")
-            if not math.isfinite(item):
-                raise self.fail(f"{key}[{i}]", f"must be finite, got {item}")
-            if abs(item) > MAX_KM:
-                raise self.fail(f"{key}[{i}]", f"must be within +-{MAX_KM:g}, got {item:g}")
-            out.append(float(item))
-        return tuple(out)
-
-    def table_of(self, key: str, known: tuple[str, ...]) -> _Reader | None:
-        value = self.raw(key, None)
-        if value is None:
-            return None
-        if not isinstance(value, dict):
-            raise self.fail(key, "must be a table")
-        return _Reader(self.source, value, self.path(key), known)
-
-    def close(self) -> None:
-        """Unknown keys are errors, not warnings: a typo must not silently fall back to a default."""
-        for key in self.table:
-            if key not in self.used:
-                raise self.unknown(key, tuple(self.used))
-
-
-def unknown_key_reason(key: str, known: tuple[str, ...]) -> str:
-    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-    return f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
-
-
 def _point(r: _Reader, key: str) -> tuple[float, float]:
     x, y = r.vector(key, 2)
     return (x, y)
 
 
-THREAT_KEYS = ("name", "kind", "center", "radius", "strength", "antenna_agl")
 TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "via_nodes", "bounds", "threats",
             "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission", "terrain",
             "altitude")
-ZONE_KEYS = ("name", "kind", "polygon", "center", "radius", "inclusion")
-CONSTRAINT_KEYS = ("min_segment_length", "max_turn_angle_deg", "max_track_length",
-                   "min_track_length", "clearance_margin", "los_margin_m", "max_seen_km")
-COST_KEYS = ("w_length", "w_threat", "w_agl")
-TERRAIN_KEYS = ("dem", "sha256", "vertical_datum", "fill_voids", "refraction_k")
-ALTITUDE_KEYS = ("min_agl", "max_agl", "max_climb_deg", "max_descent_deg", "start_agl",
-                 "goal_agl")
-#: Heights above the terrain a band may ask for (m): beyond it is not low-altitude flight.
-MAX_AGL = 20000.0
-PLANNER_KEYS = ("segments", "algorithm", "swarm", "iterations", "encoding", "candidates")
-GEO_KEYS = ("origin",)
-VEHICLE_KEYS = ("min_turn_radius", "cruise_speed", "max_climb_rate_ms", "max_descent_rate_ms")
-
-
-#: The tallest antenna mast a line-of-sight radar may have above its terrain (m).
-MAX_ANTENNA_AGL = 1000.0
-#: The smallest effective earth-radius factor taken (strong sub-refraction).
-MIN_REFRACTION_K = 0.5
+# Each table's keys, from its dataclass (schema.py): one place per key.
+THREAT_KEYS = schema.keys(Threat)
+ZONE_KEYS = schema.keys(Zone)
+CONSTRAINT_KEYS = schema.keys(Constraints)
+COST_KEYS = schema.keys(CostWeights)
+TERRAIN_KEYS = schema.keys(TerrainSpec)
+ALTITUDE_KEYS = schema.keys(Altitude)
+PLANNER_KEYS = schema.keys(PlannerSettings)
+GEO_KEYS = schema.keys(Geo)
+VEHICLE_KEYS = schema.keys(Vehicle)
+#: The scenario file's tables and the dataclass whose fields are their keys.
+TABLES = {"threats": Threat, "zones": Zone, "constraints": Constraints, "cost": CostWeights,
+          "planner": PlannerSettings, "geo": Geo, "vehicle": Vehicle, "terrain": TerrainSpec,
+          "altitude": Altitude}
 
 
 def _threats(r: _Reader) -> tuple[Threat, ...]:
@@ -453,15 +345,7 @@ def _threats(r: _Reader) -> tuple[Threat, ...]:
         if not isinstance(item, dict):
             raise r.fail(f"threats[{i}]", "must be a table")
         t = _Reader(r.source, item, f"threats[{i}]", THREAT_KEYS)
-        threats.append(Threat(
-            name=t.text("name", f"Threat {i + 1}"),
-            kind=t.text("kind", "threat"),
-            center=_point(t, "center"),
-            radius=t.number("radius", lo=0.0, lo_open=True, hi=MAX_KM),
-            strength=t.number("strength", 1.0e9, lo=0.0, hi=MAX_FACTOR),
-            antenna_agl=t.number("antenna_agl", lo=0.0, lo_open=True, hi=MAX_ANTENNA_AGL)
-            if t.has("antenna_agl") else None,
-        ))
+        threats.append(Threat(**schema.read(t, Threat, defaults={"name": f"Threat {i + 1}"})))
         t.close()
     return tuple(threats)
 
@@ -622,19 +506,7 @@ def _constraints(r: _Reader) -> Constraints:
     """The [constraints] table."""
     constraints = Constraints()
     if (c := r.table_of("constraints", CONSTRAINT_KEYS)) is not None:
-        constraints = Constraints(
-            min_segment_length=c.number("min_segment_length", Constraints.min_segment_length, lo=0.0,
-                                        hi=MAX_KM),
-            max_turn_angle_deg=c.number("max_turn_angle_deg", Constraints.max_turn_angle_deg,
-                                        lo=0.0, hi=180.0, lo_open=True, hi_open=True),
-            max_track_length=c.number("max_track_length", Constraints.max_track_length,
-                                      lo=0.0, lo_open=True, hi=MAX_KM),
-            min_track_length=c.number("min_track_length", 0.0, lo=0.0, hi=MAX_KM),
-            clearance_margin=c.number("clearance_margin", Constraints.clearance_margin, lo=0.0,
-                                      hi=MAX_KM),
-            los_margin_m=c.number("los_margin_m", 0.0, lo=0.0, hi=MAX_AGL),
-            max_seen_km=c.number("max_seen_km", 0.0, lo=0.0, hi=MAX_KM),
-        )
+        constraints = Constraints(**schema.read(c, Constraints))
         c.close()
     return constraints
 
@@ -643,9 +515,7 @@ def _cost(r: _Reader, source: str) -> CostWeights:
     """The [cost] table."""
     cost = CostWeights()
     if (w := r.table_of("cost", COST_KEYS)) is not None:
-        cost = CostWeights(w_length=w.number("w_length", 1.0, lo=0.0, hi=MAX_FACTOR),
-                           w_threat=w.number("w_threat", 1.0, lo=0.0, hi=MAX_FACTOR),
-                           w_agl=w.number("w_agl", 0.0, lo=0.0, hi=MAX_FACTOR))
+        cost = CostWeights(**schema.read(w, CostWeights))
         w.close()
         if cost.w_length == 0.0 and cost.w_threat == 0.0:
             raise InputError(source, "cost", "w_length and w_threat cannot both be 0")
@@ -664,15 +534,9 @@ def _planner(r: _Reader) -> PlannerSettings:
         auto = p.raw("segments", None) == AUTO_SEGMENTS
         if auto:
             p.used.add("segments")
-        planner = PlannerSettings(
-            segments=AUTO_START if auto else p.integer("segments", 20, lo=2),
-            auto_segments=auto,
-            algorithm=p.text("algorithm", "gpso", choices=ALGORITHM_NAMES),
-            swarm=p.integer("swarm", 200, lo=4),
-            iterations=p.integer("iterations", 250, lo=2),
-            encoding=p.text("encoding", "lateral", choices=("lateral", "free")),
-            candidates=p.integer("candidates", 2, lo=1),
-        )
+        read = schema.read(p, PlannerSettings, skip=("segments",) if auto else ())
+        planner = PlannerSettings(**read, **({"segments": AUTO_START} if auto else {}),
+                                  auto_segments=auto)
         p.close()
     return planner
 
@@ -706,15 +570,11 @@ def _vehicle(r: _Reader) -> Vehicle:
     """The [vehicle] table."""
     vehicle = Vehicle()
     if (v := r.table_of("vehicle", VEHICLE_KEYS)) is not None:
-        speed = v.number("cruise_speed", lo=0.0, lo_open=True, hi=1e5) if v.has("cruise_speed") \
-            else None
-        rates = {key: v.number(key, lo=0.0, lo_open=True, hi=1e4) if v.has(key) else None
-                 for key in ("max_climb_rate_ms", "max_descent_rate_ms")}
-        if speed is None and any(x is not None for x in rates.values()):
-            key = next(k for k, x in rates.items() if x is not None)
-            raise v.fail(key, "needs cruise_speed: a rate limits the climb angle at that speed")
-        vehicle = Vehicle(min_turn_radius=v.number("min_turn_radius", 0.0, lo=0.0, hi=MAX_KM),
-                          cruise_speed=speed, **rates)
+        vehicle = Vehicle(**schema.read(v, Vehicle))
+        rates = ("max_climb_rate_ms", "max_descent_rate_ms")
+        if vehicle.cruise_speed is None and any(getattr(vehicle, k) is not None for k in rates):
+            rate = next(k for k in rates if getattr(vehicle, k) is not None)
+            raise v.fail(rate, "needs cruise_speed: a rate limits the climb angle at that speed")
         v.close()
     return vehicle
 
@@ -745,11 +605,8 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
         raise t.fail("sha256", "must be a SHA-256 digest (64 hex digits)")
     # Below 0.5 the bulge would hide everything (a blind radar makes every track "hidden"):
     # sub-refraction reaches about 0.5, super-refraction flattens the earth (large k).
-    refraction = t.number("refraction_k", lo=MIN_REFRACTION_K, hi=1000.0) \
-        if t.has("refraction_k") else None
-    fill = t.raw("fill_voids", False)
-    if not isinstance(fill, bool):
-        raise t.fail("fill_voids", f"must be true or false, got {type(fill).__name__}")
+    simple = schema.read(t, TerrainSpec, skip=("dem", "sha256", "vertical_datum"))
+    refraction, fill = simple["refraction_k"], simple["fill_voids"]
     datum = t.text("vertical_datum").strip() if t.has("vertical_datum") else None
     if datum is not None and not 0 < len(datum) <= 80:  # (text() refuses control characters)
         raise t.fail("vertical_datum", "must name the heights' datum (EGM96, EGM2008, NAVD88, "
@@ -824,13 +681,7 @@ def _altitude(r: _Reader, a) -> Altitude:
     """The [altitude] table (required with [terrain])."""
     if a is None:
         raise r.fail("altitude", "is required with [terrain]: min_agl and max_agl at least")
-    altitude = Altitude(
-        min_agl=a.number("min_agl", lo=0.0, hi=MAX_AGL),
-        max_agl=a.number("max_agl", lo=0.0, lo_open=True, hi=MAX_AGL),
-        max_climb_deg=a.number("max_climb_deg", 90.0, lo=0.0, hi=90.0, lo_open=True),
-        max_descent_deg=a.number("max_descent_deg", 90.0, lo=0.0, hi=90.0, lo_open=True),
-        start_agl=a.number("start_agl", lo=0.0, hi=MAX_AGL) if a.has("start_agl") else None,
-        goal_agl=a.number("goal_agl", lo=0.0, hi=MAX_AGL) if a.has("goal_agl") else None)
+    altitude = Altitude(**schema.read(a, Altitude))
     a.close()
     if altitude.max_agl <= altitude.min_agl:
         raise InputError(r.source, "altitude.max_agl", f"{altitude.max_agl:g} must exceed "
@@ -944,19 +795,11 @@ def scenario_from_result(data: dict[str, Any], source: str) -> Scenario:
     raise InputError(source, "scenario_definition", "is missing: pass --scenario FILE")
 
 
-def toml_string(text: str) -> str:
-    """A TOML basic string of `text`, written by a TOML writer (tomli-w): every character
-    TOML allows as it is, the rest escaped (json.dumps would write a character beyond the
-    Basic Multilingual Plane as a surrogate pair, which TOML rejects)."""
-    import tomli_w
-
-    return tomli_w.dumps({"v": text}).split("=", 1)[1].strip()
-
-
 def scenario_to_toml(s: Scenario) -> str:
-    """Write a scenario back in the file format (used by `generate` and `import`)."""
+    """Write a scenario back in the file format (used by `generate` and `import`): each
+    table's keys by their schema's `written` rule."""
     def vec(v: Any) -> str:
-        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+        return schema.toml_value(v, "point")
 
     lines = [f"name = {toml_string(s.name)}", f"description = {toml_string(s.description)}",
              f"start = {vec(s.start)}", f"goal = {vec(s.goal)}",
@@ -966,10 +809,7 @@ def scenario_to_toml(s: Scenario) -> str:
              *([f"mission = {toml_string(s.mission)}"] if s.mission else []),
              f"bounds = [{vec(s.bounds[0])}, {vec(s.bounds[1])}]", ""]
     for t in s.threats:
-        lines += ["[[threats]]", f"name = {toml_string(t.name)}", f"kind = {toml_string(t.kind)}",
-                  f"center = {vec(t.center)}", f"radius = {float(t.radius)!r}",
-                  f"strength = {float(t.strength)!r}",
-                  *([f"antenna_agl = {float(t.antenna_agl)!r}"] if t.line_of_sight else []), ""]
+        lines += ["[[threats]]", *schema.toml_lines(t), ""]
     for z in s.zones:
         lines += ["[[zones]]", f"name = {toml_string(z.name)}", f"kind = {toml_string(z.kind)}"]
         if z.is_circle:
@@ -977,49 +817,21 @@ def scenario_to_toml(s: Scenario) -> str:
         else:
             lines.append("polygon = [" + ", ".join(vec(v) for v in z.polygon) + "]")
         lines += [f"inclusion = {'true' if z.inclusion else 'false'}", ""]
-    c = s.constraints
-    lines += ["[constraints]", f"min_segment_length = {c.min_segment_length!r}",
-              f"max_turn_angle_deg = {c.max_turn_angle_deg!r}",
-              f"max_track_length = {c.max_track_length!r}"]
-    if c.min_track_length:
-        lines.append(f"min_track_length = {c.min_track_length!r}")
-    lines += [f"clearance_margin = {c.clearance_margin!r}",
-              *([f"los_margin_m = {c.los_margin_m!r}"] if c.los_margin_m else []),
-              *([f"max_seen_km = {c.max_seen_km!r}"] if c.max_seen_km else []), "",
-              "[cost]", f"w_length = {s.cost.w_length!r}", f"w_threat = {s.cost.w_threat!r}",
-              *([f"w_agl = {s.cost.w_agl!r}"] if s.cost.w_agl else []), "",
-              "[planner]", "segments = " + (f'"{AUTO_SEGMENTS}"' if s.planner.auto_segments
-                                            else f"{s.planner.segments}")]
-    defaults = PlannerSettings()
-    for key in PLANNER_KEYS[1:]:  # the rest only where they differ from the defaults
-        value = getattr(s.planner, key)
-        if value != getattr(defaults, key):
-            text = toml_string(value) if isinstance(value, str) else json.dumps(value)
-            lines.append(f"{key} = {text}")
-    lines.append("")
+    segments = f'"{AUTO_SEGMENTS}"' if s.planner.auto_segments else f"{s.planner.segments}"
+    lines += ["[constraints]", *schema.toml_lines(s.constraints), "",
+              "[cost]", *schema.toml_lines(s.cost), "",
+              "[planner]", f"segments = {segments}",
+              *schema.toml_lines(s.planner, skip=("segments",)), ""]
     if s.geo is not None:
         lines += ["[geo]", f"origin = {vec(s.geo.origin)}", ""]
     if s.terrain is not None and s.altitude is not None:
         dem = s.terrain.dem
         dem_text = toml_string(dem) if isinstance(dem, str) else \
             "[" + ", ".join(toml_string(d) for d in dem) + "]"
-        lines += ["[terrain]", f"dem = {dem_text}"]
-        if s.terrain.vertical_datum is not None:
-            lines.append(f"vertical_datum = {toml_string(s.terrain.vertical_datum)}")
-        if s.terrain.fill_voids:
-            lines.append("fill_voids = true")
-        if s.terrain.refraction_k is not None:
-            lines.append(f"refraction_k = {s.terrain.refraction_k!r}")
-        lines += ["", "[altitude]"]
-        lines += [f"{k} = {v!r}" for k, v in asdict(s.altitude).items()
-                  if v is not None and not k.startswith("rate_")]
-        lines.append("")
+        lines += ["[terrain]", f"dem = {dem_text}", *schema.toml_lines(s.terrain, skip=("dem",)),
+                  "", "[altitude]", *schema.toml_lines(s.altitude), ""]
     if s.vehicle.min_turn_radius or s.vehicle.cruise_speed is not None:
-        lines += ["[vehicle]", f"min_turn_radius = {s.vehicle.min_turn_radius!r}"]
-        for key in VEHICLE_KEYS[1:]:
-            if getattr(s.vehicle, key) is not None:
-                lines.append(f"{key} = {getattr(s.vehicle, key)!r}")
-        lines.append("")
+        lines += ["[vehicle]", *schema.toml_lines(s.vehicle), ""]
     return "\n".join(lines)
 
 

@@ -481,7 +481,7 @@ def test_filled_voids_are_placed_and_marked_on_the_map(tmp_path):
     to_local = Transformer.from_crs("EPSG:4326", aeqd, always_xy=True)
     expected = {}
     for n, row, col in ((70, 140, 145), (1, 100, 100)):
-        lon, lat = t * (col + 0.5, row + 0.5)  # the pixel's centre by its geotransform
+        lon, lat = t @ (col + 0.5, row + 0.5)  # the pixel's centre by its geotransform
         x, y = to_local.transform(lon, lat)
         expected[n] = (x / 1000, y / 1000)
     assert sorted(v[0] for v in surface.filled_voids) == [1, 70]
