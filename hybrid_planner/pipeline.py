@@ -139,12 +139,14 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     problem = RefineProblem.from_scenario(work, solvers)
     seeds = gather_candidates(scenario, work, settings, search, model, problem, bound, warm)
     candidates = run_stages(scenario, model, problem, settings, seeds)
-    rescue = _graph_rescue(scenario, settings, model, bound, seeds, candidates)
-    if rescue is not None:
-        candidates += run_stages(scenario, model, problem, settings, [rescue])
+    for rescue_of in (_graph_rescue, _chord_rescue):
+        rescue = rescue_of(scenario, settings, model, bound, seeds, candidates)
+        if rescue is not None:
+            candidates += run_stages(scenario, model, problem, settings, [rescue])
     winner, stages, notes = choose_final(candidates, coarse)
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     notes += _disc_reference(scenario, stages[-1])
+    notes += _too_few_segments(scenario, stages[-1], bound)
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
                       time.perf_counter() - t0, tuple(notes))
 
@@ -190,6 +192,38 @@ def _graph_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, 
         return None
     nodes = resample(bound.path, scenario.planner.segments)
     return ("graph", _signature(model, nodes), nodes)
+
+
+def _chord_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, bound, seeds,
+                  candidates):
+    """When no candidate passes in 2-D: a start that keeps the margin and the turn limit,
+    walked by clear chords along the shortest way round (refine/links.py). Where the way out
+    winds (S inside a spiral), the resampled shortest path and the swarm's tracks cut its
+    corners and the solvers do not find their way back; this start is flyable as it is. None
+    when a candidate passes, over terrain, or where the walk needs more segments."""
+    if scenario.three_d or not settings.graph_seed or not np.isfinite(bound.length):
+        return None
+    if any(st.audit.flyable for c in candidates for st in c.stages.values()):
+        return None
+    from .refine.links import chord_seed
+
+    nodes = chord_seed(scenario, scenario.planner.segments)
+    return None if nodes is None else ("chords", _signature(model, nodes), nodes)
+
+
+def _too_few_segments(scenario: Scenario, final: Stage, bound) -> list[str]:
+    """Where a 2-D plan fails and the walk of clear, turn-limited chords along the shortest
+    way round needs more segments than the plan has: what would let it fly."""
+    if scenario.three_d or final.audit.flyable or not np.isfinite(bound.length):
+        return []
+    from .refine.links import chords_needed
+
+    needed, n = chords_needed(scenario), scenario.planner.segments
+    if needed is None or needed <= n:
+        return []
+    return [f"The way round keeping the clearance margin and the turn limit takes {needed} "
+            f"straight segments (clear chords along the shortest way, refine/links.py); this "
+            f"plan has {n}: give [planner] segments = {needed} or more."]
 
 
 def run_coarse(scenario: Scenario, work: Scenario, model: CostModel, settings: PlanSettings,

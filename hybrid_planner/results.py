@@ -97,8 +97,9 @@ class Candidate:
     signature: tuple[int, ...]
     """Winding number of the track around each threat and zone: its homotopy class."""
     source: str
-    """'swarm' (the search's final memory), 'initial' (a warm start) or 'graph' (the lower
-    bound's shortest path)."""
+    """'swarm' (the search's final memory), 'initial' (a warm start), 'graph' (the lower
+    bound's shortest path) or 'chords' (clear chords along the shortest way round: a rescue
+    when nothing else passes, refine/links.py)."""
     coarse: Stage
     stages: dict = field(default_factory=dict)
     """Refinement stage name (registry.REFINE_STAGES) -> its Stage."""

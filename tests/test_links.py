@@ -1,0 +1,112 @@
+"""Clear chords along the shortest way round (refine/links.py, issue 25's winding shapes): the
+walk's chords keep the margin (checked by shapely's distances and by the audit, neither of
+which the walk uses) and the turn limit, and the rescue it seeds plans S out of a spiral with
+the scenario's own segment count, where before no stage passed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hybrid_planner as hp
+from hybrid_planner.geometry.shapes import obstacle_pieces
+from hybrid_planner.refine.links import chord_seed, chords_needed, clear_chords
+from hybrid_planner.scenario import parse_scenario
+
+
+def _scenario(threats=(), zones=(), segments=20, start=(2.0, 50.0), goal=(98.0, 52.0),
+              turn=60.0, margin=1.0):
+    return parse_scenario({
+        "name": "links", "start": list(start), "goal": list(goal), "bounds": [[0, 0], [100, 100]],
+        "threats": [{"name": f"T{i}", "center": list(c), "radius": r} for i, (c, r)
+                    in enumerate(threats)],
+        "zones": [{"name": f"Z{i}", "polygon": [list(p) for p in poly]}
+                  for i, poly in enumerate(zones)],
+        "constraints": {"min_segment_length": 0.5, "max_turn_angle_deg": turn,
+                        "max_track_length": 400.0, "clearance_margin": margin},
+        "planner": {"segments": segments}}, "links")
+
+
+def test_open_water_needs_one_chord():
+    sc = _scenario()
+    assert chords_needed(sc) == 1
+    nodes = chord_seed(sc, 5)
+    assert len(nodes) == 6 and np.allclose(nodes[[0, -1]], [sc.start, sc.goal])
+    assert hp.audit_track(sc, nodes).passed
+
+
+def test_chords_round_a_disc_keep_the_margin_by_shapely():
+    sc = _scenario(threats=[((50.0, 51.0), 20.0)])
+    m = sc.constraints.clearance_margin
+    path = np.array([[2.0, 50.0], [50.0, 80.0], [98.0, 52.0]])  # round the top, well clear
+    nodes = clear_chords(path, obstacle_pieces(sc), m)
+    disc = shapely.Point(50.0, 51.0)
+    gaps = [shapely.LineString([a, b]).distance(disc) - 20.0 for a, b in zip(nodes[:-1], nodes[1:])]
+    assert min(gaps) >= m - 1e-9
+    # The straight way is blocked: the walk cannot take S to T in one chord.
+    assert clear_chords(np.array([sc.start, sc.goal]), obstacle_pieces(sc), m) is None
+
+
+@settings(max_examples=25, deadline=None)
+@given(discs=st.lists(st.tuples(st.floats(20, 80), st.floats(10, 90), st.floats(3, 12)),
+                      min_size=1, max_size=6),
+       turn=st.sampled_from([30.0, 45.0, 60.0, 90.0]))
+def test_a_chord_seed_passes_the_audits_clearance_and_turn_checks(discs, turn):
+    threats = [((x, y), r) for x, y, r in discs
+               if math.hypot(x - 2, y - 50) > r + 2 and math.hypot(x - 98, y - 52) > r + 2]
+    sc = _scenario(threats=threats, turn=turn, segments=30)
+    nodes = chord_seed(sc, 30)
+    if nodes is None:
+        return  # no walk (closed, or too sharp): nothing is claimed
+    audit = hp.audit_track(sc, nodes)
+    judged = {"clearance", "max_turn_angle"}
+    assert not [c for c in audit.failures() if c.constraint in judged], audit.failures()
+    assert len(nodes) == 31
+
+
+def _spiral(n=1000):
+    t = np.linspace(0, 6 * math.pi, n // 2)
+    r = 5 + 8 * t / (2 * math.pi)
+    outer = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    inner = np.column_stack([(r - 2.5) * np.cos(t), (r - 2.5) * np.sin(t)])[::-1]
+    return np.vstack([outer, inner]) + 50
+
+
+@pytest.mark.slow
+def test_s_inside_a_spiral_plans_with_its_own_segment_count():
+    """benchmarks/bench_shapes.py's spiral with S in its bay: no stage passed at 30 segments
+    (the resampled shortest path and the swarm cut the spiral's corners). A 30-segment track
+    that holds every constraint exists (the chord seed itself passes the audit), and the plan
+    now ends with one."""
+    poly = _spiral()
+    p = shapely.Polygon(poly)
+    bays = p.convex_hull.difference(p.buffer(1.5))
+    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
+    sc = _scenario(zones=[poly], start=(bay.x, bay.y), segments=30)
+    seed = chord_seed(sc, 30)
+    assert seed is not None and hp.audit_track(sc, seed).passed
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed
+    assert any(c.source == "chords" for c in res.candidates)
+    # Round the spiral, not through it: at least the lower bound's length.
+    assert res.final.audit.track_length >= res.lower_bound.length - 1e-6
+
+
+@pytest.mark.slow
+def test_too_few_segments_for_the_way_round_is_named_with_the_count_that_would_do():
+    poly = _spiral()
+    p = shapely.Polygon(poly)
+    bays = p.convex_hull.difference(p.buffer(1.5))
+    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
+    sc = _scenario(zones=[poly], start=(bay.x, bay.y), segments=16)
+    needed = chords_needed(sc)
+    assert needed is not None and needed > 16
+    res = hp.plan(sc, seed=1)
+    assert not res.final.audit.flyable
+    assert any(f"takes {needed} straight segments" in n and "segments = " in n
+               for n in res.notes)
