@@ -154,6 +154,33 @@ def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float,
         c.max_seen_km - total, tolerance)
 
 
+def los_exposure(scenario, terrain, nodes: np.ndarray) -> float:
+    """A line-of-sight radar's part of J (SPEC §8): its threat index f_j integrated over the
+    parts of each segment it sees, as §1 integrates a disc's over the chord inside it:
+    (1/3) seen_ij [f_j(x_i(0.2)) + f_j(x_i(0.5)) + f_j(x_i(0.8))], seen_ij the proven seen
+    length (km, an upper bound) and f_j = K_j / max(d, 1e-3 R_j)^4 within R_j of the centre
+    (horizontal distance d), 0 beyond. 0 for a hidden track."""
+    radars = [t for t in scenario.threats if t.line_of_sight]
+    if not radars or not scenario.three_d:
+        return 0.0
+    from .terrain.los import DEFAULT_K, radars_of, sight
+
+    nodes = np.asarray(nodes, float)
+    k = scenario.terrain.refraction_k or DEFAULT_K
+    total = 0.0
+    for t, radar in zip(radars, radars_of(scenario, terrain)):
+        c = np.asarray(t.center, float)
+        for p, q in zip(nodes[:-1], nodes[1:]):
+            seen = sight(terrain, radar, p, q, k, scenario.constraints.los_margin_m).seen_km
+            if seen <= 0:
+                continue
+            x = p[:2] + np.array([0.2, 0.5, 0.8])[:, None] * (q[:2] - p[:2])
+            d = np.hypot(*(x - c).T)
+            f = np.where(d <= t.radius, t.strength / np.maximum(d, 1e-3 * t.radius) ** 4, 0.0)
+            total += seen * float(f.sum()) / 3.0
+    return total
+
+
 def _rate_checks(vehicle, rows, add, tolerance: float) -> None:
     """[vehicle] max_climb_rate_ms / max_descent_rate_ms: each segment's steepest climb and
     descent as vertical speeds at the cruise speed (speed x sin of the flight-path angle)."""

@@ -102,7 +102,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
-    from .geometry.masking import for_planning, seen_end
+    from .geometry.masking import for_planning, open_gates, seen_end
     from .geometry.simplify import simplified
 
     seed = checked_call(scenario, seed, settings)
@@ -117,13 +117,16 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     t0 = time.perf_counter()
     # The stages plan round outer simplifications of large polygons; audits judge the
     # scenario as given, the bound an inner simplification (geometry/simplify.py).
-    work = simplified(for_planning(scenario), "plan")
+    # Where max_seen_km lets the track be seen and the viewsheds close every hidden way, a
+    # gate is cut along the least-exposed way, which is also one more start.
+    work, exposed, gate_note = open_gates(scenario, for_planning(scenario))
+    work = simplified(work, "plan")
     model = CostModel.from_scenario(work)
     settings = replace(settings, search=settings.search or settings_for(scenario),
                        candidates=settings.candidates or scenario.planner.candidates)
     n = scenario.planner.segments
     warm = [np.asarray(t, float) if len(t) == n + 1 else resample(np.asarray(t, float), n)
-            for t in initial_tracks]
+            for t in [*initial_tracks, *([exposed] if exposed is not None else [])]]
     search, coarse = run_coarse(scenario, work, model, settings, seed, warm)
     hopeless = seen_end(scenario)  # an end a line-of-sight radar sees: proven, no refinement
     if not settings.refine or hopeless:
@@ -147,6 +150,8 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     notes += _disc_reference(scenario, stages[-1])
     notes += _too_few_segments(scenario, stages[-1], bound)
+    if gate_note:
+        notes.append(gate_note)
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
                       time.perf_counter() - t0, tuple(notes))
 

@@ -172,16 +172,26 @@ def judged_stage(name: str, scenario: Scenario, model: CostModel, nodes: np.ndar
         message = "; ".join(m for m in (message, profile.message) if m)
     flat = np.ascontiguousarray(nodes[:, :2])
     ev = model.evaluate(flat)
-    extra = 0.0
+    extra = seen = 0.0
+    audit = audit_track(scenario, nodes)
     if scenario.three_d:
-        from .altitude import cost_terms
+        from .altitude import cost_terms, los_exposure
+        from .terrain import terrain_of
 
         extra = sum(cost_terms(scenario, nodes))
-    audit = audit_track(scenario, nodes)
-    return Stage(name=name, nodes=nodes, cost=float(ev.cost[0]) + extra,
+        if _seen_km(audit) > 0:  # a line-of-sight radar adds to J where it sees the track
+            seen = scenario.cost.w_threat * los_exposure(scenario, terrain_of(scenario), nodes)
+    return Stage(name=name, nodes=nodes, cost=float(ev.cost[0]) + extra + seen,
                  length_cost=float(ev.length_cost[0]) + extra,
-                 threat_cost=float(ev.threat_cost[0]),
+                 threat_cost=float(ev.threat_cost[0]) + seen,
                  exposure=float(model.exact_exposure(flat)),
                  feasible=audit.flight_ok if scenario.three_d else bool(ev.feasible[0]),
                  seconds=seconds, status=status, message=message, iterations=iterations,
                  evaluations=evaluations, audit=audit)
+
+
+def _seen_km(audit) -> float:
+    """The track's proven seen length (km) by line-of-sight radars, from its audit (0 when it
+    has none)."""
+    return max((c.value for c in audit.checks if c.constraint == "line_of_sight"
+                and c.item.startswith("track /")), default=0.0)

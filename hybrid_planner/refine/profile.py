@@ -279,8 +279,12 @@ class _Ceilings:
         t = np.linspace(0.0, 1.0, count + 1)
         keep = (t > 0 if first else t >= 0) & (t < 1 if last else t <= 1)
         t = t[keep]
-        ceiling = self.raster.at(p + t[:, None] * (q - p))
+        at = p + t[:, None] * (q - p)
+        ceiling = self.raster.at(at)
         near = ceiling < FREE / 2
+        if self.scenario.constraints.max_seen_km > 0:  # seen at any height of the band there:
+            floor = self.terrain.height(at) + self.scenario.altitude.min_agl  # not held, but
+            near &= ceiling >= floor  # counted against max_seen_km by the audit
         return [(float(tk), float(ck) - CEILING_SAFETY_M - hi_band)
                 for tk, ck in zip(t[near], ceiling[near])]
 
@@ -298,6 +302,9 @@ class _Ceilings:
                 if seen.seen_km > 0 or seen.worst_margin_m < 0:
                     at = p[:2] + seen.worst_at * (q[:2] - p[:2])
                     m = float(ceiling(self.terrain, radar, at[None], k, c.los_margin_m)[0])
+                    if c.max_seen_km > 0 and \
+                            m < float(self.terrain.height(at[None])[0]) + s.altitude.min_agl:
+                        continue  # seen at any height of the band: the allowance's to pay
                     out.append((i, (float(seen.worst_at), m - CEILING_SAFETY_M - hi_band)))
         return out
 
