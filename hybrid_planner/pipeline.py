@@ -164,11 +164,16 @@ AUTO_CEILING = 96
 
 def _auto_segments(scenario: Scenario, seed: int, settings: PlanSettings, initial_tracks,
                    solvers) -> PlanResult:
-    """The plan with the fewest segments (from the scenario's, growing by AUTO_GROWTH up to
-    AUTO_CEILING) that passes the audit; the last try where none does. A leg that cannot
-    hold a narrow band over rough terrain with n straight segments may with more."""
+    """The plan with the fewest segments (from the scenario's, or in 2-D the clear chords
+    the way round takes if more, growing by AUTO_GROWTH up to AUTO_CEILING) that passes the
+    audit; the last try where none does. A leg that cannot hold a narrow band over rough
+    terrain with n straight segments may with more, and so may a winding way out."""
     n, tried, res = scenario.planner.segments, [], None
     t0 = time.perf_counter()
+    if not scenario.three_d:  # no fewer than the way round takes in clear chords
+        from .refine.links import chords_needed
+
+        n = min(max(n, chords_needed(scenario) or 0), AUTO_CEILING)
     while True:
         fixed = replace(scenario, planner=replace(scenario.planner, segments=n,
                                                   auto_segments=False))

@@ -113,7 +113,8 @@ class CostWeights:
 @dataclass(frozen=True)
 class PlannerSettings:
     segments: int = _key("integer", 20, lo=2,
-                         doc='n, the number of track segments, or "auto" (over terrain)')
+                         doc='n, the number of track segments, or "auto" (the planner adds '
+                             'segments until the plan passes)')
     algorithm: str = _key("text", "gpso", choices=ALGORITHM_NAMES, written="changed",
                           doc="the coarse search")
     swarm: int = _key("integer", 200, lo=4, written="changed", doc="population size")
@@ -125,8 +126,9 @@ class PlannerSettings:
                            doc="coarse candidates of distinct homotopy classes refined (besides "
                                "the graph seed); 2 by measurement (bench_candidates.py)")
     auto_segments: bool = False
-    """`segments = "auto"` (over terrain): start from `segments` and add segments while the
-    plan cannot hold the band or a climb limit (pipeline.AUTO_SEGMENTS)."""
+    """`segments = "auto"`: start from `segments` (in 2-D at least the clear chords the way
+    round takes, refine/links.py) and add segments while the plan does not pass
+    (pipeline.AUTO_GROWTH)."""
 
 
 @dataclass(frozen=True)
@@ -451,9 +453,6 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     if planner.auto_segments and via_nodes:
         raise InputError(source, "planner.segments", "'auto' cannot keep via_nodes (they fix "
                                                      "each leg's segments): give a number")
-    if planner.auto_segments and terrain is None:
-        raise InputError(source, "planner.segments", "'auto' applies over terrain (a [terrain] "
-                                                     "section): give a number of segments")
     if cost.w_agl and terrain is None:
         raise InputError(source, "cost.w_agl", "needs a [terrain] section (it weighs the "
                                                "height above the terrain)")

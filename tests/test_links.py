@@ -110,3 +110,21 @@ def test_too_few_segments_for_the_way_round_is_named_with_the_count_that_would_d
     assert not res.final.audit.flyable
     assert any(f"takes {needed} straight segments" in n and "segments = " in n
                for n in res.notes)
+
+
+@pytest.mark.slow
+def test_auto_segments_in_2d_start_from_the_clear_chords_the_way_round_takes():
+    poly = _spiral()
+    p = shapely.Polygon(poly)
+    bays = p.convex_hull.difference(p.buffer(1.5))
+    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
+    sc = _scenario(zones=[poly], start=(bay.x, bay.y), segments=12)
+    from dataclasses import replace
+
+    auto = replace(sc, planner=replace(sc.planner, auto_segments=True))
+    needed = chords_needed(sc)
+    res = hp.plan(auto, seed=1)
+    assert res.final.audit.passed
+    assert res.notes[0].startswith(f'Segments chosen by the planner (segments = "auto"): tried '
+                                   f'{needed}')
+    assert len(res.final.nodes) - 1 >= needed

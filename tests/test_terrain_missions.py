@@ -74,8 +74,7 @@ def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
     assert sc.to_dict()["planner"]["segments"] == "auto"
     assert 'segments = "auto"' in scenario_to_toml(sc)
     flat = {k: v for k, v in jacksboro(segments="auto").items() if k not in ("terrain", "altitude")}
-    with pytest.raises(InputError, match="'auto' applies over terrain"):
-        parse_scenario(flat, "flat.toml")
+    assert parse_scenario(flat, "flat.toml").planner.auto_segments  # 2-D too (test_links.py)
     data = jacksboro(segments="auto")
     data["via"], data["via_nodes"] = [[-2.0, -2.0]], [10]
     with pytest.raises(InputError, match="via_nodes"):
