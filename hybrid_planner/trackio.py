@@ -340,8 +340,10 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
               for r in runs[1:]]
     extra = list(track.file_checks)
     if track.shown_heights is not None and scenario.three_d:
-        extra += _shown_height_checks(main_scenario, nodes, track.shown_heights, track.loiters,
-                                      track.shown_following)
+        shown = _shown_height_checks(main_scenario, nodes, track.shown_heights, track.loiters,
+                                     track.shown_following)
+        main, side_by_side = _beside(main, shown)
+        extra += side_by_side
     for label, leg in track.rtl_alternatives:
         extra += _leg_clearances(label, leg, [r.scenario for r in runs] or [scenario])
     if not others and not extra:
@@ -360,6 +362,47 @@ def _shown_height_checks(scenario: Scenario, nodes: np.ndarray, shown: np.ndarra
     return [replace(c, item=f"{c.item}, at the altitudes the file shows")
             for c in audit_track(scenario, at_shown, loiters=loiters, following=following).checks
             if c.constraint in ALTITUDE_CHECKS]
+
+
+def _beside(main, shown: list):
+    """Each altitude check of the flown heights and the same check (constraint and segment)
+    at the heights the file shows, as one check that names both and passes only if both do:
+    its value is the worse of the two. Returns the flown audit without the checks so paired
+    (its verdicts kept) and the paired checks with the shown ones left unpaired."""
+    import re
+    from dataclasses import replace
+
+    from .audit import Check
+
+    def key(c):
+        m = re.match(r"segment (\d+)\b", c.item)
+        return (c.constraint, int(m.group(1))) if m else None
+
+    flown = {key(c): c for c in main.checks if key(c) is not None and
+             c.constraint in {s.constraint for s in shown}}
+    paired, out = set(), []
+    for c in shown:
+        f = flown.get(key(c))
+        if f is None or key(c) in paired:
+            out.append(c)
+            continue
+        paired.add(key(c))
+        worse = min((f, c), key=lambda x: x.margin)
+        head, at_f = _where(f.item)
+        _, at_c = _where(c.item.replace(", at the altitudes the file shows", ""))
+        out.append(Check(c.constraint, f"{head}: {f.value:.6g}{at_f} as flown; {c.value:.6g}"
+                                       f"{at_c} at the altitudes the file shows",
+                         worse.value, worse.limit, worse.margin, f.passed and c.passed))
+    rest = tuple(c for c in main.checks if key(c) not in paired)
+    return replace(main, checks=rest), out
+
+
+def _where(item: str) -> tuple[str, str]:
+    """'segment 5 at 1.007 km (m)' -> ('segment 5 (m)', ' at 1.007 km')."""
+    import re
+
+    m = re.match(r"^(segment \d+.*?)( at [-\d.e+]+ km)(.*)$", item)
+    return (m.group(1) + m.group(3), m.group(2)) if m else (item, "")
 
 
 def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:

@@ -72,6 +72,46 @@ def test_relative_mode_flies_the_altitude_above_home(hill_result):
     assert {c.constraint for c in failed} & {"min_agl", "max_climb_angle", "max_descent_angle"}
 
 
+def test_each_altitude_check_is_listed_once_with_shown_and_flown_side_by_side(hill_result):
+    """The AMSL edit above: the flown heights (params[6]) pass and one shown height is 300 m
+    lower. Each altitude check of a segment appears once, naming both values; its verdict is
+    the worse one's, recomputed here from the two audits run apart."""
+    import re
+
+    from hybrid_planner.audit import ALTITUDE_CHECKS
+
+    def edit(item):
+        item["AltitudeMode"] = 2
+        item["Altitude"] = item["params"][6]
+    out, plan = _edited_plan(hill_result, "amsl-once.plan", edit)
+    plan["mission"]["items"][5]["Altitude"] -= 300.0
+    out.write_text(json.dumps(plan))
+    track = read_track(out)
+    audit = audit_file(track)
+    keys = [(c.constraint, int(re.match(r"segment (\d+)", c.item).group(1)))
+            for c in audit.checks if c.constraint in ALTITUDE_CHECKS]
+    assert len(keys) == len(set(keys))  # once each
+    flown = hp.audit_track(track.scenario, track.nodes)
+    shown = hp.audit_track(track.scenario, np.column_stack([track.nodes[:, :2],
+                                                            track.shown_heights]))
+    both = 0
+    for c in audit.checks:
+        if c.constraint not in ALTITUDE_CHECKS:
+            continue
+        k = int(re.match(r"segment (\d+)", c.item).group(1))
+        pair = [next((x for x in a.checks if x.constraint == c.constraint
+                      and re.match(rf"segment {k}\b", x.item)), None) for a in (flown, shown)]
+        if None in pair:  # a climb as flown that the file shows as a descent: one side only
+            assert "as flown" not in c.item
+            continue
+        both += 1
+        assert "as flown" in c.item and "at the altitudes the file shows" in c.item
+        assert c.margin == min(p.margin for p in pair)
+        assert c.passed == all(p.passed for p in pair)
+    assert both >= len(track.nodes) - 1  # the band of every segment, at least
+    assert not audit.passed and flown.passed
+
+
 def _terrain_frame(item):
     item["AltitudeMode"] = 4
     item["frame"] = 10
