@@ -15,6 +15,8 @@ stay the 2-D ones; this lifts each of their tracks.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import math
 import time
 from dataclasses import dataclass
@@ -199,17 +201,41 @@ def _hull_points(terrain, xy: np.ndarray):
     means = np.zeros(n)
     err = getattr(terrain, "error_m", 0.0)
     for i in range(n):
-        t, h = _segment_points(terrain, np.r_[xy[i], 0.0], np.r_[xy[i + 1], 0.0])
-        up, dn = _hull(t, h, True), _hull(t, h, False)
-        # S and T sit at their given heights, which may be the band's very edge: the
-        # tightened band does not apply at them (the audit judges them within its tolerance).
-        keep = lambda idx, e: [(t[j], h[j] + e) for j in idx
-                               if not ((i == 0 and t[j] == 0.0) or (i == n - 1 and t[j] == 1.0))]
-        # The surface asked is within error_m of the DEM's: the band is held that much inside.
-        below.append(keep(up, err))
-        above.append(keep(dn, -err))
-        means[i] = float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0])
+        up, dn, means[i] = _segment_hulls(terrain, xy[i], xy[i + 1], i == 0, i == n - 1, err)
+        below.append(list(up))
+        above.append(list(dn))
     return below, above, means
+
+
+#: Segments whose hull points are kept (least recently asked dropped): the MyCost NLP's
+#: structural moves and hops change a few of a track's segments and ask the rest again.
+HULLS_KEPT = 4096
+_HULLS: OrderedDict = OrderedDict()
+
+
+def _segment_hulls(terrain, p: np.ndarray, q: np.ndarray, first: bool, last: bool,
+                   err: float) -> tuple[tuple, tuple, float]:
+    """One segment's upper-hull points (+ err), lower-hull points (- err) and mean terrain,
+    kept for the last HULLS_KEPT segments asked of this terrain."""
+    key = (id(terrain), np.asarray(p, float)[:2].tobytes(), np.asarray(q, float)[:2].tobytes(),
+           first, last, err)
+    hit = _HULLS.get(key)
+    if hit is not None and hit[0] is terrain:
+        _HULLS.move_to_end(key)
+        return hit[1]
+    t, h = _segment_points(terrain, np.r_[p[:2], 0.0], np.r_[q[:2], 0.0])
+    up, dn = _hull(t, h, True), _hull(t, h, False)
+    # S and T sit at their given heights, which may be the band's very edge: the tightened
+    # band does not apply at them (the audit judges them within its tolerance).
+    keep = lambda idx, e: tuple((t[j], h[j] + e) for j in idx
+                                if not ((first and t[j] == 0.0) or (last and t[j] == 1.0)))
+    # The surface asked is within error_m of the DEM's: the band is held that much inside.
+    value = (keep(up, err), keep(dn, -err),
+             float(np.trapezoid(h, t)) if len(t) > 1 else float(h[0]))
+    _HULLS[key] = (terrain, value)
+    if len(_HULLS) > HULLS_KEPT:
+        _HULLS.popitem(last=False)
+    return value
 
 
 def _band_rows(below, above, n: int, lo_band: float, hi_band: float):
