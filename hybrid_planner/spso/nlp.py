@@ -64,6 +64,10 @@ class MyCostSettings:
     """Moved tracks per round given the exact profile (the best by MyCost at mid-band)."""
     move_polish: int = 2
     """... of which the best few by their exact MyCost are polished."""
+    move_gain: float = 0.002
+    """The moves stop after a round that lowers MyCost by less than this (4e-7 of the
+    benchmark's optimum; 0.05 cost one seed of 30 its place within the 0.05% the benchmark
+    judges by, measured)."""
 
 
 #: The screening solve's trust region (px): the whole map.
@@ -366,7 +370,9 @@ class _Trials:
                          key=lambda r: r.cost, default=None)
             if better is None or better.cost >= here.cost - 1e-9:
                 break
-            here = better
+            gain, here = here.cost - better.cost, better
+            if gain < settings.move_gain:
+                break
         return here
 
 
