@@ -102,8 +102,9 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
-    from .geometry.masking import for_planning, open_gates, seen_end
+    from .geometry.masking import for_planning, seen_end
     from .geometry.simplify import simplified
+    from .refine.gates import open_gates
 
     seed = checked_call(scenario, seed, settings)
     if scenario.planner.auto_segments and not scenario.via:
