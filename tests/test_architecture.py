@@ -46,6 +46,13 @@ def test_stages_do_not_import_later_stages():
                    "hybrid_planner.batch"),
         "audit": ("hybrid_planner.refine", "hybrid_planner.search", "hybrid_planner.cost",
                   "hybrid_planner.geometry", "cvxpy", "casadi", "clarabel"),
+        # The model and the ground below the stages: they plan nothing.
+        "schema": ("hybrid_planner.scenario", "hybrid_planner.terrain",
+                   "hybrid_planner.geometry", "hybrid_planner.refine"),
+        "terrain": ("hybrid_planner.geometry", "hybrid_planner.refine", "hybrid_planner.search",
+                    "hybrid_planner.audit", "hybrid_planner.pipeline", "hybrid_planner.scenario"),
+        "geometry": ("hybrid_planner.refine", "hybrid_planner.search", "hybrid_planner.cost",
+                     "hybrid_planner.audit", "hybrid_planner.pipeline", "hybrid_planner.report"),
     }
     for sub, forbidden in rules.items():
         for f in module_files(sub):
