@@ -309,7 +309,13 @@ def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.n
         if w.alt is not None:
             out[k] = w.alt
         elif w.agl is not None:
-            out[k] = float(terrain_of(scenario).height(nodes[k])) + w.agl
+            ground = float(terrain_of(scenario).height(nodes[k]))
+            if w.over_land and ground <= 0.0:
+                raise InputError(source, w.label, f"is {w.agl:g} m above the sea floor "
+                                 f"(altitudeMode relativeToSeaFloor) where the DEM gives "
+                                 f"{ground:g} m, not land: the sea floor is not known there "
+                                 "(give the track absolute altitudes)")
+            out[k] = ground + w.agl
         else:
             raise InputError(source, w.label, "has no altitude (the scenario has terrain: give "
                              "altitudes above mean sea level, above home with its altitude, or "

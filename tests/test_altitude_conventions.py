@@ -229,6 +229,50 @@ def test_kml_relative_to_ground_reads_heights_above_the_terrain(hill_result, tmp
     clamp = tmp_path / "clamp.kml"
     clamp.write_text(head + tail.replace("relativeToGround", "clampToGround", 1))
     assert main(["audit", str(clamp)]) == 2
+    # Google Earth's gx:altitudeMode: relativeToSeaFloor is above the ground over land (this
+    # hill is all land); clampToSeaFloor, like clampToGround, gives no altitude.
+    gx = 'xmlns:gx="http://www.google.com/kml/ext/2.2" '
+    sea = tmp_path / "sea.kml"
+    sea.write_text((head + tail.replace("<altitudeMode>relativeToGround</altitudeMode>",
+                                        "<gx:altitudeMode>relativeToSeaFloor</gx:altitudeMode>", 1)
+                    ).replace("<kml ", "<kml " + gx, 1))
+    over_land = read_track(sea)
+    assert np.abs(over_land.nodes[:, 2] - absolute.nodes[:, 2]).max() < 0.01
+    assert audit_file(over_land).passed
+    floor = tmp_path / "floor.kml"
+    floor.write_text(sea.read_text().replace("relativeToSeaFloor", "clampToSeaFloor", 1))
+    assert main(["audit", str(floor)]) == 2
+
+
+def test_kml_relative_to_sea_floor_over_the_sea_is_refused_by_name(tmp_path, capsys):
+    """Over a DEM at sea level (0 m: SRTM's sea) the sea floor is not known: a height above it
+    cannot be judged, and is refused in one line naming the vertex and the mode."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    from hybrid_planner.frame import Origin, to_geodetic
+
+    step = 1 / 1200
+    with rasterio.open(tmp_path / "sea.tif", "w", driver="GTiff", height=200, width=200,
+                       count=1, dtype="float32", crs="EPSG:4326",
+                       transform=from_origin(7.42, 46.58, step, step)) as dst:
+        dst.write(np.zeros((200, 200), "float32"), 1)
+    (tmp_path / "s.toml").write_text(
+        'name = "sea"\nstart = [-3.0, 0.0]\ngoal = [3.0, 0.0]\nbounds = [[-5.0, -5.0], [5.0, 5.0]]'
+        '\n\n[constraints]\nmin_segment_length = 0.1\nmax_track_length = 40.0\n'
+        'clearance_margin = 0.1\n\n[geo]\norigin = [46.5, 7.5, 0.0]\n\n[terrain]\n'
+        'dem = "sea.tif"\n\n[altitude]\nmin_agl = 30.0\nmax_agl = 150.0\n')
+    lat, lon = to_geodetic(np.array([[-3.0, 0.0], [0.0, 0.5], [3.0, 0.0]]), Origin(46.5, 7.5, 0.0))
+    coords = " ".join(f"{b:.9f},{a:.9f},50" for a, b in zip(lat, lon))
+    (tmp_path / "t.kml").write_text(
+        '<kml xmlns="http://www.opengis.net/kml/2.2" xmlns:gx="http://www.google.com/kml/ext/'
+        '2.2"><Document><Placemark><name>track</name><LineString><gx:altitudeMode>'
+        f'relativeToSeaFloor</gx:altitudeMode><coordinates>{coords}</coordinates></LineString>'
+        '</Placemark></Document></kml>')
+    assert main(["audit", str(tmp_path / "t.kml"), "--scenario", str(tmp_path / "s.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "LineString vertex 0" in err[0] and "relativeToSeaFloor" in err[0]
+    assert "sea floor is not known" in err[0]
 
 
 def test_csv_with_altitudes_is_audited_in_3d(hill_result, tmp_path, capsys):

@@ -67,6 +67,9 @@ class Waypoint:
     """What the file's editor shows of the altitude and would send again from it, where that
     can differ from what it flies (QGC's `Altitude` in its `AltitudeMode`): trackio judges
     both."""
+    over_land: bool = False
+    """`agl` holds only over land (KML relativeToSeaFloor: above the sea floor, which over
+    land Google Earth takes as the ground; over the sea a DEM does not give the floor)."""
 
 
 @dataclass(frozen=True)

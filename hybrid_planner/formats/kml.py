@@ -181,14 +181,17 @@ def read(text: str, source: str) -> GeoFile:
         if len(pos) < 2:
             raise InputError(source, f"{where} LineString", "needs at least two positions")
         # altitudeMode absolute: m above sea level; relativeToGround: above the terrain at each
-        # vertex, straight lines between (as Google Earth draws them); clampToGround, KML's
-        # default, gives no altitude at all.
+        # vertex, straight lines between (as Google Earth draws them); gx:altitudeMode
+        # relativeToSeaFloor: above the sea floor, which over land Google Earth takes as the
+        # ground; clampToGround (KML's default) and clampToSeaFloor give no altitude at all.
         mode = track_modes.get(where) or "clampToGround"
-        absolute, relative = mode == "absolute", mode == "relativeToGround"
+        absolute = mode == "absolute"
+        relative = mode in ("relativeToGround", "relativeToSeaFloor")
         label = "LineString vertex {}" + ("" if absolute or relative else
                                           f" (altitudeMode {mode}: no altitude)")
         out.path = [Waypoint(a, b, label.format(j), alt=alts[j] if absolute else None,
-                             agl=alts[j] if relative and alts[j] is not None else None)
+                             agl=alts[j] if relative and alts[j] is not None else None,
+                             over_land=mode == "relativeToSeaFloor")
                     for j, (a, b) in enumerate(pos)]
         out.took.append(f"the track LineString ({count(len(pos), 'position')})")
         if len(tracks) > 1:
