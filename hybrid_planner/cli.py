@@ -507,13 +507,15 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_keys(args: argparse.Namespace) -> int:
     from .errors import InputError
     from .schema import describe
-    from .scenario import TABLES, TOP_KEYS
+    from .scenario import TABLES, Scenario
 
     if args.table is not None and args.table not in TABLES:
         raise InputError("keys", "table", f"unknown table {args.table!r} (one of "
                                           f"{', '.join(TABLES)})")
     if args.table is None:
-        print("top level: " + ", ".join(k for k in TOP_KEYS if k not in TABLES))
+        print("top level")
+        for line in describe(Scenario, skip_kinds=("table", "tables")):
+            print("  " + line)
     for name, cls in TABLES.items():
         if args.table in (None, name):
             print(f"[[{name}]]" if name in ("threats", "zones") else f"[{name}]")

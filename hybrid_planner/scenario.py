@@ -11,7 +11,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -221,33 +221,39 @@ class Vehicle:
 
 @dataclass(frozen=True)
 class Scenario:
-    name: str
-    start: tuple[float, float]
-    goal: tuple[float, float]
-    bounds: tuple[tuple[float, float], tuple[float, float]]
-    threats: tuple[Threat, ...]
-    constraints: Constraints = field(default_factory=Constraints)
-    zones: tuple[Zone, ...] = ()
-    """No-fly zones and geofences (SPEC §4)."""
-    heading: tuple[float, float] | None = None
-    """Direction the UAV already flies at S (a re-plan starts mid-flight): the first segment
-    turns at most max_turn_angle_deg from it. None: any first direction."""
-    cost: CostWeights = field(default_factory=CostWeights)
-    planner: PlannerSettings = field(default_factory=PlannerSettings)
-    description: str = ""
-    geo: Geo | None = None
-    vehicle: Vehicle = field(default_factory=Vehicle)
-    via: tuple[tuple[float, float], ...] = ()
-    """Points the track passes through, in order, between S and T (SPEC §7), km."""
-    via_nodes: tuple[int, ...] = ()
-    """The node index of each via point (empty: the planner shares the segments out)."""
-    mission: str | None = None
-    """The mission software's own mission this scenario was imported from (QGC items and
-    settings, as JSON text), so that an export can give it back whole."""
-    terrain: TerrainSpec | None = None
-    """A DEM under the airspace: the scenario is planned in 3-D (SPEC §6)."""
-    altitude: Altitude | None = None
-    """The band and climb limits (with terrain only)."""
+    # The file's top level (read by parse_scenario; its tables by their own dataclasses).
+    name: str = _key("text", doc="the scenario's name")
+    start: tuple[float, float] = _key("point", doc="S, local km")
+    goal: tuple[float, float] = _key("point", doc="T, local km")
+    bounds: tuple[tuple[float, float], tuple[float, float]] = _key(
+        "box", doc="[[x0, y0], [x1, y1]], local km: every node stays inside")
+    threats: tuple[Threat, ...] = _key("tables", doc="[[threats]]: radars and artillery")
+    constraints: Constraints = _key("table", factory=Constraints, doc="[constraints]")
+    zones: tuple[Zone, ...] = _key("tables", (), hashed="set",
+                                   doc="[[zones]]: no-fly zones and geofences (SPEC §4)")
+    heading: tuple[float, float] | None = _key(
+        "point", None, hashed="given",
+        doc="direction the UAV already flies at S (a re-plan starts mid-flight): the first "
+            "segment turns at most max_turn_angle_deg from it (default: any)")
+    cost: CostWeights = _key("table", factory=CostWeights, doc="[cost]")
+    planner: PlannerSettings = _key("table", factory=PlannerSettings, doc="[planner]")
+    description: str = _key("text", "", doc="free text, several lines allowed")
+    geo: Geo | None = _key("table", None, doc="[geo]: where the local frame lies on the Earth")
+    vehicle: Vehicle = _key("table", factory=Vehicle, doc="[vehicle]")
+    via: tuple[tuple[float, float], ...] = _key(
+        "points", (), hashed="set",
+        doc="points the track passes through, in order, between S and T (SPEC §7), km")
+    via_nodes: tuple[int, ...] = _key(
+        "integers", (), hashed="set",
+        doc="the node index of each via point (default: the planner shares the segments out)")
+    mission: str | None = _key(
+        "text", None, hashed="set",
+        doc="the mission software's own mission this was imported from (QGC items and "
+            "settings, as JSON text), so that an export can give it back whole")
+    terrain: TerrainSpec | None = _key("table", None, hashed="set",
+                                       doc="[terrain]: a DEM under the airspace (3-D, SPEC §6)")
+    altitude: Altitude | None = _key("table", None, hashed="set",
+                                     doc="[altitude]: the band and climb limits (with terrain)")
     source: str = ""
     """Where it was read from (for messages); not part of the content hash."""
 
@@ -260,13 +266,7 @@ class Scenario:
         """The definition as the content hash counts it: each table's keys kept by their
         schema's `hashed` rule, so that keys added later leave older scenarios' hashes as
         they were."""
-        data = asdict(self)
-        data.pop("source")
-        for name in ("via", "via_nodes", "mission", "terrain", "altitude", "zones"):
-            if not data[name]:
-                data.pop(name)
-        if self.heading is None:
-            data.pop("heading")
+        data = schema.hashed(Scenario, asdict(self))
         for name, cls in (("constraints", Constraints), ("cost", CostWeights),
                           ("planner", PlannerSettings), ("vehicle", Vehicle),
                           ("terrain", TerrainSpec), ("altitude", Altitude)):
@@ -319,9 +319,7 @@ def _point(r: _Reader, key: str) -> tuple[float, float]:
     return (x, y)
 
 
-TOP_KEYS = ("name", "description", "start", "goal", "heading", "via", "via_nodes", "bounds", "threats",
-            "zones", "constraints", "cost", "planner", "geo", "vehicle", "mission", "terrain",
-            "altitude")
+TOP_KEYS = schema.keys(Scenario)
 # Each table's keys, from its dataclass (schema.py): one place per key.
 THREAT_KEYS = schema.keys(Threat)
 ZONE_KEYS = schema.keys(Zone)

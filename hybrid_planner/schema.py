@@ -174,10 +174,13 @@ def toml_string(text: str) -> str:
     return tomli_w.dumps({"v": text}).split("=", 1)[1].strip()
 
 
-def describe(cls) -> list[str]:
-    """One line per key: name, type, default or range, and what it means."""
+def describe(cls, skip_kinds: tuple[str, ...] = ()) -> list[str]:
+    """One line per key (but those of `skip_kinds`): name, type, default or range, and what
+    it means."""
     lines = []
     for name, spec, default in specs(cls):
+        if spec.kind in skip_kinds:
+            continue
         bounds = []
         if spec.lo is not None:
             bounds.append(f"{'>' if spec.lo_open else '>='} {spec.lo:g}")

@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 import hybrid_planner as hp
 from hybrid_planner import schema
 from hybrid_planner.errors import InputError
-from hybrid_planner.scenario import (TABLES, Constraints, CostWeights, PlannerSettings, Vehicle,
-                                     parse_scenario, scenario_to_toml)
+from hybrid_planner.scenario import (TABLES, Constraints, CostWeights, PlannerSettings, Scenario,
+                                     Vehicle, parse_scenario, scenario_to_toml)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,6 +37,10 @@ def test_the_keys_command_documents_every_key_of_every_table(capsys):
         assert listed == list(schema.keys(cls))
     # Written out by hand from the reader's rules.
     assert "  max_turn_angle_deg (number, default 60; > 0, < 180): theta_max, degrees" in out
+    top = out[out.index("top level") + 1:out.index("[[threats]]")]
+    assert [line.split(" (")[0].strip() for line in top] == [
+        k for k in schema.keys(Scenario) if k not in TABLES and k != "threats"]
+    assert "  start (point, required): S, local km" in top
     assert '  name (text, default "Threat N"): display name, e.g. "Radar 1"' in out
     assert any(line.startswith("  min_agl (number, required; >= 0, <= 20000)") for line in out)
     assert main(["keys", "bogus"]) == 2
