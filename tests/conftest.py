@@ -1,10 +1,14 @@
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The ceiling rasters' disk cache (terrain/raster_cache.py): a folder of the run's own, so
+# that no run reads what another left.
+os.environ.setdefault("HYBRID_PLANNER_CACHE", tempfile.mkdtemp(prefix="hybrid-planner-cache-"))
 # Hypothesis draws the same examples on every run, so that whether a submission lands (and
 # what a user's `python -m pytest` says) does not depend on the draw; HYPOTHESIS_PROFILE=explore
 # draws new ones each run (and hypothesis keeps what failed in .hypothesis/ to replay it).

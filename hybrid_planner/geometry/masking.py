@@ -35,7 +35,8 @@ def viewshed(scenario: Scenario, terrain, agl: float):
     from affine import Affine
     from rasterio import features
 
-    from ..terrain.los import DEFAULT_K, ceiling_raster, radars_of
+    from ..terrain.los import DEFAULT_K, radars_of
+    from ..terrain.raster_cache import ceiling_raster_of
 
     k = scenario.terrain.refraction_k or DEFAULT_K
     margin = scenario.constraints.los_margin_m
@@ -47,7 +48,7 @@ def viewshed(scenario: Scenario, terrain, agl: float):
         box = (max(x0, cx - r), max(y0, cy - r), min(x1, cx + r), min(y1, cy + r))
         if box[0] >= box[2] or box[1] >= box[3]:
             continue
-        raster = ceiling_raster(terrain, [radar], k, margin, extent=box)
+        raster = ceiling_raster_of(scenario, terrain, [radar], k, margin, box)
         ny, nx = raster.values.shape
         gx, gy = np.meshgrid(raster.x0 + raster.step * np.arange(nx),
                              raster.y0 + raster.step * np.arange(ny))

@@ -293,7 +293,8 @@ class _Ceilings:
     def of(cls, scenario, terrain):
         if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
             return None
-        from ..terrain.los import ceilings_of, radars_of
+        from ..terrain.los import radars_of
+        from ..terrain.raster_cache import ceilings_of
 
         return cls(scenario, terrain, ceilings_of(scenario, terrain), radars_of(scenario, terrain))
 

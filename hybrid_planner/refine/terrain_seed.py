@@ -81,7 +81,7 @@ def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
     """(lowest, highest) altitude of a state in each cell (flattened row by row): over its
     whole footprint (half a step round its centre) in the band, and hidden under every
     line-of-sight radar's ceiling."""
-    from ..terrain.los import ceilings_of
+    from ..terrain.raster_cache import ceilings_of
 
     alt = scenario.altitude
     ny, nx = len(ys), len(xs)

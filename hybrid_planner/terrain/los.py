@@ -401,27 +401,3 @@ def radars_of(scenario, terrain) -> tuple[LosRadar, ...]:
             z_a = float(terrain.height(np.array([t.center], float))[0]) + t.antenna_agl
             out.append(LosRadar(t.name, (float(t.center[0]), float(t.center[1])), z_a, t.radius))
     return tuple(out)
-
-
-_RASTERS: dict = {}
-
-
-def ceilings_of(scenario, terrain) -> CeilingRaster | None:
-    """The lowest masking ceiling of the scenario's LOS radars over its bounds, less its
-    los_margin_m, on the DEM's cell (computed once per terrain, radars, k, margin and
-    bounds); None without LOS radars."""
-    radars = radars_of(scenario, terrain)
-    if not radars:
-        return None
-    k = scenario.terrain.refraction_k or DEFAULT_K
-    margin = scenario.constraints.los_margin_m
-    (x0, y0), (x1, y1) = scenario.bounds
-    key = (id(terrain), radars, k, margin, (x0, y0, x1, y1))
-    hit = _RASTERS.get(key)
-    if hit is not None and hit[0] is terrain:
-        return hit[1]
-    if len(_RASTERS) > 16:
-        _RASTERS.clear()
-    raster = ceiling_raster(terrain, radars, k, margin, extent=(x0, y0, x1, y1))
-    _RASTERS[key] = (terrain, raster)
-    return raster
