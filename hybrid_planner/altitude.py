@@ -163,6 +163,7 @@ def los_exposure(scenario, terrain, nodes: np.ndarray) -> float:
     radars = [t for t in scenario.threats if t.line_of_sight]
     if not radars or not scenario.three_d:
         return 0.0
+    from .kernel import CLAMP_FRACTION, SAMPLE_FRACTIONS
     from .terrain.los import DEFAULT_K, radars_of, sight
 
     nodes = np.asarray(nodes, float)
@@ -174,10 +175,12 @@ def los_exposure(scenario, terrain, nodes: np.ndarray) -> float:
             seen = sight(terrain, radar, p, q, k, scenario.constraints.los_margin_m).seen_km
             if seen <= 0:
                 continue
-            x = p[:2] + np.array([0.2, 0.5, 0.8])[:, None] * (q[:2] - p[:2])
+            # The cost model's own quadrature (cost.CostModel._segment_threat).
+            x = p[:2] + SAMPLE_FRACTIONS[:, None] * (q[:2] - p[:2])
             d = np.hypot(*(x - c).T)
-            f = np.where(d <= t.radius, t.strength / np.maximum(d, 1e-3 * t.radius) ** 4, 0.0)
-            total += seen * float(f.sum()) / 3.0
+            f = np.where(d <= t.radius,
+                         t.strength / np.maximum(d, CLAMP_FRACTION * t.radius) ** 4, 0.0)
+            total += seen * float(f.sum()) / len(SAMPLE_FRACTIONS)
     return total
 
 

@@ -77,17 +77,22 @@ def _spiral(n=1000):
     return np.vstack([outer, inner]) + 50
 
 
+def _in_the_spiral(segments: int):
+    """benchmarks/bench_shapes.py's case: S inside the spiral's largest bay."""
+    poly = _spiral()
+    p = shapely.Polygon(poly)
+    bays = p.convex_hull.difference(p.buffer(1.5))
+    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
+    return _scenario(zones=[poly], start=(bay.x, bay.y), segments=segments)
+
+
 @pytest.mark.slow
 def test_s_inside_a_spiral_plans_with_its_own_segment_count():
     """benchmarks/bench_shapes.py's spiral with S in its bay: no stage passed at 30 segments
     (the resampled shortest path and the swarm cut the spiral's corners). A 30-segment track
     that holds every constraint exists (the chord seed itself passes the audit), and the plan
     now ends with one."""
-    poly = _spiral()
-    p = shapely.Polygon(poly)
-    bays = p.convex_hull.difference(p.buffer(1.5))
-    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
-    sc = _scenario(zones=[poly], start=(bay.x, bay.y), segments=30)
+    sc = _in_the_spiral(30)
     seed = chord_seed(sc, 30)
     assert seed is not None and hp.audit_track(sc, seed).passed
     res = hp.plan(sc, seed=1)
@@ -99,11 +104,7 @@ def test_s_inside_a_spiral_plans_with_its_own_segment_count():
 
 @pytest.mark.slow
 def test_too_few_segments_for_the_way_round_is_named_with_the_count_that_would_do():
-    poly = _spiral()
-    p = shapely.Polygon(poly)
-    bays = p.convex_hull.difference(p.buffer(1.5))
-    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
-    sc = _scenario(zones=[poly], start=(bay.x, bay.y), segments=16)
+    sc = _in_the_spiral(16)
     needed = chords_needed(sc)
     assert needed is not None and needed > 16
     res = hp.plan(sc, seed=1)
@@ -114,11 +115,7 @@ def test_too_few_segments_for_the_way_round_is_named_with_the_count_that_would_d
 
 @pytest.mark.slow
 def test_auto_segments_in_2d_start_from_the_clear_chords_the_way_round_takes():
-    poly = _spiral()
-    p = shapely.Polygon(poly)
-    bays = p.convex_hull.difference(p.buffer(1.5))
-    bay = max(getattr(bays, "geoms", [bays]), key=lambda g: g.area).representative_point()
-    sc = _scenario(zones=[poly], start=(bay.x, bay.y), segments=12)
+    sc = _in_the_spiral(12)
     from dataclasses import replace
 
     auto = replace(sc, planner=replace(sc.planner, auto_segments=True))

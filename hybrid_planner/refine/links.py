@@ -12,6 +12,7 @@ would let the plan fly, never that it cannot. `segments = "auto"` starts from it
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -85,7 +86,7 @@ def chord_seed(scenario, segments: int) -> np.ndarray | None:
     walk = _walk(scenario, turn=True)
     if walk is None or len(walk) - 1 > segments:
         return None
-    nodes = walk
+    nodes = walk.copy()
     l_min = scenario.constraints.min_segment_length
     while len(nodes) > 2 and np.hypot(*(nodes[-1] - nodes[-2])) < l_min:
         nodes = np.delete(nodes, -2, axis=0)  # T reached from the node before
@@ -96,6 +97,7 @@ def chord_seed(scenario, segments: int) -> np.ndarray | None:
     return nodes
 
 
+@lru_cache(maxsize=8)  # the rescue and the failure note of one plan ask the same walk
 def _walk(scenario, turn: bool) -> np.ndarray | None:
     from ..geometry.shapes import obstacle_pieces
     from ..geometry.simplify import simplified
@@ -115,6 +117,7 @@ def _walk(scenario, turn: bool) -> np.ndarray | None:
         nodes = clear_chords(path, exact, margin,
                              scenario.constraints.max_turn_angle if turn else None)
         if nodes is not None:
+            nodes.setflags(write=False)  # kept: callers copy before they change it
             return nodes
     return None
 
