@@ -142,11 +142,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     bound_seconds = time.perf_counter() - t_bound
     problem = RefineProblem.from_scenario(work, solvers)
     seeds = gather_candidates(scenario, work, settings, search, model, problem, bound, warm)
-    candidates = run_stages(scenario, model, problem, settings, seeds)
-    for rescue_of in (_graph_rescue, _chord_rescue):
-        rescue = rescue_of(scenario, settings, model, bound, seeds, candidates)
-        if rescue is not None:
-            candidates += run_stages(scenario, model, problem, settings, [rescue])
+    candidates = _refine_all(scenario, model, problem, settings, seeds, bound)
     winner, stages, notes = choose_final(candidates, coarse)
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     notes += _disc_reference(scenario, stages[-1])
@@ -155,6 +151,20 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
         notes.append(gate_note)
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
                       time.perf_counter() - t0, tuple(notes))
+
+
+def _refine_all(scenario: Scenario, model: CostModel, problem, settings: PlanSettings, seeds,
+                bound) -> list[Candidate]:
+    """Every candidate through the refinement stages, with the two rescues: before the last
+    stage, when none is flyable yet, the clear chords of the way round as one more (its
+    polish then sets the bar and the repair budget for the rest); after it, when none passes,
+    the bound's shortest path where the swarm's class stood in for it."""
+    candidates = run_stages(scenario, model, problem, settings, seeds,
+                            rescue=lambda: _chord_rescue(scenario, settings, model, bound))
+    rescue = _graph_rescue(scenario, settings, model, bound, seeds, candidates)
+    if rescue is not None:
+        candidates += run_stages(scenario, model, problem, settings, [rescue])
+    return candidates
 
 
 #: `segments = "auto"`: each try has this many times the segments of the one before, up to
@@ -205,16 +215,13 @@ def _graph_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, 
     return ("graph", _signature(model, nodes), nodes)
 
 
-def _chord_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, bound, seeds,
-                  candidates):
-    """When no candidate passes in 2-D: a start that keeps the margin and the turn limit,
-    walked by clear chords along the shortest way round (refine/links.py). Where the way out
-    winds (S inside a spiral), the resampled shortest path and the swarm's tracks cut its
-    corners and the solvers do not find their way back; this start is flyable as it is. None
-    when a candidate passes, over terrain, or where the walk needs more segments."""
+def _chord_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, bound):
+    """In 2-D, a start that keeps the margin and the turn limit, walked by clear chords along
+    the shortest way round (refine/links.py), asked for when no candidate is flyable before
+    the last stage. Where the way out winds (S inside a spiral), the resampled shortest path
+    and the swarm's tracks cut its corners and the solvers do not find their way back; this
+    start is flyable as it is. None over terrain or where the walk needs more segments."""
     if scenario.three_d or not settings.graph_seed or not np.isfinite(bound.length):
-        return None
-    if any(st.audit.flyable for c in candidates for st in c.stages.values()):
         return None
     from .refine.links import chord_seed
 
@@ -360,15 +367,18 @@ def _disc_seed(scenario: Scenario, problem, model: CostModel) -> list:
 
 
 def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSettings,
-               seeds) -> list[Candidate]:
-    """Every refinement stage (registry.REFINE_STAGES, in order) on every candidate, each
-    from the candidate's latest flyable track; the last stage skips a candidate already
-    clearly worse than the best one it polished."""
+               seeds, rescue=None, upto: int | None = None) -> list[Candidate]:
+    """Every refinement stage (registry.REFINE_STAGES, in order; the first `upto` of them
+    when given) on every candidate, each from the candidate's latest flyable track; the last
+    stage skips a candidate already clearly worse than the best one it polished. `rescue`:
+    called before the last stage when no candidate is flyable yet, for one more seed (source,
+    class, nodes) or None; the seed runs the earlier stages first."""
     from importlib import import_module
 
     from .registry import REFINE_STAGES
 
-    names = list(REFINE_STAGES)
+    names = list(REFINE_STAGES)[:upto]
+    final_name = list(REFINE_STAGES)[-1]
     inputs = [(source, sig, _stage("coarse", scenario, model, nodes, 0.0, Status.OPTIMAL))
               for source, sig, nodes in seeds]
     done: list[dict[str, Stage]] = [{} for _ in inputs]
@@ -388,7 +398,14 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
         module = import_module(spec.module)
         run = getattr(module, spec.function)
         stage_settings = getattr(settings, spec.field) or getattr(module, spec.settings)()
-        last = pos == len(names) - 1
+        last = name == final_name
+        if last and rescue is not None \
+                and not any(latest(i, flyable=True).audit.flyable for i in range(len(inputs))):
+            extra = rescue()
+            if extra is not None:
+                for c in run_stages(scenario, model, problem, settings, [extra], upto=pos):
+                    inputs.append((c.source, c.signature, c.coarse))
+                    done.append(dict(c.stages))
         # The last stage polishes within a homotopy class (rarely by more than 0.1%): a
         # candidate already clearly worse than the best polished one is not worth the solve.
         # Best candidates first, so the bar is set early.

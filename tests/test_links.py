@@ -15,7 +15,11 @@ from hypothesis import strategies as st
 
 import hybrid_planner as hp
 from hybrid_planner.geometry.shapes import obstacle_pieces
+from hybrid_planner.geometry.simplify import simplified
+from hybrid_planner.pipeline import REPAIR_ITERATIONS
+from hybrid_planner.refine.common import RefineProblem
 from hybrid_planner.refine.links import chord_seed, chords_needed, clear_chords
+from hybrid_planner.refine.nlp import NlpSettings, refine_nlp
 from hybrid_planner.scenario import parse_scenario
 
 
@@ -100,6 +104,37 @@ def test_s_inside_a_spiral_plans_with_its_own_segment_count():
     assert any(c.source == "chords" for c in res.candidates)
     # Round the spiral, not through it: at least the lower bound's length.
     assert res.final.audit.track_length >= res.lower_bound.length - 1e-6
+    # The NLP's own answer, not a fallback to the convex stage: the chord start is clear of
+    # the planning geometry too, so the NLP starts feasible and polishes it.
+    assert res.final.name == "refined" and res.final.status.has_solution, res.notes
+    chords = next(c for c in res.candidates if c.source == "chords")
+    assert res.candidates[res.winner] is chords
+    # Asked for before the NLP: its polish set the bar, so the candidates that cut through
+    # the spiral had the repair budget only (per round of lazy slots), not the full one.
+    others = [c.stages["refined"] for c in res.candidates if c is not chords]
+    assert others and all(st.iterations <= NlpSettings().rounds * REPAIR_ITERATIONS
+                          for st in others), [st.iterations for st in others]
+
+
+@pytest.mark.slow
+def test_the_nlp_never_leaves_a_clear_start_through_a_wall_it_had_no_slot_for():
+    """Pieces get slots within NlpSettings.reach of the start; from a start winding round the
+    spiral the NLP's first answer cut through the next turn's wall (no slot: beyond the
+    reach), and every later round from there crossed another ('unmodelled threat pairs
+    still crossed'). Now the NLP steps back to the clear start held in a trust region no
+    unslotted piece can be reached from. Judged by the exact clearances, computed apart."""
+    sc = _in_the_spiral(30)
+    work = simplified(sc, "plan")
+    problem = RefineProblem.from_scenario(work)
+    seed = chord_seed(sc, 30)
+    assert problem.clearances(seed).min() >= -1e-6  # clear of the planning geometry itself
+    out = refine_nlp(problem, seed)
+    assert out.status.has_solution, out.message
+    assert problem.clearances(out.nodes).min() >= -1e-6
+    assert shapely.LineString(out.nodes).distance(shapely.Polygon(_spiral())) >= 1.0 - 1e-6
+    assert hp.audit_track(sc, out.nodes).passed
+    length = lambda t: float(np.hypot(*np.diff(t, axis=0).T).sum())  # noqa: E731
+    assert length(out.nodes) < length(seed)  # it did polish
 
 
 @pytest.mark.slow

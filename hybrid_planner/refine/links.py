@@ -114,8 +114,12 @@ def _walk(scenario, turn: bool) -> np.ndarray | None:
                                             margin * wider, box=(x0, y0, x1, y1))
         if not math.isfinite(length):
             continue
-        nodes = clear_chords(path, exact, margin,
-                             scenario.constraints.max_turn_angle if turn else None)
+        # Clear of the planning geometry where it can be (the solvers' start is then clear
+        # for them too), else of the zones as given.
+        turn_limit = scenario.constraints.max_turn_angle if turn else None
+        nodes = clear_chords(path, pieces, margin, turn_limit)
+        if nodes is None and pieces is not exact:
+            nodes = clear_chords(path, exact, margin, turn_limit)
         if nodes is not None:
             nodes.setflags(write=False)  # kept: callers copy before they change it
             return nodes

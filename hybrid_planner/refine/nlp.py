@@ -221,6 +221,20 @@ def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
     return sol, {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx}
 
 
+def _hold_within(data: dict, z: np.ndarray, box: float) -> None:
+    """Narrows the interior nodes' bounds in `data` to within `box` (unit) of z's."""
+    inner = z[1:-1].ravel()
+    m = len(inner)
+    data["lbx"][:m] = np.maximum(data["lbx"][:m], inner - box)
+    data["ubx"][:m] = np.minimum(data["ubx"][:m], inner + box)
+    data["x0"][:m] = np.clip(data["x0"][:m], data["lbx"][:m], data["ubx"][:m])
+
+
+def _on_edge(z_new: np.ndarray, z_old: np.ndarray, box: float) -> bool:
+    """Whether a node of z_new stopped at the trust region round z_old (within 1%)."""
+    return bool((np.abs(z_new[1:-1] - z_old[1:-1]) > 0.99 * box).any())
+
+
 def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
                settings: NlpSettings = NlpSettings(), fixed: tuple[int, ...] = ()) -> StageResult:
     """The NLP from `nodes`; the interior nodes in `fixed` stay where they are (via points)."""
@@ -237,8 +251,11 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     slots = problem.near_pairs(track, settings.reach * scale)
     status, message, iterations = Status.FAILED, "", 0
     result = track
+    box = None  # the trust region, once a solve has crossed a pair it had no slot for
     for round_ in range(settings.rounds):
         sol, data = instance(problem, track, slots, settings, fixed)
+        if box is not None:
+            _hold_within(data, problem.to_unit(track), box)
         z = problem.to_unit(track)
         with interrupts_kept():
             out = sol.solver(**data, lbg=sol.lbg, ubg=sol.ubg)
@@ -258,11 +275,28 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
         missing = [[j for j in np.nonzero(row < 0)[0] if j not in slots[i]]
                    for i, row in enumerate(clear)]
         lazy = any((clear[i, s] < -LAZY_TOLERANCE).any() for i, s in enumerate(slots) if s)
-        if not any(missing) and not lazy:
+        at_edge = box is not None and _on_edge(problem.to_unit(result), z, box)
+        if not any(missing) and not lazy and not at_edge:
             break
-        slots = [sorted(set(s) | set(m)) for s, m in zip(slots, missing)]
-        track = result
+        if any(missing) and box is None and (problem.clearances(track) >= -LAZY_TOLERANCE).all():
+            # It crossed what it did not see (a wall beyond the reach: a winding way, a
+            # spiral's next turn): from the clear start again, each node held within reach /
+            # sqrt 2 of it, so no point of a segment moves by more than the reach and every
+            # piece it could touch has a slot. Where the box stops it, the next round goes
+            # on from there with the slots round it.
+            box = settings.reach * (1 - 1e-9) / math.sqrt(2)
+            slots = [sorted(set(s) | set(m)) for s, m in zip(slots, missing)]
+            continue
+        if box is not None:
+            track = result
+            slots = problem.near_pairs(track, settings.reach * scale)
+        else:
+            slots = [sorted(set(s) | set(m)) for s, m in zip(slots, missing)]
+            track = result
         if round_ == settings.rounds - 1:
-            status, message = Status.FAILED, "unmodelled threat pairs still crossed"
+            status, message = (
+                (Status.ACCEPTABLE, "trust region still active at the last round")
+                if at_edge and not any(missing) and not lazy
+                else (Status.FAILED, "unmodelled threat pairs still crossed"))
     return StageResult(nodes=result, status=status, iterations=iterations,
                        seconds=time.perf_counter() - t0, message=message)
