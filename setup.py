@@ -1,7 +1,7 @@
 """The one compiled part: the search's fitness kernel (hybrid_planner/_fastcost.c).
 
 Optional: where no C compiler is found the package installs without it and the numpy kernel
-(the reference, cost.py) runs instead; `hybrid_planner.kernel.NAME` says which one is in use.
+(the reference, cost.py) runs instead; `hybrid_planner.space.kernel.NAME` says which one is in use.
 """
 
 import sys

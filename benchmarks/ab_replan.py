@@ -14,9 +14,9 @@ import numpy as np
 
 from _common import machine
 from bench_replan import events
-import hybrid_planner.planner as planner_module
+import hybrid_planner.planning.planner as planner_module
 from hybrid_planner.refine.nlp import NlpSettings
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.interop.loading import load_scenario
 
 
 def variants(args):

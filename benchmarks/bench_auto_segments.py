@@ -16,9 +16,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import hybrid_planner as hp
-from hybrid_planner.generate_terrain import write_terrain_suite
-from hybrid_planner.loading import load_scenario
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.studies.generate_terrain import write_terrain_suite
+from hybrid_planner.interop.loading import load_scenario
+from hybrid_planner.model.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 from _common import machine
-from hybrid_planner.batch import Store, execute, make_tasks
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.studies.batch import Store, execute, make_tasks
+from hybrid_planner.interop.loading import load_scenario
 
 
 def timed(tasks, jobs, scheduler=None):

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid_planner.frame import Origin
-from hybrid_planner.terrain import window
-from hybrid_planner.terrain.dem import load_terrain
+from hybrid_planner.earth.frame import Origin
+from hybrid_planner.earth.terrain import window
+from hybrid_planner.earth.terrain.dem import load_terrain
 
 ORIGIN = Origin(46.5, 7.5, 0.0)
 

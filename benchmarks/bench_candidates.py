@@ -11,8 +11,8 @@ import sys
 import numpy as np
 
 from _common import machine
-from hybrid_planner.pipeline import PlanSettings, plan
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.planning.pipeline import PlanSettings, plan
+from hybrid_planner.interop.loading import load_scenario
 
 
 def main():

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 import hybrid_planner as hp
-from hybrid_planner.terrain import Terrain, terrain_of
-from hybrid_planner.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling,
+from hybrid_planner.earth.terrain import Terrain, terrain_of
+from hybrid_planner.earth.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling,
                                         ceiling_raster, sight, slope_bound)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,7 +121,7 @@ def plans_los_against_discs() -> None:
 def replans_los_against_discs() -> None:
     """Jacksboro's committed plan re-planned from node 8 round a 3 km pop-up radar beside node
     14, as a disc and as line of sight (10 m antenna), medians of 3, one Planner."""
-    from hybrid_planner.planner import Planner
+    from hybrid_planner.planning.planner import Planner
 
     sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
     nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())

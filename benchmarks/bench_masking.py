@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import hybrid_planner as hp
-from hybrid_planner.generate_terrain import write_terrain_suite
+from hybrid_planner.studies.generate_terrain import write_terrain_suite
 from hybrid_planner.geometry.masking import as_discs
 from hybrid_planner.refine.bound import lower_bound
 

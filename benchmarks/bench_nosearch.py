@@ -6,8 +6,8 @@ import statistics
 import time
 
 from _common import machine
-from hybrid_planner.planner import Planner
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.planning.planner import Planner
+from hybrid_planner.interop.loading import load_scenario
 
 
 def main():

@@ -19,7 +19,7 @@ import json, resource, sys, time
 import numpy as np
 import hybrid_planner as hp
 from hybrid_planner.geometry import simplify
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.model.scenario import parse_scenario
 n, kind, off = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "off"
 budget = int(sys.argv[4]) if len(sys.argv) > 4 else 1
 if off:

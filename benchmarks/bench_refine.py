@@ -12,12 +12,12 @@ import time
 import numpy as np
 
 from _common import machine, median_time
-from hybrid_planner.loading import load_scenario
-from hybrid_planner.pipeline import PlanSettings, plan
+from hybrid_planner.interop.loading import load_scenario
+from hybrid_planner.planning.pipeline import PlanSettings, plan
 from hybrid_planner.refine.bound import lower_bound
 from hybrid_planner.refine.common import RefineProblem
 from hybrid_planner.refine.nlp import NlpSettings, instance
-from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat
+from hybrid_planner.model.scenario import Constraints, PlannerSettings, Scenario, Threat
 
 
 def paper_quality(s, seeds, graph_seed=True):

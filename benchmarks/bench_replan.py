@@ -21,8 +21,8 @@ import time
 import numpy as np
 
 from _common import machine
-from hybrid_planner.planner import Planner
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.planning.planner import Planner
+from hybrid_planner.interop.loading import load_scenario
 
 
 def events(planner, res, rng, count, on_track=True):

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from _common import machine, median_time
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.interop.loading import load_scenario
 from hybrid_planner.search import ALGORITHMS, Problem, SearchSettings, run_search
 
 
@@ -76,7 +76,7 @@ def plain_loop_pso(problem, rng, swarm=200, iterations=250, w=0.7, c=1.5):
 
 def kernels(s, repeat):
     """GPSO on the compiled and the numpy kernel, and the peers, in this process."""
-    from hybrid_planner import kernel
+    from hybrid_planner.space import kernel
 
     print("\n## Fitness kernels: one paper-size GPSO run (200 x 250 = 50,000 evaluations)")
     print(f"kernel in use: {kernel.NAME}")

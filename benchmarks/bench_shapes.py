@@ -20,7 +20,7 @@ import numpy as np
 import shapely
 import hybrid_planner as hp
 from hybrid_planner.geometry import simplify
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.model.scenario import parse_scenario
 
 kind, where, off = sys.argv[1], sys.argv[2], sys.argv[3] == "off"
 if off:

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     import hybrid_planner as hp
-    from hybrid_planner.spso import load_model, spso
+    from hybrid_planner.studies.spso import load_model, spso
 
     runs = int(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.argv else 30
     print(machine())
@@ -48,7 +48,7 @@ def main() -> None:
           f"{statistics.stdev(finite) if len(finite) > 1 else 0.0:.2f}, best {min(finite):.2f}, "
           f"worst {max(finite):.2f}, {len(finite)}/{runs} finite, median {statistics.median(secs):.2f} s")
 
-    from hybrid_planner.spso.search import search
+    from hybrid_planner.studies.spso.search import search
 
     for name in ("gpso", "pso"):  # the planner's swarms on MyCost, Cartesian genes, same budget
         vals = [search(model, name, seed).cost for seed in range(1, runs + 1)]
@@ -57,8 +57,8 @@ def main() -> None:
               f"{statistics.stdev(ok) if len(ok) > 1 else 0.0:.2f}, best {min(ok):.2f}, "
               f"{len(ok)}/{runs} finite")
 
-    from hybrid_planner.spso.compare import one_run
-    from hybrid_planner.spso.nlp import MyCostSettings, mycost_lower_bound, refine_mycost, starts
+    from hybrid_planner.studies.spso.compare import one_run
+    from hybrid_planner.studies.spso.nlp import MyCostSettings, mycost_lower_bound, refine_mycost, starts
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
     bound = mycost_lower_bound(model, sc)

@@ -35,8 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def band_check() -> None:
-    from hybrid_planner.altitude import QGC_SPACING_M
-    from hybrid_planner.terrain import Terrain
+    from hybrid_planner.space.altitude import QGC_SPACING_M
+    from hybrid_planner.earth.terrain import Terrain
 
     rng = np.random.default_rng(0)
     h = np.cumsum(np.cumsum(rng.normal(0, 1, (1000, 1000)), axis=0), axis=1)
@@ -58,8 +58,8 @@ def band_check() -> None:
 
 
 def loading() -> None:
-    from hybrid_planner.frame import Origin
-    from hybrid_planner.terrain.dem import load_terrain
+    from hybrid_planner.earth.frame import Origin
+    from hybrid_planner.earth.terrain.dem import load_terrain
 
     with tempfile.TemporaryDirectory() as d:
         tile = Path(d) / "N46E007.hgt"
@@ -130,7 +130,7 @@ def convex_ablation(seeds: int) -> None:
     through, and with the 3-D convex stage (terrain linearised, refine/convex3d.py) in its
     place."""
     import hybrid_planner as hp
-    from hybrid_planner.generate_terrain import write_terrain_suite
+    from hybrid_planner.studies.generate_terrain import write_terrain_suite
     from hybrid_planner.refine import common, convex3d, stages
 
     real = stages.convex_stage

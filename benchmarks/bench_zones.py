@@ -10,8 +10,8 @@ from pathlib import Path
 
 
 from _common import machine
-from hybrid_planner.pipeline import plan
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.planning.pipeline import plan
+from hybrid_planner.interop.loading import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

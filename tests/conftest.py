@@ -21,7 +21,7 @@ PAPER = ROOT / "scenarios" / "paper.toml"
 
 @pytest.fixture(scope="session")
 def paper():
-    from hybrid_planner.loading import load_scenario
+    from hybrid_planner.interop.loading import load_scenario
 
     return load_scenario(PAPER)
 

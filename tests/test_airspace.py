@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 from hybrid_planner.geometry.shapes import (Pieces, convex_parts, length_inside,
                                             segment_pieces)
-from hybrid_planner.loading import load_scenario
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.interop.loading import load_scenario
+from hybrid_planner.model.scenario import parse_scenario
 
 from conftest import ROOT
 from geodesic_check import clearances
@@ -124,7 +124,7 @@ def test_bound_around_a_square_by_hand():
 
 
 def test_bound_is_below_every_refined_zone_track():
-    from hybrid_planner.pipeline import plan
+    from hybrid_planner.planning.pipeline import plan
 
     sc = scenario([{"polygon": U_SHAPE}, {"center": [60.0, -20.0], "radius": 8.0}],
                   start=(10.0, 50.0), goal=(110.0, 50.0), bounds=((0, -40), (130, 120)))
@@ -137,7 +137,7 @@ def test_bound_is_below_every_refined_zone_track():
 # --- stages on pockets and fences ------------------------------------------------------------------
 
 def test_a_start_inside_a_pocket_is_planned(tmp_path):
-    from hybrid_planner.pipeline import plan
+    from hybrid_planner.planning.pipeline import plan
 
     # The U opens away from the goal: the lateral encoding cannot leave it; the graph seed can.
     sc = scenario([{"name": "U", "polygon": U_SHAPE}], start=(50.0, 50.0), goal=(300.0, 50.0),
@@ -150,7 +150,7 @@ def test_a_start_inside_a_pocket_is_planned(tmp_path):
 
 
 def test_a_non_convex_fence_keeps_the_track_inside():
-    from hybrid_planner.pipeline import plan
+    from hybrid_planner.planning.pipeline import plan
 
     fence = [[0.0, 0.0], [100.0, 0.0], [100.0, 30.0], [30.0, 30.0], [30.0, 100.0], [0.0, 100.0]]
     sc = scenario([{"name": "L", "polygon": fence, "inclusion": True}], start=(90.0, 15.0),
@@ -163,7 +163,7 @@ def test_a_non_convex_fence_keeps_the_track_inside():
 
 
 def test_the_audit_sees_a_track_through_a_polygon(paper):
-    from hybrid_planner.audit import audit_track
+    from hybrid_planner.checks.audit import audit_track
 
     sc = scenario([{"name": "box", "polygon": [[40, -5], [60, -5], [60, 5], [40, 5]]}])
     straight = np.column_stack([np.linspace(0, 100, 21), np.zeros(21)])
@@ -312,7 +312,7 @@ def test_unknown_geojson_geometry_is_bad_input(tmp_path):
 
 
 def test_scenario_with_zones_round_trips_through_toml():
-    from hybrid_planner.scenario import scenario_to_toml
+    from hybrid_planner.model.scenario import scenario_to_toml
 
     sc = scenario([{"name": "U", "polygon": U_SHAPE}, {"name": "c", "center": [60.0, -30.0],
                                                        "radius": 5.0, "inclusion": False}],

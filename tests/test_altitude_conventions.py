@@ -14,8 +14,8 @@ import pytest
 
 import hybrid_planner as hp
 from dem_reference import SourceSurface
-from hybrid_planner.cli import main
-from hybrid_planner.trackio import audit_file, read_track
+from hybrid_planner.cli.main import main
+from hybrid_planner.interop.trackio import audit_file, read_track
 from test_terrain import hill_result, hill_scenario  # noqa: F401  (the fixture)
 
 
@@ -78,7 +78,7 @@ def test_each_altitude_check_is_listed_once_with_shown_and_flown_side_by_side(hi
     the worse one's, recomputed here from the two audits run apart."""
     import re
 
-    from hybrid_planner.audit import ALTITUDE_CHECKS
+    from hybrid_planner.checks.audit import ALTITUDE_CHECKS
 
     def edit(item):
         item["AltitudeMode"] = 2
@@ -162,7 +162,7 @@ def test_terrain_frame_rows_of_a_waypoint_file_are_judged_over_the_terrain(hill_
     sc = hp.load_scenario(path)
     straight = audit_file(read_track(out, scenario=sc), sc)
     assert straight.passed
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     terrain = terrain_of(sc)
     lines = out.read_text().splitlines()
@@ -170,7 +170,7 @@ def test_terrain_frame_rows_of_a_waypoint_file_are_judged_over_the_terrain(hill_
     for k, line in enumerate(lines):
         cols = line.split("\t")
         if k >= 2 and len(cols) == 12:  # waypoints after home: to frame 10, height above terrain
-            from hybrid_planner.frame import Origin, to_local
+            from hybrid_planner.earth.frame import Origin, to_local
 
             xy = to_local(np.array([float(cols[8])]), np.array([float(cols[9])]), Origin(*sc.geo.origin))
             cols[2] = "10"
@@ -202,7 +202,7 @@ def test_kml_relative_to_ground_reads_heights_above_the_terrain(hill_result, tmp
     text = out.read_text()
     assert "<altitudeMode>absolute</altitudeMode>" in text
     sc = hp.load_scenario(path)
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     planned = np.array(data["stages"][-1]["nodes"])
     agl = planned[:, 2] - terrain_of(sc).height(planned[:, :2])
@@ -250,7 +250,7 @@ def test_kml_relative_to_sea_floor_over_the_sea_is_refused_by_name(tmp_path, cap
     import rasterio
     from rasterio.transform import from_origin
 
-    from hybrid_planner.frame import Origin, to_geodetic
+    from hybrid_planner.earth.frame import Origin, to_geodetic
 
     step = 1 / 1200
     with rasterio.open(tmp_path / "sea.tif", "w", driver="GTiff", height=200, width=200,
@@ -282,7 +282,7 @@ def test_csv_with_altitudes_is_audited_in_3d(hill_result, tmp_path, capsys):
     xyz.write_text("x,y,z\n" + "\n".join(f"{float(x)!r},{float(y)!r},{float(z)!r}" for x, y, z in planned))
     assert main(["audit", str(xyz), "--scenario", str(path), "--quiet"]) == 0
     sc = hp.load_scenario(path)
-    from hybrid_planner.frame import Origin, to_geodetic
+    from hybrid_planner.earth.frame import Origin, to_geodetic
 
     lat, lon = to_geodetic(planned[:, :2], Origin(*sc.geo.origin))
     lla = tmp_path / "g.csv"

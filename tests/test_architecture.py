@@ -31,28 +31,98 @@ def module_files(sub: str) -> list[Path]:
 
 def test_import_resolution_sees_relative_imports():
     # The checks below are only as good as this parser: it must see pipeline -> search.
-    assert "hybrid_planner.search" in imports_of(PKG / "pipeline.py")
-    assert "hybrid_planner.cost" in imports_of(PKG / "search" / "common.py")
+    assert "hybrid_planner.search" in imports_of(PKG / "planning" / "pipeline.py")
+    assert "hybrid_planner.objective.cost" in imports_of(PKG / "search" / "common.py")
+
+
+#: The layers, from the ground up (issue 26; ../shared/DESIGN.md's shape): a folder (or a
+#: top-level module) imports only from its own layer and the layers below it. The top-level
+#: modules of the first row hold what every layer shares.
+LAYERS = [
+    ("errors", "tolerance", "status", "registry", "io"),
+    ("earth",),                      # the local frame, the terrain
+    ("model",),                      # the scenario as data, its schema
+    ("space", "geometry"),           # the track space, the altitude band; shapes and kernels
+    ("objective",),                  # the cost J
+    ("search", "refine"),            # the coarse search; the convex and NLP stages
+    ("checks",),                     # the independent audit
+    ("planning",),                   # plan(), via points, re-planning, results
+    ("interop", "report"),           # files in and out; the reports
+    ("studies",),                    # compare, batch, generated suites, SPSO
+    ("cli",),                        # the command line
+    ("__main__",),
+]
+
+
+def _layer_of(module: str) -> int | None:
+    parts = module.split(".")
+    if parts[0] != "hybrid_planner" or len(parts) == 1:
+        return None  # another package, or the front door
+    for level, names in enumerate(LAYERS):
+        if parts[1] in names:
+            return level
+    raise AssertionError(f"{module} is in no layer of LAYERS: give it one")
+
+
+def test_every_module_imports_only_from_its_layer_and_below():
+    # Function-level imports count too: hiding an arrow inside a function does not lower it.
+    up = []
+    for module, targets in import_graph().items():
+        here = _layer_of(module)
+        for t in targets:
+            there = _layer_of(t)
+            if here is not None and there is not None and there > here:
+                up.append(f"{module} -> {t}")
+    assert not up, up
+
+
+def test_the_layer_check_sees_an_arrow_up():
+    # Only as good as its table: the audit importing a stage above it is caught.
+    assert _layer_of("hybrid_planner.checks.audit") < _layer_of("hybrid_planner.planning.pipeline")
+    assert _layer_of("hybrid_planner.earth.terrain.dem") < _layer_of("hybrid_planner.model.schema")
+
+
+def test_the_top_level_holds_a_handful_of_modules():
+    loose = sorted(p.stem for p in PKG.glob("*.py"))
+    assert loose == ["__init__", "__main__", "errors", "io", "registry", "status", "tolerance"]
+
+
+def test_old_import_paths_are_the_moved_modules():
+    # Integrators' imports from before the layer folders keep working: the same module objects.
+    import importlib
+
+    from hybrid_planner import MOVED
+
+    for old, new in MOVED.items():
+        assert importlib.import_module(f"hybrid_planner.{old}") is \
+            importlib.import_module(f"hybrid_planner.{new}"), old
+    from hybrid_planner.terrain.dem import DemSurface
+    from hybrid_planner.earth.terrain.dem import DemSurface as same
+
+    assert DemSurface is same
+    assert importlib.import_module("hybrid_planner.scenario").__spec__.name == \
+        "hybrid_planner.model.scenario"
 
 
 def test_stages_do_not_import_later_stages():
     rules = {
-        "scenario": ("hybrid_planner.search", "hybrid_planner.refine", "hybrid_planner.pipeline",
-                     "hybrid_planner.report", "hybrid_planner.batch", "hybrid_planner.cli"),
-        "cost": ("hybrid_planner.search", "hybrid_planner.refine", "hybrid_planner.pipeline"),
-        "search": ("hybrid_planner.refine", "hybrid_planner.pipeline", "hybrid_planner.report",
-                   "hybrid_planner.audit", "hybrid_planner.batch"),
-        "refine": ("hybrid_planner.search", "hybrid_planner.pipeline", "hybrid_planner.report",
-                   "hybrid_planner.batch"),
-        "audit": ("hybrid_planner.refine", "hybrid_planner.search", "hybrid_planner.cost",
-                  "hybrid_planner.geometry", "cvxpy", "casadi", "clarabel"),
-        # The model and the ground below the stages: they plan nothing.
-        "schema": ("hybrid_planner.scenario", "hybrid_planner.terrain",
-                   "hybrid_planner.geometry", "hybrid_planner.refine"),
-        "terrain": ("hybrid_planner.geometry", "hybrid_planner.refine", "hybrid_planner.search",
-                    "hybrid_planner.audit", "hybrid_planner.pipeline", "hybrid_planner.scenario"),
-        "geometry": ("hybrid_planner.refine", "hybrid_planner.search", "hybrid_planner.cost",
-                     "hybrid_planner.audit", "hybrid_planner.pipeline", "hybrid_planner.report"),
+        "model": ("hybrid_planner.search", "hybrid_planner.refine", "hybrid_planner.planning",
+                  "hybrid_planner.report", "hybrid_planner.studies", "hybrid_planner.cli",
+                  "hybrid_planner.geometry", "hybrid_planner.interop"),
+        "objective": ("hybrid_planner.search", "hybrid_planner.refine", "hybrid_planner.planning"),
+        "search": ("hybrid_planner.refine", "hybrid_planner.planning", "hybrid_planner.report",
+                   "hybrid_planner.checks", "hybrid_planner.studies"),
+        "refine": ("hybrid_planner.search", "hybrid_planner.planning", "hybrid_planner.report",
+                   "hybrid_planner.studies", "hybrid_planner.checks"),
+        "checks": ("hybrid_planner.refine", "hybrid_planner.search", "hybrid_planner.objective",
+                   "hybrid_planner.geometry.shapes", "hybrid_planner.geometry.simplify",
+                   "hybrid_planner.geometry.masking", "hybrid_planner.geometry.kernels",
+                   "cvxpy", "casadi", "clarabel"),
+        # The ground below the model: it plans nothing.
+        "earth": ("hybrid_planner.model", "hybrid_planner.geometry", "hybrid_planner.refine",
+                  "hybrid_planner.search", "hybrid_planner.checks", "hybrid_planner.planning"),
+        "geometry": ("hybrid_planner.refine", "hybrid_planner.search", "hybrid_planner.objective",
+                     "hybrid_planner.checks", "hybrid_planner.planning", "hybrid_planner.report"),
     }
     for sub, forbidden in rules.items():
         for f in module_files(sub):
@@ -66,8 +136,8 @@ def test_convex_and_nlp_do_not_import_each_other():
 
 
 def test_heavy_backends_load_only_when_needed():
-    code = ("import sys, hybrid_planner.cli, hybrid_planner.scenario, hybrid_planner.search, "
-            "hybrid_planner.audit, hybrid_planner.pipeline; "
+    code = ("import sys, hybrid_planner.cli, hybrid_planner.model.scenario, "
+            "hybrid_planner.search, hybrid_planner.checks.audit, hybrid_planner.planning.pipeline; "
             "print(sorted(m for m in ('cvxpy', 'casadi', 'matplotlib', 'dask', 'pyproj') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -143,7 +213,7 @@ def test_circle_finder_finds_a_circle():
     assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     graph = import_graph()
     assert "hybrid_planner.report.figures" in graph["hybrid_planner.report.sidework"]
-    assert "hybrid_planner.geofiles" in graph["hybrid_planner.loading"]
+    assert "hybrid_planner.interop.geofiles" in graph["hybrid_planner.interop.loading"]
 
 
 def test_no_import_circle():
@@ -156,8 +226,8 @@ def test_moved_names_keep_their_old_path():
     from hybrid_planner import loading, scenario
 
     assert scenario.load_scenario is loading.load_scenario
-    from hybrid_planner import export
-    from hybrid_planner.commands import export as export_command
+    from hybrid_planner.interop import export
+    from hybrid_planner.cli.commands import export as export_command
 
     assert export.run_export_cli is export_command.run_export_cli
 
@@ -165,7 +235,7 @@ def test_moved_names_keep_their_old_path():
 def test_library_modules_do_not_print():
     # The command line's printing lives in cli.py and commands/ (and the reports' writers);
     # the export library does not print: what it refuses, it raises.
-    assert "print(" not in (PKG / "export.py").read_text()
+    assert "print(" not in (PKG / "interop" / "export.py").read_text()
 
 
 def test_no_function_reaches_80_lines():

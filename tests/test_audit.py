@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from hybrid_planner.audit import audit_track
-from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat
+from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.model.scenario import Constraints, PlannerSettings, Scenario, Threat
 
 
 def scen(**cons):

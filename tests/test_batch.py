@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from hybrid_planner.batch import STORE, Store, Task, derive_seed, execute, make_tasks, run_task
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.studies.batch import STORE, Store, Task, derive_seed, execute, make_tasks, run_task
+from hybrid_planner.interop.loading import load_scenario
 
 from conftest import small_scenario_text
 
@@ -152,7 +152,7 @@ def test_batch_cli_on_a_dask_scheduler_address(small, tmp_path):
 def test_timeouts_end_the_worker_and_never_poison_the_next_run(small):
     # Timeouts that land anywhere: in the first imports, in the search, in a solver. Each must
     # be a timeout row, and the run after it (same sidecar) must succeed.
-    from hybrid_planner.batch.worker import Sidecar
+    from hybrid_planner.studies.batch.worker import Sidecar
 
     s = load_scenario(small)
     car = Sidecar()

@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from hybrid_planner.compare import PAPER_TABLE2, relative_improvements
-from hybrid_planner.cost import CostModel
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.studies.compare import PAPER_TABLE2, relative_improvements
+from hybrid_planner.objective.cost import CostModel
+from hybrid_planner.interop.loading import load_scenario
 
 from conftest import small_scenario_text
 

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from hybrid_planner.audit import audit_track
+from hybrid_planner.checks.audit import audit_track
 from hybrid_planner.registry import EXPORT_FORMATS, REFINE_STAGES
 
 SUFFIX = {"geojson": ".geojson", "kml": ".kml", "qgc": ".plan", "wpl": ".waypoints"}
@@ -16,7 +16,7 @@ VOCABULARY = ("nodes", "cost", "status", "message", "success", "iterations", "ev
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory, paper):
-    from hybrid_planner.pipeline import plan
+    from hybrid_planner.planning.pipeline import plan
 
     out = tmp_path_factory.mktemp("contract")
     res = plan(paper, 4)
@@ -35,7 +35,7 @@ def _stage_fn(name):
 
 @pytest.mark.parametrize("name", REFINE_STAGES)
 def test_every_stage_keeps_s_and_t_and_never_worsens_a_passing_input(planned, paper, name):
-    from hybrid_planner.cost import CostModel
+    from hybrid_planner.objective.cost import CostModel
     from hybrid_planner.refine.common import RefineProblem
 
     res, _ = planned
@@ -51,7 +51,7 @@ def test_every_stage_keeps_s_and_t_and_never_worsens_a_passing_input(planned, pa
 
 @pytest.mark.parametrize("fmt", sorted(EXPORT_FORMATS))
 def test_every_export_format_reads_back_within_1m(planned, paper, fmt, tmp_path):
-    from hybrid_planner.trackio import read_track
+    from hybrid_planner.interop.trackio import read_track
 
     res, out = planned
     path = tmp_path / f"t{SUFFIX[fmt]}"

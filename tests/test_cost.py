@@ -8,9 +8,9 @@ import shapely
 from hypothesis import given, settings, strategies as st
 from scipy.integrate import quad
 
-from hybrid_planner.cost import CostModel
+from hybrid_planner.objective.cost import CostModel
 from hybrid_planner.geometry import chord_lengths, turn_angles
-from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat
+from hybrid_planner.model.scenario import Constraints, PlannerSettings, Scenario, Threat
 
 
 def make(threats, start=(0.0, 0.0), goal=(100.0, 0.0), n=4, **cons):

@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 import hybrid_planner as hp
 from dem_reference import SourceSurface
 from hybrid_planner.errors import InputError
-from hybrid_planner.frame import Origin, to_geodetic
-from hybrid_planner.terrain.dem import load_terrain
+from hybrid_planner.earth.frame import Origin, to_geodetic
+from hybrid_planner.earth.terrain.dem import load_terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 JACKSBORO = ROOT / "scenarios/terrain/jacksboro.tif"
@@ -311,7 +311,7 @@ def test_spso_christmas_plan_holds_the_band_over_the_dem():
 
 @pytest.mark.slow
 def test_generated_terrain_plans_hold_the_band_over_the_dem(tmp_path):
-    from hybrid_planner.generate_terrain import write_terrain_suite
+    from hybrid_planner.studies.generate_terrain import write_terrain_suite
 
     paths = write_terrain_suite(tmp_path, 3, seed=11)
     held = [_holds_over_the_dem(sc, hp.plan(sc, seed=1))
@@ -440,7 +440,7 @@ def test_small_voids_are_filled_by_harmonic_interpolation_when_asked(tmp_path):
 
 
 def test_fill_voids_is_a_key_of_terrain_that_travels_with_the_scenario(tmp_path):
-    from hybrid_planner.scenario import parse_scenario, scenario_to_toml
+    from hybrid_planner.model.scenario import parse_scenario, scenario_to_toml
 
     (glon, glat), t = _lonlat_grid()
     h = _plane(glon, glat).astype("float64")
@@ -468,7 +468,7 @@ def test_filled_voids_are_placed_and_marked_on_the_map(tmp_path):
     from pyproj import Transformer
 
     from hybrid_planner.report.figures import _hillshade
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     (glon, glat), t = _lonlat_grid()
     h = _plane(glon, glat).astype("float64")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hybrid_planner.errors import InputError
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.model.scenario import parse_scenario
 
 SIDE = 1201  # 3" tiles
 STEP = 1.0 / (SIDE - 1)
@@ -70,7 +70,7 @@ def tiles(tmp_path_factory):
 
 
 def test_a_folder_of_four_tiles_reads_as_the_plane_they_hold(tiles):
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     sc = scenario("tiles", tiles.parent)
     surface = terrain_of(sc)
@@ -94,7 +94,7 @@ def test_a_folder_of_four_tiles_reads_as_the_plane_they_hold(tiles):
 
 
 def test_a_list_of_tiles_is_the_folder(tiles):
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     names = sorted(p.name for p in tiles.iterdir())
     listed = scenario([f"tiles/{n}" for n in reversed(names)], tiles.parent)
@@ -103,7 +103,7 @@ def test_a_list_of_tiles_is_the_folder(tiles):
     assert np.array_equal(terrain_of(listed).height(xy), terrain_of(folder).height(xy))
     assert len(listed.terrain.dem) == 4
     # The carried definition lists the tiles again and reads back as the same scenario.
-    from hybrid_planner.scenario import scenario_from_result
+    from hybrid_planner.model.scenario import scenario_from_result
 
     again = scenario_from_result({"scenario_definition": listed.to_dict()},
                                  str(tiles.parent / "r.json"))
@@ -112,7 +112,7 @@ def test_a_list_of_tiles_is_the_folder(tiles):
 
 
 def test_the_digest_of_tiles_changes_with_any_tile(tmp_path):
-    from hybrid_planner.terrain.files import dem_digest
+    from hybrid_planner.earth.terrain.files import dem_digest
 
     folder = write_tiles(tmp_path / "t")
     before = dem_digest(folder)
@@ -174,7 +174,7 @@ def test_tiles_off_one_grid_or_crs_are_refused(tmp_path):
     rasterio = pytest.importorskip("rasterio")
     from rasterio.transform import from_origin
 
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     def tif(name, west, north, crs="EPSG:4326"):
         h = np.full((400, 400), 300.0, "float32")
@@ -207,8 +207,8 @@ def test_a_folder_without_tiles_and_bad_lists_are_refused(tmp_path):
 
 
 def test_auto_reads_the_tiles_under_the_bounds_from_the_cache(tmp_path, monkeypatch):
-    from hybrid_planner.terrain import terrain_of
-    from hybrid_planner.terrain.files import tiles_under
+    from hybrid_planner.earth.terrain import terrain_of
+    from hybrid_planner.earth.terrain.files import tiles_under
 
     cache = write_tiles(tmp_path / "cache")
     (cache / "N10E010.hgt").write_bytes(b"")  # a tile elsewhere is not read
@@ -229,7 +229,7 @@ def test_auto_reads_the_tiles_under_the_bounds_from_the_cache(tmp_path, monkeypa
 
 
 def sc_origin():
-    from hybrid_planner.frame import Origin
+    from hybrid_planner.earth.frame import Origin
 
     return Origin(37.0, -84.0, 0.0)
 
@@ -237,8 +237,8 @@ def sc_origin():
 def test_import_dem_auto_writes_the_tiles_it_found(tmp_path, monkeypatch):
     import json
 
-    from hybrid_planner.cli import main
-    from hybrid_planner.loading import load_scenario
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.interop.loading import load_scenario
 
     cache = write_tiles(tmp_path / "cache")
     monkeypatch.setenv("HYBRID_PLANNER_DEM_DIR", str(cache))

@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 
 from dem_reference import SourceSurface
 from hybrid_planner.errors import InputError
-from hybrid_planner.frame import Origin
-from hybrid_planner.terrain import window
-from hybrid_planner.terrain.dem import load_terrain
+from hybrid_planner.earth.frame import Origin
+from hybrid_planner.earth.terrain import window
+from hybrid_planner.earth.terrain.dem import load_terrain
 
 ORIGIN = Origin(46.5, 7.5, 0.0)
 

@@ -11,10 +11,10 @@ import pytest
 import shapely
 from shapely.geometry import shape
 
-from hybrid_planner.audit import audit_track
-from hybrid_planner.corners import arc_distance, fillets, flown_path
-from hybrid_planner.frame import Origin, to_local
-from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat, Vehicle
+from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.geometry.corners import arc_distance, fillets, flown_path
+from hybrid_planner.earth.frame import Origin, to_local
+from hybrid_planner.model.scenario import Constraints, PlannerSettings, Scenario, Threat, Vehicle
 
 from conftest import PAPER
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid_planner.cli import main
+from hybrid_planner.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 JACKSBORO = ROOT / "reports" / "jacksboro" / "result.json"
@@ -37,10 +37,10 @@ def test_terrain_frame_over_jacksboro_is_refused_where_following_climbs_too_stee
 
 @pytest.mark.parametrize("fmt", ["qgc", "wpl"])
 def test_relative_heights_read_back_as_the_planned_amsl(tmp_path, fmt):
-    from hybrid_planner.formats import qgc, wpl
-    from hybrid_planner.loading import load_scenario
-    from hybrid_planner.terrain import terrain_of
-    from hybrid_planner.trackio import track_of
+    from hybrid_planner.interop.formats import qgc, wpl
+    from hybrid_planner.interop.loading import load_scenario
+    from hybrid_planner.earth.terrain import terrain_of
+    from hybrid_planner.interop.trackio import track_of
 
     out = tmp_path / f"r.{'plan' if fmt == 'qgc' else 'waypoints'}"
     assert main(["export", str(JACKSBORO), "--format", fmt, "--frame", "relative", "--out", str(out)]) == 0
@@ -67,7 +67,7 @@ def test_terrain_frame_passes_where_following_holds_every_limit(tmp_path):
     # Over a plane the terrain-following legs are the planned straight lines: it passes.
     import hybrid_planner as hp
     from hybrid_planner.io import write_json
-    from hybrid_planner.pipeline import result_json
+    from hybrid_planner.planning.pipeline import result_json
 
     from test_dem_tiles import scenario, write_tiles
 
@@ -81,7 +81,7 @@ def test_terrain_frame_passes_where_following_holds_every_limit(tmp_path):
     assert main(["export", str(result), "--format", "wpl", "--frame", "terrain", "--out", str(out)]) == 0
     rows = [r.split("\t") for r in out.read_text().splitlines()[2:]]
     assert {int(r[2]) for r in rows} == {10}
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     nodes = res.final.nodes
     agl = nodes[:, 2] - terrain_of(sc).height(nodes[:, :2])
@@ -102,8 +102,8 @@ def test_frame_where_it_does_not_apply_is_refused(tmp_path, capsys):
 def test_the_kml_opens_as_a_3d_scene_with_styles_and_volumes(tmp_path):
     import xml.etree.ElementTree as ET
 
-    from hybrid_planner.loading import load_scenario
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.interop.loading import load_scenario
+    from hybrid_planner.earth.terrain import terrain_of
 
     out = tmp_path / "j.kml"
     assert main(["export", str(JACKSBORO), "--format", "kml", "--out", str(out)]) == 0

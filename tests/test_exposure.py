@@ -13,9 +13,9 @@ import pytest
 
 import hybrid_planner as hp
 from dem_reference import SourceSurface
-from hybrid_planner.altitude import los_exposure
-from hybrid_planner.terrain import terrain_of
-from hybrid_planner.terrain.los import DEFAULT_K, EARTH_RADIUS_KM
+from hybrid_planner.space.altitude import los_exposure
+from hybrid_planner.earth.terrain import terrain_of
+from hybrid_planner.earth.terrain.los import DEFAULT_K, EARTH_RADIUS_KM
 
 ORIGIN = (46.5, 7.5)
 

@@ -11,10 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybrid_planner import kernel
-from hybrid_planner.cost import SAMPLE_FRACTIONS, CostModel
-from hybrid_planner.generate import random_scenario
-from hybrid_planner.loading import load_scenario
+from hybrid_planner.space import kernel
+from hybrid_planner.objective.cost import SAMPLE_FRACTIONS, CostModel
+from hybrid_planner.studies.generate import random_scenario
+from hybrid_planner.interop.loading import load_scenario
 from hybrid_planner.search import run_search
 
 fastcost = pytest.importorskip("hybrid_planner._fastcost")
@@ -186,8 +186,8 @@ def test_lateral_offsets_decoded_in_c_give_the_same_numbers(seed, heading):
 def _terrain_case(rng, ny, nx):
     from types import SimpleNamespace
 
-    from hybrid_planner.scenario import Altitude
-    from hybrid_planner.terrain import Terrain
+    from hybrid_planner.model.scenario import Altitude
+    from hybrid_planner.earth.terrain import Terrain
 
     heights = 300 + 200 * rng.random((ny, nx))
     terrain = Terrain(float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5)),
@@ -206,7 +206,7 @@ def _terrain_case(rng, ny, nx):
 @given(seed=st.integers(0, 2**32 - 1), ny=st.integers(2, 30), nx=st.integers(2, 30),
        pop=st.integers(1, 12), n=st.integers(1, 25))
 def test_compiled_altitude_terms_equal_numpy_reference(seed, ny, nx, pop, n):
-    from hybrid_planner.altitude import SEARCH_SAMPLES, search_terms_numpy
+    from hybrid_planner.space.altitude import SEARCH_SAMPLES, search_terms_numpy
 
     rng = np.random.default_rng(seed)
     scenario, terrain = _terrain_case(rng, ny, nx)
@@ -229,8 +229,8 @@ def test_compiled_altitude_terms_equal_numpy_reference(seed, ny, nx, pop, n):
 def test_altitude_terms_by_hand():
     from types import SimpleNamespace
 
-    from hybrid_planner.scenario import Altitude
-    from hybrid_planner.terrain import Terrain
+    from hybrid_planner.model.scenario import Altitude
+    from hybrid_planner.earth.terrain import Terrain
 
     # A plane rising 10 m per km east; a level 1 km segment 100 m up at its start, 90 m at
     # its end: AGL at sample t is 100 - 10 t; with a 95-150 m band only the samples past
@@ -260,7 +260,7 @@ def test_altitude_terms_by_hand():
 
 
 def test_altitude_terms_keep_a_void_as_numpy_does():
-    from hybrid_planner.altitude import search_terms_numpy
+    from hybrid_planner.space.altitude import search_terms_numpy
 
     rng = np.random.default_rng(3)
     scenario, terrain = _terrain_case(rng, 4, 4)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import hybrid_planner as hp
-from hybrid_planner.cli import main
+from hybrid_planner.cli.main import main
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 POPUP = str(ROOT / "scenarios" / "popup-fragment.toml")
@@ -129,7 +129,7 @@ NOTCHES = {
 
 
 def _notch_scenario(poly, centre, radius, start, goal, extra_zone=None):
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     zones = [{"name": "notch", "polygon": poly}] + ([extra_zone] if extra_zone else [])
     return parse_scenario({
@@ -215,7 +215,7 @@ def test_a_u_shaped_fence_plans(width, depth, segments, turn):
     """Inside a U-shaped inclusion fence every track has one homotopy class, so the bound's
     shortest path was never refined when the swarm's candidates zigzagged across the arms
     (the NLP ended at its iteration limit, 'no stage passes'); it is the rescue now."""
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     a, b = 50 - width / 2, 50 + width / 2
     sc = parse_scenario({
@@ -242,7 +242,7 @@ def _star(n, r0=10.0, r1=30.0):
 
 
 def _zone_scenario(poly, start, goal, threats=()):
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     return parse_scenario({
         "name": "shape", "start": start, "goal": goal, "bounds": [[0, 0], [100, 100]],
@@ -335,7 +335,7 @@ def test_a_fence_edge_through_a_bay_keeps_the_zone_as_it_is():
     import shapely
 
     from hybrid_planner.geometry.simplify import simplified
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     star = _star(80)
     fence = [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0], [0.0, 70.0], [50.0, 70.0],
@@ -350,3 +350,16 @@ def test_a_fence_edge_through_a_bay_keeps_the_zone_as_it_is():
     planned = shapely.Polygon(simplified(sc, "plan").zones[0].polygon)
     hull = shapely.Polygon(star).convex_hull
     assert planned.covers(shapely.Polygon(star)) and not planned.covers(hull)
+
+
+def test_a_scenario_built_in_code_with_a_crossed_polygon_is_refused_by_name():
+    """A Scenario made with the dataclasses meets no reader's checks; a zone whose edges
+    cross itself reached shapely's triangulation inside the stages, which raised
+    GEOSException ('Unable to find a convex corner'). plan() names it instead."""
+    from hybrid_planner.model.scenario import Scenario, Zone
+
+    bow_tie = ((40.0, -10.0), (60.0, 10.0), (60.0, -10.0), (40.0, 10.0))
+    sc = Scenario(name="b", start=(0.0, 0.0), goal=(100.0, 1.0), bounds=((-50, -80), (150, 80)),
+                  threats=(), zones=(Zone("Z", polygon=bow_tie),))
+    with pytest.raises(hp.InputError, match=r"zones\[0\]\.polygon.*\(Z\) intersects itself"):
+        hp.plan(sc)

@@ -16,11 +16,11 @@ from hypothesis import strategies as st
 import hybrid_planner as hp
 from hybrid_planner.geometry.shapes import obstacle_pieces
 from hybrid_planner.geometry.simplify import simplified
-from hybrid_planner.pipeline import REPAIR_ITERATIONS
+from hybrid_planner.planning.pipeline import REPAIR_ITERATIONS
 from hybrid_planner.refine.common import RefineProblem
 from hybrid_planner.refine.links import chord_seed, chords_needed, clear_chords
 from hybrid_planner.refine.nlp import NlpSettings, refine_nlp
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.model.scenario import parse_scenario
 
 
 def _scenario(threats=(), zones=(), segments=20, start=(2.0, 50.0), goal=(98.0, 52.0),

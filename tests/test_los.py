@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import hybrid_planner as hp
-from hybrid_planner.terrain import terrain_of
-from hybrid_planner.terrain.los import DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling, sight
+from hybrid_planner.earth.terrain import terrain_of
+from hybrid_planner.earth.terrain.los import DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling, sight
 
 from dem_reference import SourceSurface
 
@@ -129,7 +129,7 @@ def test_an_antenna_on_a_mast_above_open_ground_sees_a_high_track(ground):
 def jacksboro_los(**radar):
     import tomllib
 
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     data = tomllib.loads((ROOT / "scenarios" / "jacksboro.toml").read_text())
     data["terrain"]["dem"] = str(JACKSBORO)
@@ -172,7 +172,7 @@ def test_refraction_and_a_radar_off_the_dem_are_refused_by_name():
     import tomllib
 
     from hybrid_planner.errors import InputError
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     _, data = jacksboro_los(antenna_agl=15.0)
     for k in (0.0, 1e-9):  # a tiny k bulges the earth over every sight line: a blind radar
@@ -191,7 +191,7 @@ def test_refraction_and_a_radar_off_the_dem_are_refused_by_name():
     d = sc.to_dict()
     assert d["threats"][0]["antenna_agl"] == 15.0 and "antenna_agl" not in d["threats"][1]
     assert d["constraints"]["max_seen_km"] == 0.5 and d["terrain"]["refraction_k"] == 1.3333
-    from hybrid_planner.scenario import scenario_to_toml
+    from hybrid_planner.model.scenario import scenario_to_toml
 
     again = parse_scenario(tomllib.loads(scenario_to_toml(sc)), "again.toml")
     assert again.threats[0].antenna_agl == 15.0 and again.constraints.los_margin_m == 2.0

@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 import hybrid_planner as hp
 from hybrid_planner.geometry.masking import for_planning, viewshed
 from hybrid_planner.geometry.shapes import Pieces, points_clear, segment_pieces
-from hybrid_planner.terrain import terrain_of
-from hybrid_planner.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling,
+from hybrid_planner.earth.terrain import terrain_of
+from hybrid_planner.earth.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, LosRadar, ceiling,
                                         ceiling_rays, ceiling_raster, radars_of, sight,
                                         slope_bound)
 
@@ -206,9 +206,9 @@ def test_the_r_tree_agrees_with_the_dense_kernel(spec, need, seed):
 def hidden_exports(masked, tmp_path_factory):
     """The committed Jacksboro plan (proven hidden above) exported against the masking
     scenario, in every format that carries it."""
-    from hybrid_planner.audit import audit_track
-    from hybrid_planner.export import export_track
-    from hybrid_planner.frame import Origin
+    from hybrid_planner.checks.audit import audit_track
+    from hybrid_planner.interop.export import export_track
+    from hybrid_planner.earth.frame import Origin
 
     sc, _ = masked
     nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
@@ -224,7 +224,7 @@ def hidden_exports(masked, tmp_path_factory):
 
 @pytest.mark.parametrize("fmt", ["geojson", "kml", "qgc"])
 def test_a_hidden_track_exported_passes_its_own_audit(hidden_exports, fmt, capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     _, _, out = hidden_exports
     assert main(["audit", str(out / f"t.{fmt}")]) == 0
@@ -239,8 +239,8 @@ def test_the_qgc_fence_leaves_out_the_line_of_sight_ranges(hidden_exports):
 
 
 def test_the_viewsheds_travel_as_polygons_and_read_back_as_nothing(hidden_exports):
-    from hybrid_planner.frame import Origin, to_local
-    from hybrid_planner.formats import read_geofile
+    from hybrid_planner.earth.frame import Origin, to_local
+    from hybrid_planner.interop.formats import read_geofile
 
     sc, _, out = hidden_exports
     data = json.loads((out / "t.geojson").read_text())
@@ -261,8 +261,8 @@ def test_the_viewsheds_travel_as_polygons_and_read_back_as_nothing(hidden_export
 def test_a_zone_drawn_inside_a_range_is_still_judged(hidden_exports, tmp_path, capsys):
     # Hostile edit: a no-fly square across the track inside Radar C's range. The range
     # circle is not an obstacle; this square is one.
-    from hybrid_planner.cli import main
-    from hybrid_planner.frame import Origin, to_geodetic
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.earth.frame import Origin, to_geodetic
 
     sc, nodes, out = hidden_exports
     data = json.loads((out / "t.geojson").read_text())
@@ -281,7 +281,7 @@ def test_a_zone_drawn_inside_a_range_is_still_judged(hidden_exports, tmp_path, c
 
 
 def test_generate_radars_writes_certified_masking_scenarios(tmp_path, capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
     from hybrid_planner.refine.bound import lower_bound
     from hybrid_planner.geometry.masking import as_discs
 
@@ -299,7 +299,7 @@ def test_generate_radars_writes_certified_masking_scenarios(tmp_path, capsys):
 @pytest.mark.slow
 def test_a_pop_up_line_of_sight_radar_is_re_planned_round_hidden():
     from hybrid_planner.errors import InputError
-    from hybrid_planner.planner import Planner
+    from hybrid_planner.planning.planner import Planner
 
     sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
     nodes = np.array(json.loads((ROOT / "reports" / "jacksboro" / "result.json").read_text())
@@ -313,7 +313,7 @@ def test_a_pop_up_line_of_sight_radar_is_re_planned_round_hidden():
     seen = [c for c in res.final.audit.checks if c.constraint == "line_of_sight"]
     assert any("Pop-up" in c.item for c in seen) and all(c.value == 0.0 for c in seen)
     # The new radar's disc crosses the old remainder: hidden now means the proof said so.
-    from hybrid_planner.terrain.los import radars_of
+    from hybrid_planner.earth.terrain.los import radars_of
 
     surface = terrain_of(res.scenario)
     (radar,) = radars_of(res.scenario, surface)
@@ -358,7 +358,7 @@ def test_the_waypoint_table_gives_each_hidden_margin_as_the_sight_lines_do(hidde
 def test_a_radar_of_absurd_range_costs_what_the_map_does(masked):
     # Hostile: the radius validation allows 1e7 km. The rays stop at the DEM's farthest
     # corner and the raster keeps at most MAX_NODES_SIDE nodes a side.
-    from hybrid_planner.terrain.los import MAX_NODES_SIDE, MAX_RAY_STEPS
+    from hybrid_planner.earth.terrain.los import MAX_NODES_SIDE, MAX_RAY_STEPS
 
     sc, surface = masked
     radar = radars_of(sc, surface)[1]
@@ -378,7 +378,7 @@ def test_the_slope_near_a_triangle_bounds_the_dem_s_own_gradient_there(masked):
     # Independent: jacksboro.tif read whole (tests/dem_reference.py), its gradient by central
     # differences 1 m apart at random points inside triangles; the bound holds them all and
     # is at most the whole map's.
-    from hybrid_planner.terrain.los import slope_near
+    from hybrid_planner.earth.terrain.los import slope_near
 
     sc, surface = masked
     ref = SourceSurface(ROOT / "scenarios" / "terrain" / "jacksboro.tif", *sc.geo.origin[:2])
@@ -442,7 +442,7 @@ def test_an_end_a_radar_sees_is_a_certificate_that_no_track_passes(masked):
     # it is seen from S for at least the length the certificate claims for every track.
     import re
 
-    from hybrid_planner.scenario import Threat
+    from hybrid_planner.model.scenario import Threat
 
     sc, surface = masked
     mast = Threat("Mast", "radar", (-10.5, 7.5), 3.0, 10.0, antenna_agl=200.0)
@@ -464,8 +464,8 @@ def test_a_polygon_marked_viewshed_that_no_carried_radar_casts_is_a_zone(hidden_
                                                                          capsys):
     # Hostile edit: a no-fly square across the track, marked as a viewshed of a radar the
     # carried scenario does not have. It is judged as the zone it is, not read as nothing.
-    from hybrid_planner.cli import main
-    from hybrid_planner.frame import Origin, to_geodetic
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.earth.frame import Origin, to_geodetic
 
     sc, nodes, out = hidden_exports
     data = json.loads((out / "t.geojson").read_text())

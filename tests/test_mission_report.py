@@ -11,7 +11,7 @@ import pytest
 import tomllib
 
 from hybrid_planner.report.waypoints import clock, table_rows, waypoints
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.model.scenario import parse_scenario
 
 from conftest import ROOT, small_scenario_text
 

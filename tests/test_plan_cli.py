@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from hybrid_planner.audit import audit_track
-from hybrid_planner.cost import CostModel
+from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.objective.cost import CostModel
 
 
 @pytest.fixture(scope="module")

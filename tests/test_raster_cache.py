@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import hybrid_planner as hp
-from hybrid_planner.terrain import los, raster_cache, terrain_of
+from hybrid_planner.earth.terrain import los, raster_cache, terrain_of
 
 ROOT = Path(__file__).resolve().parents[1]
 

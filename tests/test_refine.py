@@ -7,15 +7,15 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from hybrid_planner.audit import audit_track
-from hybrid_planner.cost import CostModel
-from hybrid_planner.generate import certify, generate, random_scenario
-from hybrid_planner.pipeline import PlanSettings, plan
+from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.objective.cost import CostModel
+from hybrid_planner.studies.generate import certify, generate, random_scenario
+from hybrid_planner.planning.pipeline import PlanSettings, plan
 from hybrid_planner.refine.bound import lower_bound, shortest_path
 from hybrid_planner.refine.common import RefineProblem
 from hybrid_planner.refine.convex import refine_convex
 from hybrid_planner.refine.nlp import NlpSettings, refine_nlp
-from hybrid_planner.scenario import Constraints, PlannerSettings, Scenario, Threat
+from hybrid_planner.model.scenario import Constraints, PlannerSettings, Scenario, Threat
 from hybrid_planner.search import SearchSettings
 from hybrid_planner.status import Status
 
@@ -141,7 +141,7 @@ def test_lower_bound_never_above_a_passing_track(seed):
 def test_refinement_makes_corners_flyable_for_a_large_turn_radius(paper):
     import dataclasses
 
-    from hybrid_planner.scenario import Vehicle
+    from hybrid_planner.model.scenario import Vehicle
 
     wide = dataclasses.replace(paper, vehicle=Vehicle(min_turn_radius=400.0))
     # Without the turn radius, the optimum's fillets at 400 km would cut into the threats.
@@ -169,7 +169,7 @@ def test_a_solver_that_raises_degrades_to_the_earlier_stage(paper, monkeypatch):
 def test_a_seed_gives_the_same_plan_whatever_the_process_planned_before():
     # cvxpy's warm start reused the Clarabel solver of a subproblem's last solve, and the
     # convex stage's track then depended on it (7e-9 km; the final track 1e-13 km).
-    from hybrid_planner.loading import load_scenario
+    from hybrid_planner.interop.loading import load_scenario
 
     sc = load_scenario()
     first = plan(sc, seed=2)

@@ -21,11 +21,11 @@ import tomllib
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from hybrid_planner.audit import audit_track
-from hybrid_planner.cost import CostModel
+from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.objective.cost import CostModel
 from hybrid_planner.errors import InputError
-from hybrid_planner.loading import load_scenario
-from hybrid_planner.scenario import Scenario, parse_scenario
+from hybrid_planner.interop.loading import load_scenario
+from hybrid_planner.model.scenario import Scenario, parse_scenario
 
 from conftest import PAPER, small_scenario_text
 
@@ -62,7 +62,7 @@ def planned(tmp_path_factory):
 
 @given(st.text(min_size=0, max_size=60).filter(lambda s: "\x00" not in s))
 def test_a_run_folder_is_one_safe_path_component(name):
-    from hybrid_planner.batch.tasks import run_folder
+    from hybrid_planner.studies.batch.tasks import run_folder
 
     a = run_folder({"scenario": name, "scenario_hash": "0123456789abcdef", "algorithm": "gpso",
                     "seed": 3})
@@ -135,7 +135,7 @@ def test_turns_across_repeated_nodes_are_the_turns_without_them(points, repeats)
     assert audit_track(sc, nodes).max_turn_angle_deg == pytest.approx(want, abs=1e-9)
     model = CostModel.from_scenario(sc)
     assert np.degrees(model.evaluate(nodes).turns.max(initial=0)) == pytest.approx(want, abs=1e-9)
-    from hybrid_planner.export import merge_repeated
+    from hybrid_planner.interop.export import merge_repeated
 
     merged = merge_repeated(nodes)
     assert len(merged) == len(base) and np.array_equal(merged, base)
@@ -145,7 +145,7 @@ def test_turns_across_repeated_nodes_are_the_turns_without_them(points, repeats)
 
 def _move_inside_threat(lat, lon, paper):
     """A position at the centre of Artillery 3 (the waypoint dragged into a threat in QGIS)."""
-    from hybrid_planner.frame import Origin, to_geodetic
+    from hybrid_planner.earth.frame import Origin, to_geodetic
 
     la, lo = to_geodetic(np.array([paper.threats[4].center]), Origin(*paper.geo.origin))
     return float(la[0]), float(lo[0])
@@ -371,7 +371,7 @@ def test_unusable_output_paths_fail_at_once(tmp_path, planned):
 
 def test_output_paths_are_refused_before_any_work(tmp_path, monkeypatch, capsys):
     # The work itself is replaced by a tripwire: the refusal must come before it.
-    import hybrid_planner.batch as batch
+    import hybrid_planner.studies.batch as batch
     from hybrid_planner import cli, compare, pipeline
 
     def tripwire(*args, **kwargs):
@@ -434,7 +434,7 @@ def test_empty_algorithm_lists_are_bad_input(tmp_path):
 @pytest.mark.slow
 def test_timeouts_hold_on_dask(tmp_path):
     pytest.importorskip("dask.distributed")
-    from hybrid_planner.batch import STORE, Store, Task, execute
+    from hybrid_planner.studies.batch import STORE, Store, Task, execute
 
     s = load_scenario(str(_small(tmp_path)))
     store = Store(tmp_path / STORE)
@@ -625,7 +625,7 @@ def test_a_typo_in_a_section_is_reported_first():
 
 @pytest.mark.slow
 def test_csv_headers_are_read_and_the_uninterpretable_refused(tmp_path, planned, paper):
-    from hybrid_planner.frame import Origin, to_geodetic
+    from hybrid_planner.earth.frame import Origin, to_geodetic
 
     nodes = np.array(json.loads((planned / "result.json").read_text())["stages"][-1]["nodes"])
     lat, lon = to_geodetic(nodes, Origin(*paper.geo.origin))

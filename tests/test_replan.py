@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import hybrid_planner as hp
-from hybrid_planner.audit import audit_track
+from hybrid_planner.checks.audit import audit_track
 
 from conftest import ROOT
 
@@ -208,7 +208,7 @@ def test_solver_cache_keeps_the_most_recent_shapes():
 
 @pytest.mark.slow
 def test_a_start_whose_goal_lies_behind_its_heading_turns_first(monkeypatch):
-    from hybrid_planner.scenario import parse_scenario
+    from hybrid_planner.model.scenario import parse_scenario
 
     from hybrid_planner.refine.turn_seed import turn_seed
 

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hybrid_planner.errors import InputError
-from hybrid_planner.loading import load_scenario
-from hybrid_planner.scenario import parse_scenario, scenario_to_toml
+from hybrid_planner.interop.loading import load_scenario
+from hybrid_planner.model.scenario import parse_scenario, scenario_to_toml
 
 from conftest import PAPER, ROOT, small_scenario_text
 

@@ -16,16 +16,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hybrid_planner as hp
-from hybrid_planner import schema
+from hybrid_planner.model import schema
 from hybrid_planner.errors import InputError
-from hybrid_planner.scenario import (TABLES, Constraints, CostWeights, PlannerSettings, Scenario,
+from hybrid_planner.model.scenario import (TABLES, Constraints, CostWeights, PlannerSettings, Scenario,
                                      Vehicle, parse_scenario, scenario_to_toml)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_keys_command_documents_every_key_of_every_table(capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     assert main(["keys"]) == 0
     out = capsys.readouterr().out.splitlines()

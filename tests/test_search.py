@@ -7,7 +7,7 @@ from hybrid_planner.registry import ALGORITHMS as REGISTRY
 from hybrid_planner.search import ALGORITHMS, Problem, SearchSettings, optimizer, run_search
 from hybrid_planner.search.common import convergence_generation, schedule
 from hybrid_planner.search.swarm import _line_search
-from hybrid_planner.scenario import ALGORITHM_NAMES
+from hybrid_planner.model.scenario import ALGORITHM_NAMES
 
 SMALL = SearchSettings(swarm=40, iterations=40)
 
@@ -24,7 +24,7 @@ def test_registry_is_the_one_source_of_names():
 
 def test_every_registered_algorithm_is_accepted_everywhere(paper, tmp_path):
 
-    from hybrid_planner.cli import _parser
+    from hybrid_planner.cli.main import _parser
 
     plan_action = next(a for a in _parser()._subparsers._group_actions[0].choices["plan"]._actions
                        if "--algorithm" in a.option_strings)
@@ -173,8 +173,8 @@ def test_free_encoding_keeps_nodes_in_bounds(paper):
 
 @pytest.mark.parametrize("encoding", ["lateral", "free"])
 def test_fast_decode_matches_decode(paper, encoding):
-    from hybrid_planner.cost import CostModel
-    from hybrid_planner.track import make_encoding
+    from hybrid_planner.objective.cost import CostModel
+    from hybrid_planner.space.track import make_encoding
 
     enc = make_encoding(paper, encoding)
     x = np.random.default_rng(0).uniform(enc.lower, enc.upper, (17, enc.dimension))

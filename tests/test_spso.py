@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid_planner.spso import SpsoModel, load_model, my_cost, spso
-from hybrid_planner.spso.algorithm import bounds, to_cartesian
+from hybrid_planner.studies.spso import SpsoModel, load_model, my_cost, spso
+from hybrid_planner.studies.spso.algorithm import bounds, to_cartesian
 
 DEM = Path(__file__).resolve().parents[2] / "shared" / "terrain" / "ChrismasTerrain.tif"
 
@@ -136,7 +136,7 @@ def test_spso_is_reproducible_and_improves(model):
 
 
 def test_the_planners_swarms_run_on_mycost(model):
-    from hybrid_planner.spso.search import MyCostProblem, search
+    from hybrid_planner.studies.spso.search import MyCostProblem, search
 
     r = search(model, "gpso", seed=2, swarm=30, iterations=10)
     assert math.isfinite(r.cost) and r.nodes.shape == (model.n + 2, 3)
@@ -151,7 +151,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.slow
 def test_compare_on_mycost_puts_spso_the_swarms_and_the_hybrid_in_one_table():
     import hybrid_planner as hp
-    from hybrid_planner.spso import compare as spso_compare
+    from hybrid_planner.studies.spso import compare as spso_compare
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
     records = spso_compare.run(sc, ["spso", "gpso", "hybrid"], 1, 1, particles=30, iterations=8)
@@ -171,7 +171,7 @@ def test_compare_on_mycost_puts_spso_the_swarms_and_the_hybrid_in_one_table():
 
 
 def test_compare_objective_spso_refuses_another_scenario_and_unknown_algorithms(capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     assert main(["compare", str(ROOT / "scenarios" / "jacksboro.toml"), "--objective", "spso",
                  "--runs", "1", "--out", "/tmp/never-written-spso"]) == 2
@@ -185,13 +185,13 @@ def test_compare_objective_spso_refuses_another_scenario_and_unknown_algorithms(
 @pytest.mark.slow
 def test_the_mycost_nlp_beats_the_planned_track_within_its_certificate():
     import hybrid_planner as hp
-    from hybrid_planner.frame import Origin
-    from hybrid_planner.spso.cost import terms
-    from hybrid_planner.spso.frame import local_to_pixels, track_cost
-    from hybrid_planner.spso.nlp import (MyCostSettings, judged_scenario, mycost_lower_bound,
+    from hybrid_planner.earth.frame import Origin
+    from hybrid_planner.studies.spso.cost import terms
+    from hybrid_planner.studies.spso.frame import local_to_pixels, track_cost
+    from hybrid_planner.studies.spso.nlp import (MyCostSettings, judged_scenario, mycost_lower_bound,
                                          refine_mycost, starts)
-    from hybrid_planner.spso.refine import mycost_profile
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.studies.spso.refine import mycost_profile
+    from hybrid_planner.earth.terrain import terrain_of
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
     model = load_model(sc.terrain.dem)  # the scenario's own DEM (the fixture may stand in)
@@ -222,9 +222,9 @@ def test_plan_objective_spso_scores_every_stage_on_mycost(tmp_path, capsys):
     import json
 
     import hybrid_planner as hp
-    from hybrid_planner.cli import main
-    from hybrid_planner.frame import Origin
-    from hybrid_planner.spso.frame import track_cost
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.earth.frame import Origin
+    from hybrid_planner.studies.spso.frame import track_cost
 
     assert main(["plan", str(ROOT / "scenarios" / "jacksboro.toml"), "--objective", "spso",
                  "--out", str(tmp_path / "no")]) == 2
@@ -259,10 +259,10 @@ def test_the_mycost_profile_straight_to_clarabel_is_its_cvxpy_statement(monkeypa
     # the shortest path's starts (several of which cross MyCost's no-go discs: cost inf).
     import hybrid_planner as hp
     import hybrid_planner.refine.profile as profile
-    from hybrid_planner.frame import Origin
-    from hybrid_planner.spso.nlp import starts
-    from hybrid_planner.spso.refine import mycost_profile
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.frame import Origin
+    from hybrid_planner.studies.spso.nlp import starts
+    from hybrid_planner.studies.spso.refine import mycost_profile
+    from hybrid_planner.earth.terrain import terrain_of
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
     model = load_model(sc.terrain.dem)
@@ -285,7 +285,7 @@ def test_structural_moves_straighten_a_run_in_a_band_and_free_straight_nodes():
     # segments, then a straight run. Every moved track keeps the node count and the ends; one
     # straightens the run (its three inner nodes dropped, parked beside the nodes left); one
     # frees the node at (60, 12), which does not turn.
-    from hybrid_planner.spso.nlp import PARK_PX, structural_moves
+    from hybrid_planner.studies.spso.nlp import PARK_PX, structural_moves
 
     model = SpsoModel(heights=np.zeros((200, 200)), threats=np.array([[0.0, 0.0, 0.0, 10.0]]))
     P = np.array([[-60, 12], [-12, 12], [0, 13], [12, 12], [60, 12], [90, 12], [120, 12.0]])
@@ -311,7 +311,7 @@ def test_structural_moves_leave_the_basin_the_hops_stay_in():
     # px with three segments). Polished alone it stays within 0.1 of its MyCost; with the
     # structural moves it drops by more than 3 (to the best tracks' 4,660-4,661).
     import hybrid_planner as hp
-    from hybrid_planner.spso.nlp import MyCostSettings, judged_scenario, refine_mycost
+    from hybrid_planner.studies.spso.nlp import MyCostSettings, judged_scenario, refine_mycost
 
     sc = hp.load_scenario(ROOT / "scenarios" / "spso-christmas.toml")
     model = load_model(sc.terrain.dem)
@@ -330,7 +330,7 @@ def test_structural_moves_leave_the_basin_the_hops_stay_in():
 
 
 def test_the_best_reached_at_equal_time_by_hand():
-    from hybrid_planner.spso.compare import at_equal_time, reached
+    from hybrid_planner.studies.spso.compare import at_equal_time, reached
 
     spso = {"algorithm": "spso", "seconds": 4.0, "times": [1.0, 2.0, 3.0, 4.0],
             "history": [10.0, 8.0, 8.0, 7.0]}

@@ -15,9 +15,9 @@ from scipy.interpolate import RegularGridInterpolator
 
 import hybrid_planner as hp
 from hybrid_planner.errors import InputError
-from hybrid_planner.frame import Origin, to_geodetic
-from hybrid_planner.terrain import Terrain
-from hybrid_planner.terrain.dem import load_terrain
+from hybrid_planner.earth.frame import Origin, to_geodetic
+from hybrid_planner.earth.terrain import Terrain
+from hybrid_planner.earth.terrain.dem import load_terrain
 
 ROOT = Path(__file__).resolve().parents[1]
 ORIGIN = Origin(46.5, 7.5, 0.0)
@@ -85,7 +85,7 @@ def test_band_finds_the_saddle_top_inside_one_cell():
 def test_a_ridge_between_qgc_samples_fails_the_exact_audit_only():
     """QGroundControl samples the terrain every 30 m: a 5 m wide ridge between two samples
     is invisible to it, never to the exact band."""
-    from hybrid_planner.altitude import segment_altitudes
+    from hybrid_planner.space.altitude import segment_altitudes
 
     xs = np.arange(0, 0.3001, 0.005)  # 5 m cells along 300 m
     h = np.zeros((2, len(xs)))
@@ -342,7 +342,7 @@ def test_scenario_terrain_section_errors(tmp_path):
 
 def test_profile_over_the_hill_holds_the_band_exactly(tmp_path):
     from hybrid_planner.refine.profile import lift
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     sc = hp.load_scenario(hill_scenario(tmp_path, altitude="min_agl = 30.0\nmax_agl = 600.0"))
     terrain = terrain_of(sc)
@@ -360,8 +360,8 @@ def test_profile_over_the_hill_holds_the_band_exactly(tmp_path):
 
 def test_audit_names_the_segment_that_dips_below_the_band(tmp_path):
     sc = hp.load_scenario(hill_scenario(tmp_path))
-    from hybrid_planner.terrain import end_heights
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import end_heights
+    from hybrid_planner.earth.terrain import terrain_of
 
     zs, zt = end_heights(sc, terrain_of(sc))
     nodes = np.column_stack([np.linspace(sc.start, sc.goal, 13), np.linspace(zs, zt, 13)])
@@ -394,7 +394,7 @@ def test_plan_over_the_hill_passes_and_is_reproducible(tmp_path):
 
 
 def test_plan_command_writes_a_3d_report(tmp_path):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     path = hill_scenario(tmp_path)
     out = tmp_path / "out"
@@ -416,7 +416,7 @@ def test_plan_command_writes_a_3d_report(tmp_path):
 
 @pytest.fixture(scope="module")
 def hill_result(tmp_path_factory):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     d = tmp_path_factory.mktemp("hill")
     path = hill_scenario(d)
@@ -428,8 +428,8 @@ def hill_result(tmp_path_factory):
 @pytest.mark.parametrize("fmt, ext", [("qgc", "plan"), ("geojson", "geojson"), ("kml", "kml"),
                                       ("wpl", "waypoints")])
 def test_3d_exports_read_back_within_a_decimetre(hill_result, fmt, ext):
-    from hybrid_planner.cli import main
-    from hybrid_planner.trackio import audit_file, read_track
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.interop.trackio import audit_file, read_track
 
     d, path, data = hill_result
     out = d / f"track.{ext}"
@@ -444,8 +444,8 @@ def test_3d_exports_read_back_within_a_decimetre(hill_result, fmt, ext):
 
 
 def test_qgc_3d_items_are_in_terrain_altitude_mode(hill_result):
-    from hybrid_planner.cli import main
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.earth.terrain import terrain_of
 
     d, path, data = hill_result
     out = d / "modes.plan"
@@ -465,8 +465,8 @@ def test_qgc_3d_items_are_in_terrain_altitude_mode(hill_result):
 def test_a_waypoint_lowered_in_the_file_fails_the_band(hill_result):
     """A planner edits the exported .plan and lowers WP 5 by 200 m: the audit reads the
     file's altitudes, so it fails, naming the segments that dip."""
-    from hybrid_planner.cli import main
-    from hybrid_planner.trackio import audit_file, read_track
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.interop.trackio import audit_file, read_track
 
     d, path, data = hill_result
     out = d / "edited.plan"
@@ -486,8 +486,8 @@ def test_a_height_lowered_as_qgc_shows_it_fails_though_the_amsl_is_kept(hill_res
     """In AltitudeMode 3 QGC's editor shows `Altitude` (above the terrain) and computes the
     AMSL altitude again from it with its own terrain: lowering only `Altitude` (the AMSL in
     params[6] left as it was) must fail the audit, not pass on the hidden number."""
-    from hybrid_planner.cli import main
-    from hybrid_planner.trackio import audit_file, read_track
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.interop.trackio import audit_file, read_track
 
     d, path, data = hill_result
     out = d / "shown.plan"
@@ -507,7 +507,7 @@ def test_a_height_lowered_as_qgc_shows_it_fails_though_the_amsl_is_kept(hill_res
 
 
 def test_a_2d_track_against_a_3d_scenario_is_refused(hill_result, tmp_path, capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     d, path, data = hill_result
     csv = tmp_path / "flat.csv"
@@ -518,7 +518,7 @@ def test_a_2d_track_against_a_3d_scenario_is_refused(hill_result, tmp_path, caps
 
 
 def test_a_window_beyond_the_limit_is_refused_not_read(tmp_path, monkeypatch):
-    from hybrid_planner.terrain import dem
+    from hybrid_planner.earth.terrain import dem
 
     monkeypatch.setattr(dem, "MAX_WINDOW", 1000)
     from rasterio.transform import from_origin
@@ -532,7 +532,7 @@ def test_a_window_beyond_the_limit_is_refused_not_read(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_generate_terrain_writes_certified_scenarios_that_plan(tmp_path):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     out = tmp_path / "suite"
     assert main(["generate", "--terrain", "--count", "2", "--seed", "5", "--out", str(out)]) == 0
@@ -546,7 +546,7 @@ def test_generate_terrain_writes_certified_scenarios_that_plan(tmp_path):
 
 def test_import_with_a_dem_makes_a_3d_scenario_or_refuses_one_that_does_not_cover(
         hill_result, tmp_path, capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     d, path, data = hill_result
     plan = d / "for-import.plan"
@@ -593,8 +593,8 @@ def test_the_html_profile_names_each_node_on_hover(hill_result):
 
 
 def test_altitude_genes_keep_every_node_in_the_band_and_round_trip(tmp_path):
-    from hybrid_planner.terrain import terrain_of
-    from hybrid_planner.track import make_encoding
+    from hybrid_planner.earth.terrain import terrain_of
+    from hybrid_planner.space.track import make_encoding
 
     sc = hp.load_scenario(hill_scenario(tmp_path))
     enc = make_encoding(sc)
@@ -609,7 +609,7 @@ def test_altitude_genes_keep_every_node_in_the_band_and_round_trip(tmp_path):
 
 
 def test_a_3d_mission_item_without_an_altitude_is_refused_by_name(hill_result, tmp_path, capsys):
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     d, path, data = hill_result
     out = tmp_path / "noalt.plan"
@@ -629,8 +629,8 @@ def test_a_waypoint_lowered_only_where_it_is_shown_fails(hill_result, fmt, ext):
     audit judges what is shown too (issue 17's class, in altitude)."""
     import re
 
-    from hybrid_planner.cli import main
-    from hybrid_planner.trackio import audit_file, read_track
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.interop.trackio import audit_file, read_track
 
     d, path, data = hill_result
     out = d / f"shown-low.{ext}"
@@ -660,7 +660,7 @@ def test_the_profile_straight_to_clarabel_is_the_cvxpy_profile(monkeypatch):
     # the same altitudes, on tracks that hold the band and on ones that cannot (then both
     # give cvxpy's least excess).
     import hybrid_planner.refine.profile as profile
-    from hybrid_planner.terrain import terrain_of
+    from hybrid_planner.earth.terrain import terrain_of
 
     sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
     terrain = terrain_of(sc)
@@ -730,7 +730,7 @@ def test_a_report_handed_on_with_its_dem_is_judged_over_the_terrain_it_was_plann
 
     import rasterio
 
-    from hybrid_planner.cli import main
+    from hybrid_planner.cli.main import main
 
     scenario = _own_jacksboro(tmp_path / "a")
     assert main(["plan", str(scenario), "--out", str(tmp_path / "a" / "out")]) == 0

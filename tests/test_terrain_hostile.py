@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import hybrid_planner as hp
-from hybrid_planner.cli import main
+from hybrid_planner.cli.main import main
 from test_terrain import hill_result, hill_scenario  # noqa: F401  (the fixture)
 
 
@@ -92,7 +92,7 @@ def test_a_terrain_export_keeps_the_missions_take_off_and_rtl(hill_result, tmp_p
     """An Alpine-style mission (take-off with its own pitch, waypoints, RTL) imported over
     a DEM: the export writes the planned waypoints with their altitudes and keeps the
     take-off (at S, to S's planned altitude) and the closing RTL; the file passes the audit."""
-    from hybrid_planner.trackio import audit_file, read_track
+    from hybrid_planner.interop.trackio import audit_file, read_track
 
     d, path, data = hill_result
     plan = tmp_path / "p.plan"

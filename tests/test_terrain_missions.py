@@ -12,7 +12,7 @@ import pytest
 
 import hybrid_planner as hp
 from hybrid_planner.errors import InputError
-from hybrid_planner.scenario import parse_scenario, scenario_to_toml
+from hybrid_planner.model.scenario import parse_scenario, scenario_to_toml
 
 from dem_reference import SourceSurface
 
@@ -85,8 +85,8 @@ def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
 
 @pytest.mark.slow
 def test_replan_over_jacksboro_from_node_k_round_a_pop_up(tmp_path):
-    from hybrid_planner.cli import main
-    from hybrid_planner.loading import load_scenario
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.interop.loading import load_scenario
 
     sc = load_scenario(ROOT / "scenarios" / "jacksboro.toml")
     planner = hp.Planner(sc)
@@ -123,11 +123,11 @@ def test_fillets_over_jacksboro_hold_the_band_over_the_dem(tmp_path):
     import json
     import tomllib
 
-    from hybrid_planner.cli import main
-    from hybrid_planner.corners import fillets, flown_path3d
-    from hybrid_planner.formats import qgc
+    from hybrid_planner.cli.main import main
+    from hybrid_planner.geometry.corners import fillets, flown_path3d
+    from hybrid_planner.interop.formats import qgc
     from hybrid_planner.io import write_json
-    from hybrid_planner.pipeline import result_json
+    from hybrid_planner.planning.pipeline import result_json
 
     data = jacksboro()
     data["vehicle"] = {"min_turn_radius": 0.15}
@@ -150,7 +150,7 @@ def test_fillets_over_jacksboro_hold_the_band_over_the_dem(tmp_path):
     written = np.array([[w.lat, w.lon, w.alt] for w in air.path[1:]])  # after home
     assert len(written) > len(nodes)
     # Every metre of the written path (arcs included) holds the band over the DEM itself.
-    from hybrid_planner.frame import Origin, to_local
+    from hybrid_planner.earth.frame import Origin, to_local
 
     xy = to_local(written[:, 0], written[:, 1], Origin(*sc.geo.origin))
     ref = SourceSurface(JACKSBORO, *sc.geo.origin[:2])

@@ -11,15 +11,15 @@ import math
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import hybrid_planner as hp
-from hybrid_planner.audit import audit_track
-from hybrid_planner.cli import main
-from hybrid_planner.corners import fillets
-from hybrid_planner.frame import Origin, to_geodetic
-from hybrid_planner.scenario import parse_scenario
+from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.cli.main import main
+from hybrid_planner.geometry.corners import fillets
+from hybrid_planner.earth.frame import Origin, to_geodetic
+from hybrid_planner.model.scenario import parse_scenario
 
 from conftest import PAPER
 
@@ -332,7 +332,7 @@ KML_ZONE = """<?xml version="1.0"?>
 def test_kml_in_every_namespace_is_read(tmp_path, ns):
     p = tmp_path / "z.kml"
     p.write_text(KML_ZONE.format(ns=ns, extra=""))
-    from hybrid_planner.geofiles import read_airspace
+    from hybrid_planner.interop.geofiles import read_airspace
 
     sc = read_airspace(p, start=(47.30, 8.50), goal=(47.40, 8.70))
     assert len(sc.zones) == 1 and sc.zones[0].name == "Restricted area R-1"
@@ -372,8 +372,8 @@ def test_the_frame_sits_on_the_airspace_anywhere(lon0, lat0, span):
     # Across the antimeridian or near a pole: S->T in the local frame is the geodesic length.
     from pyproj import Geod
 
-    from hybrid_planner.formats.common import GeoFile
-    from hybrid_planner.geofiles import _scenario
+    from hybrid_planner.interop.formats.common import GeoFile
+    from hybrid_planner.interop.geofiles import _scenario
 
     lon1 = (lon0 + span + 180.0) % 360.0 - 180.0
     air = GeoFile("g", "qgc", start=(lat0, lon0), goal=(lat0 + span / 4, lon1))
@@ -425,7 +425,7 @@ def _star(n, seed, wobble):
        st.floats(0.0, 2.0))
 def test_simplified_polygons_hold_or_sit_inside_the_original(n, seed, wobble, inclusion, margin):
     from hybrid_planner.geometry.simplify import simplified
-    from hybrid_planner.scenario import Constraints, Scenario, Zone
+    from hybrid_planner.model.scenario import Constraints, Scenario, Zone
 
     poly = _star(n, seed, wobble)
     original = shapely.Polygon(poly)
@@ -571,11 +571,12 @@ def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, thr
     degenerate cases are drawn on purpose: a threat centred exactly on a zone vertex, tangents
     along edges (regular polygons), S and T level with a vertex."""
     from hybrid_planner.refine.bound import lower_bound
-    from hybrid_planner.scenario import Constraints, Scenario, Threat, Zone
+    from hybrid_planner.model.scenario import Constraints, Scenario, Threat, Zone
 
     poly = _star(n, seed, wobble) if n > 3 else [(40.0, -8.0), (60.0, -8.0), (50.0, 10.0)]
     poly = [(x, y + dy) for x, y in poly]
     P = shapely.Polygon(poly)
+    assume(P.is_valid)  # a star whose wobble crosses its own edges is no zone (plan refuses it)
     zones = [Zone("Z", polygon=tuple(poly))]
     if second != "none":
         # A square against the polygon's rightmost vertex: touching it, or across it.
@@ -608,7 +609,7 @@ def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, thr
 
 
 def test_utf16_kml_from_windows_tools_is_read(tmp_path):
-    from hybrid_planner.geofiles import read_airspace
+    from hybrid_planner.interop.geofiles import read_airspace
 
     p = tmp_path / "z.kml"
     text = KML_ZONE.format(ns=' xmlns="http://www.opengis.net/kml/2.2"', extra="")
@@ -743,7 +744,7 @@ def test_via_legs_are_refined_together_to_the_joint_optimum(tmp_path):
 def test_a_leg_that_must_turn_round_gets_the_segments_to_turn_in():
     import dataclasses
 
-    from hybrid_planner.via import share, turning_needs
+    from hybrid_planner.planning.via import share, turning_needs
 
     # Out to A and back past S: the leg A -> B turns 179.4 deg off the way it is entered, three
     # 60-degree limits' worth, so it needs 4 segments; the others 2 (hand-computed).
@@ -759,7 +760,7 @@ def test_a_leg_that_must_turn_round_gets_the_segments_to_turn_in():
 
 
 def test_resample_by_shares_is_hand_checked():
-    from hybrid_planner.track import resample
+    from hybrid_planner.space.track import resample
 
     path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 6.0]])  # 10 km round a corner
     assert np.allclose(resample(path, 2), [[0, 0], [4, 1], [4, 6]])
@@ -772,8 +773,8 @@ def test_resample_by_shares_is_hand_checked():
 def test_via_nodes_are_where_the_scenario_puts_them_and_bad_ones_are_refused(tmp_path):
     import tomllib
 
-    from hybrid_planner.scenario import parse_scenario
-    from hybrid_planner.via import fixed_nodes
+    from hybrid_planner.model.scenario import parse_scenario
+    from hybrid_planner.planning.via import fixed_nodes
 
     base = tomllib.loads(_CORNER)
     for via_nodes in ([2], [6]):
@@ -955,7 +956,7 @@ def test_a_replan_keeps_only_the_via_points_ahead():
     sc = dataclasses.replace(hp.load_scenario(), via=((300.0, 700.0), (700.0, 850.0)))
     planner = hp.Planner(sc)
     res = planner.plan(seed=1)
-    from hybrid_planner.via import fixed_nodes
+    from hybrid_planner.planning.via import fixed_nodes
 
     first_via = fixed_nodes(sc, res.final.nodes)[0]
     new = planner.replan(res, at=first_via + 1)
@@ -964,7 +965,7 @@ def test_a_replan_keeps_only_the_via_points_ahead():
 
 
 def test_popups_in_lat_lon_are_placed_as_in_km(exported, tmp_path, capsys):
-    from hybrid_planner.geofiles import read_popups
+    from hybrid_planner.interop.geofiles import read_popups
 
     sc, nodes, _ = exported
     p = (nodes[8] + nodes[9]) / 2
@@ -981,7 +982,7 @@ def test_popups_in_lat_lon_are_placed_as_in_km(exported, tmp_path, capsys):
         assert np.allclose(other["center"], km["center"], atol=1e-6)
         # a ground radius of 30 km: grown by the frame's scale there (at most its bound at
         # that distance from the origin, with the ellipsoid's 0.34%), never smaller
-        from hybrid_planner.frame import scale_bound
+        from hybrid_planner.earth.frame import scale_bound
 
         grow = scale_bound(float(np.linalg.norm(km["center"])) + 30.0) - 1.0
         assert 30.0 <= other["radius"] <= 30.0 * (1 + grow * 1.0034) * (1 + 1e-9)
@@ -1014,7 +1015,7 @@ def test_the_replan_report_judges_the_previous_track_and_numbers_on(paper_result
 
 
 def test_replan_and_generate_refuse_beyond_their_limits(paper_result, tmp_path, capsys):
-    from hybrid_planner.geofiles import MAX_POPUPS
+    from hybrid_planner.interop.geofiles import MAX_POPUPS
 
     frag = "".join(f'[[zones]]\nname = "z{i}"\ncenter = [{10 + i}.0, 900.0]\nradius = 0.1\n'
                    for i in range(MAX_POPUPS + 1))
@@ -1030,7 +1031,7 @@ def test_replan_and_generate_refuse_beyond_their_limits(paper_result, tmp_path, 
 
 
 def test_batch_summaries_name_a_best_only_when_significant():
-    from hybrid_planner.batch.summary import _winners
+    from hybrid_planner.studies.batch.summary import _winners
 
     def rows(alg, costs):
         return [{"status": "ok", "scenario": "s", "scenario_hash": "0" * 16, "algorithm": alg,
@@ -1044,7 +1045,7 @@ def test_batch_summaries_name_a_best_only_when_significant():
 
 
 def test_ctrl_c_in_a_batch_says_what_was_kept_and_how_to_resume(tmp_path, capsys, monkeypatch):
-    import hybrid_planner.batch as batch
+    import hybrid_planner.studies.batch as batch
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt

@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from ..scenario import Scenario, Zone
+from ..model.scenario import Scenario, Zone
 
 #: Zone name prefix of a viewshed (reports and messages name the radar after it).
 PREFIX = "viewshed of "
@@ -35,8 +35,8 @@ def viewshed(scenario: Scenario, terrain, agl: float):
     from affine import Affine
     from rasterio import features
 
-    from ..terrain.los import DEFAULT_K, radars_of
-    from ..terrain.raster_cache import ceiling_raster_of
+    from ..earth.terrain.los import DEFAULT_K, radars_of
+    from ..earth.terrain.raster_cache import ceiling_raster_of
 
     k = scenario.terrain.refraction_k or DEFAULT_K
     margin = scenario.constraints.los_margin_m
@@ -77,7 +77,7 @@ def for_planning(scenario: Scenario) -> Scenario:
         return scenario
     import shapely
 
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     keep = max(scenario.constraints.clearance_margin, 0.0) + 2 * terrain.cell_km
@@ -130,7 +130,7 @@ def viewshed_rings(scenario: Scenario) -> list[tuple[str, float, np.ndarray]]:
     open); [] in 2-D or without LOS radars."""
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return []
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     out = []
@@ -153,8 +153,8 @@ def seen_end(scenario: Scenario) -> str | None:
         return None
     import math
 
-    from ..terrain import end_heights, terrain_of
-    from ..terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slant_km,
+    from ..earth.terrain import end_heights, terrain_of
+    from ..earth.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slant_km,
                                slope_bound)
     from ..tolerance import TOLERANCE
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ..scenario import Scenario, Zone
+from ..model.scenario import Scenario, Zone
 
 #: Polygons with more vertices than this are simplified.
 MAX_VERTICES = 64

@@ -449,8 +449,8 @@ def _climb_km(scenario) -> float:
     """|z_T - z_S| in km for a 3-D scenario (0 for a flat one)."""
     if not scenario.three_d:
         return 0.0
-    from ..terrain import terrain_of
-    from ..terrain import end_heights
+    from ..earth.terrain import terrain_of
+    from ..earth.terrain import end_heights
 
     zs, zt = end_heights(scenario, terrain_of(scenario))
     return abs(zt - zs) / 1000.0

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry.shapes import Pieces, obstacle_pieces, segment_pieces
-from ..scenario import Scenario
+from ..model.scenario import Scenario
 from ..status import Status
 from .solvers import SHARED, SolverCache
 
@@ -148,7 +148,7 @@ class RefineProblem:
 def _terrain(s: Scenario):
     if not s.three_d:
         return None
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     return terrain_of(s)
 

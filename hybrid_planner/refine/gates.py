@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from ..geometry.masking import simple_parts
-from ..scenario import Scenario
+from ..model.scenario import Scenario
 
 
 #: Each km the least-exposed route flies through a viewshed counts as this many km flown.
@@ -68,7 +68,7 @@ def open_gates(scenario: Scenario, work: Scenario) -> tuple[Scenario, np.ndarray
 
 
 def _step(scenario: Scenario) -> float:
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     (x0, y0), (x1, y1) = scenario.bounds
     return max(terrain_of(scenario).cell_km, max(x1 - x0, y1 - y0) / ROUTE_NODES)

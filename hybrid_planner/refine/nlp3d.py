@@ -187,7 +187,7 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         if best is not None and moved < 1e-2 * cell:
             break
     if best is None:
-        from ..altitude import where_the_band_fails
+        from ..space.altitude import where_the_band_fails
 
         where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
         return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,

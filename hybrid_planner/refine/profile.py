@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..status import Status
-from ..terrain import end_heights
+from ..earth.terrain import end_heights
 
 #: The band is tightened by this (m) so that the solver's tolerance stays inside the audit's.
 INFLATE_M = 1e-3
@@ -293,13 +293,13 @@ class _Ceilings:
     def of(cls, scenario, terrain):
         if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
             return None
-        from ..terrain.los import radars_of
-        from ..terrain.raster_cache import ceilings_of
+        from ..earth.terrain.los import radars_of
+        from ..earth.terrain.raster_cache import ceilings_of
 
         return cls(scenario, terrain, ceilings_of(scenario, terrain), radars_of(scenario, terrain))
 
     def rows(self, p, q, hi_band: float, first: bool, last: bool) -> list[tuple[float, float]]:
-        from ..terrain.los import FREE
+        from ..earth.terrain.los import FREE
 
         lh = float(np.hypot(*(q - p)))
         count = max(int(math.ceil(2 * lh / self.raster.step)), 1)
@@ -318,7 +318,7 @@ class _Ceilings:
     def cuts(self, track: np.ndarray, hi_band: float) -> list[tuple[int, tuple[float, float]]]:
         """(segment, row) where some radar sees the segment, at its worst point (the exact
         ceiling there), by the proof the audit runs."""
-        from ..terrain.los import DEFAULT_K, ceiling, sight
+        from ..earth.terrain.los import DEFAULT_K, ceiling, sight
 
         s, c = self.scenario, self.scenario.constraints
         k = s.terrain.refraction_k or DEFAULT_K

@@ -31,8 +31,8 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     from scipy.sparse.csgraph import dijkstra
 
     from ..geometry.shapes import points_clear
-    from ..terrain import end_heights
-    from ..track import resample
+    from ..earth.terrain import end_heights
+    from ..space.track import resample
 
     alt = scenario.altitude
     start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
@@ -81,7 +81,7 @@ def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
     """(lowest, highest) altitude of a state in each cell (flattened row by row): over its
     whole footprint (half a step round its centre) in the band, and hidden under every
     line-of-sight radar's ceiling."""
-    from ..terrain.raster_cache import ceilings_of
+    from ..earth.terrain.raster_cache import ceilings_of
 
     alt = scenario.altitude
     ny, nx = len(ys), len(xs)

@@ -140,7 +140,7 @@ def _viewsheds(ax, scenario) -> None:
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return
     from ..geometry.masking import viewshed
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
@@ -160,8 +160,8 @@ def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
     if not scenario.three_d or nodes.shape[1] != 3 or \
             not any(t.line_of_sight for t in scenario.threats):
         return
-    from ..terrain import terrain_of
-    from ..terrain.los import DEFAULT_K, radars_of, sight
+    from ..earth.terrain import terrain_of
+    from ..earth.terrain.los import DEFAULT_K, radars_of, sight
 
     terrain = terrain_of(scenario)
     k = scenario.terrain.refraction_k or DEFAULT_K
@@ -178,7 +178,7 @@ def _hillshade(ax, scenario) -> None:
     """The DEM under the map: hillshade (light from the north-west) and 50/250 m contours."""
     from matplotlib.colors import LightSource
 
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     surface = terrain_of(scenario)
     terrain = surface.grid  # a regular local grid of the DEM, for shading
@@ -221,7 +221,7 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
     """The terrain along the final track, the track, the band above the terrain, the lowest
     clearance marked (x: distance along the horizontal track); with tooltips (one per node)
     each node shows its line on hover in the HTML report."""
-    from ..terrain import terrain_of
+    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
@@ -267,7 +267,7 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
 def _ceiling_line(ax, scenario, terrain, nodes: np.ndarray, dist: np.ndarray) -> None:
     """The lowest masking ceiling of the line-of-sight radars above the track (exact, at up
     to 300 points): below it the track is hidden."""
-    from ..terrain.los import DEFAULT_K, ceiling, radars_of
+    from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of
 
     radars = radars_of(scenario, terrain) if scenario.three_d else ()
     if not radars:
@@ -324,7 +324,7 @@ def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:
 
 def _graticule(ax, scenario) -> None:
     """Meridians and parallels (degrees) over the local km frame, labelled at the edges."""
-    from ..frame import Origin, to_geodetic, to_local
+    from ..earth.frame import Origin, to_geodetic, to_local
 
     origin = Origin(*scenario.geo.origin)
     (x0, y0), (x1, y1) = scenario.bounds

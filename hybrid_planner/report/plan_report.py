@@ -20,7 +20,7 @@ PACKAGES = ("hybrid_planner", "numpy", "scipy", "shapely", "cvxpy", "clarabel", 
 
 
 def versions() -> dict[str, str]:
-    from .. import kernel
+    from ..space import kernel
 
     out = {"python": platform.python_version(), "fitness kernel": kernel.NAME}
     for name in PACKAGES:
@@ -300,7 +300,7 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
     of the previous and new tracks (map with both, the flown part marked)."""
     import numpy as np
 
-    from ..pipeline import result_json
+    from ..planning.pipeline import result_json
 
     out = Path(out_dir)
     doc = build(result, draw)
@@ -308,7 +308,7 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
     k = len(result.flown) - 1 if result.flown is not None else 0
     old_rest = float(np.linalg.norm(np.diff(old[k:], axis=0), axis=1).sum())
     new_len = result.final.audit.track_length
-    from ..audit import audit_track
+    from ..checks.audit import audit_track
 
     # The rest of the previous track, judged against the new airspace from the UAV's position.
     before = audit_track(result.scenario, old[k:])
@@ -332,7 +332,7 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
 def write_plan_report(result, out_dir: str | Path, draw=draw_here) -> list[Path]:
     """Write result.json, report.md, report.html, waypoints.csv and the figures into out_dir
     (`draw`: see `build`)."""
-    from ..pipeline import result_json
+    from ..planning.pipeline import result_json
 
     return _write(build(result, draw), result, Path(out_dir), result_json(result))
 

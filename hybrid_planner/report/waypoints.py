@@ -58,7 +58,7 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     legs = np.hypot(d[:, 0], d[:, 1])
     if heights is not None:  # 3-D: legs and distances flown are 3-D lengths
         legs = np.sqrt(legs ** 2 + (np.diff(heights) / 1000.0) ** 2)
-        from ..terrain import terrain_of
+        from ..earth.terrain import terrain_of
 
         ground = terrain_of(scenario).height(nodes)
         climbs = np.degrees(np.arctan2(np.diff(heights), np.hypot(d[:, 0], d[:, 1]) * 1000.0))
@@ -68,7 +68,7 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     if scenario.geo is not None:
         from pyproj import Geod
 
-        from ..frame import Origin, to_geodetic
+        from ..earth.frame import Origin, to_geodetic
 
         lat, lon = to_geodetic(nodes, Origin(*scenario.geo.origin))
         az, _, _ = Geod(ellps="WGS84").inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
@@ -103,8 +103,8 @@ def _hidden_margins(scenario, xy: np.ndarray, heights) -> np.ndarray | None:
     altitude (m): the margin the audit's proof has there."""
     if heights is None or not any(t.line_of_sight for t in scenario.threats):
         return None
-    from ..terrain import terrain_of
-    from ..terrain.los import DEFAULT_K, ceiling, radars_of, slant_km
+    from ..earth.terrain import terrain_of
+    from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of, slant_km
 
     terrain = terrain_of(scenario)
     k = scenario.terrain.refraction_k or DEFAULT_K

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..scenario import Scenario
+from ..model.scenario import Scenario
 from .common import Optimizer, Problem, SearchResult, SearchSettings, convergence_generation
 from .ga import ga
 from .swarm import gpso, pso
@@ -70,7 +70,7 @@ def run_search(scenario: Scenario, algorithm: str | None = None, seed: int = 1,
     >>> r.success, r.evaluations <= 200 * 250
     (True, True)
     """
-    from ..track import make_encoding
+    from ..space.track import make_encoding
 
     name = algorithm or scenario.planner.algorithm
     problem = Problem(scenario, make_encoding(scenario, encoding))

@@ -7,10 +7,10 @@ from typing import Protocol
 
 import numpy as np
 
-from .. import kernel
-from ..cost import CostModel
-from ..scenario import Scenario
-from ..track import Encoding, LateralEncoding, make_encoding
+from ..space import kernel
+from ..objective.cost import CostModel
+from ..model.scenario import Scenario
+from ..space.track import Encoding, LateralEncoding, make_encoding
 
 #: A run "has converged" at the first generation whose best is within this of its final best.
 CONVERGENCE_TOLERANCE = 1e-3
@@ -92,7 +92,7 @@ class Problem:
                        and not len(self.model.zones) else None)
         self._altitude = None  # 3-D: altitude.search_terms, looked up once, not per call
         if scenario.three_d:
-            from ..altitude import search_terms
+            from ..space.altitude import search_terms
 
             self._altitude = search_terms
 
@@ -123,7 +123,7 @@ class Problem:
         """
         if kind == "uniform":
             return rng.uniform(self.lower, self.upper, size=(count, self.dimension))
-        from ..track import straight_track
+        from ..space.track import straight_track
 
         mid = self.clip(self.encoding.encode(straight_track(self.scenario, self.encoding.segments)))
         half = (self.upper - self.lower) / 2
@@ -221,7 +221,7 @@ def finish(name: str, problem: Problem, best_x: np.ndarray, history: list[float]
     ev = problem.model.evaluate(nodes[:, :2] if problem.scenario.three_d else nodes)
     fitness, cost, feasible = float(ev.fitness[0]), float(ev.cost[0]), bool(ev.feasible[0])
     if problem.scenario.three_d:
-        from ..altitude import search_terms
+        from ..space.altitude import search_terms
 
         extra, violation = search_terms(problem.scenario, problem.encoding.terrain, nodes[None])
         cost += float(extra[0])

@@ -1,0 +1,1 @@
+"""The independent audit: every constraint recomputed from the nodes alone, no solver imported."""

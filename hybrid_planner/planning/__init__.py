@@ -1,0 +1,2 @@
+"""plan(): the stage order, the candidates, the fallbacks, via points and re-planning; the
+results they return."""
