@@ -133,7 +133,17 @@ def convex_ablation(seeds: int) -> None:
     from hybrid_planner.studies.generate_terrain import write_terrain_suite
     from hybrid_planner.refine import common, convex3d, stages
 
-    real = stages.convex_stage
+    real_run = stages.run_stage
+
+    def real(problem, nodes, settings=None):
+        return real_run("convex", problem, nodes, settings)
+
+    def with_convex(arm):  # the pipeline runs each stage through stages.run_stage
+        def run(name, problem, nodes, settings=None, fixed=()):
+            if name == "convex":
+                return arm(problem, nodes, settings)
+            return real_run(name, problem, nodes, settings, fixed)
+        return run
 
     def passthrough(problem, nodes, settings=None):
         return common.StageResult(np.asarray(nodes, float), hp.Status.SKIPPED, 0, 0.0,
@@ -157,12 +167,12 @@ def convex_ablation(seeds: int) -> None:
             for seed in range(1, (seeds if path.name == "jacksboro.toml" else 3) + 1):
                 out = {}
                 for name, stage in arms.items():
-                    stages.convex_stage = stage
+                    stages.run_stage = with_convex(stage)
                     t = time.perf_counter()
                     r = hp.plan(sc, seed=seed)
                     secs[name].append(time.perf_counter() - t)
                     out[name] = r.final.cost if r.final.audit.passed else float("inf")
-                stages.convex_stage = real
+                stages.run_stage = real_run
                 for name in arms:
                     worse[name] += out[name] > out["2-D convex"] * (1 + 1e-6)
                     better[name] += out[name] < out["2-D convex"] * (1 - 1e-6)

@@ -37,9 +37,10 @@ EXPORT_FORMATS: dict[str, str] = {
 @dataclass(frozen=True)
 class RefineStage:
     module: str
-    """Module holding the stage's function."""
-    function: str
-    """`function(problem: RefineProblem, nodes, settings) -> StageResult`."""
+    """Module holding the stage's solvers (refine/stages.py)."""
+    solvers: tuple[str, ...]
+    """Its solver classes in that module, asked in this order: the first whose
+    `accepts(problem, settings)` holds runs `apply(problem, nodes, settings, fixed)`."""
     settings: str
     """Name of its settings class in that module (its defaults when PlanSettings has none)."""
     field: str
@@ -49,10 +50,10 @@ class RefineStage:
 
 
 #: Refinement stages, in the order the pipeline runs them on every candidate (each stage starts
-#: from the last flyable track before it): a new stage is its module and one line here.
+#: from the last flyable track before it): a new stage is its solvers and one line here.
 REFINE_STAGES: dict[str, RefineStage] = {
-    "convex": RefineStage("hybrid_planner.refine.stages", "convex_stage", "ConvexSettings",
-                          "convex", "convex"),
-    "refined": RefineStage("hybrid_planner.refine.stages", "nlp_stage", "NlpSettings", "nlp",
-                           "NLP"),
+    "convex": RefineStage("hybrid_planner.refine.stages", ("TerrainConvex", "PlanarConvex"),
+                          "ConvexSettings", "convex", "convex"),
+    "refined": RefineStage("hybrid_planner.refine.stages", ("TerrainNlp", "PlanarNlp"),
+                           "NlpSettings", "nlp", "NLP"),
 }

@@ -3,6 +3,7 @@ a passing input; every export format reads back within 1 m; every result speaks 
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from hybrid_planner.checks.audit import audit_track
 from hybrid_planner.registry import EXPORT_FORMATS, REFINE_STAGES
 
+ROOT = Path(__file__).resolve().parents[1]
 SUFFIX = {"geojson": ".geojson", "kml": ".kml", "qgc": ".plan", "wpl": ".waypoints"}
 VOCABULARY = ("nodes", "cost", "status", "message", "success", "iterations", "evaluations", "seconds")
 
@@ -27,10 +29,38 @@ def planned(tmp_path_factory, paper):
 
 
 def _stage_fn(name):
+    from functools import partial
     from importlib import import_module
 
-    spec = REFINE_STAGES[name]
-    return getattr(import_module(spec.module), spec.function)
+    return partial(import_module(REFINE_STAGES[name].module).run_stage, name)
+
+
+def test_each_stage_is_picked_by_what_its_solvers_accept(paper):
+    """The 2-D and terrain solvers stand side by side; the first that accepts runs."""
+    from dataclasses import replace
+    from importlib import import_module
+
+    from hybrid_planner.interop.loading import load_scenario
+    from hybrid_planner.refine.common import RefineProblem
+    from hybrid_planner.refine.convex import ConvexSettings
+
+    stages = import_module(REFINE_STAGES["convex"].module)
+    flat = RefineProblem.from_scenario(paper)
+    hill = RefineProblem.from_scenario(load_scenario(ROOT / "scenarios" / "jacksboro.toml"))
+    picked = {(kind, terrain): type(stages.solver_for(name, problem, settings)[0]).__name__
+              for kind, name, settings in (("convex", "convex", ConvexSettings()),
+                                           ("convex+terrain", "convex",
+                                            replace(ConvexSettings(), terrain=True)),
+                                           ("nlp", "refined", None))
+              for terrain, problem in (("flat", flat), ("hill", hill))}
+    assert picked == {("convex", "flat"): "PlanarConvex", ("convex", "hill"): "PlanarConvex",
+                      ("convex+terrain", "flat"): "PlanarConvex",
+                      ("convex+terrain", "hill"): "TerrainConvex",
+                      ("nlp", "flat"): "PlanarNlp", ("nlp", "hill"): "TerrainNlp"}
+    for spec in REFINE_STAGES.values():  # every solver named in the registry exists
+        assert all(callable(getattr(stages, solver)) for solver in spec.solvers)
+    with pytest.raises(ValueError, match="holds no via nodes"):
+        stages.run_stage("refined", hill, np.zeros((3, 3)), fixed=(1,))
 
 
 @pytest.mark.parametrize("name", REFINE_STAGES)

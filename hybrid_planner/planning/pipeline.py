@@ -7,6 +7,7 @@ carries the best earlier passing track, with status FALLBACK and the reason.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import replace
@@ -397,7 +398,7 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
     for pos, name in enumerate(names):
         spec = REFINE_STAGES[name]
         module = import_module(spec.module)
-        run = getattr(module, spec.function)
+        run = functools.partial(module.run_stage, name)  # its solver that accepts the problem
         stage_settings = getattr(settings, spec.field) or getattr(module, spec.settings)()
         last = name == final_name
         if last and rescue is not None \

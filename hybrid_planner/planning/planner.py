@@ -246,7 +246,7 @@ def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
     remainder (no convex stage, no swarm); the best that passes the audit, or None."""
     from ..space.track import resample
     from ..refine.common import RefineProblem
-    from ..refine.nlp import refine_nlp
+    from ..refine.stages import run_stage
 
     t0 = time.perf_counter()
     problem = RefineProblem.from_scenario(scenario, solvers)
@@ -256,7 +256,7 @@ def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
     starts = [("graph", resample(bound.path, scenario.planner.segments)), ("remainder", remainder)]
     best = None
     for source, start in starts:
-        out = refine_nlp(problem, start, nlp)
+        out = run_stage("refined", problem, start, nlp)
         if not out.status.has_solution:
             continue
         stage = _stage("refined", scenario, model, out.nodes, out.seconds, out.status,

@@ -194,7 +194,7 @@ def _joint(whole: Scenario, model, final, settings, solvers=None):
     passes the audit and the joined legs do not, or costs less (and the note that says which)."""
     from .results import judged_stage as _stage
     from ..refine.common import RefineProblem
-    from ..refine.nlp import NlpSettings, refine_nlp
+    from ..refine.stages import run_stage
     from ..geometry.simplify import simplified
 
     if whole.three_d:
@@ -203,7 +203,7 @@ def _joint(whole: Scenario, model, final, settings, solvers=None):
     if cut is None:
         return None, ""
     problem = RefineProblem.from_scenario(simplified(whole, "plan"), solvers)
-    res = refine_nlp(problem, final.nodes, settings.nlp or NlpSettings(), fixed=tuple(cut[:-1]))
+    res = run_stage("refined", problem, final.nodes, settings.nlp, fixed=tuple(cut[:-1]))
     stage = _stage(final.name, whole, model, res.nodes, final.seconds + res.seconds, res.status,
                    f"joint NLP over all legs from the joined legs ({res.message})",
                    final.iterations + res.iterations, final.evaluations)

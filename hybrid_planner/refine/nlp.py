@@ -242,7 +242,7 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
         raise ValueError(f"fixed nodes {fixed} must be interior nodes of a {len(nodes) - 1}-segment track")
     if problem.terrain is not None:
         raise ValueError("refine_nlp is the 2-D NLP: over terrain the stage is "
-                         "refine.nlp3d.refine_nlp3d (refine.stages.nlp_stage picks)")
+                         "refine.nlp3d.refine_nlp3d (refine.stages.TerrainNlp accepts it)")
     t0 = time.perf_counter()
     nodes = np.asarray(nodes, float)[:, :2]
     n = len(nodes) - 1

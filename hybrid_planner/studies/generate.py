@@ -126,8 +126,7 @@ def certify(s: Scenario) -> np.ndarray | None:
     from ..space.track import resample
     from ..refine.bound import lower_bound
     from ..refine.common import RefineProblem
-    from ..refine.convex import refine_convex
-    from ..refine.nlp import refine_nlp
+    from ..refine.stages import run_stage
 
     lb = lower_bound(s)
     if not math.isfinite(lb.length):
@@ -135,8 +134,8 @@ def certify(s: Scenario) -> np.ndarray | None:
     problem = RefineProblem.from_scenario(s)
     nodes = resample(lb.path, s.planner.segments)
     try:
-        cv = refine_convex(problem, nodes)
-        tracks = (refine_nlp(problem, cv.nodes).nodes, cv.nodes)
+        cv = run_stage("convex", problem, nodes)
+        tracks = (run_stage("refined", problem, cv.nodes).nodes, cv.nodes)
     except Exception:  # noqa: BLE001 - a solver error only means: no certificate here
         return None
     for track in tracks:

@@ -155,8 +155,8 @@ def document(scenario, records: list[dict]):
                     f"{s['seconds']:.2f}"] for a, s in summary.items()]))
     if "hybrid" in summary:
         doc.add(Para("`hybrid`: the planner's own plan, then the NLP on MyCost itself "
-                     "(spso/nlp.py): x, y and z of the free nodes, MyCost's danger band through "
-                     "slack variables, turns and changes of its climb angle held at 45° so that "
+                     "(studies/spso/nlp.py): x, y and z of the free nodes, MyCost's danger band "
+                     "through slack variables, turns and changes of its climb angle held at 45° so that "
                      "J4 = 0, each step judged by the exact profile that holds the band for "
                      "every point of every segment (SPSO checks the nodes only); 'finite' "
                      "counts runs whose track also passes the exact audit against MyCost's own "
