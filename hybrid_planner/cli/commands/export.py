@@ -181,3 +181,8 @@ def _mission_as_written_passes(text: str, out: str, scenario) -> bool:
     return _written_passes(text, "qgc", out, scenario, "the mission as it would be written "
                            "holds its own items (an RTL, a loiter) that fly where the track "
                            "does not")
+
+
+def run(args) -> int:
+    """The command's entry (cli.main): `run_export_cli`."""
+    return run_export_cli(args)
