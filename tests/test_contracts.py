@@ -102,3 +102,22 @@ def test_search_and_stage_results_share_one_vocabulary(planned, paper):
         for key in VOCABULARY:
             assert hasattr(result, key), (type(result).__name__, key)
         assert set(VOCABULARY) <= set(result.to_dict())
+
+
+def test_every_format_has_one_signature_and_the_table_dispatches():
+    """read(text, source) for each format, write(nodes, context) for each export format, and
+    the readers claim files by content before name (a .json that is a plan reads as one)."""
+    import inspect
+
+    from hybrid_planner.interop.formats import AIRSPACE_READERS, FORMATS, format_module
+
+    assert set(EXPORT_FORMATS) <= set(FORMATS) and set(AIRSPACE_READERS) <= set(FORMATS)
+    for name in FORMATS:
+        assert list(inspect.signature(format_module(name).read).parameters) == ["text", "source"]
+    for name in EXPORT_FORMATS:
+        assert list(inspect.signature(format_module(name).write).parameters) == ["nodes", "context"]
+    qgc, geojson = format_module("qgc"), format_module("geojson")
+    plan = {"fileType": "Plan"}
+    assert qgc.claims("{}", plan, ".json") and not geojson.claims("{}", plan, ".json")
+    assert geojson.claims("{}", {"type": "FeatureCollection"}, ".json")
+    assert format_module("wpl").claims("QGC WPL 110\n", None, ".txt")

@@ -51,7 +51,7 @@ def test_relative_heights_read_back_as_the_planned_amsl(tmp_path, fmt):
         items = json.loads(out.read_text())["mission"]["items"]
         assert {it["frame"] for it in items} == {3}
         assert np.allclose([it["params"][6] for it in items], nodes[:, 2] - home, atol=1e-3)
-        air = qgc.read(json.loads(out.read_text()), str(out))
+        air = qgc.read(out.read_text(), str(out))
     else:
         rows = [r.split("\t") for r in out.read_text().splitlines()[2:]]
         assert {int(r[2]) for r in rows} == {3}

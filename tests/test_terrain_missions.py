@@ -146,7 +146,7 @@ def test_fillets_over_jacksboro_hold_the_band_over_the_dem(tmp_path):
     write_json(result, result_json(res))
     out = tmp_path / "f.plan"
     assert main(["export", str(result), "--format", "qgc", "--fillet", "--out", str(out)]) == 0
-    air = qgc.read(json.loads(out.read_text()), str(out))
+    air = qgc.read(out.read_text(), str(out))
     written = np.array([[w.lat, w.lon, w.alt] for w in air.path[1:]])  # after home
     assert len(written) > len(nodes)
     # Every metre of the written path (arcs included) holds the band over the DEM itself.

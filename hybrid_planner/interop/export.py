@@ -126,30 +126,20 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     # The scenario travels with the origin actually used, so the file can be audited alone.
     carried = replace(scenario, geo=Geo(origin=(origin.lat, origin.lon, origin.alt)))
     meta = {"stage": stage, "audit": verdict(audit), "scenario": carried.to_dict()}
-    from .formats import geojson, kml, qgc, wpl
-    from ..io import dumps_strict
+    from ..registry import EXPORT_FORMATS
+    from .formats import format_module
+    from .formats.common import ExportContext
+    from .formats.qgc import HEIGHT_FRAMES
 
-    if frame not in qgc.HEIGHT_FRAMES:
-        raise InputError("--frame", "", f"must be one of {', '.join(qgc.HEIGHT_FRAMES)}, got {frame!r}")
+    if fmt not in EXPORT_FORMATS:
+        raise InputError("--format", "", f"unknown format {fmt!r}")
+    if frame not in HEIGHT_FRAMES:
+        raise InputError("--frame", "", f"must be one of {', '.join(HEIGHT_FRAMES)}, got {frame!r}")
     if frame != "amsl" and (fmt not in ("qgc", "wpl") or np.asarray(nodes).shape[1] != 3):
         raise InputError("--frame", frame, "applies to a 3-D track in a .plan or WPL file "
                          "(GeoJSON and KML heights are AMSL; a 2-D track's are --altitude)")
-    if fmt == "qgc":
-        return dumps_strict(qgc.write(scenario, nodes, origin, meta, altitude, frame),
-                            indent=2) + "\n"
-    altitude = 100.0 if altitude is None else altitude
-    if fmt == "geojson":
-        return dumps_strict(geojson.write(scenario, nodes, origin, meta, altitude)) + "\n"
-    if fmt == "kml":
-        return kml.write(scenario, nodes, origin, meta, altitude)
-    if fmt == "wpl":
-        ground = None
-        if np.asarray(nodes).shape[1] == 3:
-            from ..earth.terrain import terrain_of
-
-            ground = terrain_of(scenario).height(np.asarray(nodes)[:, :2])
-        return wpl.write(nodes, origin, altitude, ground, frame)
-    raise InputError("--format", "", f"unknown format {fmt!r}")
+    context = ExportContext(scenario, origin, meta, altitude, frame)
+    return format_module(fmt).write(nodes, context)
 
 
 #: Names that moved out of this module (the command line's export is commands/export.py):

@@ -208,9 +208,8 @@ def read_popups(path: str, scenario) -> list[dict]:
 
     if Path(path).suffix.lower() in (".geojson", ".json"):
         from .formats import geojson
-        from ..io import parse_json_object
 
-        air = geojson.read(parse_json_object(read_text_file(path), path), path)
+        air = geojson.read(read_text_file(path), path)
         if len(air.shapes) > MAX_POPUPS:
             raise InputError(path, "features", f"has {len(air.shapes):,} shapes; a re-plan takes "
                              f"at most {MAX_POPUPS} pop-ups")

@@ -155,12 +155,10 @@ def _simplified(scenario, nodes: np.ndarray, audit):
 def _written_passes(text: str, fmt: str, out: str, scenario, why: str) -> bool:
     """The file as it would be written, judged as `audit` will judge it (read back through its
     format's reader); where it fails, one line says why it flies otherwise than the track."""
-    import json
-
-    from ...interop.formats import qgc, wpl
+    from ...interop.formats import format_module
     from ...interop.trackio import audit_file, track_of
 
-    air = qgc.read(json.loads(text), out) if fmt == "qgc" else wpl.read(text, out)
+    air = format_module(fmt).read(text, out)
     written = audit_file(track_of(air, scenario))
     if not written.flyable:
         print(f"hybrid-planner: export refused: {why} and fails the audit "

@@ -10,6 +10,20 @@ from .common import GeoFile
 
 AIRSPACE_SUFFIXES = (".plan", ".geojson", ".json", ".kml", ".mission")
 
+#: Every format with one signature: `read(text, source)` (a GeoFile; csv: its columns and
+#: rows) and, for the export formats, `write(nodes, context)` (the file's text; context:
+#: common.ExportContext). Airspace readers claim a file in this order (`claims(text, data,
+#: suffix)`, data: the parsed JSON or None), by content where it says, else by name.
+FORMATS = {"kml": "kml", "wpl": "wpl", "qgc": "qgc", "geojson": "geojson", "csv": "csv"}
+AIRSPACE_READERS = ("kml", "wpl", "qgc", "geojson")
+
+
+def format_module(name: str):
+    """The module of format `name` (loaded when asked)."""
+    from importlib import import_module
+
+    return import_module(f".{FORMATS[name]}", __name__)
+
 
 def read_geofile(path: str | Path) -> GeoFile:
     """The GeoFile of a .plan / .mission, GeoJSON, KML or WPL file, by suffix and content."""
@@ -18,21 +32,13 @@ def read_geofile(path: str | Path) -> GeoFile:
     source = str(path)
     suffix = Path(path).suffix.lower()
     text = read_text_file(path)
-    if suffix == ".kml":
-        from . import kml
-
-        return kml.read(text, source)
-    if suffix in (".waypoints", ".wpl") or text.startswith("QGC WPL"):
-        from . import wpl
-
-        return wpl.read(text, source)
-    from . import geojson, qgc
-
-    data = parse_json_object(text, source)
-    if qgc.is_plan(data) or suffix in (".plan", ".mission"):
-        return qgc.read(data, source)
-    if geojson.is_geojson(data) or suffix == ".geojson":
-        return geojson.read(data, source)
+    data = None
+    for name in AIRSPACE_READERS:
+        module = format_module(name)
+        if data is None and name in ("qgc", "geojson"):  # the JSON formats tell by content
+            data = parse_json_object(text, source)
+        if module.claims(text, data, suffix):
+            return module.read(text, source)
     from ...errors import InputError
 
     raise InputError(source, "", "is neither a QGroundControl plan nor GeoJSON "

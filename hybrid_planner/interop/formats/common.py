@@ -125,6 +125,23 @@ class GeoFile:
         return text
 
 
+@dataclass(frozen=True)
+class ExportContext:
+    """What every format's `write(nodes, context)` is given beside the track."""
+
+    scenario: object
+    """The Scenario the track was planned on (its airspace goes into the file)."""
+    origin: object
+    """The frame.Origin of the local (0, 0)."""
+    meta: dict
+    """What the file carries for hybrid_planner: the stage, the verdict, the scenario."""
+    altitude: float | None = None
+    """A 2-D track's flight altitude, m above home (None: the format's default; for a
+    scenario imported from a .plan, each leg's mission item)."""
+    frame: str = "amsl"
+    """A 3-D track's heights in a .plan or WPL file: amsl, relative or terrain."""
+
+
 def rd(x: float) -> float:
     return round(float(x), DECIMALS)
 

@@ -19,11 +19,27 @@ from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried
                      name_text, number, radius_m, rd, ring, strength)
 
 
+#: File name endings this format claims.
+SUFFIXES = (".geojson",)
+
+
 def is_geojson(data: dict) -> bool:
     return data.get("type") in ("FeatureCollection", "Feature")
 
 
-def read(data: dict, source: str) -> GeoFile:
+def claims(text: str, data: dict | None, suffix: str) -> bool:
+    """Whether a file is GeoJSON: a FeatureCollection or Feature, else by its name."""
+    return data is not None and (is_geojson(data) or suffix in SUFFIXES)
+
+
+def read(text: str, source: str) -> GeoFile:
+    """The airspace and track of a GeoJSON file (RFC 7946)."""
+    from ...io import parse_json_object
+
+    return read_data(parse_json_object(text, source), source)
+
+
+def read_data(data: dict, source: str) -> GeoFile:
     out = GeoFile(source, "geojson")
     out.meta = data.get(META_KEY) if isinstance(data.get(META_KEY), dict) else None
     if data.get("type") == "FeatureCollection":
@@ -203,7 +219,16 @@ STYLE = {"track": {"stroke": "#ffff00", "stroke-width": 3, "stroke-opacity": 1.0
                       "fill-opacity": 0.2}}
 
 
-def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
+def write(nodes: np.ndarray, context) -> str:
+    """The GeoJSON text of the track and its airspace (`collection_of`)."""
+    from ...io import dumps_strict
+
+    c = context
+    altitude = 100.0 if c.altitude is None else c.altitude
+    return dumps_strict(collection_of(c.scenario, nodes, c.origin, c.meta, altitude)) + "\n"
+
+
+def collection_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
     from ...earth.frame import ground_radius_m, to_geodetic
 
     nodes = np.asarray(nodes, float)

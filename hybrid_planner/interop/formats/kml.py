@@ -119,6 +119,15 @@ def _polygons(polys, where: str, name: str, inclusion: bool, source: str) -> lis
     return out
 
 
+#: File name endings this format claims.
+SUFFIXES = (".kml",)
+
+
+def claims(text: str, data: dict | None, suffix: str) -> bool:
+    """Whether a file is KML: by its name."""
+    return suffix in SUFFIXES
+
+
 def read(text: str, source: str) -> GeoFile:
     root = parse(text, source)
     out = GeoFile(source, "kml")
@@ -307,7 +316,14 @@ def _airspace(scenario, ns: str, placemark, polygon, top: float, flat) -> None:
         polygon(pm, circle_ring(z.center, z.radius) if z.is_circle else closed_ccw(z.polygon))
 
 
-def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> str:
+def write(nodes: np.ndarray, context) -> str:
+    """The KML text of the track and its airspace (`document_of`)."""
+    c = context
+    altitude = 100.0 if c.altitude is None else c.altitude
+    return document_of(c.scenario, nodes, c.origin, c.meta, altitude)
+
+
+def document_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> str:
     from ...earth.frame import to_geodetic
 
     ns = NS

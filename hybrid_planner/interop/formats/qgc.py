@@ -73,11 +73,28 @@ TERRAIN_FRAMES = frozenset({10, 11})
 GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
 
+#: File name endings this format claims.
+SUFFIXES = (".plan", ".mission")
+
+
 def is_plan(data: dict) -> bool:
     return data.get("fileType") in ("Plan", "Mission")
 
 
-def read(data: dict, source: str) -> GeoFile:
+def claims(text: str, data: dict | None, suffix: str) -> bool:
+    """Whether a file is a .plan: by its fileType, else by its name."""
+    return data is not None and (is_plan(data) or suffix in SUFFIXES)
+
+
+def read(text: str, source: str) -> GeoFile:
+    """The airspace, mission and track of a QGroundControl .plan (or older .mission)."""
+    from ...io import parse_json_object
+
+    return read_data(parse_json_object(text, source), source)
+
+
+def read_data(data: dict, source: str) -> GeoFile:
+    """`read` of the parsed JSON (WPL rows become a plan's items and are read here too)."""
     out = GeoFile(source, "qgc")
     out.meta = data.get(META_KEY) if isinstance(data.get(META_KEY), dict) else None
     fence = data.get("geoFence", {})
@@ -609,8 +626,17 @@ def _mission_ends(source: dict, start: np.ndarray, origin):
     return items[:flying[0] + 1], items[flying[-1] + 1:]
 
 
-def write(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | None,
-          frame: str = "amsl") -> dict:
+def write(nodes: np.ndarray, context) -> str:
+    """The text of a .plan of the track (`plan_of`)."""
+    from ...io import dumps_strict
+
+    c = context
+    return dumps_strict(plan_of(c.scenario, nodes, c.origin, c.meta, c.altitude, c.frame),
+                        indent=2) + "\n"
+
+
+def plan_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | None,
+            frame: str = "amsl") -> dict:
     """A .plan of the track: waypoints, the fence (threats with their margin, zones as they
     are), and our metadata, which QGroundControl ignores. A scenario imported from a .plan
     gives its mission back: its items in place round the planned legs, its settings, home

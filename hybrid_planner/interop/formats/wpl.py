@@ -16,6 +16,15 @@ from .common import DECIMALS, GeoFile
 HEADER = "QGC WPL 110"
 
 
+#: File name endings this format claims.
+SUFFIXES = (".waypoints", ".wpl")
+
+
+def claims(text: str, data: dict | None, suffix: str) -> bool:
+    """Whether a file is WPL 110: by its name or its first line."""
+    return suffix in SUFFIXES or text.startswith("QGC WPL")
+
+
 def read(text: str, source: str) -> GeoFile:
     lines = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1) if ln.strip()]
     if not lines or not lines[0][1].startswith(HEADER):
@@ -40,7 +49,7 @@ def read(text: str, source: str) -> GeoFile:
     as_plan = {"fileType": "Plan",
                "mission": {"plannedHomePosition": [home[8], home[9], home[10]], "items": items}}
     try:
-        out = qgc.read(as_plan, source)
+        out = qgc.read_data(as_plan, source)
     except InputError as exc:  # name the line, not the stand-in item
         field = exc.field
         if field.startswith("mission.items["):
@@ -52,7 +61,19 @@ def read(text: str, source: str) -> GeoFile:
     return out
 
 
-def write(nodes: np.ndarray, origin, altitude: float, ground=None, frame: str = "amsl") -> str:
+def write(nodes: np.ndarray, context) -> str:
+    """The WPL 110 text of the track (`rows_of`), over terrain with the ground under it."""
+    nodes = np.asarray(nodes, float)
+    ground = None
+    if nodes.shape[1] == 3:
+        from ...earth.terrain import terrain_of
+
+        ground = terrain_of(context.scenario).height(nodes[:, :2])
+    altitude = 100.0 if context.altitude is None else context.altitude
+    return rows_of(nodes, context.origin, altitude, ground, context.frame)
+
+
+def rows_of(nodes: np.ndarray, origin, altitude: float, ground=None, frame: str = "amsl") -> str:
     """Home as row 0 (absolute frame), then waypoints relative to home. Its readers
     (QGroundControl's among them) take nothing but 12-field rows, so the verdict goes to the
     command line and the export is refused when the audit fails (unless forced)."""
