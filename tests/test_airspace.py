@@ -191,6 +191,22 @@ def test_bad_zones_are_bad_input(zone, words):
     assert words in info.value.line()
 
 
+def test_s_inside_a_polygon_zone_is_refused_without_a_margin_too():
+    """With clearance_margin = 0 a polygon's distance from a point inside it is 0, not below
+    the margin: S inside the zone was let through, to a plan no stage could pass. On the
+    boundary it stays allowed (clearance 0 keeps a margin of 0)."""
+    from hybrid_planner.errors import InputError
+
+    square = {"name": "Z", "polygon": [[-3, -3], [3, -3], [3, 3], [-3, 3]]}
+    with pytest.raises(InputError, match=r"start: lies inside zones\[0\] \(Z\)$"):
+        scenario([square], margin=0.0)
+    edge = {"name": "Z", "polygon": [[0, -3], [6, -3], [6, 3], [0, 3]]}
+    assert scenario([edge], margin=0.0).zones[0].name == "Z"
+    far = {"name": "Z", "polygon": [[40, -5], [1e9, 5], [60, -5]]}
+    with pytest.raises(InputError, match=r"zones\[0\]\.polygon\[1\]\[0\]: must be within"):
+        scenario([far])
+
+
 @pytest.mark.slow
 def test_import_plan_round_trip_and_geodesic_margin(tmp_path):
     out = tmp_path / "s.toml"

@@ -370,8 +370,8 @@ def _zones(r: _Reader) -> tuple[Zone, ...]:
             raw = z.raw("polygon")
             if not isinstance(raw, list) or len(raw) < 3:
                 raise z.fail("polygon", "must be a list of at least 3 [x, y] vertices")
-            pts = _Reader(r.source, {str(k): v for k, v in enumerate(raw)}, z.path("polygon"))
-            verts = tuple(_point(pts, str(k)) for k in range(len(raw)))
+            pts = _Reader(r.source, {f"[{k}]": v for k, v in enumerate(raw)}, z.path("polygon"))
+            verts = tuple(_point(pts, f"[{k}]") for k in range(len(raw)))
             if len(verts) > 3 and verts[0] == verts[-1]:
                 verts = verts[:-1]  # a closed ring: the repeated first vertex is dropped
             zones.append(Zone(name=name, polygon=verts, inclusion=inclusion, kind=kind))
@@ -769,6 +769,9 @@ def check_zones(s: Scenario) -> None:
             continue
         for key, p in s.fixed_points():
             d = _zone_distance(z, shape, p)
+            inside = d < 0.0 if z.is_circle else shape.contains(shapely.Point(p))
+            if inside:  # whatever the margin (with none, a polygon's distance 0 hid it)
+                raise InputError(src, key, f"lies inside zones[{i}] ({z.name})")
             if d < margin:
                 raise InputError(src, key, f"lies inside zones[{i}] ({z.name}) with its clearance "
                                  f"margin: distance {max(d, 0.0):g} < {margin:g}")

@@ -212,6 +212,8 @@ class Reader:
                     raise self.unknown(key, known)
 
     def path(self, key: str) -> str:
+        if key.startswith("["):  # an item of a list: zones[0].polygon[3]
+            return f"{self.prefix}{key}"
         return f"{self.prefix}.{key}" if self.prefix else key
 
     def fail(self, key: str, reason: str) -> InputError:
