@@ -177,3 +177,28 @@ def test_a_seed_gives_the_same_plan_whatever_the_process_planned_before():
     again = plan(sc, seed=2)
     for a, b in zip(first.stages, again.stages):
         assert np.array_equal(a.nodes, b.nodes), a.name
+
+
+def test_a_smaller_iteration_budget_runs_on_the_full_budgets_solver(paper):
+    """The repair budget (a few dozen iterations) used to build a solver of its own per shape
+    (Ipopt's max_iter is fixed when CasADi builds it); it now runs on the full budget's
+    solver, stopped by an iteration callback. Held against a solver built with the small
+    max_iter itself, from a start Ipopt cannot settle in that budget: the same iterate."""
+    from dataclasses import replace
+
+    from hybrid_planner.refine.solvers import SolverCache
+
+    nodes = np.linspace(paper.start, paper.goal, paper.planner.segments + 1)  # through the threats
+    small = replace(NlpSettings(), max_iter=7, rounds=1)
+    alone = refine_nlp(RefineProblem.from_scenario(paper, SolverCache()), nodes, small)
+    shared_cache = SolverCache()
+    shared = RefineProblem.from_scenario(paper, shared_cache)
+    refine_nlp(shared, nodes, replace(NlpSettings(), rounds=1))  # builds the full solver
+    builds = shared_cache.builds
+    budgeted = refine_nlp(shared, nodes, small)
+    assert shared_cache.builds == builds  # nothing built for the smaller budget
+    assert alone.status == budgeted.status == Status.ITERATION_LIMIT
+    assert alone.message == budgeted.message == "Maximum_Iterations_Exceeded"
+    # No restoration phase here: the very same iterate after the same 7 iterations.
+    assert alone.iterations == budgeted.iterations == 7
+    assert np.array_equal(alone.nodes, budgeted.nodes)

@@ -13,14 +13,14 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
 from ..status import Status, from_ipopt
 from .common import INFLATE_KM, RefineProblem, StageResult, slot_count
-from .solvers import interrupts_kept
+from .solvers import budget_status, interrupts_kept, iteration_budget
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class _Solver:
 
     def __init__(self, n: int, k: int, K: int, settings: NlpSettings, corners: bool) -> None:
         self.n, self.k, self.K = n, k, K
+        self.max_iter = settings.max_iter
         nk = n * k
         nz = 2 * (n - 1) + 3 * nk
         x = ca.SX.sym("x", nz)
@@ -120,6 +121,8 @@ class _Solver:
                 # NaN warnings (a narrow gap, a degenerate segment) would go to the user's
                 # terminal; Ipopt's return status carries them into the stage message instead.
                 "show_eval_warnings": False}
+        self.budget = iteration_budget(nz, int(g.shape[0]))
+        opts["iteration_callback"] = self.budget
         self.solver = ca.nlpsol("refine", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
         self._expressions = (x, p, f, g)
 
@@ -172,6 +175,13 @@ def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) ->
     """The built Ipopt solver for n segments and k slots per segment, from the problem's cache."""
     K = _vertex_slots(problem)
     corners = problem.turn_radius > 0
+    full = replace(settings, max_iter=NlpSettings.max_iter)
+    if settings.max_iter < full.max_iter:
+        # A smaller budget (the pipeline's repair budget) runs on the full one's solver,
+        # stopped by its iteration callback, where that solver is built already.
+        built = problem.solvers.peek(("nlp", n, k, K, full, corners))
+        if built is not None:
+            return built
     return problem.solvers.get(("nlp", n, k, K, settings, corners),
                                lambda: _Solver(n, k, K, settings, corners))
 
@@ -257,11 +267,12 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
         if box is not None:
             _hold_within(data, problem.to_unit(track), box)
         z = problem.to_unit(track)
+        sol.budget.limit(settings.max_iter if settings.max_iter < sol.max_iter else None)
         with interrupts_kept():
             out = sol.solver(**data, lbg=sol.lbg, ubg=sol.ubg)
         stats = sol.solver.stats()
-        status = from_ipopt(stats.get("return_status", ""))
-        message = stats.get("return_status", "")
+        message = budget_status(stats, sol.budget)
+        status = from_ipopt(message)
         iterations += int(stats.get("iter_count", 0))
         inner = np.array(out["x"]).ravel()[:2 * (n - 1)].reshape(n - 1, 2)
         result = problem.track_from_unit(np.vstack([z[:1], inner, z[-1:]]))

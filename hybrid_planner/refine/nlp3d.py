@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -24,7 +24,7 @@ import numpy as np
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
 from .nlp import NlpSettings, separation
-from .solvers import interrupts_kept
+from .solvers import budget_status, interrupts_kept, iteration_budget
 
 
 #: Price of a unit of band slack (unit heights) against J's O(1) scaled length term.
@@ -119,7 +119,24 @@ class _Solver3d:
                 "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8,
                 "ipopt.mu_strategy": "adaptive", "error_on_fail": False,
                 "show_eval_warnings": False}
+        self.max_iter = settings.max_iter
+        self.budget = iteration_budget(nz, int(g.shape[0]))
+        opts["iteration_callback"] = self.budget
         self.solver = ca.nlpsol("refine3d", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
+
+
+def _solver3d(problem: RefineProblem, n: int, k: int, K: int, m: int, settings: NlpSettings,
+              heading: bool) -> _Solver3d:
+    """The built 3-D solver of this shape; a smaller iteration budget (the pipeline's repair
+    budget) runs on the full budget's solver where it is built (refine.solvers.iteration_budget)."""
+    extra = ("heading",) if heading else ()
+    if settings.max_iter < NlpSettings.max_iter:
+        full = replace(settings, max_iter=NlpSettings.max_iter)
+        built = problem.solvers.peek(("nlp3d", n, k, K, m, full) + extra)
+        if built is not None:
+            return built
+    return problem.solvers.get(("nlp3d", n, k, K, m, settings) + extra,
+                               lambda: _Solver3d(n, k, K, m, settings, heading))
 
 
 def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSettings = NlpSettings(),
@@ -148,13 +165,13 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         k = slot_count(slots)
         K = problem.pieces.vertices.shape[1]
         heading = problem.heading is not None
-        key = ("nlp3d", n, k, K, m, settings) + (("heading",) if heading else ())
-        sol = problem.solvers.get(key, lambda: _Solver3d(n, k, K, m, settings, heading))
+        sol = _solver3d(problem, n, k, K, m, settings, heading)
+        sol.budget.limit(settings.max_iter if settings.max_iter < sol.max_iter else None)
         with interrupts_kept():
             out = sol.solver(**_instance(problem, sol, track, slots, radius))
         stats = sol.solver.stats()
-        status = from_ipopt(stats.get("return_status", ""))
-        message = stats.get("return_status", "")
+        message = budget_status(stats, sol.budget)
+        status = from_ipopt(message)
         iterations += int(stats.get("iter_count", 0))
         if not status.has_solution:
             # A start that crosses an obstacle cannot leave it within a trust region: give

@@ -42,6 +42,15 @@ class SolverCache:
                 self._built.popitem(last=False)
         return made
 
+    def peek(self, key: Hashable) -> object | None:
+        """The problem built for `key`, or None: nothing is built."""
+        with self._lock:
+            if key in self._built:
+                self._built.move_to_end(key)
+                self.hits += 1
+                return self._built[key]
+        return None
+
     def __contains__(self, key: Hashable) -> bool:
         return key in self._built
 
@@ -83,3 +92,64 @@ def interrupts_kept():
         signal.signal(signal.SIGINT, previous)
         if hit:  # in place of whatever the solver raised instead (Opti: RuntimeError)
             raise KeyboardInterrupt
+
+
+def iteration_budget(nx: int, ng: int):
+    """A CasADi iteration callback that stops Ipopt once it has been called more than `limit`
+    times in a solve (`limit(None)`: never). It lets one built solver also serve a smaller
+    budget (the pipeline's repair budget): `ipopt.max_iter` is fixed when CasADi builds the
+    solver, and a solver built again for the smaller budget cost 0.1-0.25 s a shape. Ipopt
+    calls it at every iteration, the 0th too, and at a few more in its restoration phase, so
+    a budget of k stops after at most k iterations (measured: 38 of 40 where the restoration
+    phase ran, k otherwise, at the same iterate as max_iter = k)."""
+    import casadi as ca
+
+    class IterationBudget(ca.Callback):
+        def __init__(self) -> None:
+            ca.Callback.__init__(self)
+            self._state = threading.local()  # batch threads may share a built solver
+            self.construct("iteration_budget", {})
+
+        def limit(self, iterations: int | None) -> None:
+            self._state.limit, self._state.calls = iterations, 0
+
+        def stopped(self) -> bool:
+            """Whether it stopped the last solve (not convergence, not a failure)."""
+            limit = getattr(self._state, "limit", None)
+            return limit is not None and getattr(self._state, "calls", 0) > limit
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return "ret"
+
+        def get_sparsity_in(self, i):
+            name = ca.nlpsol_out(i)
+            if name == "f":
+                return ca.Sparsity.scalar()
+            if name in ("x", "lam_x"):
+                return ca.Sparsity.dense(nx)
+            if name in ("g", "lam_g"):
+                return ca.Sparsity.dense(ng)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arg):
+            self._state.calls = getattr(self._state, "calls", 0) + 1
+            return [1 if self.stopped() else 0]
+
+    return IterationBudget()
+
+
+def budget_status(stats: dict, budget) -> str:
+    """Ipopt's return status, a stop by the iteration budget named as the cap's own."""
+    status = stats.get("return_status", "")
+    if status == "User_Requested_Stop" and budget.stopped():
+        return "Maximum_Iterations_Exceeded"
+    return status
