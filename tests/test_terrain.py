@@ -871,3 +871,22 @@ def test_a_3d_plan_holds_a_minimum_track_length(jacksboro_start):
     r = hp.plan(longer, seed=1)
     assert r.final.audit.passed, [c.constraint for c in r.final.audit.failures()]
     assert r.final.audit.track_length >= length * 1.02
+
+
+def test_a_repair_budget_holds_for_every_linearisation_of_the_3d_nlp():
+    """The pipeline's repair budget (max_iter below the full one) is the whole 3-D stage's,
+    not each linearisation's: six of them ran up to six times the budget (0.8 s of a 2.4 s
+    line-of-sight plan on Jacksboro). The full budget is left as it was."""
+    from dataclasses import replace
+
+    from hybrid_planner.refine.common import RefineProblem
+    from hybrid_planner.refine.nlp import NlpSettings
+    from hybrid_planner.refine.nlp3d import refine_nlp3d
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    problem = RefineProblem.from_scenario(sc)
+    straight = np.linspace(sc.start, sc.goal, sc.planner.segments + 1)  # over the ridge
+    repair = refine_nlp3d(problem, straight, replace(NlpSettings(), max_iter=12))
+    full = refine_nlp3d(problem, straight, NlpSettings())
+    assert repair.iterations <= 12
+    assert full.iterations > 12  # not vacuous: this start takes more than the budget

@@ -139,6 +139,21 @@ def _solver3d(problem: RefineProblem, n: int, k: int, K: int, m: int, settings: 
                                lambda: _Solver3d(n, k, K, m, settings, heading))
 
 
+def _no_iterate_holds(scenario, terrain, track: np.ndarray, status: Status, message: str,
+                      iterations: int, seconds: float) -> StageResult:
+    """The stage's result when no iterate's exact profile holds the band: the last track,
+    and where the band fails along it."""
+    from ..space.altitude import where_the_band_fails
+    from .profile import lift
+
+    alt = scenario.altitude
+    where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
+    return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,
+                       iterations=iterations, seconds=seconds,
+                       message=f"3-D NLP ({message}): no iterate whose exact profile holds "
+                               f"the band [{alt.min_agl:g}, {alt.max_agl:g}] m{where}")
+
+
 def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSettings = NlpSettings(),
                  terrain_settings: Terrain3dSettings = Terrain3dSettings()) -> StageResult:
     from .profile import lift, with_heights
@@ -160,13 +175,18 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     if current[0] == 0.0 and not (problem.clearances(track[:, :2]) < -1e-9).any():
         best, best_cost = track, current[1]  # a start that already holds: kept unless bettered
     rounds = 0
+    # A budget below the full one (the pipeline's repair budget) holds for the whole stage,
+    # every linearisation together: per solve, six of them took up to 6x the budget.
+    repair = settings.max_iter < NlpSettings.max_iter
     for rounds in range(1, terrain_settings.rounds + 1):
+        if repair and iterations >= settings.max_iter:
+            break
         slots = problem.near_pairs(track[:, :2], settings.reach * L0)
         k = slot_count(slots)
         K = problem.pieces.vertices.shape[1]
         heading = problem.heading is not None
         sol = _solver3d(problem, n, k, K, m, settings, heading)
-        sol.budget.limit(settings.max_iter if settings.max_iter < sol.max_iter else None)
+        sol.budget.limit(settings.max_iter - iterations if repair else None)
         with interrupts_kept():
             out = sol.solver(**_instance(problem, sol, track, slots, radius))
         stats = sol.solver.stats()
@@ -204,13 +224,8 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         if best is not None and moved < 1e-2 * cell:
             break
     if best is None:
-        from ..space.altitude import where_the_band_fails
-
-        where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
-        return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,
-                           iterations=iterations, seconds=time.perf_counter() - t0,
-                           message=f"3-D NLP ({message}): no iterate whose exact profile holds "
-                                   f"the band [{alt.min_agl:g}, {alt.max_agl:g}] m{where}")
+        return _no_iterate_holds(scenario, terrain, track, status, message, iterations,
+                                 time.perf_counter() - t0)
     return StageResult(nodes=best, status=Status.OPTIMAL, iterations=iterations,
                        seconds=time.perf_counter() - t0,
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
