@@ -890,3 +890,26 @@ def test_a_repair_budget_holds_for_every_linearisation_of_the_3d_nlp():
     full = refine_nlp3d(problem, straight, NlpSettings())
     assert repair.iterations <= 12
     assert full.iterations > 12  # not vacuous: this start takes more than the budget
+
+
+@pytest.mark.slow
+def test_over_terrain_a_failing_candidate_above_the_best_j_skips_the_nlp():
+    """Jacksboro with its radars line of sight: the 3-D NLP raises J from the lifted track it
+    starts from, so a candidate not flyable yet whose J is already above the best polished
+    one is not solved (it took 0.56 s of a 2 s plan and failed); the plan's track is the
+    same as when it was (J 38.96)."""
+    import dataclasses
+
+    from hybrid_planner.status import Status
+
+    sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    los = dataclasses.replace(sc, threats=tuple(
+        dataclasses.replace(t, antenna_agl=15.0) if t.kind == "radar" else t for t in sc.threats))
+    res = hp.plan(los, seed=1)
+    assert res.final.audit.passed and res.final.cost == pytest.approx(38.96, abs=0.01)
+    best = min(c.stages["refined"].cost for c in res.candidates
+               if c.stages["refined"].audit.flyable and c.stages["refined"].status.has_solution)
+    above = [c for c in res.candidates
+             if not c.stages["convex"].audit.flyable and c.stages["convex"].cost > best]
+    assert above  # not vacuous: the swarm's candidate is one
+    assert all(c.stages["refined"].status == Status.SKIPPED for c in above)

@@ -420,12 +420,13 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
         best = np.inf
         for i in order:
             prev = latest(i)
-            # Over terrain the same holds for a track that does not pass yet: the 3-D NLP adds
-            # what the 2-D stages left out (the band's pull on the horizontal track), so J
-            # rises from the lifted track it starts from (measured on Jacksboro: 42.0 -> 42.3,
-            # failing, against the best 39.05).
+            # Over terrain the same holds for a track that does not pass yet, already at a J
+            # above the best: the 3-D NLP adds what the 2-D stages left out (the band's pull
+            # on the horizontal track), so J rises from the lifted track it starts from
+            # (measured on Jacksboro: 42.0 -> 42.3, failing, against the best 39.05).
+            gap = 0.0 if scenario.three_d and not prev.audit.flyable else NLP_SKIP_GAP
             if last and pos > 0 and (prev.audit.flyable or scenario.three_d) \
-                    and prev.cost > best * (1 + NLP_SKIP_GAP):
+                    and prev.cost > best * (1 + gap):
                 done[i][name] = replace(prev, name=name, status=Status.SKIPPED, seconds=0.0,
                                       message=f"{spec.label} skipped: {prev.name} J is "
                                               f"{prev.cost / best - 1:.2%} above the best candidate")
