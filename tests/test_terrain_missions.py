@@ -185,3 +185,23 @@ def test_climb_and_descent_rates_limit_the_plan_and_are_audited():
     data["vehicle"] = {"max_climb_rate_ms": 2.0}
     with pytest.raises(InputError, match="needs cruise_speed"):
         parse_scenario(data, "rates.toml")
+
+
+def test_over_terrain_the_planner_chooses_the_segments_unless_the_file_gives_them(tmp_path):
+    """Issue 27: `segments = "auto"` is the default for a scenario over terrain; a number in
+    the file fixes the count, and a 2-D scenario keeps the fixed default of 20."""
+    import tomllib
+
+    from hybrid_planner.model.scenario import parse_scenario, scenario_to_toml
+
+    data = tomllib.loads((ROOT / "scenarios" / "jacksboro.toml").read_text())
+    data["terrain"]["dem"] = str(ROOT / "scenarios" / "terrain" / "jacksboro.tif")
+    given = parse_scenario(data, "given")
+    assert not given.planner.auto_segments and given.planner.segments == 24
+    del data["planner"]["segments"]
+    chosen = parse_scenario(data, "chosen")
+    assert chosen.planner.auto_segments and chosen.planner.segments == 20
+    assert 'segments = "auto"' in scenario_to_toml(chosen)  # written as it is planned
+    flat = {k: v for k, v in data.items() if k not in ("terrain", "altitude")}
+    assert not parse_scenario(flat, "flat").planner.auto_segments
+    assert parse_scenario(flat, "flat").planner.segments == 20

@@ -114,7 +114,7 @@ class CostWeights:
 class PlannerSettings:
     segments: int = _key("integer", 20, lo=2,
                          doc='n, the number of track segments, or "auto" (the planner adds '
-                             'segments until the plan passes)')
+                             'segments until the plan passes; the default over terrain)')
     algorithm: str = _key("text", "gpso", choices=ALGORITHM_NAMES, written="changed",
                           doc="the coarse search")
     swarm: int = _key("integer", 200, lo=4, written="changed", doc="population size")
@@ -443,6 +443,11 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     terrain, altitude = _terrain(r, geo, bounds)
     if altitude is not None:
         altitude = _rate_limits(altitude, vehicle)
+    planner_table = data.get("planner") if isinstance(data.get("planner"), dict) else {}
+    if terrain is not None and "segments" not in planner_table and "via_nodes" not in data:
+        # Over terrain the count a leg needs to hold the band is not known before planning:
+        # by default the planner chooses it (SPEC §6; a number in the file fixes it).
+        planner = replace(planner, segments=AUTO_START, auto_segments=True)
     via_nodes = _via_nodes(r, via, planner.segments)
     r.close()
 
