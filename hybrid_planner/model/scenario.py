@@ -336,29 +336,28 @@ TABLES = {"threats": Threat, "zones": Zone, "constraints": Constraints, "cost": 
           "altitude": Altitude}
 
 
-def _threats(r: _Reader) -> tuple[Threat, ...]:
-    items = r.raw("threats", [])
+def _tables(r: _Reader, key: str, keys: tuple[str, ...]):
+    """(index, reader) of each table of the array of tables `key` ([[threats]], [[zones]])."""
+    items = r.raw(key, [])
     if not isinstance(items, list):
-        raise r.fail("threats", "must be an array of tables ([[threats]])")
-    threats = []
+        raise r.fail(key, f"must be an array of tables ([[{key}]])")
     for i, item in enumerate(items):
         if not isinstance(item, dict):
-            raise r.fail(f"threats[{i}]", "must be a table")
-        t = _Reader(r.source, item, f"threats[{i}]", THREAT_KEYS)
+            raise r.fail(f"{key}[{i}]", "must be a table")
+        yield i, _Reader(r.source, item, f"{key}[{i}]", keys)
+
+
+def _threats(r: _Reader) -> tuple[Threat, ...]:
+    threats = []
+    for i, t in _tables(r, "threats", THREAT_KEYS):
         threats.append(Threat(**schema.read(t, Threat, defaults={"name": f"Threat {i + 1}"})))
         t.close()
     return tuple(threats)
 
 
 def _zones(r: _Reader) -> tuple[Zone, ...]:
-    items = r.raw("zones", [])
-    if not isinstance(items, list):
-        raise r.fail("zones", "must be an array of tables ([[zones]])")
     zones = []
-    for i, item in enumerate(items):
-        if not isinstance(item, dict):
-            raise r.fail(f"zones[{i}]", "must be a table")
-        z = _Reader(r.source, item, f"zones[{i}]", ZONE_KEYS)
+    for i, z in _tables(r, "zones", ZONE_KEYS):
         name = z.text("name", f"Zone {i + 1}")
         kind = z.text("kind", "zone")
         inclusion = z.raw("inclusion", False)
