@@ -8,9 +8,12 @@ import json
 import math
 import os
 import tempfile
+import tomllib
 import unicodedata
 from pathlib import Path
 from typing import Any
+
+from .errors import InputError
 
 
 def control_character(text: str, allow: str = "") -> str | None:
@@ -98,7 +101,6 @@ def _nearest_existing(path: Path) -> Path:
 def _refuse_controls(path: str | Path, option: str) -> None:
     """An output path with a control or bidirectional character is refused, as names are: a
     folder called 'bad\x01name' is made without a word, and then listed as 'badname'."""
-    from .errors import InputError
 
     bad = control_character(str(path))
     if bad is not None:
@@ -108,7 +110,6 @@ def _refuse_controls(path: str | Path, option: str) -> None:
 def check_output_dir(path: str | Path, option: str = "--out") -> None:
     """Refuse, before any work, an output folder that could not be written: an existing file,
     a path under a file, a place without write permission. Nothing is created."""
-    from .errors import InputError
 
     _refuse_controls(path, option)
     target = Path(path)
@@ -125,7 +126,6 @@ def check_output_dir(path: str | Path, option: str = "--out") -> None:
 def check_output_file(path: str | Path, option: str = "--out") -> None:
     """Refuse, before any work, an output file that could not be written (see check_output_dir);
     an existing directory is refused too: a file name is needed."""
-    from .errors import InputError
 
     _refuse_controls(path, option)
     target = Path(path)
@@ -139,7 +139,6 @@ def check_output_file(path: str | Path, option: str = "--out") -> None:
 def check_not_input(output: str | Path, inputs, option: str = "--out") -> None:
     """Refuse an output that is one of the inputs (the same file, by any path to it): writing
     it would lose the input."""
-    from .errors import InputError
 
     out = Path(output)
     for given in inputs:
@@ -157,7 +156,6 @@ def check_not_input(output: str | Path, inputs, option: str = "--out") -> None:
 
 def read_text_file(path: str | Path) -> str:
     """A UTF-8 text file, or one InputError naming it and why it cannot be read."""
-    from .errors import InputError
 
     source = str(path)
     try:
@@ -180,9 +178,6 @@ def read_text_file(path: str | Path) -> str:
 
 def parse_toml(text: str, source: str) -> dict:
     """A TOML document, or one InputError saying where it breaks."""
-    import tomllib
-
-    from .errors import InputError
 
     try:
         return tomllib.loads(text)
@@ -194,7 +189,6 @@ def parse_toml(text: str, source: str) -> dict:
 
 def parse_json_object(text: str, source: str) -> dict:
     """A JSON document that must be an object, or one InputError saying where it breaks."""
-    from .errors import InputError
 
     def no_constant(name: str):
         raise ValueError(f"{name} is not JSON")

@@ -136,10 +136,16 @@ def test_convex_and_nlp_do_not_import_each_other():
 
 
 def test_heavy_backends_load_only_when_needed():
+    # The static rule below is only as good as what it sees: importing the modules that
+    # every command and library call goes through loads none of the lazy backends.
     code = ("import sys, hybrid_planner.cli, hybrid_planner.model.scenario, "
-            "hybrid_planner.search, hybrid_planner.checks.audit, hybrid_planner.planning.pipeline; "
-            "print(sorted(m for m in ('cvxpy', 'casadi', 'matplotlib', 'dask', 'pyproj') "
-            "if m in sys.modules))")
+            "hybrid_planner.search, hybrid_planner.checks.audit, hybrid_planner.planning.pipeline, "
+            "hybrid_planner.planning.planner, hybrid_planner.interop.loading, "
+            "hybrid_planner.interop.export, hybrid_planner.studies.batch; "
+            "from hybrid_planner.cli.commands import (audit, batch, compare, export, generate, "
+            "import_, keys, plan, replan); "
+            "from hybrid_planner.registry import LAZY_BACKENDS; "
+            "print(sorted(m for m in LAZY_BACKENDS if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
@@ -220,6 +226,106 @@ def test_no_import_circle():
     # Function-level imports included: they keep the heavy backends out of start-up, and
     # must not hide a loop (five did: scenario <-> geofiles, io -> scenario, kernel <-> cost).
     assert circles(import_graph()) == []
+
+
+def _imports_by_place(path: Path, tree: ast.Module) -> tuple[list, list]:
+    """(top, inner): the package modules or outside packages each import statement of a file
+    names, at its top or inside a function (a TYPE_CHECKING block runs neither)."""
+    files = {_module_name(f) for f in PKG.rglob("*.py")}
+    top, inner = [], []
+
+    def named(node) -> list[str]:
+        if isinstance(node, ast.Import):
+            return [a.name for a in node.names]
+        base = imports_of_node(path, node)
+        subs = [f"{base}.{a.name}" for a in node.names if f"{base}.{a.name}" in files]
+        return subs if len(subs) == len(node.names) else [base, *subs]
+
+    def walk(node, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                continue
+            if isinstance(child, (ast.Import, ast.ImportFrom)):
+                (inner if in_function else top).append((child.lineno, named(child)))
+            walk(child, in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef,
+                                                          ast.Lambda)))
+
+    walk(tree, False)
+    # cvxpy is loaded through refine/cvxpy_import.load_cvxpy (which keeps scipy.optimize out):
+    # a module-level call of it is an import of cvxpy.
+    top += [(node.lineno, ["cvxpy"]) for node in tree.body if isinstance(node, ast.Assign)
+            and isinstance(node.value, ast.Call) and getattr(node.value.func, "id", "") == "load_cvxpy"]
+    return top, inner
+
+
+def lazy_modules() -> set[str]:
+    """The package's modules that load a lazy backend when imported (registry.LAZY_BACKENDS):
+    through their own top-level imports, or their packages' faces, or the modules those load."""
+    from hybrid_planner.registry import LAZY_BACKENDS
+
+    files = {_module_name(f): f for f in PKG.rglob("*.py")}
+    tops = {m: {t for _, ts in _imports_by_place(f, ast.parse(f.read_text()))[0] for t in ts}
+            for m, f in files.items()}
+    seen: dict[str, bool] = {}
+
+    def loads(m: str) -> bool:
+        if not m.startswith("hybrid_planner."):
+            return m.split(".")[0] in LAZY_BACKENDS
+        if m not in files:
+            return False
+        if m not in seen:
+            seen[m] = False  # a module being loaded does not load itself again
+            faces = [".".join(m.split(".")[:k]) for k in range(2, m.count(".") + 1)]
+            seen[m] = any(loads(t) for t in tops[m]) or any(loads(f) for f in faces if f in files)
+        return seen[m]
+
+    return {m for m in files if loads(m)}
+
+
+def misplaced_imports(path: Path, source: str, lazy: set[str]) -> list[str]:
+    """The imports inside a function of `source` that load no lazy backend: they belong at
+    the module's top."""
+    from hybrid_planner.registry import LAZY_BACKENDS
+
+    def is_lazy(t: str) -> bool:
+        return t in lazy or t.split(".")[0] in LAZY_BACKENDS
+
+    _, inner = _imports_by_place(path, ast.parse(source))
+    return [f"{path.relative_to(PKG)}:{line} {', '.join(ts)}" for line, ts in inner
+            if not any(is_lazy(t) for t in ts)]
+
+
+def test_imports_inside_functions_are_of_lazy_backends_only():
+    # Inside a function an import keeps a solver or the figures out of start-up; anything
+    # else there only hides an arrow (issue 26: 343 did). The list is registry.LAZY_BACKENDS.
+    lazy = lazy_modules()
+    bad = [m for f in PKG.rglob("*.py") for m in misplaced_imports(f, f.read_text(), lazy)]
+    assert not bad, bad
+
+
+def test_the_lazy_import_rule_sees_a_light_import_inside_a_function():
+    # Only as good as its classifier: a light import inside a function is caught, a backend
+    # (or a module that loads one at its top) is not, and nor is a TYPE_CHECKING block.
+    lazy = lazy_modules()
+    assert {"hybrid_planner.refine.nlp", "hybrid_planner.refine.convex",
+            "hybrid_planner.report.figures"} <= lazy
+    assert "hybrid_planner.planning.pipeline" not in lazy
+    source = ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from ..io import write_text\n"
+              "def f():\n    import casadi\n    from ..refine import nlp\n"
+              "    from ..io import read_text_file\n    import json\n")
+    found = misplaced_imports(PKG / "planning" / "pipeline.py", source, lazy)
+    assert found == ["planning/pipeline.py:7 hybrid_planner.io", "planning/pipeline.py:8 json"]
+
+
+def test_every_lazy_backend_is_loaded_lazily_somewhere():
+    # The list names what the code keeps out of start-up, nothing more.
+    from hybrid_planner.registry import LAZY_BACKENDS
+
+    named = set()
+    for f in PKG.rglob("*.py"):
+        top, inner = _imports_by_place(f, ast.parse(f.read_text()))
+        named |= {t.split(".")[0] for _, ts in top + inner for t in ts}
+    assert set(LAZY_BACKENDS) <= named
 
 
 def test_moved_names_keep_their_old_path():

@@ -34,7 +34,7 @@ def test_a_raster_is_filed_and_read_back_whole(masking, monkeypatch):
     def not_again(*a, **k):
         raise AssertionError("computed again: the file was not read")
 
-    monkeypatch.setattr(los, "ceiling_raster", not_again)
+    monkeypatch.setattr(raster_cache, "ceiling_raster", not_again)  # the name it calls
     again = raster_cache.ceilings_of(sc, terrain)
     assert (again.x0, again.y0, again.step) == (first.x0, first.y0, first.step)
     assert np.array_equal(again.values, first.values)

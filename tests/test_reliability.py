@@ -377,7 +377,10 @@ def test_output_paths_are_refused_before_any_work(tmp_path, monkeypatch, capsys)
     def tripwire(*args, **kwargs):
         raise AssertionError("work started before the output path was checked")
 
+    from hybrid_planner.cli.commands import plan as plan_command
+
     monkeypatch.setattr(pipeline, "plan", tripwire)
+    monkeypatch.setattr(plan_command, "plan", tripwire)  # the name the command calls
     monkeypatch.setattr(compare, "run_runs", tripwire)
     monkeypatch.setattr(batch, "open_engine", tripwire)
     a_file = tmp_path / "file.txt"

@@ -233,5 +233,5 @@ def test_a_start_whose_goal_lies_behind_its_heading_turns_first(monkeypatch):
         "planner": {"segments": 6}})
     res = hp.plan(leg, seed=0)
     assert res.final.audit.passed and any(c.source == "turn" for c in res.candidates)
-    monkeypatch.setattr("hybrid_planner.refine.turn_seed.turn_seed", lambda *a, **k: None)
+    monkeypatch.setattr("hybrid_planner.planning.pipeline.turn_seed", lambda *a, **k: None)
     assert not hp.plan(leg, seed=0).final.audit.passed

@@ -13,9 +13,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import shapely
 
+from ..earth.terrain import terrain_of
+from ..earth.terrain.files import dem_digest, dem_name
+from ..geometry.corners import arc_distance, fillets
 from ..model.scenario import Scenario
+from ..space.altitude import altitude_checks
 from ..tolerance import REPEATED_NODE_KM, TOLERANCE
-
 
 ORDER = ("start", "via", "goal", "shown_waypoints", "mission_end", "clearance", "line_of_sight",
          "loiter_clearance",
@@ -235,8 +238,6 @@ def _flight_checks(scenario: Scenario, nodes: np.ndarray, nodes3, flat_lengths: 
     lengths = flat_lengths
     altitudes = ()
     if nodes3 is not None:
-        from ..space.altitude import altitude_checks
-
         lengths, altitudes = altitude_checks(scenario, nodes3, lengths, add, tolerance,
                                              following)
     for i, length in enumerate(lengths, start=1):
@@ -303,13 +304,10 @@ def _clearance_checks(scenario: Scenario, nodes: np.ndarray, segs, loiters, add,
 
 
 def _terrain_note(scenario) -> str:
-    from ..earth.terrain import terrain_of
-
     t = terrain_of(scenario)
     datum = scenario.terrain.vertical_datum or getattr(t, "vertical", "") or \
         "not stated (SRTM and most DEMs: EGM96 geoid heights, as MAVLink's AMSL)"
     what = getattr(t, "describe", "") or "a local grid"
-    from ..earth.terrain.files import dem_digest, dem_name
 
     name = dem_name(scenario.terrain.dem)
     digest = scenario.terrain.sha256 or dem_digest(scenario.terrain.dem)
@@ -320,7 +318,6 @@ def _terrain_note(scenario) -> str:
 def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, add,
                    tolerance: float) -> None:
     """Turn-radius checks: cuts fit in each segment, and each fillet clears every threat."""
-    from ..geometry.corners import arc_distance, fillets
 
     r = scenario.vehicle.min_turn_radius
     fs = fillets(nodes, r)

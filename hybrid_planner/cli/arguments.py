@@ -3,12 +3,12 @@ since the parser is built at every start-up; each command's work is in commands/
 
 from __future__ import annotations
 
+from ..registry import ALGORITHMS, EXPORT_FORMATS
 from .options import int_at_least, non_negative_int, positive_int
 
 
 def plan(command) -> None:
     """The `plan` command's arguments."""
-    from ..registry import ALGORITHMS
 
     plan = command("plan", "plan a track and write result.json, report.html and report.md")
     plan.add_argument("scenario", nargs="?", help="scenario TOML, or a .plan / GeoJSON / KML "
@@ -35,7 +35,6 @@ def plan(command) -> None:
 
 def compare(command) -> None:
     """The `compare` command's arguments."""
-    from ..registry import ALGORITHMS
 
     compare = command("compare", "Gradient PSO against PSO and GA: the paper's Table 2 and Fig. 4")
     compare.add_argument("scenario", nargs="?", help="scenario (default: the paper scenario)")
@@ -54,7 +53,6 @@ def compare(command) -> None:
 
 def batch(command) -> None:
     """The `batch` command's arguments."""
-    from ..registry import ALGORITHMS
 
     batch = command("batch", "many scenarios x algorithms x seeds, resumable, with summaries")
     batch.add_argument("scenarios", nargs="+", help="scenario files")
@@ -96,7 +94,6 @@ def audit(command) -> None:
 
 def export(command) -> None:
     """The `export` command's arguments."""
-    from ..registry import EXPORT_FORMATS
 
     export = command("export", "write a planned track for mission software")
     export.add_argument("result", help="result.json")

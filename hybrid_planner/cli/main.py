@@ -5,14 +5,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from importlib import import_module
 
+from .. import __version__
 from ..errors import InputError
 from .arguments import ARGUMENTS
 
 
 def _command(name: str):
     """The module of commands/ that runs `name` (`run(args) -> int`), loaded when asked."""
-    from importlib import import_module
 
     module = {"import": "import_"}.get(name, name)  # `import` is a keyword of Python
     return import_module(f".commands.{module}", __package__)
@@ -48,8 +49,6 @@ class _Help(argparse.RawDescriptionHelpFormatter):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .. import __version__
-
     p = _Parser(prog="hybrid-planner", description=DESCRIPTION, epilog=EPILOG,
                 formatter_class=_Help)
     p.add_argument("--version", action="version", version=f"hybrid-planner {__version__}")

@@ -11,10 +11,18 @@ the audit proves what each radar sees (altitude.los_checks).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
+import shapely
+from affine import Affine
 
+from ..earth.terrain import end_heights, terrain_of
+from ..earth.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slant_km,
+                                 slope_bound)
+from ..earth.terrain.raster_cache import ceiling_raster_of
 from ..model.scenario import Scenario, Zone
+from ..tolerance import TOLERANCE
 
 #: Zone name prefix of a viewshed (reports and messages name the radar after it).
 PREFIX = "viewshed of "
@@ -31,12 +39,7 @@ def viewshed(scenario: Scenario, terrain, agl: float):
     by radar name: {name: shapely geometry} from the ceiling raster (a guide on the DEM's
     cell; every part grown by one cell so that the raster's smoothing does not leave a seen
     corner out)."""
-    import shapely
-    from affine import Affine
     from rasterio import features
-
-    from ..earth.terrain.los import DEFAULT_K, radars_of
-    from ..earth.terrain.raster_cache import ceiling_raster_of
 
     k = scenario.terrain.refraction_k or DEFAULT_K
     margin = scenario.constraints.los_margin_m
@@ -75,9 +78,6 @@ def for_planning(scenario: Scenario) -> Scenario:
     without LOS radars."""
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return scenario
-    import shapely
-
-    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     keep = max(scenario.constraints.clearance_margin, 0.0) + 2 * terrain.cell_km
@@ -99,7 +99,6 @@ def for_planning(scenario: Scenario) -> Scenario:
 def simple_parts(region, cell: float) -> list:
     """The region's polygons, holes filled, simplified within half a cell (after growing by
     it, so still a superset), merged by closing until at most MAX_PARTS remain."""
-    import shapely
 
     grow = cell
     while True:
@@ -130,7 +129,6 @@ def viewshed_rings(scenario: Scenario) -> list[tuple[str, float, np.ndarray]]:
     open); [] in 2-D or without LOS radars."""
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return []
-    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     out = []
@@ -151,12 +149,6 @@ def seen_end(scenario: Scenario) -> str | None:
     longer than max_seen_km, and no plan can pass. (Via points are the ends of their legs.)"""
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return None
-    import math
-
-    from ..earth.terrain import end_heights, terrain_of
-    from ..earth.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slant_km,
-                               slope_bound)
-    from ..tolerance import TOLERANCE
 
     terrain = terrain_of(scenario)
     alt, c = scenario.altitude, scenario.constraints

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
+import shapely
 
 _TINY = 1e-300
 
@@ -121,7 +122,6 @@ class Pieces:
     def shapes(self, margin: float = 0.0, quad_segs: int = 16):
         """shapely polygons of the pieces dilated by margin (vertices on the true arcs, so each
         lies inside the exact dilation)."""
-        import shapely
 
         out = []
         for p in range(len(self)):
@@ -138,7 +138,6 @@ def points_clear(pts: np.ndarray, pieces: Pieces, need: np.ndarray) -> np.ndarra
     hull less its dilation, exact as `segment_pieces` is for a point outside. The dense
     kernel costs n x P x K, hundreds of times this on a seed's grid against a viewshed's
     hundreds of pieces."""
-    import shapely
 
     pts = np.asarray(pts, float).reshape(-1, 2)
     clear = np.ones(len(pts), bool)
@@ -308,8 +307,6 @@ def convex_parts(polygon) -> list[np.ndarray]:
 
 @lru_cache(maxsize=256)
 def _convex_parts(wkb: bytes) -> tuple[np.ndarray, ...]:
-    import shapely
-
     polygon = shapely.from_wkb(wkb)
     if _is_convex(polygon):
         return (_ccw(polygon),)
@@ -342,7 +339,6 @@ def _convex_parts(wkb: bytes) -> tuple[np.ndarray, ...]:
 
 def reflex_corners(polygon) -> dict[tuple[float, float], float]:
     """Reflex corners of a region (holes included) -> the shorter of the two edges there."""
-    import shapely
 
     region = shapely.geometry.polygon.orient(polygon, 1.0)  # the region on the left of each ring
     out = {}
@@ -362,8 +358,6 @@ def _is_convex(poly) -> bool:
 
 
 def _ccw(poly) -> np.ndarray:
-    import shapely
-
     ring = shapely.geometry.polygon.orient(poly.convex_hull if _is_convex(poly) else poly, 1.0)
     return np.asarray(ring.exterior.coords)[:-1]
 
@@ -376,7 +370,6 @@ def obstacle_pieces(scenario, include_threats: bool = True, outside_fence: str =
     A circular fence's outside is cut from a polygon inscribed in the circle (its outside is
     larger: safe for planning) or, for the lower bound, circumscribed (smaller: the bound stays
     valid)."""
-    import shapely
 
     items: list[tuple[np.ndarray, float, int]] = []
     names: list[str] = []

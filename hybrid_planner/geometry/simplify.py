@@ -15,6 +15,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import shapely
+
 from ..model.scenario import Scenario, Zone
 
 #: Polygons with more vertices than this are simplified.
@@ -44,7 +46,6 @@ def simplified(scenario: Scenario, side: str) -> Scenario:
 def _zone(z: Zone, scenario: Scenario, side: str) -> Zone:
     if z.polygon is None or len(z.polygon) <= MAX_VERTICES:
         return z
-    import shapely
 
     poly = shapely.Polygon(z.polygon)
     size = math.sqrt(poly.area)
@@ -87,7 +88,6 @@ def _coarser(q, poly, e: float, grow: bool, scenario: Scenario, z: Zone, side: s
 def _others(scenario: Scenario, z: Zone) -> list:
     """What a track may have to pass beside in a bay of zone z: the via points, the threats'
     discs, the other exclusion zones and the fences' edges (shapely geometries)."""
-    import shapely
 
     out = [shapely.Point(v) for v in scenario.via]
     out += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.disc_threats]
@@ -104,7 +104,6 @@ def _filled(poly, eps: float, scenario: Scenario, z: Zone):
     """The zone with the bays of its hull filled where nothing lies within twice the margin
     of them (S, T, via points, threats, other zones): a superset to plan round, whose
     wiggles are left only where a track may have to follow them."""
-    import shapely
 
     m = scenario.constraints.clearance_margin
     reach = 2 * m + 2 * eps
@@ -131,7 +130,6 @@ def _by_hull(poly, eps: float, scenario: Scenario, z: Zone, side: str):
     zone. A planning shape that follows every wiggle of a coastline gave the NLP hundreds of
     pieces and the bound a tangent graph of thousands of circles (a 2,000-vertex fractal coast
     took 6 to 70 s; the audit always judges the zone as given)."""
-    import shapely
 
     hull = poly.convex_hull
     m = scenario.constraints.clearance_margin
@@ -178,8 +176,6 @@ def _offset(poly, e: float):
 
 
 def _acceptable(q, poly, grow: bool, scenario: Scenario, z: Zone, side: str) -> bool:
-    import shapely
-
     if not (q.covers(poly) if grow else poly.covers(q)):
         return False
     if len(q.exterior.coords) - 1 < 3 or len(q.exterior.coords) - 1 >= len(z.polygon):

@@ -11,15 +11,21 @@ WPL (whose readers accept nothing but 12-field rows) carry the scenario, so that
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from importlib import import_module
 
 import numpy as np
 
-from ..checks.audit import Audit
-from ..errors import InputError
+from ..checks.audit import Audit, audit_track
 from ..earth.frame import Origin, parse_origin
+from ..errors import InputError
+from ..model.scenario import Geo, Scenario
+from ..planning.via import fixed_nodes
 from ..registry import EXPORT_FORMATS
-from ..model.scenario import Scenario
 from ..tolerance import REPEATED_NODE_KM
+from .formats import format_module
+from .formats.common import ExportContext
+from .formats.qgc import HEIGHT_FRAMES
 
 FORMATS = tuple(EXPORT_FORMATS)
 
@@ -64,7 +70,6 @@ COLLINEAR_RAD = 1e-4
 def merge_collinear(scenario: Scenario, nodes: np.ndarray) -> np.ndarray:
     """The track without its straight-through waypoints (turn below COLLINEAR_RAD), keeping S,
     T and every via point: fewer items for the ground station, the same path."""
-    from ..planning.via import fixed_nodes
 
     nodes = np.asarray(nodes, float)
     keep = set(fixed_nodes(scenario, nodes) or range(len(nodes))) | {0, len(nodes) - 1}
@@ -111,10 +116,6 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     >>> plan["fileType"], plan["hybrid_planner"]["audit"]["passed"]
     ('Plan', True)
     """
-    from dataclasses import replace
-
-    from ..checks.audit import audit_track
-    from ..model.scenario import Geo
 
     if origin is None:
         if scenario.geo is None:
@@ -126,10 +127,6 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     # The scenario travels with the origin actually used, so the file can be audited alone.
     carried = replace(scenario, geo=Geo(origin=(origin.lat, origin.lon, origin.alt)))
     meta = {"stage": stage, "audit": verdict(audit), "scenario": carried.to_dict()}
-    from ..registry import EXPORT_FORMATS
-    from .formats import format_module
-    from .formats.common import ExportContext
-    from .formats.qgc import HEIGHT_FRAMES
 
     if fmt not in EXPORT_FORMATS:
         raise InputError("--format", "", f"unknown format {fmt!r}")
@@ -149,7 +146,5 @@ _MOVED = {"run_export_cli": "hybrid_planner.cli.commands.export"}
 
 def __getattr__(name: str):
     if name in _MOVED:
-        from importlib import import_module
-
         return getattr(import_module(_MOVED[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,14 +17,20 @@ Every field that cannot be read is one InputError naming the file and the field.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ..earth.frame import Origin, ground_radius_km, to_local
 from ..errors import InputError
-from ..model.scenario import MAX_POPUPS
-from .formats.common import META_KEY, project
+from ..io import parse_toml, read_text_file
+from ..model.scenario import MAX_POPUPS, parse_scenario
+from .formats import geojson, read_geofile
+from .formats.common import META_KEY, latlon, project, radius_m
+from .shown import with_shown
+from .trackio import embedded_scenario
 
 SUFFIXES = (".plan", ".geojson", ".kml")
 DEFAULT_MARGIN_KM = 0.1
@@ -57,15 +63,12 @@ def read_airspace(path: str | Path, start: tuple[float, float] | None = None,
     margin, constraints and frame), with any shape the file shows beyond it added as a zone,
     so that nothing shown is lost. `report`, if given, is called with one line of what was
     taken and ignored."""
-    from .formats import read_geofile
 
     p = Path(path)
     air = read_geofile(p)
     carried = _carried_scenario(air)
     if carried is not None and start is None and goal is None and margin is None \
             and segments is None:
-        from .shown import with_shown
-
         scenario, differences = with_shown(carried, air)
         air.took.append(f"the scenario it carries ({scenario.name!r})")
         if differences:
@@ -118,8 +121,6 @@ def _via_points(air) -> list[tuple[float, float]]:
 
 
 def _carried_scenario(air):
-    from .trackio import embedded_scenario
-
     meta = air.meta
     if not isinstance(meta, dict) or meta.get("scenario") is None:
         return None
@@ -130,9 +131,6 @@ def _carried_scenario(air):
 
 
 def _scenario(air, margin: float | None, segments: int | None, name: str, via=()):
-    from ..earth.frame import Origin, to_local
-    from ..model.scenario import parse_scenario
-
     margin = DEFAULT_MARGIN_KM if margin is None else margin
     if not (math.isfinite(margin) and margin >= 0):
         raise InputError("--margin", "", f"must be a finite number of km >= 0, got {margin}")
@@ -165,8 +163,6 @@ def _scenario(air, margin: float | None, segments: int | None, name: str, via=()
             "planner": {"segments": DEFAULT_SEGMENTS if segments is None else segments},
             "geo": {"origin": [origin.lat, origin.lon, origin.alt]}}
     if air.mission is not None:  # kept whole, so that an export gives the mission back
-        import json
-
         data["mission"] = json.dumps(air.mission, allow_nan=False)
     cruise = (air.mission or {}).get("cruiseSpeed")
     if isinstance(cruise, (int, float)) and not isinstance(cruise, bool) and math.isfinite(cruise) \
@@ -197,8 +193,6 @@ def read_popups(path: str, scenario) -> list[dict]:
     ([[threats]] / [[zones]], in km or with center_latlon = [lat, lon], polygon_latlon and
     radius_m), or a GeoJSON file of zones and threats ([lon, lat]), taken to the scenario's
     frame as an import would."""
-    from ..earth.frame import Origin, ground_radius_km, to_local
-    from ..io import read_text_file
 
     def origin() -> Origin:
         if scenario.geo is None:
@@ -207,15 +201,12 @@ def read_popups(path: str, scenario) -> list[dict]:
         return Origin(*scenario.geo.origin)
 
     if Path(path).suffix.lower() in (".geojson", ".json"):
-        from .formats import geojson
-
         air = geojson.read(read_text_file(path), path)
         if len(air.shapes) > MAX_POPUPS:
             raise InputError(path, "features", f"has {len(air.shapes):,} shapes; a re-plan takes "
                              f"at most {MAX_POPUPS} pop-ups")
         zones, threats = project(air.shapes, origin())
         return [{k: v for k, v in z.items() if k != "where"} for z in threats + zones]
-    from ..io import parse_toml
 
     frag = parse_toml(read_text_file(path), path)
     out = []
@@ -233,8 +224,6 @@ def read_popups(path: str, scenario) -> list[dict]:
             where = f"{kind}[{i}]"
             item = dict(item)
             if "center_latlon" in item:
-                from .formats.common import latlon, radius_m
-
                 lat, lon = latlon(item.pop("center_latlon"), path, f"{where}.center_latlon")
                 c = to_local([lat], [lon], origin())[0]
                 item["center"] = [float(c[0]), float(c[1])]
@@ -242,8 +231,6 @@ def read_popups(path: str, scenario) -> list[dict]:
                     r = radius_m(item.pop("radius_m"), path, f"{where}.radius_m")
                     item["radius"] = ground_radius_km(c, r)
             if "polygon_latlon" in item:
-                from .formats.common import latlon
-
                 pts = item.pop("polygon_latlon")
                 if not isinstance(pts, list):
                     raise InputError(path, f"{where}.polygon_latlon", "must be a list of [lat, lon]")

@@ -20,8 +20,12 @@ import dataclasses
 import math
 
 import numpy as np
+import shapely
 
+from ..earth.frame import Origin
+from ..errors import InputError
 from ..model.scenario import Scenario, Zone
+from .formats.common import project
 
 #: Containment is tested to within this (km); circles are exact against discs and 1024-gons
 #: elsewhere (the polygons' error, 5e-6 of a radius, is added to the tolerance).
@@ -41,14 +45,10 @@ class Judged:
 
 def shown_zones(scenario: Scenario, air) -> list[Zone]:
     """The file's shapes as zones in the scenario's local frame (threats become discs)."""
-    from ..earth.frame import Origin
-    from .formats.common import project
 
     if not air.shapes:
         return []
     if scenario.geo is None:
-        from ..errors import InputError
-
         raise InputError(scenario.source or air.source, "geo.origin", "is missing: the airspace "
                          f"{air.source} shows needs the scenario's [geo] origin")
     zones, threats = project(air.shapes, Origin(*scenario.geo.origin))
@@ -66,7 +66,6 @@ def shown_zones(scenario: Scenario, air) -> list[Zone]:
 def _region(z: Zone, grow: float = 0.0, outer: bool = False):
     """The zone as a shapely region, grown by `grow`; a circle as a polygon inside it, or
     (outer) grown so that it holds the circle."""
-    import shapely
 
     if z.is_circle:
         r = z.radius + grow
@@ -78,8 +77,6 @@ def _region(z: Zone, grow: float = 0.0, outer: bool = False):
 
 
 def _carried_exclusions(scenario: Scenario, grow: float):
-    import shapely
-
     regions = [shapely.Point(t.center).buffer(t.radius + grow, quad_segs=_QUAD)
                for t in scenario.disc_threats]
     regions += [_region(z, grow) for z in scenario.exclusions]
@@ -124,7 +121,6 @@ def _a_range(z: Zone, scenario: Scenario) -> bool:
 def split(scenario: Scenario, shown: list[Zone]) -> tuple[list[Zone], list[Zone], bool, list[str]]:
     """(covered exclusions, uncovered exclusions, whether the shown fences hold the carried
     ones, the differences in words)."""
-    import shapely
 
     m = scenario.constraints.clearance_margin
     grown = None
@@ -161,7 +157,6 @@ def _not_shown(scenario: Scenario, shown: list[Zone]) -> list[str]:
     """Carried obstacles that no shown shape holds (deleted in another tool): still judged,
     but the vehicle will not enforce them. A circle drawn as a polygon (GeoJSON, KML: 72
     vertices) shows its disc within the polygon's sag, 0.1% of the radius."""
-    import shapely
 
     if not shown:
         return []
@@ -221,7 +216,6 @@ def with_shown(scenario: Scenario, air) -> tuple[Scenario, list[str]]:
 def _narrowed_fences(scenario: Scenario, fences: list[Zone]) -> list[Zone]:
     """Fences as zones the planner can take: the shown fences where no carried fence exists,
     else their intersection with the carried union (as polygons)."""
-    import shapely
 
     if not scenario.fences:
         return list(fences)

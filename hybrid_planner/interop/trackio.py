@@ -12,15 +12,21 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..checks.audit import ALTITUDE_CHECKS, CLEARANCES, Check, audit_track
+from ..earth.frame import Origin, to_local
+from ..earth.terrain import terrain_of
 from ..errors import InputError
-from .formats.common import META_KEY
 from ..io import parse_json_object, read_text_file
 from ..model.scenario import MAX_KM, Scenario, parse_scenario
+from .formats import csv, read_geofile
+from .formats.common import META_KEY
+from .shown import judged
 
 GEO_SUFFIXES = (".geojson", ".kml", ".plan", ".mission", ".waypoints", ".wpl")
 
@@ -170,8 +176,6 @@ def _need_scenario(source: str, carried: Scenario | None, given: Scenario | None
 
 def _from_lonlat(lon: np.ndarray, lat: np.ndarray, scenario: Scenario, source: str,
                  field: str) -> np.ndarray:
-    from ..earth.frame import Origin, to_local
-
     lon, lat = np.asarray(lon, float), np.asarray(lat, float)
     if len(lon) < 2:
         raise InputError(source, field, "needs at least two positions")
@@ -189,8 +193,6 @@ def _from_lonlat(lon: np.ndarray, lat: np.ndarray, scenario: Scenario, source: s
 
 
 def _read_csv(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
-    from .formats import csv
-
     columns, values = csv.read(read_text_file(p), source)
     sc = _need_scenario(source, None, scenario)
     if len(values[0]) == 3 and not sc.three_d:
@@ -219,15 +221,12 @@ def _carried(meta: object, source: str, field: str) -> tuple[Scenario | None, st
 def _read_geo(p: Path, scenario: Scenario | None) -> TrackFile:
     """A .plan, GeoJSON, KML or WPL file: the path it flies, judged against the scenario it
     carries (or the one given) and the airspace it shows."""
-    from .formats import read_geofile
 
     return track_of(read_geofile(p), scenario)
 
 
 def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     """The TrackFile of a read geographic file (formats.common.GeoFile)."""
-    from ..checks.audit import Check
-    from .shown import judged
 
     source = air.source
     field = META_KEY if air.kind != "kml" else f"ExtendedData {META_KEY}"
@@ -287,7 +286,6 @@ def _shown_heights(path, nodes: np.ndarray, following: np.ndarray, scenario: Sce
     over the terrain in one and straight in the other; else (None, None)."""
     if not any(w.shown is not None for w in path):
         return None, None
-    from ..earth.terrain import terrain_of
 
     ground = terrain_of(scenario).height(nodes[:, :2])
     shown = np.array([z if w.shown is None else
@@ -302,7 +300,6 @@ def _shown_heights(path, nodes: np.ndarray, following: np.ndarray, scenario: Sce
 def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.ndarray:
     """AMSL altitude (m) of every waypoint of a 3-D path: as the file gives it, or its height
     above the terrain plus the terrain; a waypoint with neither is refused by name."""
-    from ..earth.terrain import terrain_of
 
     out = np.empty(len(path))
     for k, w in enumerate(path):
@@ -327,7 +324,6 @@ def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.n
 def audit_file(track: TrackFile, scenario: Scenario | None = None):
     """The audit of a track file: the path against every scenario it is judged against (the
     carried or given one, with the shapes the file shows), with the file's own checks."""
-    from ..checks.audit import audit_track
 
     scenario = scenario or track.scenario
     runs = track.judged or ()
@@ -360,9 +356,6 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
 def _shown_height_checks(scenario: Scenario, nodes: np.ndarray, shown: np.ndarray,
                          loiters, following=None) -> list:
     """The altitude checks of the track at the heights the file shows (and would send)."""
-    from dataclasses import replace
-
-    from ..checks.audit import ALTITUDE_CHECKS, audit_track
 
     at_shown = np.column_stack([nodes[:, :2], shown])
     return [replace(c, item=f"{c.item}, at the altitudes the file shows")
@@ -375,10 +368,6 @@ def _beside(main, shown: list):
     at the heights the file shows, as one check that names both and passes only if both do:
     its value is the worse of the two. Returns the flown audit without the checks so paired
     (its verdicts kept) and the paired checks with the shown ones left unpaired."""
-    import re
-    from dataclasses import replace
-
-    from ..checks.audit import Check
 
     def key(c):
         m = re.match(r"segment (\d+)\b", c.item)
@@ -405,7 +394,6 @@ def _beside(main, shown: list):
 
 def _where(item: str) -> tuple[str, str]:
     """'segment 5 at 1.007 km (m)' -> ('segment 5 (m)', ' at 1.007 km')."""
-    import re
 
     m = re.match(r"^(segment \d+.*?)( at [-\d.e+]+ km)(.*)$", item)
     return (m.group(1) + m.group(3), m.group(2)) if m else (item, "")
@@ -415,9 +403,6 @@ def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:
     """The clearance checks of one straight leg (an RTL to another destination) against each
     judged scenario's airspace, labelled with the leg (the ground track: over terrain, the
     heights an RTL climbs to are the autopilot's, not the file's)."""
-    from dataclasses import replace
-
-    from ..checks.audit import CLEARANCES, Check, audit_track
 
     out = []
     for sc in scenarios:
@@ -432,6 +417,5 @@ def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:
 
 def _with_vehicle(judged: Scenario, given: Scenario) -> Scenario:
     """A judged scenario with the vehicle of the one the caller holds (--turn-radius)."""
-    from dataclasses import replace
 
     return replace(judged, vehicle=given.vehicle)

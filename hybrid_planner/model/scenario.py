@@ -12,16 +12,21 @@ import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, replace
-from importlib import resources
+from importlib import import_module, resources
 from pathlib import Path
 from typing import Any
 
-from . import schema
+import numpy as np
+import shapely
+from shapely.validation import explain_validity
+
+from ..earth.frame import Origin
+from ..earth.terrain import terrain_of
+from ..earth.terrain.files import DEM_SUFFIXES, MAX_TILES, auto_dem, dem_digest, dem_files
 from ..errors import InputError
 from ..registry import ALGORITHMS
-from .schema import MAX_AGL, MAX_FACTOR, MAX_KM, Reader as _Reader, toml_string
-from .schema import key as _key
-from ..earth.terrain.files import DEM_SUFFIXES, MAX_TILES, dem_digest, dem_files
+from . import schema
+from .schema import MAX_AGL, MAX_FACTOR, MAX_KM, Reader as _Reader, key as _key, toml_string
 
 PAPER_SCENARIO = "paper"
 #: Coarse search algorithms a scenario may name: the registry's.
@@ -464,10 +469,6 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", check: bool
     if check:
         check_geometry(scenario)
         if scenario.three_d:  # the DEM is read now (and kept), so a bad one costs no search
-            import numpy as np
-
-            from ..earth.terrain import terrain_of
-
             surface = terrain_of(scenario)
             for i, t in enumerate(scenario.threats):
                 if t.line_of_sight and not surface.covers(np.array([t.center]))[0]:
@@ -620,9 +621,6 @@ def _terrain(r: _Reader, geo: Geo | None, bounds) -> tuple[TerrainSpec | None, A
         raise r.fail("terrain", "needs [geo] origin = [lat, lon, alt] to place the DEM")
     folder = Path(r.source).parent if r.source and not r.source.startswith("<") else None
     if listed is None and dem == AUTO_DEM:
-        from ..earth.frame import Origin
-        from ..earth.terrain.files import auto_dem
-
         listed = [str(p) for p in auto_dem(r.source, Origin(*geo.origin), bounds)]
     if listed is not None:
         return _tiles_spec(r, listed, folder, planned, datum, fill, refraction), _altitude(r, a)
@@ -739,8 +737,6 @@ def zone_shapes(s: Scenario) -> list:
     area (one that intersects itself is named with the place). The library's plan asks this
     of a Scenario built in code, which no reader has checked: shapely's triangulation of
     such a polygon raised from inside the stages."""
-    import shapely
-    from shapely.validation import explain_validity
 
     shapes = []
     for i, z in enumerate(s.zones):
@@ -762,7 +758,6 @@ def zone_shapes(s: Scenario) -> list:
 def check_zones(s: Scenario) -> None:
     """Polygons must be simple with an area; S and T clear every exclusion zone by the margin
     and lie inside the fences (their union) by the margin."""
-    import shapely
 
     margin = s.constraints.clearance_margin
     src = s.source
@@ -791,7 +786,6 @@ def check_zones(s: Scenario) -> None:
 
 def _zone_distance(z: Zone, shape, p: tuple[float, float]) -> float:
     """Distance from p to an exclusion zone (0 inside): exact for circles and polygons."""
-    import shapely
 
     if z.is_circle:
         return math.dist(p, z.center) - z.radius
@@ -862,7 +856,5 @@ _MOVED = {"load_scenario": "hybrid_planner.interop.loading"}
 
 def __getattr__(name: str):
     if name in _MOVED:
-        from importlib import import_module
-
         return getattr(import_module(_MOVED[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

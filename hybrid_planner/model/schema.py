@@ -14,6 +14,8 @@ import math
 from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any
 
+import tomli_w
+
 from ..errors import InputError
 from ..io import control_character
 
@@ -169,7 +171,6 @@ def toml_string(text: str) -> str:
     """A TOML basic string of `text`, written by a TOML writer (tomli-w): every character
     TOML allows as it is, the rest escaped (json.dumps would write a character beyond the
     Basic Multilingual Plane as a surrogate pair, which TOML rejects)."""
-    import tomli_w
 
     return tomli_w.dumps({"v": text}).split("=", 1)[1].strip()
 

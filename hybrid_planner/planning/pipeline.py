@@ -9,22 +9,32 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 import time
 from dataclasses import replace
+from importlib import import_module
 
 import numpy as np
 
+from .. import __version__, kernel
 from ..checks.audit import ALTITUDE_CHECKS
-from ..objective.cost import CostModel
 from ..geometry import winding_numbers
+from ..geometry.masking import as_discs, for_planning, seen_end
+from ..geometry.simplify import simplified
 from ..model.scenario import Scenario, zone_shapes
+from ..objective.cost import CostModel
+from ..refine.bound import lower_bound
+from ..refine.common import RefineProblem, StageResult
+from ..refine.gates import open_gates
+from ..refine.links import chord_seed, chords_needed
+from ..refine.terrain_seed import terrain_seed
+from ..refine.turn_seed import first_turn, turn_seed
+from ..registry import REFINE_STAGES
 from ..search import SearchResult, run_search, settings_for
+from ..space.track import make_encoding, resample
 from ..status import Status
-from ..space.track import resample
-
-from .results import Candidate, PlanResult, PlanSettings, Stage
-from .results import judged_stage as _stage
-
+from .results import Candidate, PlanResult, PlanSettings, Stage, judged_stage as _stage
+from .via import plan_via
 
 #: A candidate whose convex J exceeds the best refined J by more than this share skips the NLP.
 NLP_SKIP_GAP = 0.01
@@ -59,7 +69,6 @@ def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
 
 def whole(value, name: str, lo: int = 0) -> int:
     """An integer argument (numpy integers too), or a TypeError / ValueError naming it."""
-    import numbers
 
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
@@ -104,16 +113,11 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
-    from ..geometry.masking import for_planning, seen_end
-    from ..geometry.simplify import simplified
-    from ..refine.gates import open_gates
 
     seed = checked_call(scenario, seed, settings)
     if scenario.planner.auto_segments and not scenario.via:
         return _auto_segments(scenario, seed, settings, initial_tracks, solvers)
     if scenario.via:  # one leg per pair of fixed points (via.py), each planned as below
-        from .via import plan_via
-
         return plan_via(scenario, seed, settings,
                         lambda leg, s, st, warm: plan(leg, s, st, warm, solvers=solvers),
                         initial_tracks, solvers)
@@ -135,9 +139,6 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     if not settings.refine or hopeless:
         return PlanResult(scenario, seed, (coarse,), None, search, (), 0, settings,
                           time.perf_counter() - t0, (hopeless,) if hopeless else ())
-
-    from ..refine.bound import lower_bound
-    from ..refine.common import RefineProblem
 
     t_bound = time.perf_counter()
     bound = lower_bound(simplified(scenario, "bound"))
@@ -184,8 +185,6 @@ def _auto_segments(scenario: Scenario, seed: int, settings: PlanSettings, initia
     n, tried, res = scenario.planner.segments, [], None
     t0 = time.perf_counter()
     if not scenario.three_d:  # no fewer than the way round takes in clear chords
-        from ..refine.links import chords_needed
-
         n = min(max(n, chords_needed(scenario) or 0), AUTO_CEILING)
     while True:
         fixed = replace(scenario, planner=replace(scenario.planner, segments=n,
@@ -225,7 +224,6 @@ def _chord_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, 
     start is flyable as it is. None over terrain or where the walk needs more segments."""
     if scenario.three_d or not settings.graph_seed or not np.isfinite(bound.length):
         return None
-    from ..refine.links import chord_seed
 
     nodes = chord_seed(scenario, scenario.planner.segments)
     return None if nodes is None else ("chords", _signature(model, nodes), nodes)
@@ -236,7 +234,6 @@ def _too_few_segments(scenario: Scenario, final: Stage, bound) -> list[str]:
     way round needs more segments than the plan has: what would let it fly."""
     if scenario.three_d or final.audit.flyable or not np.isfinite(bound.length):
         return []
-    from ..refine.links import chords_needed
 
     needed, n = chords_needed(scenario), scenario.planner.segments
     if needed is None or needed <= n:
@@ -278,7 +275,6 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
     """(source, homotopy class, track) of every candidate to refine: the search's best of each
     of its k best classes, the warm starts, and the graph seed (over terrain, the track laid
     through the terrain's flyable states instead)."""
-    from ..space.track import make_encoding
 
     seeds = [] if settings.global_search == "none" else \
         [("swarm", sig, nodes)
@@ -289,8 +285,6 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
             seeds.append(("initial", sig, track))
     laid = None
     if scenario.three_d:
-        from ..refine.terrain_seed import terrain_seed
-
         laid = terrain_seed(work, problem.terrain, problem.pieces, problem.clearance)
         if laid is not None and (settings.graph_seed or not seeds):
             sig = _signature(model, laid)
@@ -309,8 +303,6 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
         if sig not in {s[1] for s in seeds if s[0] == "swarm"}:
             seeds.append(("graph", sig, nodes))
     if scenario.heading is not None and not scenario.three_d:
-        from ..refine.turn_seed import first_turn, turn_seed
-
         limit = scenario.constraints.max_turn_angle
         if all(first_turn(nodes, scenario.heading) > limit for _, _, nodes in seeds):
             # Every start turns too sharply off the heading (T behind it): one that turns
@@ -330,9 +322,6 @@ def _disc_reference(scenario: Scenario, final: Stage) -> list[str]:
     their lower bound: whether they close every way, and if not how long the way round is."""
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return []
-    from ..geometry.masking import as_discs
-    from ..geometry.simplify import simplified
-    from ..refine.bound import lower_bound
 
     discs = lower_bound(simplified(as_discs(scenario), "bound"))
     seen = [c.value for c in final.audit.checks
@@ -356,10 +345,6 @@ def _disc_seed(scenario: Scenario, problem, model: CostModel) -> list:
     without LOS radars or where the discs close every way."""
     if not any(t.line_of_sight for t in scenario.threats):
         return []
-    from ..geometry.masking import as_discs
-    from ..geometry.simplify import simplified
-    from ..refine.common import RefineProblem
-    from ..refine.terrain_seed import terrain_seed
 
     discs = RefineProblem.from_scenario(simplified(as_discs(scenario), "plan"), problem.solvers)
     laid = terrain_seed(discs.scenario, problem.terrain, discs.pieces, discs.clearance)
@@ -375,9 +360,6 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
     stage skips a candidate already clearly worse than the best one it polished. `rescue`:
     called before the last stage when no candidate is flyable yet, for one more seed (source,
     class, nodes) or None; the seed runs the earlier stages first."""
-    from importlib import import_module
-
-    from ..registry import REFINE_STAGES
 
     names = list(REFINE_STAGES)[:upto]
     final_name = list(REFINE_STAGES)[-1]
@@ -451,7 +433,6 @@ def choose_final(candidates: list[Candidate], coarse: Stage
     winner, seconds summed over all candidates) and the notes. The final stage falls back to
     the best earlier passing track when its own does not pass, and keeps its start when the
     solver converged to a worse local optimum."""
-    from ..registry import REFINE_STAGES
 
     names = list(REFINE_STAGES)
     final_name = names[-1]
@@ -525,7 +506,6 @@ def _no_search(scenario: Scenario, model: CostModel, tracks: list[np.ndarray]) -
 def _guarded(stage, problem, nodes: np.ndarray, settings):
     """Run a refinement stage; a solver that raises becomes a FAILED stage carrying its input,
     so the plan degrades to the best earlier stage instead of stopping."""
-    from ..refine.common import StageResult
 
     t0 = time.perf_counter()
     try:
@@ -538,7 +518,6 @@ def _guarded(stage, problem, nodes: np.ndarray, settings):
 
 def result_json(result: PlanResult) -> dict:
     """The result.json document (SPEC §3, plus extra keys)."""
-    from .. import __version__, kernel
 
     lb = result.lower_bound
     s = result.search

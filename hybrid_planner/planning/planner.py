@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from dataclasses import replace
 from typing import Iterable
@@ -30,10 +31,17 @@ from typing import Iterable
 import numpy as np
 
 from ..errors import InputError
-from .pipeline import PlanResult, PlanSettings, Stage, _stage, plan
-from ..model.scenario import Scenario, parse_scenario
+from ..model.scenario import MAX_POPUPS, Scenario, parse_scenario
+from ..objective.cost import CostModel
+from ..refine.bound import bound_cost, lower_bound
+from ..refine.common import RefineProblem
+from ..refine.solvers import SolverCache
+from ..search import SearchResult
+from ..space.altitude import start_agl_at, track_km
+from ..space.track import resample
 from ..status import Status
-
+from .pipeline import PlanResult, PlanSettings, Stage, _stage, checked_call, plan, whole
+from .via import fixed_nodes
 
 #: A re-plan keeps at least this many segments (or the plan's, if fewer).
 MIN_SEGMENTS = 12
@@ -71,9 +79,6 @@ class Planner:
     """
 
     def __init__(self, scenario: Scenario, settings: PlanSettings = PlanSettings()) -> None:
-        from .pipeline import checked_call
-        from ..refine.solvers import SolverCache
-
         checked_call(scenario, 0, settings)
         self.scenario = scenario
         self.settings = settings
@@ -84,7 +89,6 @@ class Planner:
         any node) can need: for the paper scenario 8 + 72 in about 3 s, after which no first
         try of a re-plan waits for a build (the rarer retries with more segments still may).
         Returns the planner."""
-        from ..refine.common import RefineProblem
         from ..refine.convex import subproblem_for
         from ..refine.nlp import NlpSettings, solver_for
 
@@ -122,7 +126,6 @@ class Planner:
         raise InputError; a pop-up that leaves no flyable answer is a result whose final
         status is ``infeasible``.
         """
-        from .pipeline import whole
 
         if not isinstance(result, PlanResult):
             raise TypeError(f"result must be a PlanResult (from plan), got {type(result).__name__}")
@@ -138,7 +141,6 @@ class Planner:
         """`replan` for a track given as nodes (a result.json read back, say); `history`, the
         flight before `nodes[0]` from the real start (an earlier re-plan's), is carried on so
         that the result knows the whole flight (its `history`: exports keep the real home)."""
-        from ..model.scenario import MAX_POPUPS
 
         add = list(add)
         if len(add) > MAX_POPUPS:  # the limit the command line keeps (1,000 took gigabytes)
@@ -175,7 +177,6 @@ class Planner:
         if not (isinstance(at, (int, np.integer)) and 1 <= at <= len(old) - 2):
             raise InputError("at", str(at), f"must be a node index from 1 to {len(old) - 2}")
         flown = old[:at + 1]
-        from ..space.altitude import track_km
 
         flown_length = track_km(flown)
         base = scenario
@@ -185,9 +186,6 @@ class Planner:
         except _NoAnswer as exc:
             judged = _next_scenario(base, old, at, flown_length, add, remove, check=False)
             return _infeasible(judged, old[at:], flown, str(exc), seed, time.perf_counter() - t0)
-        from ..objective.cost import CostModel
-        from ..space.track import resample
-        from ..refine.bound import bound_cost, lower_bound
 
         # The remainder as it is, first: a pop-up that does not reach it leaves it unchanged.
         remainder = old[at:]
@@ -244,8 +242,6 @@ def _fast_replan(scenario: Scenario, model, remainder: np.ndarray, seed: int,
                  settings: PlanSettings, solvers, bound) -> PlanResult | None:
     """NLP straight from the bound's shortest path round the new obstacles and from the old
     remainder (no convex stage, no swarm); the best that passes the audit, or None."""
-    from ..space.track import resample
-    from ..refine.common import RefineProblem
     from ..refine.stages import run_stage
 
     t0 = time.perf_counter()
@@ -329,15 +325,11 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
     data.update(start=[float(v) for v in flat[at]], heading=[float(v) for v in _heading_into(flat, at)],
                 name=f"{base.name.split(' (re-plan at node')[0]} (re-plan at node {at})")
     if base.three_d:  # from the UAV's height: its height above the terrain there
-        from ..space.altitude import start_agl_at
-
         data["altitude"]["start_agl"] = start_agl_at(base, old[at])
     data["constraints"]["max_track_length"] = budget
     data["constraints"]["min_track_length"] = max(0.0, c.min_track_length - flown_length)
     data["planner"]["segments"] = replan_segments(base, at, budget)
     if base.via:  # the via points still ahead of the UAV (those it passed are behind it)
-        from .via import fixed_nodes
-
         reached = (fixed_nodes(base, flat) or [])[:len(base.via)]
         ahead = [list(v) for k, v in enumerate(base.via) if k >= len(reached) or reached[k] > at]
         data["via"] = ahead
@@ -405,7 +397,6 @@ def replan_segments(base: Scenario, at: int, budget: float = math.inf) -> int:
 def _blame_addition(exc: InputError, kept: dict[str, int]) -> InputError:
     """An error in an added entry names the entry as given (`add[i]`), not its place in the
     merged scenario."""
-    import re
 
     m = re.match(r"(threats|zones)\[(\d+)\](.*)", exc.field)
     if m and int(m.group(2)) >= kept[m.group(1)]:
@@ -415,8 +406,6 @@ def _blame_addition(exc: InputError, kept: dict[str, int]) -> InputError:
 
 
 def _searchless(stage: Stage):
-    from ..search import SearchResult
-
     return SearchResult(algorithm="none", x=np.zeros(0), nodes=stage.nodes, fitness=stage.cost,
                         cost=stage.cost, feasible=stage.feasible, history=np.array([stage.cost]),
                         mean_history=np.array([stage.cost]), evaluations=0, generations=0,
@@ -426,7 +415,6 @@ def _searchless(stage: Stage):
 def _infeasible(scenario: Scenario, remainder: np.ndarray, flown: np.ndarray, why: str, seed: int,
                 seconds: float) -> PlanResult:
     """A result that says there is no flyable answer, carrying the old remainder as its track."""
-    from ..objective.cost import CostModel
 
     model = CostModel.from_scenario(scenario)
     st = _stage("refined", scenario, model, remainder, 0.0, Status.INFEASIBLE, why)

@@ -11,9 +11,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..checks.audit import Audit, audit_track
-from ..objective.cost import CostModel
+from ..earth.terrain import terrain_of
 from ..model.scenario import Scenario
+from ..objective.cost import CostModel
+from ..refine.profile import lift
 from ..search import SearchResult, SearchSettings
+from ..space.altitude import cost_terms, los_exposure
 from ..status import Status
 
 if TYPE_CHECKING:  # the refinement backends load only when a plan refines
@@ -164,9 +167,6 @@ def judged_stage(name: str, scenario: Scenario, model: CostModel, nodes: np.ndar
     first given its best altitude profile (refine/profile.py), so every stage is 3-D."""
     nodes = np.asarray(nodes, float)
     if scenario.three_d and nodes.shape[1] == 2:
-        from ..refine.profile import lift
-        from ..earth.terrain import terrain_of
-
         profile = lift(scenario, terrain_of(scenario), nodes)
         nodes, seconds = profile.nodes, seconds + profile.seconds
         message = "; ".join(m for m in (message, profile.message) if m)
@@ -175,9 +175,6 @@ def judged_stage(name: str, scenario: Scenario, model: CostModel, nodes: np.ndar
     extra = seen = 0.0
     audit = audit_track(scenario, nodes)
     if scenario.three_d:
-        from ..space.altitude import cost_terms, los_exposure
-        from ..earth.terrain import terrain_of
-
         extra = sum(cost_terms(scenario, nodes))
         if _seen_km(audit) > 0:  # a line-of-sight radar adds to J where it sees the track
             seen = scenario.cost.w_threat * los_exposure(scenario, terrain_of(scenario), nodes)

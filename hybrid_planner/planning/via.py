@@ -25,8 +25,14 @@ import time
 
 import numpy as np
 
+from ..geometry.simplify import simplified
 from ..model.scenario import Scenario
+from ..objective.cost import CostModel
+from ..refine.bound import LowerBound, bound_cost, lower_bound
+from ..refine.common import RefineProblem
+from ..status import Status
 from ..tolerance import REPEATED_NODE_KM
+from .results import PlanResult, judged_stage as _stage
 
 
 def fixed_nodes(scenario: Scenario, nodes: np.ndarray, tol: float = 1e-6) -> list[int] | None:
@@ -114,12 +120,6 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
     plans one leg (pipeline.plan), `warm` its pieces of the initial tracks that pass through
     every via point (the others cannot be split into legs and are left out); the joint NLP
     keeps its built solver in `solvers` (a Planner's own; default: the shared cache)."""
-    from ..objective.cost import CostModel
-    from ..geometry.simplify import simplified
-    from .results import PlanResult
-    from .results import judged_stage as _stage
-    from ..refine.bound import LowerBound, bound_cost, lower_bound
-    from ..status import Status
 
     t0 = time.perf_counter()
     parts = legs(scenario)
@@ -192,10 +192,7 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
 def _joint(whole: Scenario, model, final, settings, solvers=None):
     """The NLP over the whole joined track with its via nodes fixed, as the final stage when it
     passes the audit and the joined legs do not, or costs less (and the note that says which)."""
-    from .results import judged_stage as _stage
-    from ..refine.common import RefineProblem
     from ..refine.stages import run_stage
-    from ..geometry.simplify import simplified
 
     if whole.three_d:
         return None, ""

@@ -15,7 +15,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
+from ..earth.terrain import end_heights, terrain_of
 from ..geometry.shapes import Pieces, obstacle_pieces
 from ..tolerance import TOLERANCE
 
@@ -174,7 +176,6 @@ def _tangent_edges(start, goal, centers, radii, lo, width, free):
     m = len(radii)
     ca, aa, cb, ab = _tangent_nodes(start, goal, centers, radii) if m else (np.zeros(0, int),) * 4
     if m:  # tangent points off their circle's boundary arc are inside its own grown piece
-
         def on_arc(circle, angle):
             # Within 1e-9 rad at both ends: the tangent along an edge touches its two circles
             # exactly at a cone's end, where rounding may land it a hair before `lo` (and the
@@ -317,8 +318,6 @@ class _Free:
     boxes meet are tested exactly."""
 
     def __init__(self, pieces: Pieces, grow: float, scale: float, box=None) -> None:
-        import shapely
-
         self.tol = 1e-9 * scale
         self.box = box
         disc = pieces.count < 2
@@ -353,8 +352,6 @@ class _Free:
         return ok
 
     def _segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-        import shapely
-
         ok = np.ones(len(p0), bool)
         if self.box is not None:  # a convex box: a segment is inside when both its ends are
             x0, y0, x1, y1 = self.box
@@ -449,8 +446,6 @@ def _climb_km(scenario) -> float:
     """|z_T - z_S| in km for a 3-D scenario (0 for a flat one)."""
     if not scenario.three_d:
         return 0.0
-    from ..earth.terrain import terrain_of
-    from ..earth.terrain import end_heights
 
     zs, zt = end_heights(scenario, terrain_of(scenario))
     return abs(zt - zs) / 1000.0

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..earth.terrain import terrain_of
 from ..geometry.shapes import Pieces, obstacle_pieces, segment_pieces
 from ..model.scenario import Scenario
 from ..status import Status
@@ -148,7 +149,6 @@ class RefineProblem:
 def _terrain(s: Scenario):
     if not s.three_d:
         return None
-    from ..earth.terrain import terrain_of
 
     return terrain_of(s)
 

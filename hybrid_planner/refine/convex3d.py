@@ -29,6 +29,7 @@ from ..status import Status
 from .common import RefineProblem, StageResult, slot_count
 from .convex import MAX_SLOTS, PENALTY, _unit, clear_and_turn, set_shared, solve
 from .cvxpy_import import load_cvxpy
+from .profile import lift, with_heights
 
 cp = load_cvxpy()
 
@@ -118,8 +119,6 @@ class _Subproblem3d:
 
 def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
                     settings: Convex3dSettings = Convex3dSettings()) -> StageResult:
-    from .profile import lift, with_heights
-
     t0 = time.perf_counter()
     scenario, terrain = problem.scenario, problem.terrain
     alt = scenario.altitude

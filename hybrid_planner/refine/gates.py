@@ -9,10 +9,14 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import shapely
 
+from ..earth.terrain import terrain_of
 from ..geometry.masking import simple_parts
+from ..geometry.shapes import obstacle_pieces, points_clear
+from ..geometry.simplify import simplified
 from ..model.scenario import Scenario
-
+from .bound import lower_bound
 
 #: Each km the least-exposed route flies through a viewshed counts as this many km flown.
 EXPOSURE_WEIGHT = 50.0
@@ -31,10 +35,6 @@ def open_gates(scenario: Scenario, work: Scenario) -> tuple[Scenario, np.ndarray
     views = [z for z in work.zones if z.kind == "viewshed"]
     if c.max_seen_km <= 0 or not views or not scenario.three_d:
         return work, None, ""
-    import shapely
-
-    from ..geometry.simplify import simplified
-    from .bound import lower_bound
 
     if np.isfinite(lower_bound(simplified(work, "plan")).length):
         return work, None, ""  # a way round the viewsheds exists
@@ -68,8 +68,6 @@ def open_gates(scenario: Scenario, work: Scenario) -> tuple[Scenario, np.ndarray
 
 
 def _step(scenario: Scenario) -> float:
-    from ..earth.terrain import terrain_of
-
     (x0, y0), (x1, y1) = scenario.bounds
     return max(terrain_of(scenario).cell_km, max(x1 - x0, y1 - y0) / ROUTE_NODES)
 
@@ -78,11 +76,8 @@ def _least_exposed(scenario: Scenario, seen) -> np.ndarray | None:
     """S -> T (k, 2) on an 8-connected grid clear of the scenario's obstacles by the margin,
     each edge weighted by its length times 1 + EXPOSURE_WEIGHT x its share inside `seen`;
     None where the grid has no way."""
-    import shapely
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
-
-    from ..geometry.shapes import obstacle_pieces, points_clear
 
     (x0, y0), (x1, y1) = scenario.bounds
     h = _step(scenario)

@@ -16,6 +16,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..geometry.shapes import obstacle_pieces, segment_pieces
+from ..geometry.simplify import simplified
+from .bound import pieces_shortest_path
+
 #: The path is taken this much wider than the margin, so that its chords can cut the arcs
 #: it wraps round the obstacles and still keep the margin (at the margin itself, every chord
 #: across an arc would enter it).
@@ -37,7 +41,6 @@ def clear_chords(path: np.ndarray, pieces, margin: float, max_turn: float | None
     farthest point along the path whose chord keeps `margin` from every piece (and, with
     `max_turn` in radians, turns at most that from the chord before); None where no chord
     from a node will do (the path comes closer than the margin, or turns too sharply)."""
-    from ..geometry.shapes import segment_pieces
 
     dense = _dense(path)
     last = len(dense) - 1
@@ -99,10 +102,6 @@ def chord_seed(scenario, segments: int) -> np.ndarray | None:
 
 @lru_cache(maxsize=8)  # the rescue and the failure note of one plan ask the same walk
 def _walk(scenario, turn: bool) -> np.ndarray | None:
-    from ..geometry.shapes import obstacle_pieces
-    from ..geometry.simplify import simplified
-    from .bound import pieces_shortest_path
-
     margin = scenario.constraints.clearance_margin
     if scenario.three_d or margin <= 0:
         return None

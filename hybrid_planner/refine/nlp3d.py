@@ -21,11 +21,12 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from ..space.altitude import where_the_band_fails
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
 from .nlp import NlpSettings, separation
+from .profile import lift, with_heights
 from .solvers import budget_status, interrupts_kept, iteration_budget
-
 
 #: Price of a unit of band slack (unit heights) against J's O(1) scaled length term.
 SLACK_WEIGHT = 1e4
@@ -143,8 +144,6 @@ def _no_iterate_holds(scenario, terrain, track: np.ndarray, status: Status, mess
                       iterations: int, seconds: float) -> StageResult:
     """The stage's result when no iterate's exact profile holds the band: the last track,
     and where the band fails along it."""
-    from ..space.altitude import where_the_band_fails
-    from .profile import lift
 
     alt = scenario.altitude
     where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
@@ -156,8 +155,6 @@ def _no_iterate_holds(scenario, terrain, track: np.ndarray, status: Status, mess
 
 def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSettings = NlpSettings(),
                  terrain_settings: Terrain3dSettings = Terrain3dSettings()) -> StageResult:
-    from .profile import lift, with_heights
-
     t0 = time.perf_counter()
     scenario, terrain = problem.scenario, problem.terrain
     alt = scenario.altitude
@@ -246,7 +243,6 @@ def _judged(scenario, terrain, trial: np.ndarray, current: tuple[float, float], 
     """(track, (band violation, J), whether the step is kept, its exact profile if taken).
     Trust region on the true terrain: a step is kept when it lowers the exact band violation
     (or keeps it nil and lowers J); otherwise the linearisation was too far out."""
-    from .profile import lift
 
     alt = scenario.altitude
     score = (_violation(terrain, alt, trial), _cost(trial))

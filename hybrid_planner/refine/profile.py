@@ -15,16 +15,18 @@ stay the 2-D ones; this lifts each of their tracks.
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..status import Status
 from ..earth.terrain import end_heights
+from ..earth.terrain.los import DEFAULT_K, FREE, ceiling, radars_of, sight
+from ..earth.terrain.raster_cache import ceilings_of
+from ..status import Status
+from .cvxpy_import import load_cvxpy
 
 #: The band is tightened by this (m) so that the solver's tolerance stays inside the audit's.
 INFLATE_M = 1e-3
@@ -267,8 +269,6 @@ def _solved(limits: _Limits, A, b, kinds, alt, objective):
     direct = objective is None or isinstance(objective, LegsAndTarget)
     solved = _direct(limits, A, b, kinds, alt, objective) if direct else None
     if solved is None:
-        from .cvxpy_import import load_cvxpy
-
         stated = objective.cvxpy if isinstance(objective, LegsAndTarget) else objective
         solved = _with_cvxpy(load_cvxpy(), limits, A, b, stated, kinds, alt)
     return solved
@@ -293,14 +293,10 @@ class _Ceilings:
     def of(cls, scenario, terrain):
         if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
             return None
-        from ..earth.terrain.los import radars_of
-        from ..earth.terrain.raster_cache import ceilings_of
 
         return cls(scenario, terrain, ceilings_of(scenario, terrain), radars_of(scenario, terrain))
 
     def rows(self, p, q, hi_band: float, first: bool, last: bool) -> list[tuple[float, float]]:
-        from ..earth.terrain.los import FREE
-
         lh = float(np.hypot(*(q - p)))
         count = max(int(math.ceil(2 * lh / self.raster.step)), 1)
         t = np.linspace(0.0, 1.0, count + 1)
@@ -318,7 +314,6 @@ class _Ceilings:
     def cuts(self, track: np.ndarray, hi_band: float) -> list[tuple[int, tuple[float, float]]]:
         """(segment, row) where some radar sees the segment, at its worst point (the exact
         ceiling there), by the proof the audit runs."""
-        from ..earth.terrain.los import DEFAULT_K, ceiling, sight
 
         s, c = self.scenario, self.scenario.constraints
         k = s.terrain.refraction_k or DEFAULT_K

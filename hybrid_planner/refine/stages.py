@@ -12,9 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..registry import REFINE_STAGES
 from . import convex, nlp
 from .common import RefineProblem, StageResult
 from .convex import ConvexSettings
+from .convex3d import refine_convex3d
 from .nlp import NlpSettings
 
 __all__ = ["ConvexSettings", "NlpSettings", "PlanarConvex", "TerrainConvex", "PlanarNlp",
@@ -49,8 +51,6 @@ class TerrainConvex:
 
     def apply(self, problem: RefineProblem, nodes: np.ndarray, settings: ConvexSettings,
               fixed: tuple[int, ...] = ()) -> StageResult:
-        from .convex3d import refine_convex3d
-
         if fixed:
             raise ValueError("the convex stage holds no via nodes")
         return refine_convex3d(problem, nodes)
@@ -91,7 +91,6 @@ class TerrainNlp:
 def solver_for(name: str, problem: RefineProblem, settings=None):
     """The first solver of registry stage `name` that accepts the problem (with `settings`,
     or the stage's defaults), and the settings it runs with. ValueError where none does."""
-    from ..registry import REFINE_STAGES
 
     spec = REFINE_STAGES[name]
     settings = settings if settings is not None else globals()[spec.settings]()

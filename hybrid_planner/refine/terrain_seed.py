@@ -16,6 +16,11 @@ import math
 
 import numpy as np
 
+from ..earth.terrain import end_heights
+from ..earth.terrain.raster_cache import ceilings_of
+from ..geometry.shapes import points_clear
+from ..space.track import resample
+
 #: Grid cells across the straight distance S-T (fewer where the DEM itself is coarser).
 CELLS_ACROSS = 120
 #: A state under a line-of-sight radar's ceiling keeps this far below it (m): the raster is
@@ -29,10 +34,6 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     """(n+1, 2) horizontal track from S to T through flyable (cell, altitude) states, or
     None when the grid has no such path."""
     from scipy.sparse.csgraph import dijkstra
-
-    from ..geometry.shapes import points_clear
-    from ..earth.terrain import end_heights
-    from ..space.track import resample
 
     alt = scenario.altitude
     start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
@@ -81,7 +82,6 @@ def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
     """(lowest, highest) altitude of a state in each cell (flattened row by row): over its
     whole footprint (half a step round its centre) in the band, and hidden under every
     line-of-sight radar's ceiling."""
-    from ..earth.terrain.raster_cache import ceilings_of
 
     alt = scenario.altitude
     ny, nx = len(ys), len(xs)

@@ -6,15 +6,22 @@ report.html, so every figure is rendered once.
 
 from __future__ import annotations
 
+import html
 import io
 import math
 
 import numpy as np
+import shapely
 from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator
+
+from ..earth.frame import Origin, to_geodetic, to_local
+from ..earth.terrain import terrain_of
+from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of, sight
+from ..geometry.masking import viewshed
 
 STAGE_STYLE = {
     "coarse": {"color": "#9e9e9e", "ls": "--", "lw": 1.3},
@@ -128,8 +135,6 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
     ax.set_title(f"{scenario.name}: tracks by stage", fontsize=11)
     svg = _svg(fig)
     for i, text in enumerate(tooltips or ()):
-        import html
-
         svg = svg.replace(f'<g id="wp-{i}">', f'<g id="wp-{i}" class="wp"><title>{html.escape(text)}</title>', 1)
     return svg
 
@@ -139,8 +144,6 @@ def _viewsheds(ax, scenario) -> None:
     at min_agl (filled) and at max_agl (outlined), from the ceiling raster."""
     if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
         return
-    from ..geometry.masking import viewshed
-    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
@@ -160,8 +163,6 @@ def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
     if not scenario.three_d or nodes.shape[1] != 3 or \
             not any(t.line_of_sight for t in scenario.threats):
         return
-    from ..earth.terrain import terrain_of
-    from ..earth.terrain.los import DEFAULT_K, radars_of, sight
 
     terrain = terrain_of(scenario)
     k = scenario.terrain.refraction_k or DEFAULT_K
@@ -177,8 +178,6 @@ def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
 def _hillshade(ax, scenario) -> None:
     """The DEM under the map: hillshade (light from the north-west) and 50/250 m contours."""
     from matplotlib.colors import LightSource
-
-    from ..earth.terrain import terrain_of
 
     surface = terrain_of(scenario)
     terrain = surface.grid  # a regular local grid of the DEM, for shading
@@ -221,7 +220,6 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
     """The terrain along the final track, the track, the band above the terrain, the lowest
     clearance marked (x: distance along the horizontal track); with tooltips (one per node)
     each node shows its line on hover in the HTML report."""
-    from ..earth.terrain import terrain_of
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
@@ -257,8 +255,6 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
     ax.legend(fontsize=8, ncol=4, loc="upper left")
     svg = _svg(fig)
     for i, text in enumerate(tooltips or ()):
-        import html
-
         svg = svg.replace(f'<g id="node-{i}">',
                           f'<g id="node-{i}" class="wp"><title>{html.escape(text)}</title>', 1)
     return svg
@@ -267,7 +263,6 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
 def _ceiling_line(ax, scenario, terrain, nodes: np.ndarray, dist: np.ndarray) -> None:
     """The lowest masking ceiling of the line-of-sight radars above the track (exact, at up
     to 300 points): below it the track is hidden."""
-    from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of
 
     radars = radars_of(scenario, terrain) if scenario.three_d else ()
     if not radars:
@@ -324,7 +319,6 @@ def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:
 
 def _graticule(ax, scenario) -> None:
     """Meridians and parallels (degrees) over the local km frame, labelled at the edges."""
-    from ..earth.frame import Origin, to_geodetic, to_local
 
     origin = Origin(*scenario.geo.origin)
     (x0, y0), (x1, y1) = scenario.bounds
@@ -363,7 +357,6 @@ def _scale_bar(ax, box) -> None:
 
 def _draw_zones(ax, scenario) -> None:
     """No-fly zones filled grey-blue, geofences as a green outline; dotted: the margin."""
-    import shapely
 
     margin = scenario.constraints.clearance_margin
     for z in scenario.zones:

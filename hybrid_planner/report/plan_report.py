@@ -9,10 +9,15 @@ from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
+
+from ..checks.audit import audit_track
 from ..io import write_json, write_text
+from ..planning.pipeline import result_json
+from ..space import kernel
 from ..status import Status
-from .sidework import draw as draw_here
 from .document import Details, Document, Figure, Heading, Para, Table
+from .sidework import draw as draw_here
 from .waypoints import clock, csv_text, flight_time, table_rows, turn_text, waypoints
 
 PACKAGES = ("hybrid_planner", "numpy", "scipy", "shapely", "cvxpy", "clarabel", "casadi",
@@ -20,8 +25,6 @@ PACKAGES = ("hybrid_planner", "numpy", "scipy", "shapely", "cvxpy", "clarabel", 
 
 
 def versions() -> dict[str, str]:
-    from ..space import kernel
-
     out = {"python": platform.python_version(), "fitness kernel": kernel.NAME}
     for name in PACKAGES:
         try:
@@ -280,7 +283,6 @@ def _settings(doc: Document, result) -> None:
 
 def speed_source(sc) -> str:
     """Where the cruise speed comes from: the mission file's cruiseSpeed, or [vehicle]."""
-    import json
 
     if sc.mission:
         given = json.loads(sc.mission).get("cruiseSpeed")
@@ -298,9 +300,6 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
                         draw=draw_here) -> list[Path]:
     """The report of a re-plan: the plan report of the new track, opened by a comparison
     of the previous and new tracks (map with both, the flown part marked)."""
-    import numpy as np
-
-    from ..planning.pipeline import result_json
 
     out = Path(out_dir)
     doc = build(result, draw)
@@ -308,7 +307,6 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
     k = len(result.flown) - 1 if result.flown is not None else 0
     old_rest = float(np.linalg.norm(np.diff(old[k:], axis=0), axis=1).sum())
     new_len = result.final.audit.track_length
-    from ..checks.audit import audit_track
 
     # The rest of the previous track, judged against the new airspace from the UAV's position.
     before = audit_track(result.scenario, old[k:])
@@ -332,7 +330,6 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
 def write_plan_report(result, out_dir: str | Path, draw=draw_here) -> list[Path]:
     """Write result.json, report.md, report.html, waypoints.csv and the figures into out_dir
     (`draw`: see `build`)."""
-    from ..planning.pipeline import result_json
 
     return _write(build(result, draw), result, Path(out_dir), result_json(result))
 

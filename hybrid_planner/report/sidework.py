@@ -27,6 +27,8 @@ import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
+import numpy as np
+
 #: The warm-up thread's nice value (its jobs run at the caller's).
 WARM_UP_NICE = 10
 
@@ -74,8 +76,6 @@ def _leave_with(parent: int) -> None:
 
 
 def _warm_up() -> None:
-    import numpy as np
-
     if sys.platform.startswith("linux"):
         os.nice(WARM_UP_NICE)
     draw("convergence", np.array([1.0, 0.5]), None, "warm-up")

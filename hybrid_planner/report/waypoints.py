@@ -10,6 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..earth.frame import Origin, to_geodetic
+from ..earth.terrain import terrain_of
+from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of, slant_km
+
 COLUMNS = ("wp", "lat_deg", "lon_deg", "x_km", "y_km", "leg_km", "bearing_deg", "turn_deg",
            "to_go_km", "eta_s")
 #: 3-D tracks add these: altitude AMSL and above the terrain, and the leg's climb angle.
@@ -58,7 +62,6 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     legs = np.hypot(d[:, 0], d[:, 1])
     if heights is not None:  # 3-D: legs and distances flown are 3-D lengths
         legs = np.sqrt(legs ** 2 + (np.diff(heights) / 1000.0) ** 2)
-        from ..earth.terrain import terrain_of
 
         ground = terrain_of(scenario).height(nodes)
         climbs = np.degrees(np.arctan2(np.diff(heights), np.hypot(d[:, 0], d[:, 1]) * 1000.0))
@@ -67,8 +70,6 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     lat = lon = None
     if scenario.geo is not None:
         from pyproj import Geod
-
-        from ..earth.frame import Origin, to_geodetic
 
         lat, lon = to_geodetic(nodes, Origin(*scenario.geo.origin))
         az, _, _ = Geod(ellps="WGS84").inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
@@ -103,8 +104,6 @@ def _hidden_margins(scenario, xy: np.ndarray, heights) -> np.ndarray | None:
     altitude (m): the margin the audit's proof has there."""
     if heights is None or not any(t.line_of_sight for t in scenario.threats):
         return None
-    from ..earth.terrain import terrain_of
-    from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of, slant_km
 
     terrain = terrain_of(scenario)
     k = scenario.terrain.refraction_k or DEFAULT_K

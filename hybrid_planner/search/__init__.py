@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.scenario import Scenario
+from ..registry import ALGORITHMS as NAMES
+from ..space.track import make_encoding
+from . import peers
 from .common import Optimizer, Problem, SearchResult, SearchSettings, convergence_generation
 from .ga import ga
 from .swarm import gpso, pso
@@ -19,20 +23,17 @@ ALGORITHMS: dict[str, Optimizer] = {"gpso": gpso, "pso": pso, "ga": ga}
 
 def optimizer(name: str) -> Optimizer:
     """The implementation of a registered algorithm (hybrid_planner.registry.ALGORITHMS)."""
-    from ..registry import ALGORITHMS as NAMES
 
     if name not in NAMES:
         raise KeyError(f"unknown algorithm {name!r} (known: {', '.join(NAMES)})")
     if name in ALGORITHMS:
         return ALGORITHMS[name]
-    from . import peers  # optional extras: imported only when asked for
 
     return peers.PEERS[name]
 
 
 def parse_algorithms(text: str, option: str = "--algorithms") -> list[str]:
     """A comma list of algorithm names: each known, none twice, at least one."""
-    from ..errors import InputError
 
     names = list(dict.fromkeys(a.strip() for a in text.split(",") if a.strip()))
     if not names:
@@ -70,7 +71,6 @@ def run_search(scenario: Scenario, algorithm: str | None = None, seed: int = 1,
     >>> r.success, r.evaluations <= 200 * 250
     (True, True)
     """
-    from ..space.track import make_encoding
 
     name = algorithm or scenario.planner.algorithm
     problem = Problem(scenario, make_encoding(scenario, encoding))

@@ -7,10 +7,12 @@ from typing import Protocol
 
 import numpy as np
 
-from ..space import kernel
-from ..objective.cost import CostModel
 from ..model.scenario import Scenario
-from ..space.track import Encoding, LateralEncoding, make_encoding
+from ..objective.cost import CostModel
+from ..space import kernel
+from ..space.altitude import search_terms
+from ..space.track import Encoding, LateralEncoding, make_encoding, straight_track
+from ..status import Status
 
 #: A run "has converged" at the first generation whose best is within this of its final best.
 CONVERGENCE_TOLERANCE = 1e-3
@@ -92,8 +94,6 @@ class Problem:
                        and not len(self.model.zones) else None)
         self._altitude = None  # 3-D: altitude.search_terms, looked up once, not per call
         if scenario.three_d:
-            from ..space.altitude import search_terms
-
             self._altitude = search_terms
 
     def fitness(self, x: np.ndarray) -> np.ndarray:
@@ -123,7 +123,6 @@ class Problem:
         """
         if kind == "uniform":
             return rng.uniform(self.lower, self.upper, size=(count, self.dimension))
-        from ..space.track import straight_track
 
         mid = self.clip(self.encoding.encode(straight_track(self.scenario, self.encoding.segments)))
         half = (self.upper - self.lower) / 2
@@ -170,8 +169,6 @@ class SearchResult:
     # iterations, evaluations, seconds, to_dict.
     @property
     def status(self):
-        from ..status import Status
-
         return Status.OPTIMAL if self.feasible else Status.INFEASIBLE
 
     @property
@@ -221,8 +218,6 @@ def finish(name: str, problem: Problem, best_x: np.ndarray, history: list[float]
     ev = problem.model.evaluate(nodes[:, :2] if problem.scenario.three_d else nodes)
     fitness, cost, feasible = float(ev.fitness[0]), float(ev.cost[0]), bool(ev.feasible[0])
     if problem.scenario.three_d:
-        from ..space.altitude import search_terms
-
         extra, violation = search_terms(problem.scenario, problem.encoding.terrain, nodes[None])
         cost += float(extra[0])
         fitness += float(extra[0]) + problem.model.penalty * float(violation[0])

@@ -13,6 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..earth.frame import Origin, to_geodetic
+from ..earth.terrain import end_heights, terrain_of
+from ..earth.terrain.los import DEFAULT_K, radars_of, sight
+from . import kernel
+from .kernel import CLAMP_FRACTION, SAMPLE_FRACTIONS
+
 #: QGroundControl samples the terrain under a leg this often (m) in its collision check.
 QGC_SPACING_M = 30.0
 #: S and T must sit this close (m) to their stated heights: a mission file rounds altitudes
@@ -61,7 +67,6 @@ def track_km(nodes: np.ndarray) -> float:
 def start_agl_at(scenario, node: np.ndarray) -> float:
     """The height above the terrain of a 3-D node (x, y km; z m), kept inside the band: the
     start_agl of a flight that goes on from there (a re-plan, a whole flight exported)."""
-    from ..earth.terrain import terrain_of
 
     alt = scenario.altitude
     node = np.asarray(node, float)
@@ -134,7 +139,6 @@ def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float,
     radars = [t for t in scenario.threats if t.line_of_sight]
     if not radars:
         return
-    from ..earth.terrain.los import DEFAULT_K, radars_of, sight
 
     c = scenario.constraints
     k = scenario.terrain.refraction_k or DEFAULT_K
@@ -163,8 +167,6 @@ def los_exposure(scenario, terrain, nodes: np.ndarray) -> float:
     radars = [t for t in scenario.threats if t.line_of_sight]
     if not radars or not scenario.three_d:
         return 0.0
-    from .kernel import CLAMP_FRACTION, SAMPLE_FRACTIONS
-    from ..earth.terrain.los import DEFAULT_K, radars_of, sight
 
     nodes = np.asarray(nodes, float)
     k = scenario.terrain.refraction_k or DEFAULT_K
@@ -207,7 +209,6 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
     """Adds the altitude checks of a 3-D track through `add`; returns its 3-D segment lengths
     and the per-segment altitudes. Heights are judged within tolerance km as metres;
     `following` marks the segments flown above the terrain (terrain frame)."""
-    from ..earth.terrain import end_heights, terrain_of
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
@@ -249,7 +250,6 @@ def cost_terms(scenario, nodes: np.ndarray) -> tuple[float, float]:
     """The 3-D additions to J: w1 sum dz_i^2 (km^2, beside the horizontal w1 sum lh_i^2) and
     w_agl sum_i l_i mean AGL_i / 1000, the mean exact (Simpson is exact on each quadratic
     piece of the terrain under the segment)."""
-    from ..earth.terrain import terrain_of
 
     nodes = np.asarray(nodes, float)
     dz = np.diff(nodes[:, 2]) / 1000.0
@@ -275,7 +275,6 @@ def search_terms(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray, np.n
     """For tracks (pop, n+1, 3): the 3-D additions to J and the altitude violation for the
     searches' V: band excess at SEARCH_SAMPLES points a segment and climb/descent excess, in
     band widths. In C where the kernel is compiled (equal to rounding: kernel.py)."""
-    from . import kernel
 
     nodes = np.asarray(nodes, float)
     if kernel.compiled is not None and nodes.ndim == 3:
@@ -322,8 +321,6 @@ def where_the_band_fails(scenario, terrain, nodes: np.ndarray) -> str:
     xy = nodes[i, :2] + t * (nodes[i + 1, :2] - nodes[i, :2])
     place = f"segment {i + 1} at ({xy[0]:.3f}, {xy[1]:.3f}) km"
     if scenario.geo is not None:
-        from ..earth.frame import Origin, to_geodetic
-
         lat, lon = to_geodetic(xy[None], Origin(*scenario.geo.origin))
         place += f" ({lat[0]:.5f}, {lon[0]:.5f})"
     side = "below min_agl" if low else "above max_agl"

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..tolerance import REPEATED_NODE_KM
+
 try:
     from .. import _fastcost as compiled
 except ImportError:  # installed without a C compiler
@@ -57,8 +59,6 @@ class Inputs:
 
     @classmethod
     def of(cls, model) -> Inputs:
-        from ..tolerance import REPEATED_NODE_KM
-
         discs = np.column_stack([model.centers, model.radii, model.strengths]).reshape(-1, 4)
         h = (0.0, 0.0) if model.heading is None else tuple(model.heading)
         params = np.array([model.w_length, model.w_threat, model.min_segment, model.max_turn,

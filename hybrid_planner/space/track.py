@@ -10,7 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..earth.terrain import end_heights, terrain_of
 from ..model.scenario import Scenario
+from . import kernel
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,8 +146,6 @@ class AltitudeEncoding:
 
     @classmethod
     def from_scenario(cls, s: Scenario, flat: LateralEncoding | FreeEncoding) -> AltitudeEncoding:
-        from ..earth.terrain import end_heights, terrain_of
-
         terrain = terrain_of(s)
         ends = end_heights(s, terrain)
         terrain = terrain.grid  # the searches fly over the DEM's local grid copy (SPEC §6)
@@ -182,8 +182,6 @@ class AltitudeEncoding:
         return self.flat.decode_xy(self._split(x)[0])
 
     def _height(self, xy: np.ndarray) -> np.ndarray:
-        from . import kernel
-
         # Asked once per fitness call: in C where compiled (the same values, kernel.py).
         if kernel.compiled is not None:
             return kernel.heights(self.terrain, xy)

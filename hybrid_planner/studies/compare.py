@@ -7,15 +7,19 @@ the paper's relative improvements computed the paper's way; rank-sum tests for e
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
 from ..interop.loading import load_scenario
-from ..registry import ALGORITHMS
+from ..io import check_output_dir, write_json, write_text
 from ..model.scenario import Scenario
-from ..search import SearchSettings, run_search, settings_for
+from ..registry import ALGORITHMS
+from ..report.document import Document, Figure, Heading, Para, Table
+from ..report.progress import Progress
+from ..search import SearchSettings, parse_algorithms, run_search, settings_for
+from .spso import compare as spso_compare
 from .stats import p_text as _p, pairwise_tests, summarise
 
 #: The paper's Table 2: convergence accuracy (mean best J) and convergence rate (generation).
@@ -40,9 +44,6 @@ def run_runs(scenario: Scenario, algorithms: list[str], runs: int, first_seed: i
              settings: SearchSettings, jobs: int = 1, progress: bool | None = False) -> list[dict]:
     """Every (algorithm, seed) run, in that order; progress on stderr when asked (None: on a
     terminal as a bar, plain lines otherwise)."""
-    from concurrent.futures import as_completed
-
-    from ..report.progress import Progress
 
     tasks = [(scenario, a, first_seed + k, settings) for a in algorithms for k in range(runs)]
     out: list[dict | None] = [None] * len(tasks)
@@ -91,7 +92,6 @@ def relative_improvements(summary: dict[str, dict]) -> list[dict]:
 
 def build_document(scenario: Scenario, records: list[dict], settings: SearchSettings):
     from ..report import figures
-    from ..report.document import Document, Figure, Heading, Para, Table
 
     summary = summarise(records)
     tests = pairwise_tests(records)
@@ -141,9 +141,6 @@ def build_document(scenario: Scenario, records: list[dict], settings: SearchSett
 
 
 def _run_spso_compare(scenario: Scenario, args) -> int:
-    from ..io import check_output_dir, write_json, write_text
-    from .spso import compare as spso_compare
-
     algorithms = spso_compare.parse(args.algorithms)
     spso_compare.model_of(scenario)  # a scenario that is not the benchmark's: refused first
     check_output_dir(args.out)
@@ -185,9 +182,6 @@ def _verdict(summary: dict, tests: list[dict]) -> str:
 
 
 def run_compare(args) -> int:
-    from ..io import check_output_dir, write_json, write_text
-    from ..search import parse_algorithms
-
     scenario = load_scenario(args.scenario)
     if getattr(args, "objective", "j") == "spso":
         return _run_spso_compare(scenario, args)

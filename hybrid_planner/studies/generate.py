@@ -11,11 +11,16 @@ import math
 from pathlib import Path
 
 import numpy as np
+import shapely
 
+from ..checks.audit import audit_track
 from ..errors import InputError
+from ..io import write_text
 from ..model.scenario import (Constraints, CostWeights, PlannerSettings, Scenario, Threat, Zone,
-                       check_geometry, scenario_to_toml)
-
+                              check_geometry, scenario_to_toml)
+from ..refine.bound import lower_bound
+from ..refine.common import RefineProblem
+from ..space.track import resample
 
 #: Limits a user can ask of `generate` (each scenario is certified by planning round its
 #: obstacles, whose bound graph grows with the square of the vertex count).
@@ -28,8 +33,6 @@ def random_polygon(rng: np.random.Generator, center: np.ndarray, size: float) ->
     convex), or a U / L block (never convex)."""
     kind = rng.choice(["convex", "star", "block"])
     if kind == "convex":
-        import shapely
-
         pts = center + rng.uniform(-size, size, (8, 2))
         ring = list(shapely.MultiPoint(pts).convex_hull.exterior.coords)[:-1]
     elif kind == "star":
@@ -77,8 +80,6 @@ def random_scenario(rng: np.random.Generator, name: str, zones: tuple[int, int] 
                               float(rng.choice([1e8, 1e9, 1e10]))))
     zone_list = []
     if with_zones:
-        import shapely
-
         want = int(rng.integers(zones[0], zones[1] + 1))
         axis = (goal - start) / direct
         taken = [shapely.Point(t.center).buffer(t.radius + margin) for t in threats]
@@ -122,10 +123,6 @@ def random_scenario(rng: np.random.Generator, name: str, zones: tuple[int, int] 
 
 def certify(s: Scenario) -> np.ndarray | None:
     """A track that passes the audit, or None: refine the shortest path around the obstacles."""
-    from ..checks.audit import audit_track
-    from ..space.track import resample
-    from ..refine.bound import lower_bound
-    from ..refine.common import RefineProblem
     from ..refine.stages import run_stage
 
     lb = lower_bound(s)
@@ -168,8 +165,6 @@ def generate(count: int, seed: int, certified: bool = True, zones: tuple[int, in
 
 def write_suite(folder: str | Path, count: int, seed: int, zones: tuple[int, int] = (0, 0)
                 ) -> list[Path]:
-    from ..io import write_text
-
     paths = []
     for s in generate(count, seed, zones=zones):
         path = Path(folder) / f"{s.name}.toml"

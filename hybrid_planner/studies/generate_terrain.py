@@ -12,9 +12,18 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import shapely
 
+from ..checks.audit import audit_track
+from ..earth.terrain import terrain_of
+from ..earth.terrain.los import LosRadar, sight
+from ..errors import InputError
+from ..io import write_text
 from ..model.scenario import (Altitude, Constraints, CostWeights, Geo, PlannerSettings, Scenario,
-                       TerrainSpec, Threat)
+                              TerrainSpec, Threat, check_geometry, scenario_to_toml)
+from ..refine.common import RefineProblem
+from ..refine.profile import lift
+from ..refine.terrain_seed import terrain_seed
 
 SIZE_KM = 20.0
 #: DEM pixel, degrees (1 arc-second, ~30 m: SRTM's finest).
@@ -84,10 +93,6 @@ def terrain_scenario(rng: np.random.Generator, name: str, folder: Path) -> Scena
 def witness(s: Scenario) -> np.ndarray | None:
     """The terrain seed with its exact profile when it passes the audit (the certificate that
     a track exists), else None."""
-    from ..checks.audit import audit_track
-    from ..refine.common import RefineProblem
-    from ..refine.profile import lift
-    from ..refine.terrain_seed import terrain_seed
 
     problem = RefineProblem.from_scenario(s)
     laid = terrain_seed(s, problem.terrain, problem.pieces, problem.clearance)
@@ -114,10 +119,6 @@ def masking_radars(s: Scenario, track: np.ndarray, rng: np.random.Generator
     witness `track` is proven hidden from each (terrain/los.py's `sight`): sites are drawn
     near the perpendicular bisector of S-T and kept where the track is hidden from them, then
     chained along it. None when no such chain is found."""
-    import shapely
-
-    from ..earth.terrain import terrain_of
-    from ..earth.terrain.los import LosRadar, sight
 
     terrain = terrain_of(s)
     a, b = np.array(s.start), np.array(s.goal)
@@ -161,9 +162,6 @@ def write_terrain_suite(folder: str | Path, count: int, seed: int, radars: bool 
     With `radars`, each has line-of-sight radars in place of its discs, certified twice: as
     discs they close every way, and the witness track is proven hidden from them (and
     passes the audit with them)."""
-    from ..errors import InputError
-    from ..io import write_text
-    from ..model.scenario import check_geometry, scenario_to_toml
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -181,8 +179,6 @@ def write_terrain_suite(folder: str | Path, count: int, seed: int, radars: bool 
             track = witness(replace(s, threats=()) if radars else s)
             ok = track is not None
             if ok and radars:
-                from ..checks.audit import audit_track
-
                 los = masking_radars(s, track, rng)
                 ok = los is not None
                 if ok:

@@ -3,20 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import sys
 from pathlib import Path
 
 from ...errors import InputError
+from ...interop.loading import load_scenario
+from ...interop.trackio import audit_file, read_track
+from ...io import check_not_input, check_output_dir, write_json, write_text
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-    import math
-
-    from ...io import check_output_dir, check_not_input, write_json, write_text
-    from ...interop.loading import load_scenario
-    from ...interop.trackio import audit_file, read_track
-
     given = load_scenario(args.scenario) if args.scenario else None
     if args.out:
         check_output_dir(args.out)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ...studies.batch import run_batch_cli
+
 
 def run(args: argparse.Namespace) -> int:
-    from ...studies.batch import run_batch_cli
-
     return run_batch_cli(args)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ...studies.compare import run_compare
+
 
 def run(args: argparse.Namespace) -> int:
-    from ...studies.compare import run_compare
-
     return run_compare(args)

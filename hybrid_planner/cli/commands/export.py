@@ -7,21 +7,25 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ...errors import InputError
-from ...interop.export import _describe, export_track, merge_collinear, merge_repeated
+from ...checks.audit import ALTITUDE_CHECKS, audit_track
 from ...earth.frame import Origin, check_frame, parse_origin
+from ...errors import InputError
+from ...geometry.corners import flown_path, flown_path3d
+from ...interop.export import _describe, export_track, merge_collinear, merge_repeated
+from ...interop.formats import format_module
+from ...interop.loading import load_scenario
+from ...interop.trackio import (audit_file, read_result, scenario_from_result, stage_nodes,
+                                track_of, whole_flight)
+from ...io import check_not_input, check_output_file, write_text
+from ...space.altitude import start_agl_at, track_km
 
 
 def run_export_cli(args) -> int:
-    from ...checks.audit import audit_track
-    from ...io import check_not_input, check_output_file, write_text
-    from ...interop.loading import load_scenario
-    from ...interop.trackio import read_result, scenario_from_result, stage_nodes, whole_flight
-
     check_output_file(args.out, "--out")
     check_not_input(args.out, [args.result, args.scenario])
     if args.altitude is not None and not math.isfinite(args.altitude):
@@ -48,8 +52,6 @@ def run_export_cli(args) -> int:
               file=sys.stderr)
         return 1
     if args.fillet:
-        from ...geometry.corners import flown_path
-
         if scenario.vehicle.min_turn_radius <= 0:
             raise InputError(scenario.source or args.result, "vehicle.min_turn_radius",
                              "--fillet needs a vehicle turn radius > 0")
@@ -80,8 +82,6 @@ def _fillets3d(scenario, nodes: np.ndarray, force: bool):
     """Over terrain the arcs fly other heights above other ground than the corners they cut:
     the filleted path is judged for the band and the climb limits exactly, as flown, and
     refused (None) where it breaks one, unless forced."""
-    from ...checks.audit import ALTITUDE_CHECKS, audit_track
-    from ...geometry.corners import flown_path3d
 
     flown = flown_path3d(nodes, scenario.vehicle.min_turn_radius)
     failures = [c for c in audit_track(scenario, flown).failures() if c.constraint in ALTITUDE_CHECKS]
@@ -115,9 +115,6 @@ def _flight_scenario(scenario, history):
     judged as one track: the length budget is the flight's again."""
     if history is None:
         return scenario
-    from dataclasses import replace
-
-    from ...space.altitude import start_agl_at, track_km
 
     done = track_km(history)
     c = scenario.constraints
@@ -141,7 +138,6 @@ def _export_origin(args, scenario) -> Origin:
 
 def _simplified(scenario, nodes: np.ndarray, audit):
     """The track with its straight-through waypoints merged, where the audit still passes."""
-    from ...checks.audit import audit_track
 
     fewer = merge_collinear(scenario, nodes)
     checked = audit_track(scenario, fewer)
@@ -155,8 +151,6 @@ def _simplified(scenario, nodes: np.ndarray, audit):
 def _written_passes(text: str, fmt: str, out: str, scenario, why: str) -> bool:
     """The file as it would be written, judged as `audit` will judge it (read back through its
     format's reader); where it fails, one line says why it flies otherwise than the track."""
-    from ...interop.formats import format_module
-    from ...interop.trackio import audit_file, track_of
 
     air = format_module(fmt).read(text, out)
     written = audit_file(track_of(air, scenario))

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 
 from ...errors import InputError
+from ...io import check_output_dir
+from ...studies.generate import MAX_COUNT, MAX_ZONES, write_suite
+from ...studies.generate_terrain import write_terrain_suite
 
 
 def run(args: argparse.Namespace) -> int:
-    from ...studies.generate import MAX_COUNT, MAX_ZONES, write_suite
-    from ...io import check_output_dir
-
     check_output_dir(args.out)
     zones = (0, 0)
     if args.zones:
@@ -28,7 +28,6 @@ def run(args: argparse.Namespace) -> int:
     if args.terrain:
         if args.zones:
             raise InputError("--terrain", "", "cannot be combined with --zones yet")
-        from ...studies.generate_terrain import write_terrain_suite
 
         paths = write_terrain_suite(args.out, args.count, args.seed, radars=args.radars)
         print(f"wrote {len(paths)} terrain scenarios (each with its DEM) to {args.out}")

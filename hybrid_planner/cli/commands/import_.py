@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+from dataclasses import replace
+from pathlib import Path
 
+import numpy as np
+
+from ...earth.frame import Origin
+from ...earth.terrain import terrain_of
+from ...earth.terrain.files import auto_dem
 from ...errors import InputError
+from ...interop.geofiles import parse_latlon, read_airspace
+from ...io import check_not_input, check_output_file, write_text
+from ...model.scenario import Altitude, TerrainSpec, check_geometry, scenario_to_toml
 
 
 def run(args: argparse.Namespace) -> int:
-    from ...interop.geofiles import parse_latlon, read_airspace
-    from ...io import check_not_input, check_output_file, write_text
-    from ...model.scenario import scenario_to_toml
-
     check_output_file(args.out)
     start = parse_latlon(args.start, "--start") if args.start else None
     goal = parse_latlon(args.goal, "--goal") if args.goal else None
@@ -37,13 +45,6 @@ HOME_ALTITUDE_WARN_M = 10.0
 def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
     """The imported scenario over the DEM of --dem, checked (the DEM read) before it is
     written; the TOML names the DEM relative to the scenario file."""
-    import math
-    import os
-    from dataclasses import replace
-    from pathlib import Path
-
-    from ...model.scenario import Altitude, TerrainSpec, check_geometry, scenario_to_toml
-    from ...earth.terrain import terrain_of
 
     try:
         lo, hi = (float(v) for v in args.band.split("-"))
@@ -55,9 +56,6 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
     if not 0 < climb <= 90:
         raise InputError("--climb", "", f"must be in (0, 90] degrees, got {args.climb!r}")
     if args.dem == "auto":  # the tiles under the airspace, from the local tile cache
-        from ...earth.frame import Origin
-        from ...earth.terrain.files import auto_dem
-
         dem = tuple(str(p) for p in auto_dem(args.file, Origin(*scenario.geo.origin),
                                              scenario.bounds, "--dem"))
     else:
@@ -74,7 +72,6 @@ def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
                                   max_descent_deg=climb))
     check_geometry(s)
     terrain = terrain_of(s)  # a DEM that does not cover the airspace is refused here
-    import numpy as np
 
     home_alt = scenario.geo.origin[2] if scenario.geo is not None else None
     if home_alt and scenario.mission:

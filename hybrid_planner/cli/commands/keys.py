@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+from ...errors import InputError
+from ...model.scenario import TABLES, Scenario
+from ...model.schema import describe
+
 
 def run(args: argparse.Namespace) -> int:
-    from ...errors import InputError
-    from ...model.schema import describe
-    from ...model.scenario import TABLES, Scenario
-
     if args.table is not None and args.table not in TABLES:
         raise InputError("keys", "table", f"unknown table {args.table!r} (one of "
                                           f"{', '.join(TABLES)})")

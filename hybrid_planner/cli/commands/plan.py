@@ -7,25 +7,24 @@ import sys
 from pathlib import Path
 
 from ...errors import InputError
+from ...interop.loading import load_scenario
+from ...io import check_output_dir
+from ...planning.pipeline import PlanSettings, plan
+from ...report.plan_report import write_plan_report
+from ...report.sidework import SideWork
+from ...report.waypoints import flight_time
+from ...search import settings_for
+from ...studies.spso.compare import model_of
+from ...studies.spso.plan import mycost_plan
 
 
 def run(args: argparse.Namespace) -> int:
-    from ...planning.pipeline import PlanSettings, plan
-    from ...report.sidework import SideWork
-    from ...report.plan_report import write_plan_report
-    from ...report.waypoints import flight_time
-    from ...interop.loading import load_scenario
-    from ...io import check_output_dir
-    from ...search import settings_for
-
     scenario = load_scenario(args.scenario)
     if not scenario.three_d and any(t.line_of_sight for t in scenario.threats):
         print("hybrid-planner: warning: antenna_agl is ignored without [terrain]: the radars "
               "are discs", file=sys.stderr)
     model = None
     if args.objective == "spso":  # another scenario is refused before anything is planned
-        from ...studies.spso.compare import model_of
-
         model = model_of(scenario)
     check_output_dir(args.out)
     overrides = {"update": args.update} if args.update else {}
@@ -46,8 +45,6 @@ def run(args: argparse.Namespace) -> int:
     with SideWork() as beside:
         result = plan(scenario, args.seed, settings)
         if model is not None:
-            from ...studies.spso.plan import mycost_plan
-
             # Tens of seconds more without a word otherwise: say what is running.
             print(f"{scenario.name}: planned in {result.seconds:.1f} s; now the NLP on MyCost "
                   "itself (many starts, hops and structural moves: this takes longer)",

@@ -6,15 +6,14 @@ import argparse
 from pathlib import Path
 
 from ...errors import InputError
+from ...interop.geofiles import read_popups
+from ...interop.trackio import read_result, scenario_from_result, stage_nodes, whole_flight
+from ...io import check_output_dir
+from ...planning.planner import Planner
+from ...report.plan_report import write_replan_report
 
 
 def run(args: argparse.Namespace) -> int:
-    from ...interop.geofiles import read_popups
-    from ...io import check_output_dir
-    from ...planning.planner import Planner
-    from ...report.plan_report import write_replan_report
-    from ...interop.trackio import read_result, scenario_from_result, stage_nodes
-
     data = read_result(args.result)
     nodes = stage_nodes(data, args.result, args.stage)
     scenario = scenario_from_result(data, args.result)
@@ -49,6 +48,5 @@ def run(args: argparse.Namespace) -> int:
 
 def _history(data: dict, source: str, nodes):
     """The flight before a re-plan result's track (its `history`), or None."""
-    from ...interop.trackio import whole_flight
 
     return whole_flight(data, source, nodes)[1]

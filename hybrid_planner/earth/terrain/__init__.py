@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..frame import Origin
+from .dem import load_terrain
+from .files import dem_files
 from .source import DemSurface
 from .surface import Band, Surface, Terrain
 
@@ -18,7 +21,6 @@ def terrain_of(scenario) -> DemSurface:
     origin); its `grid` is the searches' local copy."""
     if scenario.terrain is None or scenario.geo is None:
         raise ValueError(f"scenario {scenario.name!r} has no [terrain] (and [geo] origin)")
-    from .files import dem_files
 
     dem = scenario.terrain.dem
     key = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) if f.is_file() else (str(f),)
@@ -29,9 +31,6 @@ def terrain_of(scenario) -> DemSurface:
 
 @lru_cache(maxsize=8)
 def _load(path: str, stamp, bounds, origin, fill_voids: bool = False) -> DemSurface:
-    from ..frame import Origin
-    from .dem import load_terrain
-
     return load_terrain(path, bounds, Origin(*origin), fill_voids=fill_voids)
 
 

@@ -22,11 +22,13 @@ from typing import Callable
 import numpy as np
 
 from ...errors import InputError
-from ..frame import Origin
+from ..frame import Origin, local_crs, to_geodetic
 from . import window as windows
-from .files import DEM_SUFFIXES as SUFFIXES
+from .files import DEM_SUFFIXES as SUFFIXES, dem_files
+from .mosaic import mosaic
 from .source import LATTICE_KM, LATTICE_MAX_SIDE, MAP_CHECK_STRIDE, MAP_ERROR_SAFETY, DemSurface
 from .surface import Terrain
+from .voids import fill
 
 #: Heights outside this range (m) are not metres above sea level of any terrain on Earth.
 HEIGHT_RANGE = (-500.0, 9000.0)
@@ -67,7 +69,6 @@ def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = 
     Raises InputError naming the file for a DEM that cannot be read, has no CRS, does not
     cover the bounds, has voids there, or heights that cannot be metres; for tiles, also a
     tile missing under the bounds (by name where tiles are SRTM's) and tiles not on one grid."""
-    from .files import dem_files
 
     files = dem_files(path)
     if len(files) > 1:  # the first by name is read where tiles overlap, whatever the order
@@ -86,7 +87,6 @@ def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = 
         rasters = [stack.enter_context(_opener(p)(p)) for p in files]
         if len(files) == 1 and not Path(path).is_dir():
             return _surface(rasters[0], bounds, origin, source, fill_voids)
-        from .mosaic import mosaic
 
         return _surface(mosaic(rasters, files, source), bounds, origin, source, fill_voids)
 
@@ -132,7 +132,6 @@ def _surface(raster: _Raster, bounds: np.ndarray, origin: Origin, source: str,
     P = P - np.array([c0, r0], float)
     pixel_km = _pixel_km(P, xs, ys)
     lattice = (x0, y0, (x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
-    from ..frame import to_geodetic
 
     corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
     lat, lon = to_geodetic(corners, origin)
@@ -174,7 +173,6 @@ def _window(raster: _Raster, rows: slice, cols: slice, source: str, fill_voids: 
                                                     f"bounds, first at row {r0 + i}, column "
                                                     f"{c0 + j}: fill them first, or set "
                                                     "[terrain] fill_voids = true for small ones")
-        from .voids import fill
 
         try:
             window, filled = fill(window, in_place=read.on_disk)
@@ -189,8 +187,6 @@ def _exact_map(raster: _Raster, origin: Origin, source: str):
     """local km (x, y arrays) -> fractional (col, row) (..., 2), projected by pyproj from the
     local frame straight into the raster's CRS (its datum shift included)."""
     from pyproj import Transformer
-
-    from ..frame import local_crs
 
     try:
         to_crs = Transformer.from_crs(local_crs(origin), raster.crs, always_xy=True)

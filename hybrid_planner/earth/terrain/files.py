@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import hashlib
+import math
+import os
 from functools import lru_cache
 from pathlib import Path
+
+import numpy as np
+
+from ...errors import InputError
+from ..frame import to_geodetic
 
 
 @lru_cache(maxsize=16)
@@ -65,7 +72,6 @@ AUTO_EDGE_STEP_KM = 0.05
 
 def srtm_name(lat: float, lon: float) -> str:
     """The SRTM tile that holds (lat, lon), named by its south-west corner."""
-    import math
 
     south, west = math.floor(lat), math.floor(lon)
     return (f"{'N' if south >= 0 else 'S'}{abs(south):02d}"
@@ -75,9 +81,6 @@ def srtm_name(lat: float, lon: float) -> str:
 def tiles_under(bounds, origin) -> list[str]:
     """The SRTM tile names under a local box (km): those holding a point of its edges (every
     AUTO_EDGE_STEP_KM) or of a grid over it finer than a tile."""
-    import numpy as np
-
-    from ..frame import to_geodetic
 
     (x0, y0), (x1, y1) = bounds
     n = [max(int(np.ceil(side / AUTO_EDGE_STEP_KM)), 1) + 1 for side in (x1 - x0, y1 - y0)]
@@ -102,9 +105,6 @@ def auto_tiles(folder: Path, names: list[str]) -> tuple[list[Path], list[str]]:
 def auto_dem(source: str, origin, bounds, field: str = "terrain.dem") -> list[Path]:
     """`dem = "auto"`: the SRTM tiles under the bounds from the tile cache ($DEM_DIR_ENV);
     InputError naming the tiles that are not there."""
-    import os
-
-    from ...errors import InputError
 
     cache = os.environ.get(DEM_DIR_ENV, "")
     if not cache:

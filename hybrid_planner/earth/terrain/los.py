@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .window import max_rises
+
 #: Mean Earth radius (km) of the path-profile bulge.
 EARTH_RADIUS_KM = 6371.0
 #: The radar standard effective-earth factor.
@@ -164,8 +166,6 @@ def _per_km(surface) -> float:
 
 
 def _slope_bound(surface) -> float:
-    from .window import max_rises
-
     rise_col, rise_row = getattr(surface, "rises", None) or max_rises(surface.heights)
     if not hasattr(surface, "_jacobian"):  # a local grid (Terrain): cells of dx by dy km
         return math.hypot(rise_col / surface.dx, rise_row / surface.dy) * 1.01

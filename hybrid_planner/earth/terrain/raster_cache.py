@@ -23,6 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from . import los
+from .files import dem_digest
+from .los import DEFAULT_K, CeilingRaster, ceiling_raster, radars_of
+
 #: The environment variable naming the cache folder ("off": no cache).
 ENV = "HYBRID_PLANNER_CACHE"
 
@@ -39,14 +43,10 @@ def cache_root() -> Path | None:
 
 @lru_cache(maxsize=1)
 def _code_digest() -> str:
-    from . import los
-
     return hashlib.sha256(Path(los.__file__).read_bytes()).hexdigest()
 
 
 def _key(scenario, terrain, radars, k: float, margin: float, extent) -> str:
-    from .files import dem_digest
-
     spec = {"code": _code_digest(), "dem": dem_digest(scenario.terrain.dem),
             "fill_voids": bool(scenario.terrain.fill_voids), "origin": list(scenario.geo.origin),
             "bounds": [list(p) for p in scenario.bounds],
@@ -58,7 +58,6 @@ def _key(scenario, terrain, radars, k: float, margin: float, extent) -> str:
 def ceiling_raster_of(scenario, terrain, radars, k: float, margin: float, extent):
     """`los.ceiling_raster(terrain, radars, k, margin, extent=extent)`, from the disk cache
     where an equal one was filed, else computed and filed."""
-    from .los import CeilingRaster, ceiling_raster
 
     root = cache_root()
     path = None
@@ -108,7 +107,6 @@ def ceilings_of(scenario, terrain):
     bounds, less its los_margin_m, on the DEM's cell: computed once per terrain, radars, k,
     margin and bounds in a process, and kept on disk between processes; None without LOS
     radars."""
-    from .los import DEFAULT_K, radars_of
 
     radars = radars_of(scenario, terrain)
     if not radars:

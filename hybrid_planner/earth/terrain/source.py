@@ -19,6 +19,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .surface import Surface, Terrain
+from .window import max_rises
 
 #: Segments whose pieces a surface keeps (least recently asked dropped): a few MB.
 PIECES_KEPT = 4096
@@ -44,8 +45,6 @@ class DemSurface(Surface):
                  pixels: np.ndarray, map_error_px: float, grid: Terrain, source: str = "",
                  pixel_km: float = 0.0, describe: str = "", vertical: str = "",
                  rises: tuple[float, float] | None = None) -> None:
-        from .window import max_rises
-
         h = np.ascontiguousarray(heights, dtype=float)
         h.setflags(write=False)
         self.heights = h

@@ -4,8 +4,11 @@ makes scenarios of it and `trackio` tracks to audit."""
 
 from __future__ import annotations
 
+from importlib import import_module
 from pathlib import Path
 
+from ...errors import InputError
+from ...io import parse_json_object, read_text_file
 from .common import GeoFile
 
 AIRSPACE_SUFFIXES = (".plan", ".geojson", ".json", ".kml", ".mission")
@@ -20,14 +23,12 @@ AIRSPACE_READERS = ("kml", "wpl", "qgc", "geojson")
 
 def format_module(name: str):
     """The module of format `name` (loaded when asked)."""
-    from importlib import import_module
 
     return import_module(f".{FORMATS[name]}", __name__)
 
 
 def read_geofile(path: str | Path) -> GeoFile:
     """The GeoFile of a .plan / .mission, GeoJSON, KML or WPL file, by suffix and content."""
-    from ...io import parse_json_object, read_text_file
 
     source = str(path)
     suffix = Path(path).suffix.lower()
@@ -39,7 +40,6 @@ def read_geofile(path: str | Path) -> GeoFile:
             data = parse_json_object(text, source)
         if module.claims(text, data, suffix):
             return module.read(text, source)
-    from ...errors import InputError
 
     raise InputError(source, "", "is neither a QGroundControl plan nor GeoJSON "
                      "(no fileType 'Plan' and no FeatureCollection)")

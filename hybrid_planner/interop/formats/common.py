@@ -11,7 +11,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
+from ...earth.frame import ground_radius_km, to_local
 from ...errors import InputError
 
 #: Key under which the project's exports carry their metadata (scenario, stage, audit verdict).
@@ -178,7 +180,6 @@ def check_latlon(lat: float, lon: float, source: str, where: str) -> tuple[float
 
 def ring(points: list[tuple[float, float]], source: str, where: str) -> list[tuple[float, float]]:
     """A polygon's vertices (lat, lon): at least 3, simple; a repeated closing vertex dropped."""
-    import shapely
 
     if len(points) > 1 and points[0] == points[-1]:
         points = points[:-1]
@@ -256,9 +257,6 @@ def project(shapes, origin) -> tuple[list[dict], list[dict]]:
     """(zones, threats) as scenario entries in the local frame of `origin`; a circle is grown
     by the frame's scale so that the ground circle stays inside what the planner avoids, and a
     polygon threat becomes the smallest disc that holds it."""
-    import shapely
-
-    from ...earth.frame import ground_radius_km, to_local
 
     def local(points) -> list[list[float]]:
         pts = np.asarray(points, float).reshape(-1, 2)

@@ -13,11 +13,12 @@ import math
 
 import numpy as np
 
+from ...earth.frame import ground_radius_m, to_geodetic
 from ...errors import InputError
+from ...geometry.masking import viewshed_rings
+from ...io import dumps_strict, parse_json_object
 from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried_los_radar, count,
-                     flag, lonlat,
-                     name_text, number, radius_m, rd, ring, strength)
-
+                     flag, lonlat, name_text, number, radius_m, rd, ring, strength)
 
 #: File name endings this format claims.
 SUFFIXES = (".geojson",)
@@ -34,7 +35,6 @@ def claims(text: str, data: dict | None, suffix: str) -> bool:
 
 def read(text: str, source: str) -> GeoFile:
     """The airspace and track of a GeoJSON file (RFC 7946)."""
-    from ...io import parse_json_object
 
     return read_data(parse_json_object(text, source), source)
 
@@ -221,7 +221,6 @@ STYLE = {"track": {"stroke": "#ffff00", "stroke-width": 3, "stroke-opacity": 1.0
 
 def write(nodes: np.ndarray, context) -> str:
     """The GeoJSON text of the track and its airspace (`collection_of`)."""
-    from ...io import dumps_strict
 
     c = context
     altitude = 100.0 if c.altitude is None else c.altitude
@@ -229,8 +228,6 @@ def write(nodes: np.ndarray, context) -> str:
 
 
 def collection_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
-    from ...earth.frame import ground_radius_m, to_geodetic
-
     nodes = np.asarray(nodes, float)
     heights = nodes[:, 2] if nodes.shape[1] == 3 else None
     lat, lon = to_geodetic(nodes[:, :2], origin)
@@ -278,7 +275,6 @@ def collection_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: flo
         feats.append({"type": "Feature", "geometry": {"type": "Polygon",
                                                       "coordinates": [positions(shape)]},
                       "properties": props})
-    from ...geometry.masking import viewshed_rings
 
     for radar, agl, outline in viewshed_rings(scenario):  # derived: read back as nothing
         feats.append({"type": "Feature", "geometry": {"type": "Polygon",

@@ -15,10 +15,13 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
+from ...earth.frame import to_geodetic
+from ...earth.terrain import terrain_of
 from ...errors import InputError
+from ...geometry.masking import viewshed_rings
 from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried_los_radar,
-                     check_latlon, count,
-                     name_text, rd, ring)
+                     check_latlon, count, name_text, rd, ring)
+from .geojson import circle_ring, closed_ccw
 
 NS = "http://www.opengis.net/kml/2.2"
 #: Elements read as airspace or track; everything else shown is named as ignored.
@@ -287,7 +290,6 @@ def volume_height_m(scenario, altitude: float) -> float:
 def _airspace(scenario, ns: str, placemark, polygon, top: float, flat) -> None:
     """The threats and zones as placemarks, each a volume `top` m high, in its style; the
     line-of-sight radars' viewsheds `flat` on the ground."""
-    from .geojson import circle_ring, closed_ccw
 
     margin = scenario.constraints.clearance_margin
     drawn = f"; drawn to {top:g} m above the ground"
@@ -295,7 +297,6 @@ def _airspace(scenario, ns: str, placemark, polygon, top: float, flat) -> None:
         pm = placemark(t.name, "threat", f"{t.kind}, radius {t.radius:g} km, margin {margin:g} km"
                        + drawn)
         polygon(pm, circle_ring(t.center, t.radius))
-    from ...geometry.masking import viewshed_rings
 
     for radar, agl, outline in viewshed_rings(scenario):
         pm = placemark(f"{radar} viewshed at {agl:g} m AGL", "viewshed",
@@ -324,8 +325,6 @@ def write(nodes: np.ndarray, context) -> str:
 
 
 def document_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> str:
-    from ...earth.frame import to_geodetic
-
     ns = NS
     ET.register_namespace("", ns)
     root = ET.Element(f"{{{ns}}}kml")
@@ -388,8 +387,6 @@ def document_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float
     coords(line, lat, lon, altitude if heights is None else heights, extrude=True)
     ground = None
     if heights is not None:
-        from ...earth.terrain import terrain_of
-
         ground = terrain_of(scenario).height(nodes[:, :2])
     for i, (a, b) in enumerate(zip(lat, lon)):
         name = "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}"

@@ -19,11 +19,16 @@ exports hold:
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
 
 import numpy as np
 
+from ...earth.frame import ground_radius_m, to_geodetic, to_local
+from ...earth.terrain import terrain_of
 from ...errors import InputError
+from ...io import dumps_strict, parse_json_object
 from .common import (META_KEY, GeoFile, Height, Shape, Waypoint, count, flag, latlon, name_text,
                      number, radius_m, rd, ring)
 
@@ -88,7 +93,6 @@ def claims(text: str, data: dict | None, suffix: str) -> bool:
 
 def read(text: str, source: str) -> GeoFile:
     """The airspace, mission and track of a QGroundControl .plan (or older .mission)."""
-    from ...io import parse_json_object
 
     return read_data(parse_json_object(text, source), source)
 
@@ -314,8 +318,6 @@ def _flown(items: list, home: tuple[float, float], rally: list, source: str,
                                      follow=item.get("frame") in TERRAIN_FRAMES,
                                      shown=_shown(item, out.home_alt)))
             elif loiter and len(path):
-                from dataclasses import replace
-
                 path[-1] = replace(path[-1], loiter_m=loiter)  # its altitudes kept
             if cmd in ENDS:
                 if i + 1 < len(items):
@@ -545,7 +547,6 @@ def _mission_items(scenario, nodes: np.ndarray, origin, altitude: float | None,
     """The source mission's items with the planned legs in place: before each item that flies
     to a via point (or T), the track's nodes leading there; every other item (takeoff, speed,
     camera, RTL, land) where it was. None when the mission no longer fits the track."""
-    from ...earth.frame import to_geodetic, to_local
 
     items = source.get("items")
     if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
@@ -599,7 +600,6 @@ def _mission_ends(source: dict, start: np.ndarray, origin):
     """(the items up to and including the source mission's take-off, the items after its
     last waypoint) when its take-off is its first item to fly anywhere and is at S (or says
     'here'), and nothing after its last waypoint flies to a position but an RTL; else None."""
-    from ...earth.frame import to_local
 
     items = source.get("items")
     if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
@@ -628,7 +628,6 @@ def _mission_ends(source: dict, start: np.ndarray, origin):
 
 def write(nodes: np.ndarray, context) -> str:
     """The text of a .plan of the track (`plan_of`)."""
-    from ...io import dumps_strict
 
     c = context
     return dumps_strict(plan_of(c.scenario, nodes, c.origin, c.meta, c.altitude, c.frame),
@@ -641,9 +640,6 @@ def plan_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | N
     are), and our metadata, which QGroundControl ignores. A scenario imported from a .plan
     gives its mission back: its items in place round the planned legs, its settings, home
     and rally points (SPEC §7); `altitude` (m), when given, sets the new waypoints'."""
-    import json
-
-    from ...earth.frame import to_geodetic
 
     nodes = np.asarray(nodes, float)
     heights, nodes = (nodes[:, 2], nodes[:, :2]) if nodes.shape[1] == 3 else (None, nodes)
@@ -701,7 +697,6 @@ def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends, frame: 
     """Over terrain: the take-off at S to its altitude (the source's own take-off item where
     it has one), then every node in QGC's terrain altitude mode, then the source's closing
     items; and the home altitude (the terrain's at S)."""
-    from ...earth.terrain import terrain_of
 
     ground = terrain_of(scenario).height(nodes)
     home_alt = round(float(ground[0]), 3)
@@ -726,7 +721,6 @@ def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends, frame: 
 def _geofence(scenario, origin) -> tuple[list, list]:
     """(circles, polygons): each threat with its margin, a fence the track clears, and the
     zones as they are (the same fence as an imported plan)."""
-    from ...earth.frame import ground_radius_m, to_geodetic
 
     circles, polygons = [], []
     margin = scenario.constraints.clearance_margin
@@ -766,8 +760,6 @@ def _keep_source_settings(scenario, mission: dict, source, heights, nodes: np.nd
             mission["cruiseSpeed"] = source["cruiseSpeed"]
         home = source.get("plannedHomePosition")
         if isinstance(home, list) and len(home) >= 2 and number(home[0]) and number(home[1]):
-            from ...earth.frame import to_local
-
             if heights is None and \
                     np.linalg.norm(to_local([home[0]], [home[1]], origin)[0] - nodes[0]) <= 1e-6:
                 mission["plannedHomePosition"] = home  # the real home, as it was written

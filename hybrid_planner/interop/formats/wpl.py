@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...earth.frame import to_geodetic
+from ...earth.terrain import terrain_of
 from ...errors import InputError
 from . import qgc
 from .common import DECIMALS, GeoFile
@@ -66,8 +68,6 @@ def write(nodes: np.ndarray, context) -> str:
     nodes = np.asarray(nodes, float)
     ground = None
     if nodes.shape[1] == 3:
-        from ...earth.terrain import terrain_of
-
         ground = terrain_of(context.scenario).height(nodes[:, :2])
     altitude = 100.0 if context.altitude is None else context.altitude
     return rows_of(nodes, context.origin, altitude, ground, context.frame)
@@ -77,7 +77,6 @@ def rows_of(nodes: np.ndarray, origin, altitude: float, ground=None, frame: str 
     """Home as row 0 (absolute frame), then waypoints relative to home. Its readers
     (QGroundControl's among them) take nothing but 12-field rows, so the verdict goes to the
     command line and the export is refused when the audit fails (unless forced)."""
-    from ...earth.frame import to_geodetic
 
     nodes = np.asarray(nodes, float)
     lat, lon = to_geodetic(nodes[:, :2], origin)

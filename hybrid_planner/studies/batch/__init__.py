@@ -9,10 +9,16 @@ LocalCluster). Seeds fix every random draw, so every engine gives the same costs
 
 from __future__ import annotations
 
+import math
 import os
+import shlex
 import sys
 from pathlib import Path
 
+from ...errors import InputError
+from ...interop.loading import load_scenario
+from ...io import check_output_dir
+from ...search import parse_algorithms
 from .engines import execute, open_engine
 from .store import STORE, Store, check_store
 from .summary import summarise, write_summaries
@@ -29,13 +35,6 @@ MAX_TIMEOUT_S = 30 * 24 * 3600
 
 def run_batch_cli(args) -> int:
     """Exit 0 when every run of this study is done and ok; 1 when one failed or timed out."""
-    import math
-    import shlex
-
-    from ...errors import InputError
-    from ...io import check_output_dir
-    from ...interop.loading import load_scenario
-    from ...search import parse_algorithms
 
     # Everything that can be refused is refused before anything is created.
     scenarios = [load_scenario(p) for p in args.scenarios]

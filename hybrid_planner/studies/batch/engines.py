@@ -8,12 +8,16 @@ the store is created, so a dead or malformed scheduler leaves nothing behind.
 
 from __future__ import annotations
 
+import logging
 import os
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from typing import Iterator, Protocol
 
+from ...errors import InputError
 from ...report.progress import Progress
 from .store import Store
-from .tasks import Task
+from .tasks import THREAD_VARS, Task
+from .worker import close_all, run_isolated
 
 #: How long to wait for a Dask scheduler before giving up, seconds.
 CONNECT_TIMEOUT = 5.0
@@ -21,7 +25,6 @@ CONNECT_TIMEOUT = 5.0
 
 class Engine(Protocol):
     def run(self, tasks: list[Task]) -> Iterator[dict]: ...
-
     def close(self) -> None: ...
 
 
@@ -32,10 +35,6 @@ class LocalEngine:
         self.jobs = max(1, jobs)
 
     def run(self, tasks: list[Task]) -> Iterator[dict]:
-        from concurrent.futures import ThreadPoolExecutor, as_completed
-
-        from .worker import run_isolated
-
         with ThreadPoolExecutor(self.jobs) as pool:
             futures = [pool.submit(run_isolated, t) for t in tasks]
             try:
@@ -44,13 +43,9 @@ class LocalEngine:
             finally:
                 for f in futures:
                     f.cancel()
-                from .worker import close_all
-
                 close_all()  # also ends a sidecar in the middle of a run (interrupt)
 
     def close(self) -> None:
-        from .worker import close_all
-
         close_all()
 
 
@@ -59,14 +54,10 @@ class DaskEngine:
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            from ...errors import InputError
-
             raise InputError("--scheduler", scheduler, "needs Dask: pip install "
                              "'hybrid_planner[dask]'") from None
         self.cluster = None
         if scheduler == "local":
-            from .tasks import THREAD_VARS
-
             self.cluster = LocalCluster(n_workers=jobs or os.cpu_count() or 1, threads_per_worker=1,
                                         processes=True, dashboard_address=None,
                                         env={v: "1" for v in THREAD_VARS})
@@ -76,8 +67,6 @@ class DaskEngine:
 
     def run(self, tasks: list[Task]) -> Iterator[dict]:
         from dask.distributed import as_completed
-
-        from .worker import run_isolated
 
         futures = self.client.map(run_isolated, tasks, pure=False)
         try:
@@ -94,9 +83,6 @@ class DaskEngine:
 
 def _connect(client_type, address: str):
     """A Client for a scheduler address, or one clear error within CONNECT_TIMEOUT seconds."""
-    import logging
-
-    from ...errors import InputError
 
     if not address.strip() or any(c.isspace() for c in address):
         raise InputError("--scheduler", address, "is not a scheduler address (e.g. tcp://host:8786)")

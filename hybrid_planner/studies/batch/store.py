@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ...errors import InputError
+
 STORE = "runs.sqlite"
 """File name of the store inside a batch's output folder."""
 
@@ -22,7 +24,6 @@ SQLITE_HEADER = b"SQLite format 3\x00"
 
 def check_store(path: str | Path) -> None:
     """Refuse, without touching it, a file that is not a batch store of this schema."""
-    from ...errors import InputError
 
     p = Path(path)
     if not p.exists():

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import csv
+import io
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
+from ...io import write_text
+from ...report.document import Document, Figure, Heading, Para, Table
 from .store import Store
 from .tasks import run_folder, scenario_label
 
@@ -43,7 +47,6 @@ def summarise(rows: Iterable[dict]) -> list[dict]:
 
 def _summary_table(summary: list[dict]):
     """One row per scenario and algorithm; the rows with failed runs marked."""
-    from ...report.document import Table
 
     def f(x, spec=",.1f"):
         return "–" if x is None else format(x, spec)
@@ -65,12 +68,8 @@ def write_summaries(store: Store, out: Path, reports: bool = False,
                     keys: set[str] | None = None) -> list[dict]:
     """Write summary.csv, summary.md and index.html over the rows with these keys (the runs of
     the command that writes them), or over the whole store when keys is None. Returns the rows."""
-    import csv
-    import io
 
-    from ...io import write_text
     from ...report import figures
-    from ...report.document import Document, Figure, Heading, Para, Table
 
     rows = [r for r in store.rows() if keys is None or r["key"] in keys]
     summary = summarise(rows)

@@ -14,6 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ...model.scenario import Scenario
+from ...planning.pipeline import PlanSettings, plan, result_json
+from ...report.plan_report import write_plan_report
+from ...search import settings_for
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
@@ -69,16 +72,12 @@ def run_task(task: Task) -> dict:
 
 def _plan_row(task: Task, row: dict) -> dict:
     """The pipeline itself and the fields of a finished row."""
-    from ...planning.pipeline import PlanSettings, plan, result_json
-    from ...search import settings_for
 
     search = settings_for(task.scenario, **task.settings.get("search", {}))
     result = plan(task.scenario, task.seed,
                   PlanSettings(algorithm=task.algorithm, search=search,
                                candidates=task.settings.get("candidates")))
     if task.report_dir:
-        from ...report.plan_report import write_plan_report
-
         root = Path(task.report_dir).resolve()
         folder = (root / run_folder(row)).resolve()
         if folder.parent != root:  # run_folder is safe by construction; this keeps it so

@@ -22,6 +22,8 @@ import threading
 import time
 from pathlib import Path
 
+import hybrid_planner
+
 from .tasks import THREAD_VARS, Task, base_row, run_task
 
 _HEADER = struct.Struct("!Q")
@@ -71,8 +73,8 @@ class Sidecar:
         env = dict(os.environ)
         for var in THREAD_VARS:  # one thread per run: the pool's parallelism is the processes
             env.setdefault(var, "1")
-        import hybrid_planner  # its folder's parent is what puts it on the path
 
+        # the package folder's parent is what puts it on the child's path
         package_root = str(Path(hybrid_planner.__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
         return subprocess.Popen([sys.executable, "-m", "hybrid_planner.studies.batch.worker"],

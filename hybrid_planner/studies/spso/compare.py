@@ -16,15 +16,26 @@ from pathlib import Path
 
 import numpy as np
 
+import hybrid_planner as hp
+
+from ...earth.frame import Origin
+from ...earth.terrain import terrain_of
 from ...errors import InputError
+from ...report.document import Document, Figure, Heading, Para, Table
+from ...search import convergence_generation
+from ..stats import p_text as _p, pairwise_tests, summarise
+from .algorithm import spso
+from .frame import track_cost
+from .model import load_model
+from .nlp import judged_scenario, mycost_lower_bound, refine_mycost, starts
+from .refine import mycost_profile
+from .search import search
 
 ALGORITHMS = ("spso", "gpso", "pso", "ga", "hybrid")
 SHAPE = (879, 1045)
 
 
 def model_of(scenario):
-    from .model import load_model
-
     if not scenario.three_d:
         raise InputError(scenario.source or scenario.name, "terrain",
                          "--objective spso needs the SPSO benchmark's scenario (its DEM)")
@@ -51,24 +62,11 @@ def parse(text: str) -> list[str]:
 
 
 def one_run(scenario, model, algorithm: str, seed: int, particles: int, iterations: int) -> dict:
-    from ...search import convergence_generation
-    from .algorithm import spso
-    from .search import search
-
     t0 = time.perf_counter()
     if algorithm == "spso":
         r = spso(model, np.random.default_rng(seed), particles, iterations)
         cost, history, evaluations, generations = r.cost, r.history, r.evaluations, iterations
     elif algorithm == "hybrid":
-        import hybrid_planner as hp
-
-        from ...earth.frame import Origin
-        from ...earth.terrain import terrain_of
-        from .refine import mycost_profile
-
-        from .frame import track_cost
-        from .nlp import judged_scenario, refine_mycost, starts
-
         res = hp.plan(scenario, seed=seed)
         planned = track_cost(model, mycost_profile(model, scenario, terrain_of(scenario),
                                                    res.final.nodes,
@@ -136,9 +134,7 @@ def run(scenario, algorithms: list[str], runs: int, first_seed: int, particles: 
 
 
 def document(scenario, records: list[dict]):
-    from ..stats import p_text as _p, pairwise_tests, summarise
     from ...report import figures
-    from ...report.document import Document, Figure, Heading, Para, Table
 
     summary = summarise(records)
     tests = pairwise_tests(records)
@@ -161,7 +157,6 @@ def document(scenario, records: list[dict]):
                      "every point of every segment (SPSO checks the nodes only); 'finite' "
                      "counts runs whose track also passes the exact audit against MyCost's own "
                      "no-go discs."))
-    from .nlp import mycost_lower_bound
 
     bound = mycost_lower_bound(model_of(scenario), scenario)
     doc.add(Para(f"**Certificate:** no path has a MyCost below {bound:,.2f} (5 × the shortest "

@@ -7,6 +7,9 @@ import functools
 
 import numpy as np
 
+from ...earth.frame import to_geodetic, to_local
+from .cost import my_cost
+
 #: The GeoTIFF's top-left corner (m, EPSG:28348) and pixel size (m).
 EASTING0, NORTHING0, PIXEL = 566710.0, 8842640.0, 5.0
 CRS = 28348
@@ -22,8 +25,6 @@ def _transformers():
 
 
 def pixels_to_local(x: np.ndarray, y: np.ndarray, origin) -> np.ndarray:
-    from ...earth.frame import to_local
-
     to_ll, _ = _transformers()
     lon, lat = to_ll.transform(EASTING0 + (np.asarray(x, float) - 0.5) * PIXEL,
                                NORTHING0 - (np.asarray(y, float) - 0.5) * PIXEL)
@@ -31,8 +32,6 @@ def pixels_to_local(x: np.ndarray, y: np.ndarray, origin) -> np.ndarray:
 
 
 def local_to_pixels(xy_km: np.ndarray, origin) -> tuple[np.ndarray, np.ndarray]:
-    from ...earth.frame import to_geodetic
-
     _, to_mga = _transformers()
     lat, lon = to_geodetic(np.asarray(xy_km, float)[:, :2], origin)
     e, n = to_mga.transform(lon, lat)
@@ -42,7 +41,6 @@ def local_to_pixels(xy_km: np.ndarray, origin) -> tuple[np.ndarray, np.ndarray]:
 def track_cost(model, nodes: np.ndarray, origin) -> float:
     """MyCost of a planned 3-D track (x, y km; z m AMSL) with S and T as its ends: its
     interior nodes in pixels, heights above MyCost's terrain at each node."""
-    from .cost import my_cost
 
     x, y = local_to_pixels(nodes, origin)
     z = np.asarray(nodes, float)[:, 2] - model.ground(x, y)

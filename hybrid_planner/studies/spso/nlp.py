@@ -24,11 +24,20 @@ its danger band per segment, so the node count near each threat decides the basi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from itertools import combinations_with_replacement
 
 import numpy as np
 
-from .cost import B1, B2, B3, CLIMB_MAX, DANGER, DRONE_SIZE, TURN_MAX, my_cost
+from ...checks.audit import audit_track
+from ...earth.frame import Origin
+from ...earth.terrain import terrain_of
+from ...refine.bound import lower_bound
+from ...refine.solvers import SHARED, interrupts_kept
+from ...space.track import resample
+from .cost import B1, B2, B3, CLIMB_MAX, DANGER, DRONE_SIZE, TURN_MAX, _point_segment, my_cost
+from .frame import local_to_pixels, pixels_to_local
+from .refine import mycost_profile
 
 #: The threats' no-go radius R + 1 px is kept by this much more (px): the scenario's circles
 #: are the same discs carried into the local frame, whose scale differs from the DEM's grid by
@@ -113,7 +122,6 @@ def solve(model, P0: np.ndarray, z0: np.ndarray, trust: float,
     Ipopt converges; the caller judges the answer by the exact profile and MyCost itself.
     The solver is built once per shape (`_Subproblem`); the start, its terrain planes and
     the trust region are its parameters and bounds. Returns (P, z, Ipopt's return status)."""
-    from ...refine.solvers import SHARED, interrupts_kept
 
     n_seg = len(P0) - 1
     m = n_seg - 1
@@ -233,7 +241,6 @@ def judged_scenario(scenario):
     R + 1 px, where it is infinite) with no margin, since MyCost prices its 10 px danger band
     instead of forbidding it; the band for every point of every segment, turns and climbs
     as they are."""
-    from dataclasses import replace
 
     return replace(scenario, constraints=replace(scenario.constraints, clearance_margin=0.0))
 
@@ -241,7 +248,6 @@ def judged_scenario(scenario):
 def _respaced(nodes: np.ndarray, rng: np.random.Generator, jitter: float) -> np.ndarray:
     """The same polyline with its inner nodes slid along it: each segment's share of the
     length scaled by a factor drawn from 1 +- jitter."""
-    from ...space.track import resample
 
     lengths = np.linalg.norm(np.diff(np.asarray(nodes, float)[:, :2], axis=0), axis=1)
     return resample(nodes, len(lengths), lengths * rng.uniform(1 - jitter, 1 + jitter,
@@ -275,9 +281,6 @@ def structural_moves(model, P: np.ndarray) -> list[np.ndarray]:
     - straighten each run of segments in one threat's band (its inner nodes dropped);
     - drop a node that turns less than STRAIGHT_DEG;
     each freed node parked beside another node (every choice of them)."""
-    from itertools import combinations_with_replacement
-
-    from .cost import _point_segment
 
     moved = []
     for tx, ty, _, radius in model.threats:
@@ -302,9 +305,6 @@ class _Trials:
     MyCost (inf unless the exact audit passes), one trust-region step, a polish."""
 
     def __init__(self, model, scenario, settings: MyCostSettings) -> None:
-        from ...earth.frame import Origin
-        from ...earth.terrain import terrain_of
-
         self.model, self.scenario, self.settings = model, scenario, settings
         self.origin = Origin(*scenario.geo.origin)
         self.terrain = terrain_of(scenario)
@@ -312,24 +312,18 @@ class _Trials:
         self.min_px = scenario.constraints.min_segment_length * PX_PER_KM_AT_LEAST
 
     def profiled(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
-        from ...checks.audit import audit_track
-        from .refine import mycost_profile
-
         prof, cost = mycost_profile(self.model, self.scenario, self.terrain, xy, self.origin)
         ok = np.isfinite(cost) and audit_track(self.judge, prof.nodes).passed
         return prof.nodes, (cost if ok else math.inf)
 
     def from_pixels(self, P: np.ndarray) -> tuple[np.ndarray, float]:
         """`profiled` of a track given in pixels (its ends put back on S and T exactly)."""
-        from .frame import pixels_to_local
 
         xy = pixels_to_local(P[:, 0], P[:, 1], self.origin)
         xy[0], xy[-1] = self.scenario.start, self.scenario.goal
         return self.profiled(xy)
 
     def pixels(self, nodes: np.ndarray) -> np.ndarray:
-        from .frame import local_to_pixels
-
         return np.column_stack(local_to_pixels(nodes, self.origin))
 
     def step(self, cur: np.ndarray, trust: float) -> tuple[np.ndarray, float, str]:
@@ -429,8 +423,6 @@ def starts(scenario, result, seed: int, spacings: int = SPACINGS) -> list[tuple[
     """(label, track) starts for refine_mycost: the shortest path round MyCost's no-go discs
     with its nodes evenly spaced and at `spacings` random spacings drawn from `seed`, then the
     plan's candidates (each homotopy class the plan refined)."""
-    from ...refine.bound import lower_bound
-    from ...space.track import resample
 
     path = lower_bound(judged_scenario(scenario)).path
     n = scenario.planner.segments
@@ -456,11 +448,6 @@ def mycost_lower_bound(model, scenario) -> float:
     at least 0; so MyCost >= 5 L*, L* the shortest way from start to end round those discs
     anywhere on the map (the scenario's discs are MyCost's, carried into the local frame, and
     its box is widened to hold the whole map, which can only shorten L*)."""
-    from dataclasses import replace
-
-    from ...earth.frame import Origin
-    from ...refine.bound import lower_bound
-    from .frame import pixels_to_local
 
     corners = pixels_to_local(np.array([0.5, model.xmax + 0.5] * 2),
                               np.array([0.5, 0.5, model.ymax + 0.5, model.ymax + 0.5]),

@@ -15,16 +15,17 @@ import time
 
 import numpy as np
 
+from ...checks.audit import audit_track
+from ...earth.frame import Origin
+from ...refine.bound import LowerBound, lower_bound
+from ...status import Status, from_ipopt
+from .cost import B1, B2, B3, B4, terms
+from .frame import local_to_pixels
+from .nlp import judged_scenario, mycost_lower_bound, refine_mycost, starts
+
 
 def mycost_plan(result, model, seed: int):
     """The PlanResult of `result` on MyCost (module docstring)."""
-    from ...checks.audit import audit_track
-    from ...earth.frame import Origin
-    from ...refine.bound import LowerBound, lower_bound
-    from ...status import Status
-    from .cost import B1, B2, B3, B4, terms
-    from .frame import local_to_pixels
-    from .nlp import judged_scenario, mycost_lower_bound, refine_mycost, starts
 
     t0 = time.perf_counter()
     scenario = result.scenario
@@ -78,6 +79,4 @@ def mycost_plan(result, model, seed: int):
 
 
 def from_status(ipopt_status: str):
-    from ...status import Status, from_ipopt
-
     return from_ipopt(ipopt_status) if ipopt_status else Status.OPTIMAL

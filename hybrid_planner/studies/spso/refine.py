@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...refine.profile import LegsAndTarget, lift
 from .cost import B1, B3
 from .frame import local_to_pixels, track_cost
 
 
 def mycost_profile(model, scenario, terrain, nodes: np.ndarray, origin):
     """(profile, MyCost): the track's altitudes re-chosen for MyCost within the exact band."""
-    from ...refine.profile import LegsAndTarget, lift
 
     x, y = local_to_pixels(nodes, origin)
     ground = model.ground(x, y)

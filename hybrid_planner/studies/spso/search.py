@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...search import SearchSettings, optimizer
 from .cost import my_cost
 
 #: Stands for MyCost's infinity in the swarms (far above any finite MyCost here, ~1e4).
@@ -98,7 +99,6 @@ class MyCostProblem:
 
 def search(model, algorithm: str, seed: int, swarm: int = 500, iterations: int = 200):
     """One run of a registered search on MyCost with SPSO's budget (swarm x iterations)."""
-    from ...search import SearchSettings, optimizer
 
     problem = MyCostProblem(model)
     settings = SearchSettings(swarm=swarm, iterations=iterations)
