@@ -1,4 +1,7 @@
+import contextlib
+import io
 import os
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -36,3 +39,25 @@ def small_scenario_text(**over) -> str:
     }
     base.update(over)
     return base["head"] + "\n" + base["threat"] + "\n" + base["constraints"] + "\n" + base["planner"]
+
+
+def cli(*args, cwd=None) -> subprocess.CompletedProcess:
+    """The command line run in this process (`hybrid_planner.cli.main`), its exit status and
+    output captured as a subprocess's would be. Where the new interpreter is not the point (start-up,
+    the console script's quick exit, signals, a kill), this is the same command without the
+    second or so that each new one spends loading Python, the solvers and the figures."""
+    from hybrid_planner.cli.main import main
+
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.ExitStack() as stack:
+        if cwd is not None:
+            stack.enter_context(contextlib.chdir(cwd))
+        stack.enter_context(contextlib.redirect_stdout(out))
+        stack.enter_context(contextlib.redirect_stderr(err))
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse's own exits: --help, --version, usage errors
+            code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    return subprocess.CompletedProcess(["hybrid-planner", *argv], code, out.getvalue(),
+                                       err.getvalue())

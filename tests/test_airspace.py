@@ -4,8 +4,6 @@ software, the fence round trip, and the margin on WGS84 by an independent geodes
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,17 +17,16 @@ from hybrid_planner.geometry.shapes import (Pieces, convex_parts, length_inside,
 from hybrid_planner.interop.loading import load_scenario
 from hybrid_planner.model.scenario import parse_scenario
 
-from conftest import ROOT
+from conftest import ROOT, cli
 from geodesic_check import clearances
 
 DATA = ROOT / "tests" / "data"
-CLI = [sys.executable, "-m", "hybrid_planner"]
 U_SHAPE = [[30.0, 20.0], [90.0, 20.0], [90.0, 80.0], [30.0, 80.0], [30.0, 65.0], [80.0, 65.0],
            [80.0, 35.0], [30.0, 35.0]]
 
 
 def run(*args):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=300)
+    return cli(*args)  # the command line in this process (conftest.cli)
 
 
 def scenario(zones, start=(0.0, 0.0), goal=(100.0, 0.0), bounds=((-20.0, -60.0), (120.0, 60.0)),

@@ -12,7 +12,7 @@ import pytest
 from hybrid_planner.studies.batch import STORE, Store, Task, derive_seed, execute, make_tasks, run_task
 from hybrid_planner.interop.loading import load_scenario
 
-from conftest import small_scenario_text
+from conftest import small_scenario_text, cli
 
 
 @pytest.fixture()
@@ -109,8 +109,7 @@ def test_run_task_row_has_compare_fields(small):
 
 @pytest.mark.slow
 def test_generate_and_batch_reports(tmp_path):
-    gen = subprocess.run([sys.executable, "-m", "hybrid_planner", "generate", "--count", "2", "--seed", "9",
-                          "--out", str(tmp_path / "g")], capture_output=True, text=True)
+    gen = cli("generate", "--count", "2", "--seed", "9", "--out", str(tmp_path / "g"))
     assert gen.returncode == 0, gen.stderr
     files = sorted((tmp_path / "g").glob("*.toml"))
     assert len(files) == 2
@@ -118,9 +117,8 @@ def test_generate_and_batch_reports(tmp_path):
         s = load_scenario(f)  # valid, and the generator certified a flyable track
         assert 6 <= len(s.threats) <= 14
     out = tmp_path / "b"
-    b = subprocess.run([sys.executable, "-m", "hybrid_planner", "batch", str(files[0]), "--runs", "1",
-                        "--algorithms", "gpso", "--jobs", "1", "--reports", "--out", str(out)],
-                       capture_output=True, text=True)
+    b = cli("batch", str(files[0]), "--runs", "1", "--algorithms", "gpso", "--jobs", "1",
+            "--reports", "--out", str(out))
     assert b.returncode == 0, b.stderr
     index = (out / "index.html").read_text()
     run_dirs = [d for d in out.iterdir() if d.is_dir()]
@@ -134,9 +132,8 @@ def test_batch_cli_on_a_dask_scheduler_address(small, tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         out = tmp_path / "d"
-        proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "batch", str(small), "--runs", "2",
-                               "--algorithms", "gpso,ga", "--scheduler", cluster.scheduler_address,
-                               "--out", str(out)], capture_output=True, text=True, timeout=300)
+        proc = cli("batch", str(small), "--runs", "2", "--algorithms", "gpso,ga", "--scheduler",
+                   cluster.scheduler_address, "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     rows = _rows(out / STORE)
     assert len(rows) == 4 and all(r[1] == "ok" for r in rows)

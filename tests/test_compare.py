@@ -1,8 +1,6 @@
 """`compare` writes the SPEC's compare.json and the Table 2 / Fig. 4 documents."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -11,7 +9,7 @@ from hybrid_planner.studies.compare import PAPER_TABLE2, relative_improvements
 from hybrid_planner.objective.cost import CostModel
 from hybrid_planner.interop.loading import load_scenario
 
-from conftest import small_scenario_text
+from conftest import small_scenario_text, cli
 
 
 def test_paper_relative_improvements_reproduce_the_papers_percentages():
@@ -29,9 +27,8 @@ def test_compare_cli_contract(tmp_path):
     scen = tmp_path / "small.toml"
     scen.write_text(small_scenario_text())
     out = tmp_path / "cmp"
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "compare", str(scen), "--runs", "3",
-                           "--seed", "4", "--out", str(out), "--algorithms", "gpso,pso,ga,de"],
-                          capture_output=True, text=True)
+    proc = cli("compare", str(scen), "--runs", "3", "--seed", "4", "--out", str(out),
+               "--algorithms", "gpso,pso,ga,de")
     assert proc.returncode == 0, proc.stderr
     data = json.loads((out / "compare.json").read_text())
     assert data["scenario"] == "small" and data["runs"] == 3
@@ -56,8 +53,7 @@ def test_compare_cli_contract(tmp_path):
 
 
 def test_compare_unknown_algorithm_is_input_error(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "compare", "--runs", "1",
-                           "--algorithms", "gpso,annealing", "--out", str(tmp_path / "x")],
-                          capture_output=True, text=True)
+    proc = cli("compare", "--runs", "1", "--algorithms", "gpso,annealing", "--out",
+               str(tmp_path / "x"))
     assert proc.returncode == 2 and "annealing" in proc.stderr
     assert not (tmp_path / "x").exists()

@@ -1,13 +1,12 @@
 """Contract tests over the registries: every refinement stage keeps S and T and never worsens
 a passing input; every export format reads back within 1 m; every result speaks one vocabulary."""
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import cli
 from hybrid_planner.checks.audit import audit_track
 from hybrid_planner.registry import EXPORT_FORMATS, REFINE_STAGES
 
@@ -85,8 +84,7 @@ def test_every_export_format_reads_back_within_1m(planned, paper, fmt, tmp_path)
 
     res, out = planned
     path = tmp_path / f"t{SUFFIX[fmt]}"
-    p = subprocess.run([sys.executable, "-m", "hybrid_planner", "export", str(out / "result.json"),
-                        "--format", fmt, "--out", str(path)], capture_output=True, text=True)
+    p = cli("export", str(out / "result.json"), "--format", fmt, "--out", str(path))
     assert p.returncode == 0, p.stderr
     back = read_track(path, scenario=paper if fmt == "wpl" else None)
     assert back.nodes.shape == res.final.nodes.shape

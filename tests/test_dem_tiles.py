@@ -8,12 +8,11 @@ taken to lon/lat by pyproj from a PROJ string written out here."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from conftest import cli
 from hybrid_planner.errors import InputError
 from hybrid_planner.model.scenario import parse_scenario
 
@@ -163,8 +162,7 @@ def test_a_missing_tile_is_one_line_and_exit_2(tmp_path):
         'max_track_length = 40.0\nclearance_margin = 0.1\n[planner]\nsegments = 12\n'
         '[geo]\norigin = [37.0, -84.0, 0.0]\n[terrain]\ndem = "t"\n'
         '[altitude]\nmin_agl = 30.0\nmax_agl = 150.0\n')
-    out = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(tmp_path / "s.toml"),
-                          "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    out = cli("plan", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"))
     assert out.returncode == 2
     assert out.stderr.count("\n") == 1 and "N36W085.hgt is missing" in out.stderr
     assert not (tmp_path / "o").exists()

@@ -2,8 +2,6 @@
 
 import json
 import math
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -16,14 +14,13 @@ from hybrid_planner.geometry.corners import arc_distance, fillets, flown_path
 from hybrid_planner.earth.frame import Origin, to_local
 from hybrid_planner.model.scenario import Constraints, PlannerSettings, Scenario, Threat, Vehicle
 
-from conftest import PAPER
+from conftest import PAPER, cli
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp")
-    run = lambda *a: subprocess.run([sys.executable, "-m", "hybrid_planner", *a],  # noqa: E731
-                                    capture_output=True, text=True)
+    run = cli
     p = run("plan", str(PAPER), "--out", str(out), "--seed", "2")
     assert p.returncode == 0, p.stderr
     for fmt in ("geojson", "kml", "qgc", "wpl"):
@@ -129,11 +126,10 @@ def test_export_without_origin_is_one_clear_error(tmp_path):
     scen = tmp_path / "nogeo.toml"
     scen.write_text(PAPER.read_text().split("[geo]")[0])
     out = tmp_path / "p"
-    res = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(scen), "--out", str(out)],
-                         capture_output=True, text=True)
+    res = cli("plan", str(scen), "--out", str(out))
     assert res.returncode == 0, res.stderr
-    e = subprocess.run([sys.executable, "-m", "hybrid_planner", "export", str(out / "result.json"),
-                        "--format", "kml", "--out", str(tmp_path / "x.kml")], capture_output=True, text=True)
+    e = cli("export", str(out / "result.json"), "--format", "kml", "--out",
+            str(tmp_path / "x.kml"))
     assert e.returncode == 2 and "geo.origin" in e.stderr and e.stderr.count("\n") == 1
     assert not (tmp_path / "x.kml").exists()
 
@@ -179,18 +175,15 @@ def test_audit_corner_checks():
 
 def test_audit_turn_radius_option(exported):
     out, _ = exported
-    ok = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json"),
-                         "--turn-radius", "20"], capture_output=True, text=True)
+    ok = cli("audit", str(out / "result.json"), "--turn-radius", "20")
     assert ok.returncode == 0 and "flyable" in ok.stdout
     # At 400 km the fillets cut far into the corners: some fail, exit status 1.
-    bad = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json"),
-                          "--turn-radius", "400"], capture_output=True, text=True)
+    bad = cli("audit", str(out / "result.json"), "--turn-radius", "400")
     assert bad.returncode == 1 and "NOT flyable" in bad.stdout
 
 
 def test_audit_reads_the_exported_geojson(exported):
     out, _ = exported
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "t.geojson")],
-                          capture_output=True, text=True)
+    proc = cli("audit", str(out / "t.geojson"))
     assert proc.returncode == 0, proc.stderr
     assert "audit PASSED" in proc.stdout

@@ -37,8 +37,9 @@ def seen_by_brute_force(ref, a_xy, z_a, p_xy, z, k=DEFAULT_K, margin=0.0, step_m
     n = max(int(d * 1000 / step_m), 8)
     # Every step_m, and geometrically finer towards the antenna, where a rise a few metres
     # away lifts the ceiling far out (N / t is steep at small t).
+    # (2,000 points a ratio of 1.006 apart: 0.3 m steps 50 m out, far finer than the grid.)
     t = np.unique(np.concatenate([np.linspace(0, 1, n + 1)[1:-1],
-                                  np.geomspace(1e-6, 0.2, 20000)]))
+                                  np.geomspace(1e-6, 0.2, 2000)]))
     pts = np.asarray(a_xy) + t[:, None] * (np.asarray(p_xy) - a_xy)
     line = z_a + t * (z - z_a)
     earth = ref.height(pts) + 1000 * t * (1 - t) * d * d / (2 * k * EARTH_RADIUS_KM) - margin

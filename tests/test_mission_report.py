@@ -4,7 +4,6 @@ geographiclib, the cruise speed, and the geo report as Chromium draws it at 1,40
 import json
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ import tomllib
 from hybrid_planner.report.waypoints import clock, table_rows, waypoints
 from hybrid_planner.model.scenario import parse_scenario
 
-from conftest import ROOT, small_scenario_text
+from conftest import ROOT, small_scenario_text, cli
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -53,8 +52,7 @@ def test_true_bearings_match_geographiclib(paper):
 def test_bad_cruise_speed_is_bad_input(tmp_path, speed):
     p = tmp_path / "s.toml"
     p.write_text(small_scenario_text() + f"\n[vehicle]\ncruise_speed = {speed}\n")
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(p), "--out",
-                           str(tmp_path / "o")], capture_output=True, text=True)
+    proc = cli("plan", str(p), "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "vehicle.cruise_speed" in proc.stderr
     assert proc.stderr.count("\n") == 1 and not (tmp_path / "o").exists()
 
@@ -65,8 +63,7 @@ def test_cruise_speed_reaches_report_csv_and_qgc(tmp_path):
     p.write_text(small_scenario_text() + "\n[geo]\norigin = [47.0, 8.0, 400.0]\n"
                  "\n[vehicle]\ncruise_speed = 20.0\n")
     out = tmp_path / "o"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "hybrid_planner", *map(str, a)],  # noqa: E731
-                                    capture_output=True, text=True)
+    run = cli
     planned = run("plan", p, "--out", out)
     assert planned.returncode == 0
     data = json.loads((out / "result.json").read_text())
@@ -91,8 +88,7 @@ def test_geo_report_is_drawn_at_1400px(tmp_path):
                       '[560.0, 420.0], [480.0, 340.0], [400.0, 420.0]]\n'
                       "\n[vehicle]\ncruise_speed = 25.0\n")
     out = tmp_path / "plan"
-    p = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(scen), "--out", str(out)],
-                       capture_output=True, text=True)
+    p = cli("plan", str(scen), "--out", str(out))
     assert p.returncode == 0, p.stderr
     shot = tmp_path / "shot.png"
     subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}",

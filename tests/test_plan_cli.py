@@ -7,12 +7,14 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import cli
 from hybrid_planner.checks.audit import audit_track
 from hybrid_planner.objective.cost import CostModel
 
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
+    # The README's command as a user runs it: a new process, end to end.
     out = tmp_path_factory.mktemp("plan")
     proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", "--out", str(out),
                            "--seed", "3"], capture_output=True, text=True)
@@ -69,15 +71,13 @@ def test_reports_written(planned):
 
 def test_audit_command_exit_status(planned, tmp_path):
     out, data = planned
-    ok = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(out / "result.json")],
-                        capture_output=True, text=True)
+    ok = cli("audit", out / "result.json")
     assert ok.returncode == 0, ok.stderr
     assert "audit PASSED" in ok.stdout
     # A track straight through the threats fails: exit 1, and the audit files are written.
     csv = tmp_path / "straight.csv"
     csv.write_text("x,y\n" + "\n".join(f"{x},{x}" for x in np.linspace(5, 1023, 21)) + "\n")
-    bad = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(csv), "--out",
-                          str(tmp_path / "a"), "--scenario", "paper"], capture_output=True, text=True)
+    bad = cli("audit", csv, "--out", tmp_path / "a", "--scenario", "paper")
     assert bad.returncode == 1
     assert "FAILED" in bad.stdout
     assert json.loads((tmp_path / "a" / "audit.json").read_text())["passed"] is False
@@ -86,8 +86,7 @@ def test_audit_command_exit_status(planned, tmp_path):
 def test_audit_bad_track_file(tmp_path):
     csv = tmp_path / "t.csv"
     csv.write_text("x,y\n1,2\nthree,4\n")
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "audit", str(csv),
-                           "--scenario", "paper"], capture_output=True, text=True)
+    proc = cli("audit", csv, "--scenario", "paper")
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "line 3" in proc.stderr
 
@@ -103,8 +102,7 @@ def test_plan_without_a_flyable_track_says_so_and_exits_1(tmp_path):
                     '[constraints]\nmin_segment_length = 2.0\nmax_track_length = 300.0\n'
                     '[planner]\nsegments = 10\nswarm = 40\niterations = 40\n')
     out = tmp_path / "o"
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(scen), "--out", str(out)],
-                          capture_output=True, text=True)
+    proc = cli("plan", scen, "--out", out)
     assert proc.returncode == 1, proc.stderr
     assert "audit FAILED" in proc.stdout
     data = json.loads((out / "result.json").read_text())

@@ -27,12 +27,13 @@ from hybrid_planner.errors import InputError
 from hybrid_planner.interop.loading import load_scenario
 from hybrid_planner.model.scenario import Scenario, parse_scenario
 
-from conftest import PAPER, small_scenario_text
+from conftest import PAPER, cli, small_scenario_text
 
 CLI = [sys.executable, "-m", "hybrid_planner"]
+run = cli  # the commands in this process; run_process where the process is what is checked
 
 
-def run(*args, timeout=300):
+def run_process(*args, timeout=300):
     return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
@@ -599,7 +600,8 @@ def test_plan_prints_nothing_on_stderr_for_a_narrow_gap(tmp_path):
                  '[[threats]]\ncenter = [50.0, 80.0]\nradius = 28.0\n'
                  '[constraints]\nmin_segment_length = 2.0\nmax_track_length = 300.0\n'
                  '[planner]\nsegments = 10\nswarm = 40\niterations = 40\n')
-    proc = run("plan", p, "--out", tmp_path / "o")
+    # A new process: what the solvers' C code prints goes past Python's streams.
+    proc = run_process("plan", p, "--out", tmp_path / "o")
     assert proc.returncode in (0, 1) and proc.stderr == ""
 
 

@@ -12,7 +12,7 @@ import pytest
 import hybrid_planner as hp
 from hybrid_planner.checks.audit import audit_track
 
-from conftest import ROOT
+from conftest import ROOT, cli
 
 CLI = [sys.executable, "-m", "hybrid_planner"]
 
@@ -116,7 +116,7 @@ def test_bad_replan_input_raises_input_error(flight):
 
 @pytest.mark.slow
 def test_replan_cli(tmp_path):
-    run = lambda *a: subprocess.run([*CLI, *map(str, a)], capture_output=True, text=True)  # noqa: E731
+    run = cli
     assert run("plan", "--out", tmp_path / "p").returncode == 0
     frag = tmp_path / "popup.toml"
     frag.write_text('[[threats]]\nname = "pop-up"\ncenter = [520.0, 470.0]\nradius = 35.0\n'

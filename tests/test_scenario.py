@@ -1,7 +1,5 @@
 """Scenario files: the paper scenario loads; every class of bad input is one clear error."""
 
-import subprocess
-import sys
 
 import pytest
 from hypothesis import given, settings
@@ -11,7 +9,7 @@ from hybrid_planner.errors import InputError
 from hybrid_planner.interop.loading import load_scenario
 from hybrid_planner.model.scenario import parse_scenario, scenario_to_toml
 
-from conftest import PAPER, ROOT, small_scenario_text
+from conftest import PAPER, ROOT, small_scenario_text, cli
 
 import tomllib
 
@@ -93,8 +91,7 @@ def test_cli_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(small_scenario_text(threat='[[threats]]\ncenter = [50.0, 0.0]\nradius = -3.0\n'))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", "plan", str(bad), "--out", str(out)],
-                          capture_output=True, text=True)
+    proc = cli("plan", str(bad), "--out", str(out))
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
@@ -110,8 +107,7 @@ def test_cli_bad_input_is_one_line_exit_2_nothing_written(tmp_path):
     (["compare", "--runs", "0"], "--runs"),
 ])
 def test_cli_usage_errors_are_one_line(tmp_path, argv, words):
-    proc = subprocess.run([sys.executable, "-m", "hybrid_planner", *argv], capture_output=True,
-                          text=True, cwd=tmp_path)
+    proc = cli(*argv, cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and words in proc.stderr
     assert "Traceback" not in proc.stderr

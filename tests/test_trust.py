@@ -592,7 +592,10 @@ def test_the_bound_holds_against_a_visibility_graph(n, seed, wobble, margin, thr
                   threats=threats, zones=tuple(zones),
                   constraints=Constraints(clearance_margin=margin, min_segment_length=0.0,
                                           max_track_length=1000.0))
-    q = 32
+    # Arcs of 16 chords a quarter: the regions still hold (outer) and sit inside (inner) the
+    # grown obstacles, 0.12% of the margin apart at most, with a quarter of the vertex pairs
+    # of 32 chords.
+    q = 16
     grow_out = margin / math.cos(math.pi / (4 * q))
 
     def region(grow: float, threat_grow: float):
