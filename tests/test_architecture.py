@@ -104,6 +104,26 @@ def test_old_import_paths_are_the_moved_modules():
         "hybrid_planner.model.scenario"
 
 
+def test_the_package_imports_its_modules_by_their_own_paths():
+    # The old paths (MOVED) are for integrators' code: inside the package one hides an arrow
+    # from the graph these tests read (`from .. import kernel` resolves to the package's face).
+    from hybrid_planner import MOVED
+
+    old = {f"hybrid_planner.{name}" for name in MOVED}
+    found = []
+    for f in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = imports_of_node(f, node)
+                named = {base} | {f"{base}.{a.name}" for a in node.names}
+            elif isinstance(node, ast.Import):
+                named = {a.name for a in node.names}
+            else:
+                continue
+            found += [f"{f.relative_to(PKG)}:{node.lineno} {m}" for m in sorted(named & old)]
+    assert not found, found
+
+
 def test_stages_do_not_import_later_stages():
     rules = {
         "model": ("hybrid_planner.search", "hybrid_planner.refine", "hybrid_planner.planning",

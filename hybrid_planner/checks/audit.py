@@ -17,6 +17,7 @@ from ..earth.terrain import terrain_of
 from ..earth.terrain.files import dem_digest, dem_name
 from ..geometry.corners import arc_distance, fillets
 from ..model.scenario import Scenario
+from ..space import nodes as layout
 from ..space.altitude import altitude_checks
 from ..tolerance import REPEATED_NODE_KM, TOLERANCE
 
@@ -145,7 +146,7 @@ def _check_arguments(scenario, nodes, tolerance) -> np.ndarray:
         arr = np.asarray(nodes, dtype=float)
     except (TypeError, ValueError):
         raise TypeError("nodes must be a (k, 2) array of numbers") from None
-    dim = 3 if scenario.three_d else 2
+    dim = layout.dims(scenario)
     if arr.ndim != 2 or arr.shape[1] != dim or len(arr) < 2:
         what = " (x, y km; z m AMSL: the scenario has terrain)" if dim == 3 else ""
         raise ValueError(f"nodes must be a (k, {dim}) array{what} with k >= 2, got shape "
@@ -184,7 +185,7 @@ def audit_track(scenario: Scenario, nodes: np.ndarray, tolerance: float = TOLERA
     nodes = _check_arguments(scenario, nodes, tolerance)
     tolerance = float(tolerance)
     # 3-D tracks: the horizontal projection is judged as a 2-D track, lengths in 3-D.
-    nodes3, nodes = (nodes, np.ascontiguousarray(nodes[:, :2])) if nodes.shape[1] == 3 \
+    nodes3, nodes = (nodes, layout.ground(nodes)) if layout.has_heights(nodes) \
         else (None, nodes)
     checks: list[Check] = []
 

@@ -22,6 +22,7 @@ from ..errors import InputError
 from ..model.scenario import Geo, Scenario
 from ..planning.via import fixed_nodes
 from ..registry import EXPORT_FORMATS
+from ..space import nodes as layout
 from ..tolerance import REPEATED_NODE_KM
 from .formats import format_module
 from .formats.common import ExportContext
@@ -132,7 +133,7 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
         raise InputError("--format", "", f"unknown format {fmt!r}")
     if frame not in HEIGHT_FRAMES:
         raise InputError("--frame", "", f"must be one of {', '.join(HEIGHT_FRAMES)}, got {frame!r}")
-    if frame != "amsl" and (fmt not in ("qgc", "wpl") or np.asarray(nodes).shape[1] != 3):
+    if frame != "amsl" and (fmt not in ("qgc", "wpl") or not layout.has_heights(nodes)):
         raise InputError("--frame", frame, "applies to a 3-D track in a .plan or WPL file "
                          "(GeoJSON and KML heights are AMSL; a 2-D track's are --altitude)")
     context = ExportContext(scenario, origin, meta, altitude, frame)

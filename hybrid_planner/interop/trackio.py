@@ -24,6 +24,7 @@ from ..earth.terrain import terrain_of
 from ..errors import InputError
 from ..io import parse_json_object, read_text_file
 from ..model.scenario import MAX_KM, Scenario, parse_scenario
+from ..space import nodes as layout
 from .formats import csv, read_geofile
 from .formats.common import META_KEY
 from .shown import judged
@@ -195,7 +196,7 @@ def _from_lonlat(lon: np.ndarray, lat: np.ndarray, scenario: Scenario, source: s
 def _read_csv(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
     columns, values = csv.read(read_text_file(p), source)
     sc = _need_scenario(source, None, scenario)
-    if len(values[0]) == 3 and not sc.three_d:
+    if len(values[0]) > layout.dims(sc):
         raise InputError(source, "rows", "have 3 columns (an altitude), but the scenario has no "
                          "terrain: a flat track is x,y (or lon,lat / lat,lon)")
     if columns == "km":
@@ -203,9 +204,7 @@ def _read_csv(p: Path, source: str, scenario: Scenario | None) -> TrackFile:
     arr = np.array(values)
     lon, lat = (arr[:, 0], arr[:, 1]) if columns == "lonlat" else (arr[:, 1], arr[:, 0])
     nodes = _from_lonlat(lon, lat, sc, source, "rows")
-    if arr.shape[1] == 3:
-        nodes = np.column_stack([nodes, arr[:, 2]])
-    return TrackFile(nodes, sc, "csv")
+    return TrackFile(layout.joined(nodes, layout.heights(arr)), sc, "csv")
 
 
 # --- geographic files ---------------------------------------------------------------------------
@@ -287,12 +286,13 @@ def _shown_heights(path, nodes: np.ndarray, following: np.ndarray, scenario: Sce
     if not any(w.shown is not None for w in path):
         return None, None
 
-    ground = terrain_of(scenario).height(nodes[:, :2])
+    xy, flown = layout.split(nodes)
+    ground = terrain_of(scenario).height(xy)
     shown = np.array([z if w.shown is None else
                       w.shown.value + (g if w.shown.ref == "agl" else 0.0)
-                      for w, g, z in zip(path, ground, nodes[:, 2])])
+                      for w, g, z in zip(path, ground, flown)])
     follow = np.array([w.follow if w.shown is None else w.shown.follow for w in path[1:]], bool)
-    if np.abs(shown - nodes[:, 2]).max() <= SHOWN_HEIGHT_M and np.array_equal(follow, following):
+    if np.abs(shown - flown).max() <= SHOWN_HEIGHT_M and np.array_equal(follow, following):
         return None, None
     return shown, (follow if follow.any() else None)
 
@@ -328,14 +328,14 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
     scenario = scenario or track.scenario
     runs = track.judged or ()
     nodes = track.nodes
-    if scenario.three_d and nodes.shape[1] != 3:
+    if scenario.three_d and not layout.has_heights(nodes):
         raise InputError(scenario.source or track.kind, "nodes",
                          "the scenario has terrain: the track needs altitudes (x, y km and z m "
                          "AMSL; mission files with their altitudes)")
-    if not scenario.three_d and nodes.shape[1] == 3:
-        nodes = np.ascontiguousarray(nodes[:, :2])  # a flat scenario judges the ground track
+    if not scenario.three_d:
+        nodes = layout.ground(nodes)  # a flat scenario judges the ground track
     main_scenario = scenario if not runs else _with_vehicle(runs[0].scenario, scenario)
-    following = track.following if nodes.shape[1] == 3 else None
+    following = track.following if layout.has_heights(nodes) else None
     main = audit_track(main_scenario, nodes, loiters=track.loiters, following=following)
     others = [(r.label or "shown", audit_track(_with_vehicle(r.scenario, scenario), nodes,
                                                loiters=track.loiters, following=following))
@@ -357,7 +357,7 @@ def _shown_height_checks(scenario: Scenario, nodes: np.ndarray, shown: np.ndarra
                          loiters, following=None) -> list:
     """The altitude checks of the track at the heights the file shows (and would send)."""
 
-    at_shown = np.column_stack([nodes[:, :2], shown])
+    at_shown = layout.joined(nodes, shown)
     return [replace(c, item=f"{c.item}, at the altitudes the file shows")
             for c in audit_track(scenario, at_shown, loiters=loiters, following=following).checks
             if c.constraint in ALTITUDE_CHECKS]

@@ -16,7 +16,7 @@ from importlib import import_module
 
 import numpy as np
 
-from .. import __version__, kernel
+from .. import __version__
 from ..checks.audit import ALTITUDE_CHECKS
 from ..geometry import winding_numbers
 from ..geometry.masking import as_discs, for_planning, seen_end
@@ -31,6 +31,7 @@ from ..refine.terrain_seed import terrain_seed
 from ..refine.turn_seed import first_turn, turn_seed
 from ..registry import REFINE_STAGES
 from ..search import SearchResult, run_search, settings_for
+from ..space import kernel, nodes as layout
 from ..space.track import make_encoding, resample
 from ..status import Status
 from .results import Candidate, PlanResult, PlanSettings, Stage, judged_stage as _stage
@@ -265,7 +266,7 @@ def run_coarse(scenario: Scenario, work: Scenario, model: CostModel, settings: P
 def _signature(model: CostModel, nodes: np.ndarray) -> tuple[int, ...]:
     """The homotopy class of a track: its winding number round each threat and zone."""
     points = model.signature_points
-    return tuple(int(v) for v in winding_numbers(np.ascontiguousarray(nodes[:, :2]), points)) \
+    return tuple(int(v) for v in winding_numbers(layout.ground(nodes), points)) \
         if len(points) else ()
 
 

@@ -37,7 +37,9 @@ from ..refine.bound import bound_cost, lower_bound
 from ..refine.common import RefineProblem
 from ..refine.solvers import SolverCache
 from ..search import SearchResult
-from ..space.altitude import start_agl_at, track_km
+from ..space import nodes as layout
+from ..space.altitude import start_agl_at
+from ..space.nodes import track_km
 from ..space.track import resample
 from ..status import Status
 from .pipeline import PlanResult, PlanSettings, Stage, _stage, checked_call, plan, whole
@@ -171,7 +173,7 @@ class Planner:
                       remove: Iterable[str] = (), seed: int = 1) -> PlanResult:
         t0 = time.perf_counter()
         old = np.asarray(nodes, float)
-        if scenario.three_d and (old.ndim != 2 or old.shape[1] != 3):
+        if scenario.three_d and (old.ndim != 2 or not layout.has_heights(old)):
             raise InputError(scenario.source or scenario.name, "nodes",
                              "the scenario has terrain: the track needs altitudes (x, y km, z m)")
         if not (isinstance(at, (int, np.integer)) and 1 <= at <= len(old) - 2):
@@ -321,7 +323,7 @@ def _next_scenario(base: Scenario, old: np.ndarray, at: int, flown_length: float
         (data["zones"] if is_zone else data["threats"]).append(_plain(entry))
     c = base.constraints
     budget = c.max_track_length - flown_length
-    flat = old[:, :2]
+    flat = layout.ground(old)
     data.update(start=[float(v) for v in flat[at]], heading=[float(v) for v in _heading_into(flat, at)],
                 name=f"{base.name.split(' (re-plan at node')[0]} (re-plan at node {at})")
     if base.three_d:  # from the UAV's height: its height above the terrain there

@@ -16,6 +16,7 @@ from ..model.scenario import Scenario
 from ..objective.cost import CostModel
 from ..refine.profile import lift
 from ..search import SearchResult, SearchSettings
+from ..space import nodes as layout
 from ..space.altitude import cost_terms, los_exposure
 from ..status import Status
 
@@ -166,11 +167,11 @@ def judged_stage(name: str, scenario: Scenario, model: CostModel, nodes: np.ndar
     """A stage's track judged: J, its terms, the audit. Over terrain a horizontal track is
     first given its best altitude profile (refine/profile.py), so every stage is 3-D."""
     nodes = np.asarray(nodes, float)
-    if scenario.three_d and nodes.shape[1] == 2:
+    if scenario.three_d and not layout.has_heights(nodes):
         profile = lift(scenario, terrain_of(scenario), nodes)
         nodes, seconds = profile.nodes, seconds + profile.seconds
         message = "; ".join(m for m in (message, profile.message) if m)
-    flat = np.ascontiguousarray(nodes[:, :2])
+    flat = layout.ground(nodes)
     ev = model.evaluate(flat)
     extra = seen = 0.0
     audit = audit_track(scenario, nodes)

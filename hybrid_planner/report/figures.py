@@ -22,6 +22,7 @@ from ..earth.frame import Origin, to_geodetic, to_local
 from ..earth.terrain import terrain_of
 from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of, sight
 from ..geometry.masking import viewshed
+from ..space import nodes as layout
 
 STAGE_STYLE = {
     "coarse": {"color": "#9e9e9e", "ls": "--", "lw": 1.3},
@@ -105,7 +106,7 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
                 label="shortest path (bound)")
     for st in stages:
         style = STAGE_STYLE.get(st.name, {})
-        ax.plot(*st.nodes[:, :2].T, marker="o", ms=2.5, label=f"{st.name} J={st.cost:,.0f}", **style)
+        ax.plot(*layout.ground(st.nodes).T, marker="o", ms=2.5, label=f"{st.name} J={st.cost:,.0f}", **style)
     refined = stages[-1]
     _seen_segments(ax, scenario, refined.nodes)
     for i, p in enumerate(refined.nodes if tooltips else ()):
@@ -114,7 +115,7 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
     # Mark the closest approach of the final track to each disc.
     for t in scenario.disc_threats:
         c = np.array(t.center)
-        flat = refined.nodes[:, :2]
+        flat = layout.ground(refined.nodes)
         p0, d = flat[:-1], np.diff(flat, axis=0)
         tt = np.clip(((c - p0) * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0, 1)
         q = p0 + tt[:, None] * d
@@ -160,7 +161,7 @@ def _viewsheds(ax, scenario) -> None:
 def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
     """The final track's segments a line-of-sight radar sees (by the audit's proof), drawn
     over it thick and dashed; none when the track is hidden."""
-    if not scenario.three_d or nodes.shape[1] != 3 or \
+    if not scenario.three_d or not layout.has_heights(nodes) or \
             not any(t.line_of_sight for t in scenario.threats):
         return
 
@@ -223,7 +224,7 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
 
     terrain = terrain_of(scenario)
     alt = scenario.altitude
-    flat = np.hypot(*np.diff(stage.nodes[:, :2], axis=0).T).sum()
+    flat = layout.ground_legs_km(stage.nodes).sum()
     dist, ground, track = terrain.profile(stage.nodes, step_km=max(flat / 1500, 1e-6))
     fig, ax = _figure(height=3.8)
     ax.fill_between(dist, ground.min() - 20, ground, color="#c9b79c", lw=0, label="terrain")
@@ -231,10 +232,9 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
                     alpha=0.35, lw=0, label=f"band {alt.min_agl:g}–{alt.max_agl:g} m AGL")
     ax.plot(dist, track, color="#d62728", lw=1.6, label=f"{stage.name} track")
     _ceiling_line(ax, scenario, terrain, stage.nodes, dist)
-    nodes = stage.nodes
-    legs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes[:, :2], axis=0).T))])
-    ax.plot(legs, nodes[:, 2], "o", color="#d62728", ms=3)
-    for i, (d, z) in enumerate(zip(legs, nodes[:, 2]) if tooltips else ()):
+    legs, heights = layout.along_km(stage.nodes), layout.heights(stage.nodes)
+    ax.plot(legs, heights, "o", color="#d62728", ms=3)
+    for i, (d, z) in enumerate(zip(legs, heights) if tooltips else ()):
         ax.plot([d], [z], "o", ms=8, mfc="none", mec="none", gid=f"node-{i}")
     rows = stage.audit.altitudes
     if rows:
@@ -267,7 +267,7 @@ def _ceiling_line(ax, scenario, terrain, nodes: np.ndarray, dist: np.ndarray) ->
     radars = radars_of(scenario, terrain) if scenario.three_d else ()
     if not radars:
         return
-    legs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes[:, :2], axis=0).T))])
+    legs = layout.along_km(nodes)
     at = np.linspace(0.0, float(legs[-1]), 300)
     xy = np.column_stack([np.interp(at, legs, nodes[:, 0]), np.interp(at, legs, nodes[:, 1])])
     k = scenario.terrain.refraction_k or DEFAULT_K

@@ -13,6 +13,7 @@ import numpy as np
 from ..earth.frame import Origin, to_geodetic
 from ..earth.terrain import terrain_of
 from ..earth.terrain.los import DEFAULT_K, ceiling, radars_of, slant_km
+from ..space import nodes as layout
 
 COLUMNS = ("wp", "lat_deg", "lon_deg", "x_km", "y_km", "leg_km", "bearing_deg", "turn_deg",
            "to_go_km", "eta_s")
@@ -55,9 +56,7 @@ class Waypoint:
 def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
     """The waypoint table of a track; `first` > 0 (a re-plan from node K of an earlier track)
     numbers them on from there, the UAV's position being WP K."""
-    nodes = np.asarray(nodes, float)
-    heights = nodes[:, 2] if nodes.shape[1] == 3 else None
-    nodes = np.ascontiguousarray(nodes[:, :2])
+    nodes, heights = layout.split(nodes)
     d = np.diff(nodes, axis=0)
     legs = np.hypot(d[:, 0], d[:, 1])
     if heights is not None:  # 3-D: legs and distances flown are 3-D lengths

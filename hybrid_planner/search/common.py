@@ -9,7 +9,7 @@ import numpy as np
 
 from ..model.scenario import Scenario
 from ..objective.cost import CostModel
-from ..space import kernel
+from ..space import kernel, nodes as layout
 from ..space.altitude import search_terms
 from ..space.track import Encoding, LateralEncoding, make_encoding, straight_track
 from ..status import Status
@@ -215,7 +215,8 @@ def finish(name: str, problem: Problem, best_x: np.ndarray, history: list[float]
            mean_history: list[float], generations: int, seconds: float,
            population: np.ndarray, population_fitness: np.ndarray) -> SearchResult:
     nodes = problem.encoding.decode(best_x)[0]
-    ev = problem.model.evaluate(nodes[:, :2] if problem.scenario.three_d else nodes)
+    # Over terrain J is of the ground track; a model of its own (MyCost) takes the nodes whole.
+    ev = problem.model.evaluate(layout.ground(nodes) if problem.scenario.three_d else nodes)
     fitness, cost, feasible = float(ev.fitness[0]), float(ev.cost[0]), bool(ev.feasible[0])
     if problem.scenario.three_d:
         extra, violation = search_terms(problem.scenario, problem.encoding.terrain, nodes[None])

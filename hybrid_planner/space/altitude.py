@@ -18,6 +18,7 @@ from ..earth.terrain import end_heights, terrain_of
 from ..earth.terrain.los import DEFAULT_K, radars_of, sight
 from . import kernel
 from .kernel import CLAMP_FRACTION, SAMPLE_FRACTIONS
+from .nodes import lengths_3d
 
 #: QGroundControl samples the terrain under a leg this often (m) in its collision check.
 QGC_SPACING_M = 30.0
@@ -48,20 +49,6 @@ class SegmentAltitude:
     @property
     def following(self) -> bool:
         return self.descent_deg is not None
-
-
-def lengths_3d(nodes: np.ndarray) -> np.ndarray:
-    """Segment lengths, km, of (n+1, 3) nodes (x, y km; z m)."""
-    d = np.diff(np.asarray(nodes, float), axis=0)
-    return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (d[:, 2] / 1000.0) ** 2)
-
-
-def track_km(nodes: np.ndarray) -> float:
-    """The length of a track, km: of (x, y) km nodes, or in 3-D of (x, y km, z m) nodes."""
-    nodes = np.asarray(nodes, float)
-    if nodes.shape[1] == 3:
-        return float(lengths_3d(nodes).sum())
-    return float(np.linalg.norm(np.diff(nodes, axis=0), axis=1).sum())
 
 
 def start_agl_at(scenario, node: np.ndarray) -> float:

@@ -22,7 +22,9 @@ from ...interop.loading import load_scenario
 from ...interop.trackio import (audit_file, read_result, scenario_from_result, stage_nodes,
                                 track_of, whole_flight)
 from ...io import check_not_input, check_output_file, write_text
-from ...space.altitude import start_agl_at, track_km
+from ...space import nodes as layout
+from ...space.altitude import start_agl_at
+from ...space.nodes import track_km
 
 
 def run_export_cli(args) -> int:
@@ -39,7 +41,7 @@ def run_export_cli(args) -> int:
     origin = _export_origin(args, scenario)
     (x0, y0), (x1, y1) = scenario.bounds
     corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
-    check_frame(np.vstack([corners, nodes[:, :2]]), origin, scenario.source or args.result)
+    check_frame(np.vstack([corners, layout.ground(nodes)]), origin, scenario.source or args.result)
     nodes = merge_repeated(nodes)
     audit = audit_track(scenario, nodes)
     if args.simplify and audit.flyable:
@@ -96,9 +98,9 @@ def _fillets3d(scenario, nodes: np.ndarray, force: bool):
 def _refuse_options(args, scenario, nodes: np.ndarray) -> None:
     """The options that do not apply to this track, each refused with its own reason, and an
     existing output file without --force."""
-    if scenario.three_d != (nodes.shape[1] == 3):
+    if scenario.three_d != layout.has_heights(nodes):
         raise InputError(args.result, f"stage {args.stage}", "has 3-D nodes but the scenario has "
-                         "no terrain" if nodes.shape[1] == 3 else "has no altitudes but the "
+                         "no terrain" if layout.has_heights(nodes) else "has no altitudes but the "
                          "scenario has terrain (plan it again)")
     if scenario.three_d and args.altitude is not None:
         raise InputError("--altitude", "", "does not apply to a 3-D track (it carries its own "

@@ -17,6 +17,7 @@ from ...earth.frame import ground_radius_m, to_geodetic
 from ...errors import InputError
 from ...geometry.masking import viewshed_rings
 from ...io import dumps_strict, parse_json_object
+from ...space import nodes as layout
 from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried_los_radar, count,
                      flag, lonlat, name_text, number, radius_m, rd, ring, strength)
 
@@ -229,8 +230,8 @@ def write(nodes: np.ndarray, context) -> str:
 
 def collection_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float) -> dict:
     nodes = np.asarray(nodes, float)
-    heights = nodes[:, 2] if nodes.shape[1] == 3 else None
-    lat, lon = to_geodetic(nodes[:, :2], origin)
+    heights = layout.heights(nodes)
+    lat, lon = to_geodetic(layout.ground(nodes), origin)
     margin = scenario.constraints.clearance_margin
     stage, ok = meta["stage"], meta["audit"]["passed"]
 

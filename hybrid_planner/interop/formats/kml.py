@@ -19,6 +19,7 @@ from ...earth.frame import to_geodetic
 from ...earth.terrain import terrain_of
 from ...errors import InputError
 from ...geometry.masking import viewshed_rings
+from ...space import nodes as layout
 from .common import (META_KEY, GeoFile, Shape, Waypoint, agree_altitude, carried_los_radar,
                      check_latlon, count, name_text, rd, ring)
 from .geojson import circle_ring, closed_ccw
@@ -340,8 +341,8 @@ def document_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float
         data = ET.SubElement(extended, f"{{{ns}}}Data", name=key)
         ET.SubElement(data, f"{{{ns}}}value").text = value
     nodes = np.asarray(nodes, float)
-    heights = nodes[:, 2] if nodes.shape[1] == 3 else None
-    lat, lon = to_geodetic(nodes[:, :2], origin)
+    heights = layout.heights(nodes)
+    lat, lon = to_geodetic(layout.ground(nodes), origin)
 
     def placemark(name: str, style: str, description: str = "") -> ET.Element:
         pm = ET.SubElement(doc, f"{{{ns}}}Placemark")
@@ -387,7 +388,7 @@ def document_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float
     coords(line, lat, lon, altitude if heights is None else heights, extrude=True)
     ground = None
     if heights is not None:
-        ground = terrain_of(scenario).height(nodes[:, :2])
+        ground = terrain_of(scenario).height(layout.ground(nodes))
     for i, (a, b) in enumerate(zip(lat, lon)):
         name = "S" if i == 0 else "T" if i == len(lat) - 1 else f"WP{i}"
         text = (f"{heights[i]:.1f} m AMSL, {heights[i] - ground[i]:.1f} m above the terrain"

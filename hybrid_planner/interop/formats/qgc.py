@@ -29,6 +29,7 @@ from ...earth.frame import ground_radius_m, to_geodetic, to_local
 from ...earth.terrain import terrain_of
 from ...errors import InputError
 from ...io import dumps_strict, parse_json_object
+from ...space import nodes as layout
 from .common import (META_KEY, GeoFile, Height, Shape, Waypoint, count, flag, latlon, name_text,
                      number, radius_m, rd, ring)
 
@@ -641,8 +642,7 @@ def plan_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | N
     gives its mission back: its items in place round the planned legs, its settings, home
     and rally points (SPEC §7); `altitude` (m), when given, sets the new waypoints'."""
 
-    nodes = np.asarray(nodes, float)
-    heights, nodes = (nodes[:, 2], nodes[:, :2]) if nodes.shape[1] == 3 else (None, nodes)
+    nodes, heights = layout.split(nodes)
     lat, lon = to_geodetic(nodes, origin)
     source = json.loads(scenario.mission) if scenario.mission else None
     meta = dict(meta)

@@ -12,6 +12,7 @@ import numpy as np
 from ...earth.frame import to_geodetic
 from ...earth.terrain import terrain_of
 from ...errors import InputError
+from ...space import nodes as layout
 from . import qgc
 from .common import DECIMALS, GeoFile
 
@@ -67,8 +68,8 @@ def write(nodes: np.ndarray, context) -> str:
     """The WPL 110 text of the track (`rows_of`), over terrain with the ground under it."""
     nodes = np.asarray(nodes, float)
     ground = None
-    if nodes.shape[1] == 3:
-        ground = terrain_of(context.scenario).height(nodes[:, :2])
+    if layout.has_heights(nodes):
+        ground = terrain_of(context.scenario).height(layout.ground(nodes))
     altitude = 100.0 if context.altitude is None else context.altitude
     return rows_of(nodes, context.origin, altitude, ground, context.frame)
 
@@ -79,15 +80,16 @@ def rows_of(nodes: np.ndarray, origin, altitude: float, ground=None, frame: str 
     command line and the export is refused when the audit fails (unless forced)."""
 
     nodes = np.asarray(nodes, float)
-    lat, lon = to_geodetic(nodes[:, :2], origin)
+    lat, lon = to_geodetic(layout.ground(nodes), origin)
+    heights = layout.heights(nodes)
     rows = [HEADER]
-    if nodes.shape[1] == 3:  # over terrain: home on the ground at S, then S and every node
+    if heights is not None:  # over terrain: home on the ground at S, then S and every node
         # `ground` holds the terrain under every node (its first: home's altitude); the heights
         # are written AMSL, above home or above the terrain (`frame`, qgc.HEIGHT_FRAMES).
         ground = np.asarray(ground, float).reshape(-1)
         mav = qgc.HEIGHT_FRAMES[frame][0]
-        value = {"amsl": nodes[:, 2], "relative": nodes[:, 2] - ground[0],
-                 "terrain": nodes[:, 2] - ground}[frame]
+        value = {"amsl": heights, "relative": heights - ground[0],
+                 "terrain": heights - ground}[frame]
         rows.append("\t".join(["0", "1", str(qgc.FRAME_GLOBAL), str(qgc.WAYPOINT), "0", "0",
                                "0", "0", f"{lat[0]:.{DECIMALS}f}", f"{lon[0]:.{DECIMALS}f}",
                                f"{float(ground[0]):.3f}", "1"]))
