@@ -11,6 +11,7 @@ import pytest
 
 import hybrid_planner as hp
 from hybrid_planner.checks.audit import audit_track
+from hybrid_planner.cli.main import main
 
 from conftest import ROOT, cli
 
@@ -235,3 +236,85 @@ def test_a_start_whose_goal_lies_behind_its_heading_turns_first(monkeypatch):
     assert res.final.audit.passed and any(c.source == "turn" for c in res.candidates)
     monkeypatch.setattr("hybrid_planner.planning.pipeline.turn_seed", lambda *a, **k: None)
     assert not hp.plan(leg, seed=0).final.audit.passed
+
+
+# --- inputs of a re-plan that earlier hostile trials found (issue 25) ---------------------------
+
+POPUP = str(ROOT / "scenarios" / "popup-fragment.toml")
+
+
+@pytest.fixture(scope="module")
+def paper_plan():
+    sc = hp.load_scenario()
+    planner = hp.Planner(sc)
+    return planner, planner.plan(seed=1)
+
+
+@pytest.fixture(scope="module")
+def paper_result(tmp_path_factory):
+    d = tmp_path_factory.mktemp("paper")
+    assert main(["plan", "--out", str(d / "p")]) == 0
+    return d / "p" / "result.json"
+
+
+@pytest.mark.parametrize("seed", [-5, 1.5, True, "1", 2 ** 70])
+def test_a_result_with_a_seed_no_generator_takes_is_refused(paper_result, tmp_path, capsys, seed):
+    data = json.loads(paper_result.read_text())
+    data["seed"] = seed
+    bad = tmp_path / "r.json"
+    bad.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["replan", str(bad), "--at", "5", "--add", POPUP, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "seed" in err[0] and "whole number" in err[0]
+
+
+@pytest.mark.parametrize("timeout", ["1e300", "-1", "nan", "2.6e7"])
+def test_a_timeout_no_clock_can_hold_is_refused(tmp_path, capsys, timeout):
+    assert main(["batch", str(ROOT / "scenarios" / "paper.toml"), "--runs", "1",
+                 "--timeout", timeout, "--out", str(tmp_path / "b")]) == 2
+    assert "--timeout" in capsys.readouterr().err and not (tmp_path / "b").exists()
+
+
+def test_numpy_values_in_a_library_replan(paper_plan):
+    planner, res = paper_plan
+    a = planner.replan(res, at=5, add=[{"name": "p", "center": np.array([600.0, 600.0]),
+                                        "radius": np.float32(40.0), "strength": np.int64(10)}])
+    b = planner.replan(res, at=5, add=[{"name": "p", "center": [600.0, 600.0],
+                                        "radius": 40.0, "strength": 10}])
+    assert np.array_equal(a.final.nodes, b.final.nodes)
+
+
+def test_a_radius_beyond_the_earth_is_blamed_on_the_radius(paper_result, tmp_path, capsys):
+    popup = tmp_path / "big.toml"
+    popup.write_text('[[threats]]\nname = "huge"\ncenter_latlon = [0.0, 0.0]\n'
+                     'radius_m = 1e12\nstrength = 1.0\n')
+    capsys.readouterr()
+    assert main(["replan", str(paper_result), "--at", "5", "--add", str(popup), "--out",
+                 str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "radius_m" in err and "larger than any circle on the ground" in err
+
+
+def test_replanning_at_a_repeated_node_takes_the_heading_flown_into_it(paper_plan):
+    planner, res = paper_plan
+    n = res.final.nodes
+    repeated = np.vstack([n[:6], n[5:]])  # node 5 twice (a loiter there, say)
+    sc = res.scenario
+    new = planner.replan_track(sc, repeated, 6, [{"name": "p", "center": [600.0, 600.0],
+                                                  "radius": 40.0, "strength": 1e9}])
+    assert new.final.audit.passed
+    heading = n[5] - n[4]
+    first = new.final.nodes[1] - new.final.nodes[0]
+    turn = np.degrees(np.arccos(np.dot(heading, first) / np.linalg.norm(heading) / np.linalg.norm(first)))
+    assert turn <= sc.constraints.max_turn_angle_deg + 1e-4
+
+
+def test_a_thousand_popups_are_refused_by_name_not_by_the_memory(paper_plan):
+    planner, res = paper_plan
+    add = [{"name": f"p{k}", "center": [100.0 + k % 40 * 20, 900.0 - k // 40 * 5], "radius": 1.0,
+            "strength": 1.0} for k in range(1000)]
+    from hybrid_planner.errors import InputError
+
+    with pytest.raises(InputError, match="at most 200"):
+        planner.replan(res, at=5, add=add)

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import hybrid_planner as hp
 from hybrid_planner.errors import InputError
 from hybrid_planner.interop.loading import load_scenario
 from hybrid_planner.model.scenario import parse_scenario, scenario_to_toml
@@ -143,3 +144,16 @@ def test_a_helicopter_in_the_name_survives_import_and_plan(tmp_path):
     text = scenario_to_toml(sc)
     assert "\\ud83d" not in text.lower()
     assert parse_scenario(tomllib.loads(text), "t").name == "Rescue \U0001F681 \"A\\B\""
+
+
+def test_a_scenario_built_in_code_with_a_crossed_polygon_is_refused_by_name():
+    """A Scenario made with the dataclasses meets no reader's checks; a zone whose edges
+    cross itself reached shapely's triangulation inside the stages, which raised
+    GEOSException ('Unable to find a convex corner'). plan() names it instead."""
+    from hybrid_planner.model.scenario import Scenario, Zone
+
+    bow_tie = ((40.0, -10.0), (60.0, 10.0), (60.0, -10.0), (40.0, 10.0))
+    sc = Scenario(name="b", start=(0.0, 0.0), goal=(100.0, 1.0), bounds=((-50, -80), (150, 80)),
+                  threats=(), zones=(Zone("Z", polygon=bow_tie),))
+    with pytest.raises(hp.InputError, match=r"zones\[0\]\.polygon.*\(Z\) intersects itself"):
+        hp.plan(sc)
