@@ -68,6 +68,21 @@ def test_auto_segments_adds_segments_until_the_band_holds():
     assert lo >= 30.0
 
 
+@pytest.mark.slow
+def test_jacksboro_with_an_80_to_120_m_band_passes_with_auto_segments():
+    # Issue 27's case: a 40 m band over Jacksboro's ridges. It failed at every count up to 96:
+    # the 3-D NLP's answers broke the turn and segment limits by up to 1e-5 km (Ipopt's default
+    # constraint tolerance, where the 2-D NLP asks for 1e-10), and the audit refused them.
+    data = jacksboro(segments="auto")
+    data["altitude"].update(min_agl=80.0, max_agl=120.0, start_agl=100.0, goal_agl=100.0)
+    sc = parse_scenario(data, "jb80.toml")
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed and res.final.audit.flyable, res.notes
+    assert res.notes[0].endswith("passes.")
+    lo, hi = SourceSurface(JACKSBORO, *sc.geo.origin[:2]).agl_range(res.final.nodes, step_m=1.0)
+    assert lo >= 80.0 - 0.01 and hi <= 120.0 + 0.01  # the DEM's own surface, every metre
+
+
 def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
     sc = parse_scenario(jacksboro(segments="auto"), str(tmp_path / "s.toml"))
     assert sc.planner.auto_segments

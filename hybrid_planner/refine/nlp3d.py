@@ -118,6 +118,7 @@ class _Solver3d:
                                    np.full(2 * n, inf), np.full(1 if heading else 0, inf)])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": settings.max_iter, "ipopt.tol": 1e-8,
+                "ipopt.constr_viol_tol": settings.constr_viol_tol,
                 "ipopt.mu_strategy": "adaptive", "error_on_fail": False,
                 "show_eval_warnings": False}
         self.max_iter = settings.max_iter
