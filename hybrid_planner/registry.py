@@ -50,12 +50,13 @@ class RefineStage:
 
 
 #: Packages loaded only when a function needs them: the solvers, the figures, the cluster, the
-#: raster and projection libraries, the optional peers and the progress bar. An import of one
-#: sits inside a function, or at the top of a module that is itself imported only inside
-#: functions (refine/nlp.py, report/figures.py, ...); every other import sits at a module's
-#: top, where the layer and circle checks see it (tests/test_architecture.py).
+#: raster and projection libraries (rasterio with its geotransform type, affine), the optional
+#: peers and the progress bar. An import of one sits inside a function, or at the top of a
+#: module that is itself imported only inside functions (refine/nlp.py, report/figures.py,
+#: ...); every other import sits at a module's top, where the layer and circle checks see it
+#: (tests/test_architecture.py).
 LAZY_BACKENDS = ("casadi", "cvxpy", "clarabel", "scipy", "matplotlib", "dask", "rasterio",
-                 "pyproj", "cma", "tqdm")
+                 "affine", "pyproj", "cma", "tqdm")
 
 #: Refinement stages, in the order the pipeline runs them on every candidate (each stage starts
 #: from the last flyable track before it): a new stage is its solvers and one line here.

@@ -15,7 +15,6 @@ import math
 
 import numpy as np
 import shapely
-from affine import Affine
 
 from ..earth.terrain import end_heights, terrain_of
 from ..earth.terrain.los import (DEFAULT_K, EARTH_RADIUS_KM, ceiling, radars_of, slant_km,
@@ -39,6 +38,7 @@ def viewshed(scenario: Scenario, terrain, agl: float):
     by radar name: {name: shapely geometry} from the ceiling raster (a guide on the DEM's
     cell; every part grown by one cell so that the raster's smoothing does not leave a seen
     corner out)."""
+    from affine import Affine  # rasterio's geotransform type
     from rasterio import features
 
     k = scenario.terrain.refraction_k or DEFAULT_K
