@@ -436,6 +436,7 @@ def test_a_terrain_frame_leg_is_judged_as_flown_against_brute_force_sight_lines(
     assert seen_somewhere > 0
 
 
+@pytest.mark.slow
 def test_an_end_a_radar_sees_is_a_certificate_that_no_track_passes(masked):
     # A 200 m mast 0.7 km from S: S is seen, so every track is seen near it. The plan says so
     # at once (no refinement stages) and the audit's own proof agrees on the coarse track:

@@ -5,6 +5,7 @@ jacksboro.tif read whole by rasterio, sampled every metre along each segment).""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +82,46 @@ def test_jacksboro_with_an_80_to_120_m_band_passes_with_auto_segments():
     assert res.notes[0].endswith("passes.")
     lo, hi = SourceSurface(JACKSBORO, *sc.geo.origin[:2]).agl_range(res.final.nodes, step_m=1.0)
     assert lo >= 80.0 - 0.01 and hi <= 120.0 + 0.01  # the DEM's own surface, every metre
+
+
+@pytest.mark.slow
+def test_a_climb_steeper_than_the_limit_is_flown_as_a_switchback_within_the_budget(tmp_path):
+    # A 1,200 m ramp over 4 km (16.7 degrees) between S and T 10 km apart, a 5 degree limit:
+    # the climb needs 13.7 km of track on the ramp, so the straight 10 km cannot fly it. It
+    # failed at every count up to 96 (turns over the limit by up to 0.0015 degrees: the 3-D
+    # NLP's constraint tolerance); now it winds up the ramp inside L_max.
+    import rasterio
+    from rasterio.transform import from_origin
+
+    step, west, north = 1 / 1200, 7.39, 46.58
+    glon, glat = np.meshgrid(west + step / 2 + step * np.arange(264),
+                             north - step / 2 - step * np.arange(200))
+    ramp = 300.0 + 1200.0 * np.clip(((glon - 7.5) * 76.6 + 2.0) / 4.0, 0.0, 1.0)
+    dem = tmp_path / "ramp.tif"
+    with rasterio.open(dem, "w", driver="GTiff", height=200, width=264, count=1,
+                       dtype="float32", crs="EPSG:4326",
+                       transform=from_origin(west, north, step, step)) as out:
+        out.write(ramp.astype("float32"), 1)
+    sc = parse_scenario({
+        "name": "ramp", "start": [-5.0, 0.0], "goal": [5.0, 0.0],
+        "bounds": [[-7.0, -6.0], [7.0, 6.0]], "threats": [],
+        "constraints": {"min_segment_length": 0.2, "max_track_length": 40.0,
+                        "clearance_margin": 0.1, "max_turn_angle_deg": 60.0},
+        "planner": {"segments": 96}, "geo": {"origin": [46.5, 7.5, 0.0]},
+        "terrain": {"dem": str(dem)},
+        "altitude": {"min_agl": 30.0, "max_agl": 150.0, "max_climb_deg": 5.0,
+                     "max_descent_deg": 5.0}}, str(tmp_path / "ramp.toml"))
+    res = hp.plan(sc, seed=1)
+    audit = res.final.audit
+    assert audit.passed and audit.flyable, res.notes
+    nodes = res.final.nodes
+    ground_km = float(np.hypot(*np.diff(nodes[:, :2], axis=0).T).sum())
+    assert 1200.0 / 1000.0 / math.tan(math.radians(5.0)) < ground_km <= 40.0
+    climbs = np.degrees(np.arctan2(np.diff(nodes[:, 2]) / 1000.0,
+                                   np.hypot(*np.diff(nodes[:, :2], axis=0).T)))
+    assert climbs.max() <= 5.0 + 1e-6  # by hand, beside the audit's own check
+    lo, hi = SourceSurface(dem, *sc.geo.origin[:2]).agl_range(nodes, step_m=1.0)
+    assert lo >= 30.0 - 0.01 and hi <= 150.0 + 0.01
 
 
 def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
