@@ -114,6 +114,9 @@ def test_a_climb_steeper_than_the_limit_is_flown_as_a_switchback_within_the_budg
     res = hp.plan(sc, seed=1)
     audit = res.final.audit
     assert audit.passed and audit.flyable, res.notes
+    # The NLP's own answer: S and T at min_agl (the default) sit on the band's very edge, and
+    # the exact profile no longer takes that rounding for a failure.
+    assert res.final.status.name == "OPTIMAL" and not any("last iterate" in n for n in res.notes)
     nodes = res.final.nodes
     ground_km = float(np.hypot(*np.diff(nodes[:, :2], axis=0).T).sum())
     assert 1200.0 / 1000.0 / math.tan(math.radians(5.0)) < ground_km <= 40.0

@@ -172,11 +172,13 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
         track = _with_z(xy, z_val)
         added = False
         for i, band in enumerate(terrain.bands(track)):
-            if band.lowest < alt.min_agl:
+            if band.lowest < alt.min_agl and not _fixed_end(band.lowest_at, i, n, alt.min_agl
+                                                             - band.lowest):
                 h = float(terrain.height(xy[i] + band.lowest_at * (xy[i + 1] - xy[i])))
                 below[i].append((band.lowest_at, h + err))
                 added = True
-            if band.highest > alt.max_agl:
+            if band.highest > alt.max_agl and not _fixed_end(band.highest_at, i, n,
+                                                              band.highest - alt.max_agl):
                 h = float(terrain.height(xy[i] + band.highest_at * (xy[i + 1] - xy[i])))
                 above[i].append((band.highest_at, h - err))
                 added = True
@@ -192,6 +194,14 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     else:
         status, message = Status.FAILED, f"profile: the band still fails after {ROUNDS} rounds"
     return Profile(_with_z(xy, z_val), status, message, time.perf_counter() - t0, rounds)
+
+
+def _fixed_end(t: float, i: int, n: int, excess_m: float) -> bool:
+    """Whether a segment's worst point out of the band is S or T itself, at most INFLATE_M
+    out: its given height on the band's very edge (the default is min_agl), which no row can
+    move and the audit judges within its tolerance. Every other point of the segment is
+    then at most as far out."""
+    return excess_m <= INFLATE_M and ((i == 0 and t == 0.0) or (i == n - 1 and t == 1.0))
 
 
 def _hull_points(terrain, xy: np.ndarray):
