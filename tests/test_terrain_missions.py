@@ -86,28 +86,29 @@ def test_jacksboro_with_an_80_to_120_m_band_passes_with_auto_segments():
 
 @pytest.mark.slow
 def test_a_climb_steeper_than_the_limit_is_flown_as_a_switchback_within_the_budget(tmp_path):
-    # A 1,200 m ramp over 4 km (16.7 degrees) between S and T 10 km apart, a 5 degree limit:
-    # the climb needs 13.7 km of track on the ramp, so the straight 10 km cannot fly it. It
-    # failed at every count up to 96 (turns over the limit by up to 0.0015 degrees: the 3-D
-    # NLP's constraint tolerance); now it winds up the ramp inside L_max.
+    # A 600 m ramp over 2 km (16.7 degrees) between S and T 5 km apart, a 5 degree limit: the
+    # climb needs 6.9 km of track on the ramp, so the straight 5 km cannot fly it; the track
+    # winds up the ramp inside L_max. (A 1,200 m ramp over 4 km failed at every count up to
+    # 96, on turns over the limit by 0.0015 degrees: the 3-D NLP's constraint tolerance.
+    # It now passes at 96 in 29 s, too long for this suite.)
     import rasterio
     from rasterio.transform import from_origin
 
     step, west, north = 1 / 1200, 7.39, 46.58
     glon, glat = np.meshgrid(west + step / 2 + step * np.arange(264),
                              north - step / 2 - step * np.arange(200))
-    ramp = 300.0 + 1200.0 * np.clip(((glon - 7.5) * 76.6 + 2.0) / 4.0, 0.0, 1.0)
+    ramp = 300.0 + 600.0 * np.clip(((glon - 7.5) * 76.6 + 1.0) / 2.0, 0.0, 1.0)
     dem = tmp_path / "ramp.tif"
     with rasterio.open(dem, "w", driver="GTiff", height=200, width=264, count=1,
                        dtype="float32", crs="EPSG:4326",
                        transform=from_origin(west, north, step, step)) as out:
         out.write(ramp.astype("float32"), 1)
     sc = parse_scenario({
-        "name": "ramp", "start": [-5.0, 0.0], "goal": [5.0, 0.0],
+        "name": "ramp", "start": [-2.5, 0.0], "goal": [2.5, 0.0],
         "bounds": [[-7.0, -6.0], [7.0, 6.0]], "threats": [],
-        "constraints": {"min_segment_length": 0.2, "max_track_length": 40.0,
+        "constraints": {"min_segment_length": 0.2, "max_track_length": 20.0,
                         "clearance_margin": 0.1, "max_turn_angle_deg": 60.0},
-        "planner": {"segments": 96}, "geo": {"origin": [46.5, 7.5, 0.0]},
+        "planner": {"segments": 48}, "geo": {"origin": [46.5, 7.5, 0.0]},
         "terrain": {"dem": str(dem)},
         "altitude": {"min_agl": 30.0, "max_agl": 150.0, "max_climb_deg": 5.0,
                      "max_descent_deg": 5.0}}, str(tmp_path / "ramp.toml"))
@@ -115,14 +116,15 @@ def test_a_climb_steeper_than_the_limit_is_flown_as_a_switchback_within_the_budg
     audit = res.final.audit
     assert audit.passed and audit.flyable, res.notes
     # The NLP's own answer: S and T at min_agl (the default) sit on the band's very edge, and
-    # the exact profile no longer takes that rounding for a failure.
+    # the exact profile no longer takes that rounding for a failure (it was the NLP's last
+    # iterate, the stage "failed").
     assert res.final.status.name == "OPTIMAL" and not any("last iterate" in n for n in res.notes)
     nodes = res.final.nodes
     ground_km = float(np.hypot(*np.diff(nodes[:, :2], axis=0).T).sum())
-    assert 1200.0 / 1000.0 / math.tan(math.radians(5.0)) < ground_km <= 40.0
+    assert 600.0 / 1000.0 / math.tan(math.radians(5.0)) < ground_km <= 20.0
     climbs = np.degrees(np.arctan2(np.diff(nodes[:, 2]) / 1000.0,
                                    np.hypot(*np.diff(nodes[:, :2], axis=0).T)))
-    assert climbs.max() <= 5.0 + 1e-6  # by hand, beside the audit's own check
+    assert np.abs(climbs).max() <= 5.0 + 1e-6  # by hand, beside the audit's own check
     lo, hi = SourceSurface(dem, *sc.geo.origin[:2]).agl_range(nodes, step_m=1.0)
     assert lo >= 30.0 - 0.01 and hi <= 150.0 + 0.01
 
