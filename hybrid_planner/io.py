@@ -101,7 +101,6 @@ def _nearest_existing(path: Path) -> Path:
 def _refuse_controls(path: str | Path, option: str) -> None:
     """An output path with a control or bidirectional character is refused, as names are: a
     folder called 'bad\x01name' is made without a word, and then listed as 'badname'."""
-
     bad = control_character(str(path))
     if bad is not None:
         raise InputError(option, repr(str(path)), f"contains the control character {bad!r}")
@@ -110,7 +109,6 @@ def _refuse_controls(path: str | Path, option: str) -> None:
 def check_output_dir(path: str | Path, option: str = "--out") -> None:
     """Refuse, before any work, an output folder that could not be written: an existing file,
     a path under a file, a place without write permission. Nothing is created."""
-
     _refuse_controls(path, option)
     target = Path(path)
     if target.exists() and not target.is_dir():
@@ -126,7 +124,6 @@ def check_output_dir(path: str | Path, option: str = "--out") -> None:
 def check_output_file(path: str | Path, option: str = "--out") -> None:
     """Refuse, before any work, an output file that could not be written (see check_output_dir);
     an existing directory is refused too: a file name is needed."""
-
     _refuse_controls(path, option)
     target = Path(path)
     if target.is_dir():
@@ -139,7 +136,6 @@ def check_output_file(path: str | Path, option: str = "--out") -> None:
 def check_not_input(output: str | Path, inputs, option: str = "--out") -> None:
     """Refuse an output that is one of the inputs (the same file, by any path to it): writing
     it would lose the input."""
-
     out = Path(output)
     for given in inputs:
         if given is None:
@@ -156,7 +152,6 @@ def check_not_input(output: str | Path, inputs, option: str = "--out") -> None:
 
 def read_text_file(path: str | Path) -> str:
     """A UTF-8 text file, or one InputError naming it and why it cannot be read."""
-
     source = str(path)
     try:
         raw = Path(path).read_bytes()
@@ -178,7 +173,6 @@ def read_text_file(path: str | Path) -> str:
 
 def parse_toml(text: str, source: str) -> dict:
     """A TOML document, or one InputError saying where it breaks."""
-
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -189,7 +183,6 @@ def parse_toml(text: str, source: str) -> dict:
 
 def parse_json_object(text: str, source: str) -> dict:
     """A JSON document that must be an object, or one InputError saying where it breaks."""
-
     def no_constant(name: str):
         raise ValueError(f"{name} is not JSON")
 

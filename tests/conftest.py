@@ -3,6 +3,7 @@ import io
 import os
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 
 import pytest
@@ -55,6 +56,16 @@ def cli(*args, cwd=None) -> subprocess.CompletedProcess:
             stack.enter_context(contextlib.chdir(cwd))
         stack.enter_context(contextlib.redirect_stdout(out))
         stack.enter_context(contextlib.redirect_stderr(err))
+        # Python's warnings go to this stderr, under the interpreter's default filters, as
+        # they would in a new process (pytest would otherwise keep them for its summary, and a
+        # one-line check of stderr could not see them).
+        stack.enter_context(warnings.catch_warnings())
+        warnings.resetwarnings()
+        for quiet in (DeprecationWarning, PendingDeprecationWarning, ImportWarning,
+                      ResourceWarning):
+            warnings.simplefilter("ignore", quiet)
+        warnings.showwarning = lambda message, category, filename, lineno, file=None, \
+            line=None: err.write(warnings.formatwarning(message, category, filename, lineno, line))
         try:
             code = main(argv)
         except SystemExit as exc:  # argparse's own exits: --help, --version, usage errors

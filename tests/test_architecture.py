@@ -182,16 +182,21 @@ def import_graph() -> dict[str, set[str]]:
     files = {_module_name(f): f for f in PKG.rglob("*.py")}
     graph = {}
     for name, f in files.items():
-        found = set()
-        for node in ast.walk(ast.parse(f.read_text())):
-            if isinstance(node, ast.Import):
-                found |= {a.name for a in node.names}
-            elif isinstance(node, ast.ImportFrom):
-                base = imports_of_node(f, node)
-                subs = {f"{base}.{a.name}" for a in node.names} & files.keys()
-                found |= subs if len(subs) == len(node.names) else {base, *subs}
+        found = {m for node in ast.walk(ast.parse(f.read_text()))
+                 if isinstance(node, (ast.Import, ast.ImportFrom))
+                 for m in modules_named(f, node, files.keys())}
         graph[name] = (found & files.keys()) - {name}
     return graph
+
+
+def modules_named(path: Path, node: ast.Import | ast.ImportFrom, files) -> list[str]:
+    """What one import statement of `path` names: its modules, and for `from X import a, b`
+    the submodules X.a, X.b where all are modules of the package, else X (and those that are)."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    base = imports_of_node(path, node)
+    subs = [f"{base}.{a.name}" for a in node.names if f"{base}.{a.name}" in files]
+    return subs if len(subs) == len(node.names) else [base, *subs]
 
 
 def imports_of_node(path: Path, node: ast.ImportFrom) -> str:
@@ -254,19 +259,13 @@ def _imports_by_place(path: Path, tree: ast.Module) -> tuple[list, list]:
     files = {_module_name(f) for f in PKG.rglob("*.py")}
     top, inner = [], []
 
-    def named(node) -> list[str]:
-        if isinstance(node, ast.Import):
-            return [a.name for a in node.names]
-        base = imports_of_node(path, node)
-        subs = [f"{base}.{a.name}" for a in node.names if f"{base}.{a.name}" in files]
-        return subs if len(subs) == len(node.names) else [base, *subs]
-
     def walk(node, in_function: bool) -> None:
         for child in ast.iter_child_nodes(node):
             if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
                 continue
             if isinstance(child, (ast.Import, ast.ImportFrom)):
-                (inner if in_function else top).append((child.lineno, named(child)))
+                (inner if in_function else top).append((child.lineno,
+                                                          modules_named(path, child, files)))
             walk(child, in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef,
                                                           ast.Lambda)))
 
@@ -337,8 +336,9 @@ def test_the_lazy_import_rule_sees_a_light_import_inside_a_function():
     assert found == ["planning/pipeline.py:7 hybrid_planner.io", "planning/pipeline.py:8 json"]
 
 
-def test_every_lazy_backend_is_loaded_lazily_somewhere():
-    # The list names what the code keeps out of start-up, nothing more.
+def test_every_lazy_backend_is_one_the_code_imports():
+    # The list names what the code keeps out of start-up, nothing more (an import of one at a
+    # module's top makes that module lazy itself, so each is loaded lazily wherever it is).
     from hybrid_planner.registry import LAZY_BACKENDS
 
     named = set()

@@ -109,3 +109,21 @@ def test_plan_without_a_flyable_track_says_so_and_exits_1(tmp_path):
     assert data["passed"] is False and data["gap"] is None
     assert any("No stage passes the audit" in n for n in data["notes"])
     assert "Not flyable" in (out / "report.md").read_text()
+
+
+def test_the_in_process_command_line_shows_warnings_as_a_new_process_would(monkeypatch):
+    # conftest.cli stands in for a new interpreter in the one-line stderr checks: a warning
+    # must reach its stderr (pytest would keep it), and a DeprecationWarning must not.
+    import importlib
+    import warnings
+
+    main_module = importlib.import_module("hybrid_planner.cli.main")
+
+    def warns(argv):
+        warnings.warn("probe", UserWarning)
+        warnings.warn("old", DeprecationWarning)
+        return 0
+
+    monkeypatch.setattr(main_module, "main", warns)
+    out = cli("plan")
+    assert out.returncode == 0 and "UserWarning: probe" in out.stderr and "old" not in out.stderr

@@ -319,7 +319,6 @@ def _terrain_note(scenario) -> str:
 def _corner_checks(scenario: Scenario, nodes: np.ndarray, lengths: np.ndarray, add,
                    tolerance: float) -> None:
     """Turn-radius checks: cuts fit in each segment, and each fillet clears every threat."""
-
     r = scenario.vehicle.min_turn_radius
     fs = fillets(nodes, r)
     cuts = np.zeros(len(nodes))

@@ -9,7 +9,6 @@ from .options import int_at_least, non_negative_int, positive_int
 
 def plan(command) -> None:
     """The `plan` command's arguments."""
-
     plan = command("plan", "plan a track and write result.json, report.html and report.md")
     plan.add_argument("scenario", nargs="?", help="scenario TOML, or a .plan / GeoJSON / KML "
                       "airspace file (default: the paper scenario)")
@@ -35,7 +34,6 @@ def plan(command) -> None:
 
 def compare(command) -> None:
     """The `compare` command's arguments."""
-
     compare = command("compare", "Gradient PSO against PSO and GA: the paper's Table 2 and Fig. 4")
     compare.add_argument("scenario", nargs="?", help="scenario (default: the paper scenario)")
     compare.add_argument("--runs", type=positive_int, default=50, help="runs per algorithm")
@@ -53,7 +51,6 @@ def compare(command) -> None:
 
 def batch(command) -> None:
     """The `batch` command's arguments."""
-
     batch = command("batch", "many scenarios x algorithms x seeds, resumable, with summaries")
     batch.add_argument("scenarios", nargs="+", help="scenario files")
     batch.add_argument("--runs", type=positive_int, default=10, help="seeds per scenario and algorithm")
@@ -94,7 +91,6 @@ def audit(command) -> None:
 
 def export(command) -> None:
     """The `export` command's arguments."""
-
     export = command("export", "write a planned track for mission software")
     export.add_argument("result", help="result.json")
     export.add_argument("--format", required=True, choices=tuple(EXPORT_FORMATS),

@@ -14,7 +14,6 @@ from .arguments import ARGUMENTS
 
 def _command(name: str):
     """The module of commands/ that runs `name` (`run(args) -> int`), loaded when asked."""
-
     module = {"import": "import_"}.get(name, name)  # `import` is a keyword of Python
     return import_module(f".commands.{module}", __package__)
 

@@ -99,7 +99,6 @@ def for_planning(scenario: Scenario) -> Scenario:
 def simple_parts(region, cell: float) -> list:
     """The region's polygons, holes filled, simplified within half a cell (after growing by
     it, so still a superset), merged by closing until at most MAX_PARTS remain."""
-
     grow = cell
     while True:
         shape = region.buffer(cell / 2, join_style="mitre").simplify(cell / 2)

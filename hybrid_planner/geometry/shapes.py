@@ -122,7 +122,6 @@ class Pieces:
     def shapes(self, margin: float = 0.0, quad_segs: int = 16):
         """shapely polygons of the pieces dilated by margin (vertices on the true arcs, so each
         lies inside the exact dilation)."""
-
         out = []
         for p in range(len(self)):
             v = self.vertices[p, :self.count[p]]
@@ -138,7 +137,6 @@ def points_clear(pts: np.ndarray, pieces: Pieces, need: np.ndarray) -> np.ndarra
     hull less its dilation, exact as `segment_pieces` is for a point outside. The dense
     kernel costs n x P x K, hundreds of times this on a seed's grid against a viewshed's
     hundreds of pieces."""
-
     pts = np.asarray(pts, float).reshape(-1, 2)
     clear = np.ones(len(pts), bool)
     if not len(pieces):
@@ -339,7 +337,6 @@ def _convex_parts(wkb: bytes) -> tuple[np.ndarray, ...]:
 
 def reflex_corners(polygon) -> dict[tuple[float, float], float]:
     """Reflex corners of a region (holes included) -> the shorter of the two edges there."""
-
     region = shapely.geometry.polygon.orient(polygon, 1.0)  # the region on the left of each ring
     out = {}
     for ring in [region.exterior, *region.interiors]:
@@ -370,7 +367,6 @@ def obstacle_pieces(scenario, include_threats: bool = True, outside_fence: str =
     A circular fence's outside is cut from a polygon inscribed in the circle (its outside is
     larger: safe for planning) or, for the lower bound, circumscribed (smaller: the bound stays
     valid)."""
-
     items: list[tuple[np.ndarray, float, int]] = []
     names: list[str] = []
     reflex: dict[tuple[int, float, float], float] = {}

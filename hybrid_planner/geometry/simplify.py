@@ -88,7 +88,6 @@ def _coarser(q, poly, e: float, grow: bool, scenario: Scenario, z: Zone, side: s
 def _others(scenario: Scenario, z: Zone) -> list:
     """What a track may have to pass beside in a bay of zone z: the via points, the threats'
     discs, the other exclusion zones and the fences' edges (shapely geometries)."""
-
     out = [shapely.Point(v) for v in scenario.via]
     out += [shapely.Point(t.center).buffer(t.radius, quad_segs=8) for t in scenario.disc_threats]
     for o in scenario.zones:
@@ -104,7 +103,6 @@ def _filled(poly, eps: float, scenario: Scenario, z: Zone):
     """The zone with the bays of its hull filled where nothing lies within twice the margin
     of them (S, T, via points, threats, other zones): a superset to plan round, whose
     wiggles are left only where a track may have to follow them."""
-
     m = scenario.constraints.clearance_margin
     reach = 2 * m + 2 * eps
     bays = poly.convex_hull.difference(poly)
@@ -130,7 +128,6 @@ def _by_hull(poly, eps: float, scenario: Scenario, z: Zone, side: str):
     zone. A planning shape that follows every wiggle of a coastline gave the NLP hundreds of
     pieces and the bound a tangent graph of thousands of circles (a 2,000-vertex fractal coast
     took 6 to 70 s; the audit always judges the zone as given)."""
-
     hull = poly.convex_hull
     m = scenario.constraints.clearance_margin
     bays = hull.difference(poly)

@@ -71,7 +71,6 @@ COLLINEAR_RAD = 1e-4
 def merge_collinear(scenario: Scenario, nodes: np.ndarray) -> np.ndarray:
     """The track without its straight-through waypoints (turn below COLLINEAR_RAD), keeping S,
     T and every via point: fewer items for the ground station, the same path."""
-
     nodes = np.asarray(nodes, float)
     keep = set(fixed_nodes(scenario, nodes) or range(len(nodes))) | {0, len(nodes) - 1}
     out = [nodes[0]]
@@ -117,7 +116,6 @@ def export_track(fmt: str, scenario: Scenario, nodes: np.ndarray, origin: Origin
     >>> plan["fileType"], plan["hybrid_planner"]["audit"]["passed"]
     ('Plan', True)
     """
-
     if origin is None:
         if scenario.geo is None:
             raise InputError(scenario.source, "geo.origin", "is missing: exports need an origin")

@@ -63,7 +63,6 @@ def read_airspace(path: str | Path, start: tuple[float, float] | None = None,
     margin, constraints and frame), with any shape the file shows beyond it added as a zone,
     so that nothing shown is lost. `report`, if given, is called with one line of what was
     taken and ignored."""
-
     p = Path(path)
     air = read_geofile(p)
     carried = _carried_scenario(air)
@@ -193,7 +192,6 @@ def read_popups(path: str, scenario) -> list[dict]:
     ([[threats]] / [[zones]], in km or with center_latlon = [lat, lon], polygon_latlon and
     radius_m), or a GeoJSON file of zones and threats ([lon, lat]), taken to the scenario's
     frame as an import would."""
-
     def origin() -> Origin:
         if scenario.geo is None:
             raise InputError(path, "", "gives lat/lon positions, but the plan's scenario has no "

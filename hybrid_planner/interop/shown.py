@@ -45,7 +45,6 @@ class Judged:
 
 def shown_zones(scenario: Scenario, air) -> list[Zone]:
     """The file's shapes as zones in the scenario's local frame (threats become discs)."""
-
     if not air.shapes:
         return []
     if scenario.geo is None:
@@ -66,7 +65,6 @@ def shown_zones(scenario: Scenario, air) -> list[Zone]:
 def _region(z: Zone, grow: float = 0.0, outer: bool = False):
     """The zone as a shapely region, grown by `grow`; a circle as a polygon inside it, or
     (outer) grown so that it holds the circle."""
-
     if z.is_circle:
         r = z.radius + grow
         if outer:
@@ -121,7 +119,6 @@ def _a_range(z: Zone, scenario: Scenario) -> bool:
 def split(scenario: Scenario, shown: list[Zone]) -> tuple[list[Zone], list[Zone], bool, list[str]]:
     """(covered exclusions, uncovered exclusions, whether the shown fences hold the carried
     ones, the differences in words)."""
-
     m = scenario.constraints.clearance_margin
     grown = None
     covered, uncovered, words = [], [], []
@@ -157,7 +154,6 @@ def _not_shown(scenario: Scenario, shown: list[Zone]) -> list[str]:
     """Carried obstacles that no shown shape holds (deleted in another tool): still judged,
     but the vehicle will not enforce them. A circle drawn as a polygon (GeoJSON, KML: 72
     vertices) shows its disc within the polygon's sag, 0.1% of the radius."""
-
     if not shown:
         return []
     excl = [_region(z) for z in shown if not z.inclusion]
@@ -216,7 +212,6 @@ def with_shown(scenario: Scenario, air) -> tuple[Scenario, list[str]]:
 def _narrowed_fences(scenario: Scenario, fences: list[Zone]) -> list[Zone]:
     """Fences as zones the planner can take: the shown fences where no carried fence exists,
     else their intersection with the carried union (as polygons)."""
-
     if not scenario.fences:
         return list(fences)
     both = shapely.union_all([_region(z) for z in fences]).intersection(

@@ -220,13 +220,11 @@ def _carried(meta: object, source: str, field: str) -> tuple[Scenario | None, st
 def _read_geo(p: Path, scenario: Scenario | None) -> TrackFile:
     """A .plan, GeoJSON, KML or WPL file: the path it flies, judged against the scenario it
     carries (or the one given) and the airspace it shows."""
-
     return track_of(read_geofile(p), scenario)
 
 
 def track_of(air, scenario: Scenario | None = None) -> TrackFile:
     """The TrackFile of a read geographic file (formats.common.GeoFile)."""
-
     source = air.source
     field = META_KEY if air.kind != "kml" else f"ExtendedData {META_KEY}"
     carried, stage = _carried(air.meta, source, field)
@@ -300,7 +298,6 @@ def _shown_heights(path, nodes: np.ndarray, following: np.ndarray, scenario: Sce
 def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.ndarray:
     """AMSL altitude (m) of every waypoint of a 3-D path: as the file gives it, or its height
     above the terrain plus the terrain; a waypoint with neither is refused by name."""
-
     out = np.empty(len(path))
     for k, w in enumerate(path):
         if w.alt is not None:
@@ -324,7 +321,6 @@ def _altitudes(path, nodes: np.ndarray, scenario: Scenario, source: str) -> np.n
 def audit_file(track: TrackFile, scenario: Scenario | None = None):
     """The audit of a track file: the path against every scenario it is judged against (the
     carried or given one, with the shapes the file shows), with the file's own checks."""
-
     scenario = scenario or track.scenario
     runs = track.judged or ()
     nodes = track.nodes
@@ -356,7 +352,6 @@ def audit_file(track: TrackFile, scenario: Scenario | None = None):
 def _shown_height_checks(scenario: Scenario, nodes: np.ndarray, shown: np.ndarray,
                          loiters, following=None) -> list:
     """The altitude checks of the track at the heights the file shows (and would send)."""
-
     at_shown = layout.joined(nodes, shown)
     return [replace(c, item=f"{c.item}, at the altitudes the file shows")
             for c in audit_track(scenario, at_shown, loiters=loiters, following=following).checks
@@ -368,7 +363,6 @@ def _beside(main, shown: list):
     at the heights the file shows, as one check that names both and passes only if both do:
     its value is the worse of the two. Returns the flown audit without the checks so paired
     (its verdicts kept) and the paired checks with the shown ones left unpaired."""
-
     def key(c):
         m = re.match(r"segment (\d+)\b", c.item)
         return (c.constraint, int(m.group(1))) if m else None
@@ -394,7 +388,6 @@ def _beside(main, shown: list):
 
 def _where(item: str) -> tuple[str, str]:
     """'segment 5 at 1.007 km (m)' -> ('segment 5 (m)', ' at 1.007 km')."""
-
     m = re.match(r"^(segment \d+.*?)( at [-\d.e+]+ km)(.*)$", item)
     return (m.group(1) + m.group(3), m.group(2)) if m else (item, "")
 
@@ -403,7 +396,6 @@ def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:
     """The clearance checks of one straight leg (an RTL to another destination) against each
     judged scenario's airspace, labelled with the leg (the ground track: over terrain, the
     heights an RTL climbs to are the autopilot's, not the file's)."""
-
     out = []
     for sc in scenarios:
         flat = replace(sc, terrain=None, altitude=None, start=tuple(leg[0]), goal=tuple(leg[1]),
@@ -417,5 +409,4 @@ def _leg_clearances(label: str, leg: np.ndarray, scenarios) -> list:
 
 def _with_vehicle(judged: Scenario, given: Scenario) -> Scenario:
     """A judged scenario with the vehicle of the one the caller holds (--turn-radius)."""
-
     return replace(judged, vehicle=given.vehicle)

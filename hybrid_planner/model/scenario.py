@@ -737,7 +737,6 @@ def zone_shapes(s: Scenario) -> list:
     area (one that intersects itself is named with the place). The library's plan asks this
     of a Scenario built in code, which no reader has checked: shapely's triangulation of
     such a polygon raised from inside the stages."""
-
     shapes = []
     for i, z in enumerate(s.zones):
         if z.is_circle:
@@ -758,7 +757,6 @@ def zone_shapes(s: Scenario) -> list:
 def check_zones(s: Scenario) -> None:
     """Polygons must be simple with an area; S and T clear every exclusion zone by the margin
     and lie inside the fences (their union) by the margin."""
-
     margin = s.constraints.clearance_margin
     src = s.source
     fences = []
@@ -786,7 +784,6 @@ def check_zones(s: Scenario) -> None:
 
 def _zone_distance(z: Zone, shape, p: tuple[float, float]) -> float:
     """Distance from p to an exclusion zone (0 inside): exact for circles and polygons."""
-
     if z.is_circle:
         return math.dist(p, z.center) - z.radius
     return float(shapely.distance(shape, shapely.Point(p)))

@@ -171,7 +171,6 @@ def toml_string(text: str) -> str:
     """A TOML basic string of `text`, written by a TOML writer (tomli-w): every character
     TOML allows as it is, the rest escaped (json.dumps would write a character beyond the
     Basic Multilingual Plane as a surrogate pair, which TOML rejects)."""
-
     return tomli_w.dumps({"v": text}).split("=", 1)[1].strip()
 
 

@@ -70,7 +70,6 @@ def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
 
 def whole(value, name: str, lo: int = 0) -> int:
     """An integer argument (numpy integers too), or a TypeError / ValueError naming it."""
-
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
     if int(value) < lo:
@@ -114,7 +113,6 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     >>> res.final.audit.passed
     True
     """
-
     seed = checked_call(scenario, seed, settings)
     if scenario.planner.auto_segments and not scenario.via:
         return _auto_segments(scenario, seed, settings, initial_tracks, solvers)
@@ -276,7 +274,6 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
     """(source, homotopy class, track) of every candidate to refine: the search's best of each
     of its k best classes, the warm starts, and the graph seed (over terrain, the track laid
     through the terrain's flyable states instead)."""
-
     seeds = [] if settings.global_search == "none" else \
         [("swarm", sig, nodes)
          for sig, nodes in pick_candidates(search, make_encoding(work), model, settings.candidates)]
@@ -361,7 +358,6 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
     stage skips a candidate already clearly worse than the best one it polished. `rescue`:
     called before the last stage when no candidate is flyable yet, for one more seed (source,
     class, nodes) or None; the seed runs the earlier stages first."""
-
     names = list(REFINE_STAGES)[:upto]
     final_name = list(REFINE_STAGES)[-1]
     inputs = [(source, sig, _stage("coarse", scenario, model, nodes, 0.0, Status.OPTIMAL))
@@ -434,7 +430,6 @@ def choose_final(candidates: list[Candidate], coarse: Stage
     winner, seconds summed over all candidates) and the notes. The final stage falls back to
     the best earlier passing track when its own does not pass, and keeps its start when the
     solver converged to a worse local optimum."""
-
     names = list(REFINE_STAGES)
     final_name = names[-1]
 
@@ -507,7 +502,6 @@ def _no_search(scenario: Scenario, model: CostModel, tracks: list[np.ndarray]) -
 def _guarded(stage, problem, nodes: np.ndarray, settings):
     """Run a refinement stage; a solver that raises becomes a FAILED stage carrying its input,
     so the plan degrades to the best earlier stage instead of stopping."""
-
     t0 = time.perf_counter()
     try:
         return stage(problem, nodes, settings)
@@ -519,7 +513,6 @@ def _guarded(stage, problem, nodes: np.ndarray, settings):
 
 def result_json(result: PlanResult) -> dict:
     """The result.json document (SPEC §3, plus extra keys)."""
-
     lb = result.lower_bound
     s = result.search
     return {

@@ -128,7 +128,6 @@ class Planner:
         raise InputError; a pop-up that leaves no flyable answer is a result whose final
         status is ``infeasible``.
         """
-
         if not isinstance(result, PlanResult):
             raise TypeError(f"result must be a PlanResult (from plan), got {type(result).__name__}")
         if isinstance(add, dict) or isinstance(remove, str):
@@ -143,7 +142,6 @@ class Planner:
         """`replan` for a track given as nodes (a result.json read back, say); `history`, the
         flight before `nodes[0]` from the real start (an earlier re-plan's), is carried on so
         that the result knows the whole flight (its `history`: exports keep the real home)."""
-
         add = list(add)
         if len(add) > MAX_POPUPS:  # the limit the command line keeps (1,000 took gigabytes)
             raise InputError("add", "", f"{len(add):,} pop-ups: at most {MAX_POPUPS} per re-plan")
@@ -399,7 +397,6 @@ def replan_segments(base: Scenario, at: int, budget: float = math.inf) -> int:
 def _blame_addition(exc: InputError, kept: dict[str, int]) -> InputError:
     """An error in an added entry names the entry as given (`add[i]`), not its place in the
     merged scenario."""
-
     m = re.match(r"(threats|zones)\[(\d+)\](.*)", exc.field)
     if m and int(m.group(2)) >= kept[m.group(1)]:
         return InputError("add", f"{m.group(1)}[{int(m.group(2)) - kept[m.group(1)]}]{m.group(3)}",
@@ -417,7 +414,6 @@ def _searchless(stage: Stage):
 def _infeasible(scenario: Scenario, remainder: np.ndarray, flown: np.ndarray, why: str, seed: int,
                 seconds: float) -> PlanResult:
     """A result that says there is no flyable answer, carrying the old remainder as its track."""
-
     model = CostModel.from_scenario(scenario)
     st = _stage("refined", scenario, model, remainder, 0.0, Status.INFEASIBLE, why)
     return PlanResult(scenario, seed, (replace(st, name="coarse"), replace(st, name="convex"), st),

@@ -120,7 +120,6 @@ def plan_via(scenario: Scenario, seed: int, settings, plan_leg, initial_tracks=(
     plans one leg (pipeline.plan), `warm` its pieces of the initial tracks that pass through
     every via point (the others cannot be split into legs and are left out); the joint NLP
     keeps its built solver in `solvers` (a Planner's own; default: the shared cache)."""
-
     t0 = time.perf_counter()
     parts = legs(scenario)
     shortest = [lower_bound(simplified(leg, "bound")).length for leg in parts]

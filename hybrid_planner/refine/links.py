@@ -41,7 +41,6 @@ def clear_chords(path: np.ndarray, pieces, margin: float, max_turn: float | None
     farthest point along the path whose chord keeps `margin` from every piece (and, with
     `max_turn` in radians, turns at most that from the chord before); None where no chord
     from a node will do (the path comes closer than the margin, or turns too sharply)."""
-
     dense = _dense(path)
     last = len(dense) - 1
 

@@ -145,7 +145,6 @@ def _no_iterate_holds(scenario, terrain, track: np.ndarray, status: Status, mess
                       iterations: int, seconds: float) -> StageResult:
     """The stage's result when no iterate's exact profile holds the band: the last track,
     and where the band fails along it."""
-
     alt = scenario.altitude
     where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
     return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,
@@ -244,7 +243,6 @@ def _judged(scenario, terrain, trial: np.ndarray, current: tuple[float, float], 
     """(track, (band violation, J), whether the step is kept, its exact profile if taken).
     Trust region on the true terrain: a step is kept when it lowers the exact band violation
     (or keeps it nil and lowers J); otherwise the linearisation was too far out."""
-
     alt = scenario.altitude
     score = (_violation(terrain, alt, trial), _cost(trial))
     better = score[0] < current[0] - 1e-3 or (score[0] <= 1e-3 and score[1] < current[1])

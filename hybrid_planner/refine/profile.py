@@ -324,7 +324,6 @@ class _Ceilings:
     def cuts(self, track: np.ndarray, hi_band: float) -> list[tuple[int, tuple[float, float]]]:
         """(segment, row) where some radar sees the segment, at its worst point (the exact
         ceiling there), by the proof the audit runs."""
-
         s, c = self.scenario, self.scenario.constraints
         k = s.terrain.refraction_k or DEFAULT_K
         out = []

@@ -91,7 +91,6 @@ class TerrainNlp:
 def solver_for(name: str, problem: RefineProblem, settings=None):
     """The first solver of registry stage `name` that accepts the problem (with `settings`,
     or the stage's defaults), and the settings it runs with. ValueError where none does."""
-
     spec = REFINE_STAGES[name]
     settings = settings if settings is not None else globals()[spec.settings]()
     for solver_name in spec.solvers:

@@ -82,7 +82,6 @@ def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
     """(lowest, highest) altitude of a state in each cell (flattened row by row): over its
     whole footprint (half a step round its centre) in the band, and hidden under every
     line-of-sight radar's ceiling."""
-
     alt = scenario.altitude
     ny, nx = len(ys), len(xs)
     (x0, y0), _ = scenario.bounds

@@ -221,7 +221,6 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
     """The terrain along the final track, the track, the band above the terrain, the lowest
     clearance marked (x: distance along the horizontal track); with tooltips (one per node)
     each node shows its line on hover in the HTML report."""
-
     terrain = terrain_of(scenario)
     alt = scenario.altitude
     flat = layout.ground_legs_km(stage.nodes).sum()
@@ -263,7 +262,6 @@ def elevation_profile(scenario, stage, tooltips: list[str] | None = None) -> str
 def _ceiling_line(ax, scenario, terrain, nodes: np.ndarray, dist: np.ndarray) -> None:
     """The lowest masking ceiling of the line-of-sight radars above the track (exact, at up
     to 300 points): below it the track is hidden."""
-
     radars = radars_of(scenario, terrain) if scenario.three_d else ()
     if not radars:
         return
@@ -319,7 +317,6 @@ def replan_map(scenario, old_nodes, flown, new_nodes, popups=()) -> str:
 
 def _graticule(ax, scenario) -> None:
     """Meridians and parallels (degrees) over the local km frame, labelled at the edges."""
-
     origin = Origin(*scenario.geo.origin)
     (x0, y0), (x1, y1) = scenario.bounds
     grid = np.array([[x, y] for x in np.linspace(x0, x1, 9) for y in np.linspace(y0, y1, 9)])
@@ -357,7 +354,6 @@ def _scale_bar(ax, box) -> None:
 
 def _draw_zones(ax, scenario) -> None:
     """No-fly zones filled grey-blue, geofences as a green outline; dotted: the margin."""
-
     margin = scenario.constraints.clearance_margin
     for z in scenario.zones:
         fence = z.inclusion

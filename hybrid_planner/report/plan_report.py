@@ -283,7 +283,6 @@ def _settings(doc: Document, result) -> None:
 
 def speed_source(sc) -> str:
     """Where the cruise speed comes from: the mission file's cruiseSpeed, or [vehicle]."""
-
     if sc.mission:
         given = json.loads(sc.mission).get("cruiseSpeed")
         if isinstance(given, (int, float)) and float(given) == sc.vehicle.cruise_speed:
@@ -300,7 +299,6 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
                         draw=draw_here) -> list[Path]:
     """The report of a re-plan: the plan report of the new track, opened by a comparison
     of the previous and new tracks (map with both, the flown part marked)."""
-
     out = Path(out_dir)
     doc = build(result, draw)
     old = np.asarray(old_nodes, float)
@@ -330,7 +328,6 @@ def write_replan_report(result, old_nodes, out_dir: str | Path, popups=(),
 def write_plan_report(result, out_dir: str | Path, draw=draw_here) -> list[Path]:
     """Write result.json, report.md, report.html, waypoints.csv and the figures into out_dir
     (`draw`: see `build`)."""
-
     return _write(build(result, draw), result, Path(out_dir), result_json(result))
 
 

@@ -23,7 +23,6 @@ ALGORITHMS: dict[str, Optimizer] = {"gpso": gpso, "pso": pso, "ga": ga}
 
 def optimizer(name: str) -> Optimizer:
     """The implementation of a registered algorithm (hybrid_planner.registry.ALGORITHMS)."""
-
     if name not in NAMES:
         raise KeyError(f"unknown algorithm {name!r} (known: {', '.join(NAMES)})")
     if name in ALGORITHMS:
@@ -34,7 +33,6 @@ def optimizer(name: str) -> Optimizer:
 
 def parse_algorithms(text: str, option: str = "--algorithms") -> list[str]:
     """A comma list of algorithm names: each known, none twice, at least one."""
-
     names = list(dict.fromkeys(a.strip() for a in text.split(",") if a.strip()))
     if not names:
         raise InputError(option, "", f"names no algorithm (got {text!r}); e.g. gpso,pso,ga")
@@ -71,7 +69,6 @@ def run_search(scenario: Scenario, algorithm: str | None = None, seed: int = 1,
     >>> r.success, r.evaluations <= 200 * 250
     (True, True)
     """
-
     name = algorithm or scenario.planner.algorithm
     problem = Problem(scenario, make_encoding(scenario, encoding))
     rng = np.random.default_rng(seed)

@@ -54,7 +54,6 @@ class SegmentAltitude:
 def start_agl_at(scenario, node: np.ndarray) -> float:
     """The height above the terrain of a 3-D node (x, y km; z m), kept inside the band: the
     start_agl of a flight that goes on from there (a re-plan, a whole flight exported)."""
-
     alt = scenario.altitude
     node = np.asarray(node, float)
     agl = float(node[2] - terrain_of(scenario).height(node[None, :2])[0])
@@ -196,7 +195,6 @@ def altitude_checks(scenario, nodes: np.ndarray, flat_lengths: np.ndarray, add, 
     """Adds the altitude checks of a 3-D track through `add`; returns its 3-D segment lengths
     and the per-segment altitudes. Heights are judged within tolerance km as metres;
     `following` marks the segments flown above the terrain (terrain frame)."""
-
     terrain = terrain_of(scenario)
     alt = scenario.altitude
     tol_m = tolerance * 1000.0
@@ -237,7 +235,6 @@ def cost_terms(scenario, nodes: np.ndarray) -> tuple[float, float]:
     """The 3-D additions to J: w1 sum dz_i^2 (km^2, beside the horizontal w1 sum lh_i^2) and
     w_agl sum_i l_i mean AGL_i / 1000, the mean exact (Simpson is exact on each quadratic
     piece of the terrain under the segment)."""
-
     nodes = np.asarray(nodes, float)
     dz = np.diff(nodes[:, 2]) / 1000.0
     climb = scenario.cost.w_length * float(np.sum(dz * dz))
@@ -262,7 +259,6 @@ def search_terms(scenario, terrain, nodes: np.ndarray) -> tuple[np.ndarray, np.n
     """For tracks (pop, n+1, 3): the 3-D additions to J and the altitude violation for the
     searches' V: band excess at SEARCH_SAMPLES points a segment and climb/descent excess, in
     band widths. In C where the kernel is compiled (equal to rounding: kernel.py)."""
-
     nodes = np.asarray(nodes, float)
     if kernel.compiled is not None and nodes.ndim == 3:
         return kernel.altitude_terms(scenario, terrain, nodes, SEARCH_SAMPLES)

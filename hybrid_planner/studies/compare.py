@@ -44,7 +44,6 @@ def run_runs(scenario: Scenario, algorithms: list[str], runs: int, first_seed: i
              settings: SearchSettings, jobs: int = 1, progress: bool | None = False) -> list[dict]:
     """Every (algorithm, seed) run, in that order; progress on stderr when asked (None: on a
     terminal as a bar, plain lines otherwise)."""
-
     tasks = [(scenario, a, first_seed + k, settings) for a in algorithms for k in range(runs)]
     out: list[dict | None] = [None] * len(tasks)
     with Progress(len(tasks), progress, "compare", "run") if progress is not False else _Quiet() as bar:

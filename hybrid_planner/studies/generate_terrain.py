@@ -93,7 +93,6 @@ def terrain_scenario(rng: np.random.Generator, name: str, folder: Path) -> Scena
 def witness(s: Scenario) -> np.ndarray | None:
     """The terrain seed with its exact profile when it passes the audit (the certificate that
     a track exists), else None."""
-
     problem = RefineProblem.from_scenario(s)
     laid = terrain_seed(s, problem.terrain, problem.pieces, problem.clearance)
     if laid is None:
@@ -119,7 +118,6 @@ def masking_radars(s: Scenario, track: np.ndarray, rng: np.random.Generator
     witness `track` is proven hidden from each (terrain/los.py's `sight`): sites are drawn
     near the perpendicular bisector of S-T and kept where the track is hidden from them, then
     chained along it. None when no such chain is found."""
-
     terrain = terrain_of(s)
     a, b = np.array(s.start), np.array(s.goal)
     mid, along = (a + b) / 2, (b - a) / np.linalg.norm(b - a)
@@ -162,7 +160,6 @@ def write_terrain_suite(folder: str | Path, count: int, seed: int, radars: bool 
     With `radars`, each has line-of-sight radars in place of its discs, certified twice: as
     discs they close every way, and the witness track is proven hidden from them (and
     passes the audit with them)."""
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)

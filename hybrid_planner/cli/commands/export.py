@@ -84,7 +84,6 @@ def _fillets3d(scenario, nodes: np.ndarray, force: bool):
     """Over terrain the arcs fly other heights above other ground than the corners they cut:
     the filleted path is judged for the band and the climb limits exactly, as flown, and
     refused (None) where it breaks one, unless forced."""
-
     flown = flown_path3d(nodes, scenario.vehicle.min_turn_radius)
     failures = [c for c in audit_track(scenario, flown).failures() if c.constraint in ALTITUDE_CHECKS]
     if failures and not force:
@@ -140,7 +139,6 @@ def _export_origin(args, scenario) -> Origin:
 
 def _simplified(scenario, nodes: np.ndarray, audit):
     """The track with its straight-through waypoints merged, where the audit still passes."""
-
     fewer = merge_collinear(scenario, nodes)
     checked = audit_track(scenario, fewer)
     if checked.flyable and len(fewer) < len(nodes):
@@ -153,7 +151,6 @@ def _simplified(scenario, nodes: np.ndarray, audit):
 def _written_passes(text: str, fmt: str, out: str, scenario, why: str) -> bool:
     """The file as it would be written, judged as `audit` will judge it (read back through its
     format's reader); where it fails, one line says why it flies otherwise than the track."""
-
     air = format_module(fmt).read(text, out)
     written = audit_file(track_of(air, scenario))
     if not written.flyable:

@@ -45,7 +45,6 @@ HOME_ALTITUDE_WARN_M = 10.0
 def _with_terrain(scenario, args: argparse.Namespace, text: str) -> str:
     """The imported scenario over the DEM of --dem, checked (the DEM read) before it is
     written; the TOML names the DEM relative to the scenario file."""
-
     try:
         lo, hi = (float(v) for v in args.band.split("-"))
     except ValueError:

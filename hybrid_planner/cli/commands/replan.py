@@ -48,5 +48,4 @@ def run(args: argparse.Namespace) -> int:
 
 def _history(data: dict, source: str, nodes):
     """The flight before a re-plan result's track (its `history`), or None."""
-
     return whole_flight(data, source, nodes)[1]

@@ -69,7 +69,6 @@ def load_terrain(path: str | Path | tuple, bounds, origin: Origin, field: str = 
     Raises InputError naming the file for a DEM that cannot be read, has no CRS, does not
     cover the bounds, has voids there, or heights that cannot be metres; for tiles, also a
     tile missing under the bounds (by name where tiles are SRTM's) and tiles not on one grid."""
-
     files = dem_files(path)
     if len(files) > 1:  # the first by name is read where tiles overlap, whatever the order
         files = tuple(sorted(files, key=lambda f: (f.name, str(f))))

@@ -72,7 +72,6 @@ AUTO_EDGE_STEP_KM = 0.05
 
 def srtm_name(lat: float, lon: float) -> str:
     """The SRTM tile that holds (lat, lon), named by its south-west corner."""
-
     south, west = math.floor(lat), math.floor(lon)
     return (f"{'N' if south >= 0 else 'S'}{abs(south):02d}"
             f"{'E' if west >= 0 else 'W'}{abs(west):03d}.hgt")
@@ -81,7 +80,6 @@ def srtm_name(lat: float, lon: float) -> str:
 def tiles_under(bounds, origin) -> list[str]:
     """The SRTM tile names under a local box (km): those holding a point of its edges (every
     AUTO_EDGE_STEP_KM) or of a grid over it finer than a tile."""
-
     (x0, y0), (x1, y1) = bounds
     n = [max(int(np.ceil(side / AUTO_EDGE_STEP_KM)), 1) + 1 for side in (x1 - x0, y1 - y0)]
     xs, ys = np.linspace(x0, x1, n[0]), np.linspace(y0, y1, n[1])
@@ -105,7 +103,6 @@ def auto_tiles(folder: Path, names: list[str]) -> tuple[list[Path], list[str]]:
 def auto_dem(source: str, origin, bounds, field: str = "terrain.dem") -> list[Path]:
     """`dem = "auto"`: the SRTM tiles under the bounds from the tile cache ($DEM_DIR_ENV);
     InputError naming the tiles that are not there."""
-
     cache = os.environ.get(DEM_DIR_ENV, "")
     if not cache:
         raise InputError(source, field, f"'auto' reads SRTM tiles from the folder "

@@ -58,7 +58,6 @@ def _key(scenario, terrain, radars, k: float, margin: float, extent) -> str:
 def ceiling_raster_of(scenario, terrain, radars, k: float, margin: float, extent):
     """`los.ceiling_raster(terrain, radars, k, margin, extent=extent)`, from the disk cache
     where an equal one was filed, else computed and filed."""
-
     root = cache_root()
     path = None
     if root is not None and scenario.terrain is not None and scenario.geo is not None:
@@ -107,7 +106,6 @@ def ceilings_of(scenario, terrain):
     bounds, less its los_margin_m, on the DEM's cell: computed once per terrain, radars, k,
     margin and bounds in a process, and kept on disk between processes; None without LOS
     radars."""
-
     radars = radars_of(scenario, terrain)
     if not radars:
         return None

@@ -23,13 +23,11 @@ AIRSPACE_READERS = ("kml", "wpl", "qgc", "geojson")
 
 def format_module(name: str):
     """The module of format `name` (loaded when asked)."""
-
     return import_module(f".{FORMATS[name]}", __name__)
 
 
 def read_geofile(path: str | Path) -> GeoFile:
     """The GeoFile of a .plan / .mission, GeoJSON, KML or WPL file, by suffix and content."""
-
     source = str(path)
     suffix = Path(path).suffix.lower()
     text = read_text_file(path)

@@ -180,7 +180,6 @@ def check_latlon(lat: float, lon: float, source: str, where: str) -> tuple[float
 
 def ring(points: list[tuple[float, float]], source: str, where: str) -> list[tuple[float, float]]:
     """A polygon's vertices (lat, lon): at least 3, simple; a repeated closing vertex dropped."""
-
     if len(points) > 1 and points[0] == points[-1]:
         points = points[:-1]
     if len(points) < 3:
@@ -257,7 +256,6 @@ def project(shapes, origin) -> tuple[list[dict], list[dict]]:
     """(zones, threats) as scenario entries in the local frame of `origin`; a circle is grown
     by the frame's scale so that the ground circle stays inside what the planner avoids, and a
     polygon threat becomes the smallest disc that holds it."""
-
     def local(points) -> list[list[float]]:
         pts = np.asarray(points, float).reshape(-1, 2)
         xy = to_local(pts[:, 0], pts[:, 1], origin)

@@ -36,7 +36,6 @@ def claims(text: str, data: dict | None, suffix: str) -> bool:
 
 def read(text: str, source: str) -> GeoFile:
     """The airspace and track of a GeoJSON file (RFC 7946)."""
-
     return read_data(parse_json_object(text, source), source)
 
 
@@ -222,7 +221,6 @@ STYLE = {"track": {"stroke": "#ffff00", "stroke-width": 3, "stroke-opacity": 1.0
 
 def write(nodes: np.ndarray, context) -> str:
     """The GeoJSON text of the track and its airspace (`collection_of`)."""
-
     c = context
     altitude = 100.0 if c.altitude is None else c.altitude
     return dumps_strict(collection_of(c.scenario, nodes, c.origin, c.meta, altitude)) + "\n"

@@ -291,7 +291,6 @@ def volume_height_m(scenario, altitude: float) -> float:
 def _airspace(scenario, ns: str, placemark, polygon, top: float, flat) -> None:
     """The threats and zones as placemarks, each a volume `top` m high, in its style; the
     line-of-sight radars' viewsheds `flat` on the ground."""
-
     margin = scenario.constraints.clearance_margin
     drawn = f"; drawn to {top:g} m above the ground"
     for t in scenario.threats:

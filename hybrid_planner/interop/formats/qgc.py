@@ -94,7 +94,6 @@ def claims(text: str, data: dict | None, suffix: str) -> bool:
 
 def read(text: str, source: str) -> GeoFile:
     """The airspace, mission and track of a QGroundControl .plan (or older .mission)."""
-
     return read_data(parse_json_object(text, source), source)
 
 
@@ -548,7 +547,6 @@ def _mission_items(scenario, nodes: np.ndarray, origin, altitude: float | None,
     """The source mission's items with the planned legs in place: before each item that flies
     to a via point (or T), the track's nodes leading there; every other item (takeoff, speed,
     camera, RTL, land) where it was. None when the mission no longer fits the track."""
-
     items = source.get("items")
     if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
         return None
@@ -601,7 +599,6 @@ def _mission_ends(source: dict, start: np.ndarray, origin):
     """(the items up to and including the source mission's take-off, the items after its
     last waypoint) when its take-off is its first item to fly anywhere and is at S (or says
     'here'), and nothing after its last waypoint flies to a position but an RTL; else None."""
-
     items = source.get("items")
     if not isinstance(items, list) or not all(isinstance(it, dict) for it in items):
         return None
@@ -629,7 +626,6 @@ def _mission_ends(source: dict, start: np.ndarray, origin):
 
 def write(nodes: np.ndarray, context) -> str:
     """The text of a .plan of the track (`plan_of`)."""
-
     c = context
     return dumps_strict(plan_of(c.scenario, nodes, c.origin, c.meta, c.altitude, c.frame),
                         indent=2) + "\n"
@@ -641,7 +637,6 @@ def plan_of(scenario, nodes: np.ndarray, origin, meta: dict, altitude: float | N
     are), and our metadata, which QGroundControl ignores. A scenario imported from a .plan
     gives its mission back: its items in place round the planned legs, its settings, home
     and rally points (SPEC §7); `altitude` (m), when given, sets the new waypoints'."""
-
     nodes, heights = layout.split(nodes)
     lat, lon = to_geodetic(nodes, origin)
     source = json.loads(scenario.mission) if scenario.mission else None
@@ -697,7 +692,6 @@ def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends, frame: 
     """Over terrain: the take-off at S to its altitude (the source's own take-off item where
     it has one), then every node in QGC's terrain altitude mode, then the source's closing
     items; and the home altitude (the terrain's at S)."""
-
     ground = terrain_of(scenario).height(nodes)
     home_alt = round(float(ground[0]), 3)
     # Take off at S to its altitude, then every node in QGC's terrain altitude mode.
@@ -721,7 +715,6 @@ def _terrain_items(scenario, nodes: np.ndarray, lat, lon, heights, ends, frame: 
 def _geofence(scenario, origin) -> tuple[list, list]:
     """(circles, polygons): each threat with its margin, a fence the track clears, and the
     zones as they are (the same fence as an imported plan)."""
-
     circles, polygons = [], []
     margin = scenario.constraints.clearance_margin
 

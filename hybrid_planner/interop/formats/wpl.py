@@ -78,7 +78,6 @@ def rows_of(nodes: np.ndarray, origin, altitude: float, ground=None, frame: str 
     """Home as row 0 (absolute frame), then waypoints relative to home. Its readers
     (QGroundControl's among them) take nothing but 12-field rows, so the verdict goes to the
     command line and the export is refused when the audit fails (unless forced)."""
-
     nodes = np.asarray(nodes, float)
     lat, lon = to_geodetic(layout.ground(nodes), origin)
     heights = layout.heights(nodes)

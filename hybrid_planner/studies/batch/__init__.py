@@ -35,7 +35,6 @@ MAX_TIMEOUT_S = 30 * 24 * 3600
 
 def run_batch_cli(args) -> int:
     """Exit 0 when every run of this study is done and ok; 1 when one failed or timed out."""
-
     # Everything that can be refused is refused before anything is created.
     scenarios = [load_scenario(p) for p in args.scenarios]
     algorithms = parse_algorithms(args.algorithms)

@@ -83,7 +83,6 @@ class DaskEngine:
 
 def _connect(client_type, address: str):
     """A Client for a scheduler address, or one clear error within CONNECT_TIMEOUT seconds."""
-
     if not address.strip() or any(c.isspace() for c in address):
         raise InputError("--scheduler", address, "is not a scheduler address (e.g. tcp://host:8786)")
     quiet = logging.getLogger("distributed")

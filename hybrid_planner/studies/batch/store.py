@@ -24,7 +24,6 @@ SQLITE_HEADER = b"SQLite format 3\x00"
 
 def check_store(path: str | Path) -> None:
     """Refuse, without touching it, a file that is not a batch store of this schema."""
-
     p = Path(path)
     if not p.exists():
         return

@@ -47,7 +47,6 @@ def summarise(rows: Iterable[dict]) -> list[dict]:
 
 def _summary_table(summary: list[dict]):
     """One row per scenario and algorithm; the rows with failed runs marked."""
-
     def f(x, spec=",.1f"):
         return "–" if x is None else format(x, spec)
 
@@ -68,7 +67,6 @@ def write_summaries(store: Store, out: Path, reports: bool = False,
                     keys: set[str] | None = None) -> list[dict]:
     """Write summary.csv, summary.md and index.html over the rows with these keys (the runs of
     the command that writes them), or over the whole store when keys is None. Returns the rows."""
-
     from ...report import figures
 
     rows = [r for r in store.rows() if keys is None or r["key"] in keys]

@@ -72,7 +72,6 @@ def run_task(task: Task) -> dict:
 
 def _plan_row(task: Task, row: dict) -> dict:
     """The pipeline itself and the fields of a finished row."""
-
     search = settings_for(task.scenario, **task.settings.get("search", {}))
     result = plan(task.scenario, task.seed,
                   PlanSettings(algorithm=task.algorithm, search=search,

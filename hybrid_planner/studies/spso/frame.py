@@ -41,7 +41,6 @@ def local_to_pixels(xy_km: np.ndarray, origin) -> tuple[np.ndarray, np.ndarray]:
 def track_cost(model, nodes: np.ndarray, origin) -> float:
     """MyCost of a planned 3-D track (x, y km; z m AMSL) with S and T as its ends: its
     interior nodes in pixels, heights above MyCost's terrain at each node."""
-
     x, y = local_to_pixels(nodes, origin)
     z = np.asarray(nodes, float)[:, 2] - model.ground(x, y)
     return float(my_cost(model, x[None, 1:-1], y[None, 1:-1], z[None, 1:-1])[0])

@@ -122,7 +122,6 @@ def solve(model, P0: np.ndarray, z0: np.ndarray, trust: float,
     Ipopt converges; the caller judges the answer by the exact profile and MyCost itself.
     The solver is built once per shape (`_Subproblem`); the start, its terrain planes and
     the trust region are its parameters and bounds. Returns (P, z, Ipopt's return status)."""
-
     n_seg = len(P0) - 1
     m = n_seg - 1
     centres = np.ascontiguousarray(model.threats[:, :2], float)
@@ -241,14 +240,12 @@ def judged_scenario(scenario):
     R + 1 px, where it is infinite) with no margin, since MyCost prices its 10 px danger band
     instead of forbidding it; the band for every point of every segment, turns and climbs
     as they are."""
-
     return replace(scenario, constraints=replace(scenario.constraints, clearance_margin=0.0))
 
 
 def _respaced(nodes: np.ndarray, rng: np.random.Generator, jitter: float) -> np.ndarray:
     """The same polyline with its inner nodes slid along it: each segment's share of the
     length scaled by a factor drawn from 1 +- jitter."""
-
     lengths = np.linalg.norm(np.diff(np.asarray(nodes, float)[:, :2], axis=0), axis=1)
     return resample(nodes, len(lengths), lengths * rng.uniform(1 - jitter, 1 + jitter,
                                                                len(lengths)))
@@ -281,7 +278,6 @@ def structural_moves(model, P: np.ndarray) -> list[np.ndarray]:
     - straighten each run of segments in one threat's band (its inner nodes dropped);
     - drop a node that turns less than STRAIGHT_DEG;
     each freed node parked beside another node (every choice of them)."""
-
     moved = []
     for tx, ty, _, radius in model.threats:
         d = _point_segment(np.array([tx, ty]), P[:-1], P[1:])
@@ -318,7 +314,6 @@ class _Trials:
 
     def from_pixels(self, P: np.ndarray) -> tuple[np.ndarray, float]:
         """`profiled` of a track given in pixels (its ends put back on S and T exactly)."""
-
         xy = pixels_to_local(P[:, 0], P[:, 1], self.origin)
         xy[0], xy[-1] = self.scenario.start, self.scenario.goal
         return self.profiled(xy)
@@ -423,7 +418,6 @@ def starts(scenario, result, seed: int, spacings: int = SPACINGS) -> list[tuple[
     """(label, track) starts for refine_mycost: the shortest path round MyCost's no-go discs
     with its nodes evenly spaced and at `spacings` random spacings drawn from `seed`, then the
     plan's candidates (each homotopy class the plan refined)."""
-
     path = lower_bound(judged_scenario(scenario)).path
     n = scenario.planner.segments
     rng = np.random.default_rng(seed)
@@ -448,7 +442,6 @@ def mycost_lower_bound(model, scenario) -> float:
     at least 0; so MyCost >= 5 L*, L* the shortest way from start to end round those discs
     anywhere on the map (the scenario's discs are MyCost's, carried into the local frame, and
     its box is widened to hold the whole map, which can only shorten L*)."""
-
     corners = pixels_to_local(np.array([0.5, model.xmax + 0.5] * 2),
                               np.array([0.5, 0.5, model.ymax + 0.5, model.ymax + 0.5]),
                               Origin(*scenario.geo.origin))

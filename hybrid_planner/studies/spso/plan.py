@@ -26,7 +26,6 @@ from .nlp import judged_scenario, mycost_lower_bound, refine_mycost, starts
 
 def mycost_plan(result, model, seed: int):
     """The PlanResult of `result` on MyCost (module docstring)."""
-
     t0 = time.perf_counter()
     scenario = result.scenario
     judged = judged_scenario(scenario)

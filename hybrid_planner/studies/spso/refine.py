@@ -20,7 +20,6 @@ from .frame import local_to_pixels, track_cost
 
 def mycost_profile(model, scenario, terrain, nodes: np.ndarray, origin):
     """(profile, MyCost): the track's altitudes re-chosen for MyCost within the exact band."""
-
     x, y = local_to_pixels(nodes, origin)
     ground = model.ground(x, y)
     dxy = np.hypot(np.diff(x), np.diff(y))

@@ -99,7 +99,6 @@ class MyCostProblem:
 
 def search(model, algorithm: str, seed: int, swarm: int = 500, iterations: int = 200):
     """One run of a registered search on MyCost with SPSO's budget (swarm x iterations)."""
-
     problem = MyCostProblem(model)
     settings = SearchSettings(swarm=swarm, iterations=iterations)
     return optimizer(algorithm)(problem, settings, np.random.default_rng(seed))
