@@ -76,7 +76,7 @@ def for_planning(scenario: Scenario) -> Scenario:
     exclusion zones (holes filled, a margin-wide disc round S, T and the via points left
     open: an end the radar sees fails the audit, not the search). Unchanged in 2-D or
     without LOS radars."""
-    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars:
         return scenario
 
     terrain = terrain_of(scenario)
@@ -126,7 +126,7 @@ def viewshed_rings(scenario: Scenario) -> list[tuple[str, float, np.ndarray]]:
     """(radar name, height above the ground m, exterior ring (k, 2) km) of each LOS radar's
     viewshed at min_agl and at max_agl, for the exports (what Google Earth and QGIS users
     open); [] in 2-D or without LOS radars."""
-    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars:
         return []
 
     terrain = terrain_of(scenario)
@@ -146,7 +146,7 @@ def seen_end(scenario: Scenario) -> str | None:
     steepest climb or descent (m per km flown), so where an end is seen by `m` metres every
     track is seen over at least m / that from it (or until it leaves the slant range):
     longer than max_seen_km, and no plan can pass. (Via points are the ends of their legs.)"""
-    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars:
         return None
 
     terrain = terrain_of(scenario)

@@ -104,9 +104,7 @@ def _a_range(z: Zone, scenario: Scenario) -> bool:
     """Is z a line-of-sight radar's range circle, as the exports draw it (every vertex on
     the circle within the polygon's sag)? Only that circle: a zone drawn inside a range is
     a zone."""
-    for t in scenario.threats:
-        if not (t.line_of_sight and scenario.three_d):
-            continue
+    for t in scenario.sight_radars:
         slack = COVER_TOL_KM + 2e-3 * t.radius
         if z.is_circle:
             if math.dist(z.center, t.center) <= slack and abs(z.radius - t.radius) <= slack:

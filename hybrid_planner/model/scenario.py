@@ -299,6 +299,13 @@ class Scenario:
         return tuple(t for t in self.threats if not (self.three_d and t.line_of_sight))
 
     @property
+    def sight_radars(self) -> tuple[Threat, ...]:
+        """The threats judged by what they see along lines of sight over the terrain (SPEC
+        §8): those with antenna_agl, in a 3-D scenario (in 2-D every threat is a disc). The
+        complement of disc_threats."""
+        return tuple(t for t in self.threats if self.three_d and t.line_of_sight)
+
+    @property
     def exclusions(self) -> tuple[Zone, ...]:
         return tuple(z for z in self.zones if not z.inclusion)
 

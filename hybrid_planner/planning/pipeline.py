@@ -318,7 +318,7 @@ def gather_candidates(scenario: Scenario, work: Scenario, settings: PlanSettings
 def _disc_reference(scenario: Scenario, final: Stage) -> list[str]:
     """SPEC §8's reference comparison: the radars as discs (every antenna_agl removed), by
     their lower bound: whether they close every way, and if not how long the way round is."""
-    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars:
         return []
 
     discs = lower_bound(simplified(as_discs(scenario), "bound"))
@@ -341,7 +341,7 @@ def _disc_seed(scenario: Scenario, problem, model: CostModel) -> list:
     radar's range cannot hold the band, the way round often can. Kept whatever its class
     (the viewsheds' winding numbers do not tell round a radar from through its range); []
     without LOS radars or where the discs close every way."""
-    if not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars:
         return []
 
     discs = RefineProblem.from_scenario(simplified(as_discs(scenario), "plan"), problem.solvers)

@@ -301,7 +301,7 @@ class _Ceilings:
 
     @classmethod
     def of(cls, scenario, terrain):
-        if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+        if not scenario.sight_radars:
             return None
 
         return cls(scenario, terrain, ceilings_of(scenario, terrain), radars_of(scenario, terrain))

@@ -90,7 +90,7 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
         _hillshade(ax, scenario)
     _viewsheds(ax, scenario)
     for t in scenario.threats:
-        if t.line_of_sight and scenario.three_d:  # its range; what it sees: _viewsheds
+        if t in scenario.sight_radars:  # its range; what it sees: _viewsheds
             ax.add_patch(Circle(t.center, t.radius, fill=False, ec="#b55", lw=0.8, ls="--"))
             ax.annotate(t.name, t.center, ha="center", va="center", fontsize=7, color="#733")
             continue
@@ -143,7 +143,7 @@ def track_map(scenario, stages, lower_bound_path=None, tooltips: list[str] | Non
 def _viewsheds(ax, scenario) -> None:
     """Each line-of-sight radar's viewshed (SPEC §8): the ground over which it sees a vehicle
     at min_agl (filled) and at max_agl (outlined), from the ceiling raster."""
-    if not scenario.three_d or not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars:
         return
 
     terrain = terrain_of(scenario)
@@ -161,8 +161,7 @@ def _viewsheds(ax, scenario) -> None:
 def _seen_segments(ax, scenario, nodes: np.ndarray) -> None:
     """The final track's segments a line-of-sight radar sees (by the audit's proof), drawn
     over it thick and dashed; none when the track is hidden."""
-    if not scenario.three_d or not layout.has_heights(nodes) or \
-            not any(t.line_of_sight for t in scenario.threats):
+    if not scenario.sight_radars or not layout.has_heights(nodes):
         return
 
     terrain = terrain_of(scenario)

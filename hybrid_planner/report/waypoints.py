@@ -101,7 +101,7 @@ def waypoints(scenario, nodes: np.ndarray, first: int = 0) -> list[Waypoint]:
 def _hidden_margins(scenario, xy: np.ndarray, heights) -> np.ndarray | None:
     """Per waypoint, the exact masking ceiling of the nearest-to-seeing LOS radar less the
     altitude (m): the margin the audit's proof has there."""
-    if heights is None or not any(t.line_of_sight for t in scenario.threats):
+    if heights is None or not scenario.sight_radars:
         return None
 
     terrain = terrain_of(scenario)

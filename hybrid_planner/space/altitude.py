@@ -122,7 +122,7 @@ def los_checks(scenario, terrain, nodes: np.ndarray, add, tolerance: float,
     upper bound), the worst point and how it was proven; then the track's total against
     [constraints] max_seen_km. A terrain-frame leg (`following`) is judged as flown: at its
     height above the terrain, not along the straight line between its ends."""
-    radars = [t for t in scenario.threats if t.line_of_sight]
+    radars = scenario.sight_radars
     if not radars:
         return
 
@@ -150,8 +150,8 @@ def los_exposure(scenario, terrain, nodes: np.ndarray) -> float:
     (1/3) seen_ij [f_j(x_i(0.2)) + f_j(x_i(0.5)) + f_j(x_i(0.8))], seen_ij the proven seen
     length (km, an upper bound) and f_j = K_j / max(d, 1e-3 R_j)^4 within R_j of the centre
     (horizontal distance d), 0 beyond. 0 for a hidden track."""
-    radars = [t for t in scenario.threats if t.line_of_sight]
-    if not radars or not scenario.three_d:
+    radars = scenario.sight_radars
+    if not radars:
         return 0.0
 
     nodes = np.asarray(nodes, float)

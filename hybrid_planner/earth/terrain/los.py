@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import bilinear
 from .window import max_rises
 
 #: Mean Earth radius (km) of the path-profile bulge.
@@ -291,14 +292,14 @@ class CeilingRaster:
     def at(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, float).reshape(-1, 2)
         ny, nx = self.values.shape
-        u = np.clip((xy[:, 0] - self.x0) / self.step, 0, nx - 1.000001)
-        v = np.clip((xy[:, 1] - self.y0) / self.step, 0, ny - 1.000001)
-        c, r = u.astype(int), v.astype(int)
-        fu, fv = u - c, v - r
-        g = self.values
-        corners = np.stack([g[r, c], g[r, c + 1], g[r + 1, c], g[r + 1, c + 1]])
-        blend = ((1 - fv) * ((1 - fu) * corners[0] + fu * corners[1])
-                 + fv * ((1 - fu) * corners[2] + fu * corners[3]))
+        # Held at the edge nodes' values outside the raster (not the edge cells' planes
+        # carried on: a ceiling extrapolated past the radars' reach means nothing).
+        u = np.clip((xy[:, 0] - self.x0) / self.step, 0, nx - 1)
+        v = np.clip((xy[:, 1] - self.y0) / self.step, 0, ny - 1)
+        r, c, fu, fv = bilinear.cell(u, v, self.values.shape)
+        corners = bilinear.corners(self.values, r, c)
+        blend = bilinear.blend(corners, fu, fv)
+        corners = np.stack(corners)
         # At a range's edge a blend with FREE would raise the ceiling hundreds of metres:
         # there the lowest corner within range stands (the safe side).
         reached = corners < FREE / 2

@@ -18,6 +18,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from . import bilinear
 from .surface import Surface, Terrain
 from .window import max_rises
 
@@ -121,17 +122,11 @@ class DemSurface(Surface):
 
     # -- the source surface -----------------------------------------------------------------
     def _cell(self, cr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        rows, cols = self.heights.shape
-        c = np.minimum(np.maximum(np.floor(cr[..., 0]).astype(np.int64), 0), cols - 2)
-        r = np.minimum(np.maximum(np.floor(cr[..., 1]).astype(np.int64), 0), rows - 2)
+        r, c, _, _ = bilinear.cell(cr[..., 0], cr[..., 1], self.heights.shape)
         return r, c
 
     def _bilinear(self, cr: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
-        h = self.heights
-        fc, fr = cr[..., 0] - c, cr[..., 1] - r
-        top = h[r, c] + fc * (h[r, c + 1] - h[r, c])
-        bottom = h[r + 1, c] + fc * (h[r + 1, c + 1] - h[r + 1, c])
-        return top + fr * (bottom - top)
+        return bilinear.blend(bilinear.corners(self.heights, r, c), cr[..., 0] - c, cr[..., 1] - r)
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         """The DEM's height (m, as stored: scale and offset applied) at local points (..., 2)."""
@@ -144,10 +139,8 @@ class DemSurface(Surface):
         xy = np.asarray(xy, float)[..., :2]
         cr = self.to_pixels(xy)
         r, c = self._cell(cr)
-        h = self.heights
-        fc, fr = cr[..., 0] - c, cr[..., 1] - r
-        dcol = (h[r, c + 1] - h[r, c]) * (1 - fr) + (h[r + 1, c + 1] - h[r + 1, c]) * fr
-        drow = (h[r + 1, c] - h[r, c]) * (1 - fc) + (h[r + 1, c + 1] - h[r, c + 1]) * fc
+        dcol, drow = bilinear.slopes(bilinear.corners(self.heights, r, c), cr[..., 0] - c,
+                                    cr[..., 1] - r)
         du, dv = self._jacobian(xy)
         return np.stack([dcol * du[..., 0] + drow * du[..., 1],
                          dcol * dv[..., 0] + drow * dv[..., 1]], axis=-1)

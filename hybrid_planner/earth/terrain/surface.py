@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import bilinear
+
 
 @dataclass(frozen=True)
 class Band:
@@ -122,35 +124,19 @@ class Terrain(Surface):
 
     def _cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Cell indices (clipped to the grid) and the fractions inside it."""
-        ny, nx = self.heights.shape
-        u = (xy[..., 0] - self.x0) / self.dx
-        v = (xy[..., 1] - self.y0) / self.dy
-        # minimum/maximum rather than np.clip, whose Python wrapper costs more than the work
-        # on the searches' small arrays.
-        j = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), nx - 2)
-        i = np.minimum(np.maximum(np.floor(v).astype(np.int64), 0), ny - 2)
-        return i, j, u - j, v - i
+        return bilinear.cell((xy[..., 0] - self.x0) / self.dx, (xy[..., 1] - self.y0) / self.dy,
+                            self.heights.shape)
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         """Terrain height (m AMSL) at local points (..., 2) km."""
-        xy = np.asarray(xy, float)
-        i, j, fu, fv = self._cell(xy)
-        # Corners gathered by flat index (the searches ask this for every particle's samples:
-        # `take` costs about half of 2-D fancy indexing; the same values to the last bit).
-        nx = self.heights.shape[1]
-        k = i * nx + j
-        h = self.heights.ravel()
-        return (h.take(k) * (1 - fu) * (1 - fv) + h.take(k + 1) * fu * (1 - fv)
-                + h.take(k + nx) * (1 - fu) * fv + h.take(k + nx + 1) * fu * fv)
+        i, j, fu, fv = self._cell(np.asarray(xy, float))
+        return bilinear.blend(bilinear.corners(self.heights, i, j), fu, fv)
 
     def gradient(self, xy: np.ndarray) -> np.ndarray:
         """dH/dx, dH/dy (m per km) at local points (..., 2): the surface's own derivative
         inside the cell (one-sided on a cell edge)."""
-        xy = np.asarray(xy, float)
-        i, j, fu, fv = self._cell(xy)
-        h = self.heights
-        du = (h[i, j + 1] - h[i, j]) * (1 - fv) + (h[i + 1, j + 1] - h[i + 1, j]) * fv
-        dv = (h[i + 1, j] - h[i, j]) * (1 - fu) + (h[i + 1, j + 1] - h[i, j + 1]) * fu
+        i, j, fu, fv = self._cell(np.asarray(xy, float))
+        du, dv = bilinear.slopes(bilinear.corners(self.heights, i, j), fu, fv)
         return np.stack([du / self.dx, dv / self.dy], axis=-1)
 
     def pieces(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,8 +160,5 @@ class Terrain(Surface):
         xy = p + three[..., None] * (q - p)
         u = (xy[..., 0] - self.x0) / self.dx - j[:, None]
         v = (xy[..., 1] - self.y0) / self.dy - i[:, None]
-        h = self.heights
-        i, j = i[:, None], j[:, None]
-        heights = (h[i, j] * (1 - u) * (1 - v) + h[i, j + 1] * u * (1 - v)
-                   + h[i + 1, j] * (1 - u) * v + h[i + 1, j + 1] * u * v)
+        heights = bilinear.blend(bilinear.corners(self.heights, i[:, None], j[:, None]), u, v)
         return t, heights
