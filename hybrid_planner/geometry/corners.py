@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..space import nodes as layout
+
 
 @dataclass(frozen=True)
 class Fillet:
@@ -96,7 +98,7 @@ def flown_path3d(nodes: np.ndarray, radius: float, step: float = math.radians(5)
     nodes = np.asarray(nodes, float)
     if radius <= 0:
         return nodes.copy()
-    xy, z = nodes[:, :2], nodes[:, 2]
+    xy, z = layout.split(nodes)
 
     def height_on(i: int, point: np.ndarray) -> float:
         """The planned height at a point of segment i (nodes i -> i + 1)."""

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..space import nodes as layout
 from ..status import Status, from_cvxpy
 from .common import RefineProblem, StageResult, slot_count
 from .cvxpy_import import load_cvxpy
@@ -192,7 +193,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def refine_convex(problem: RefineProblem, nodes: np.ndarray,
                   settings: ConvexSettings = ConvexSettings()) -> StageResult:
     t0 = time.perf_counter()
-    nodes = np.asarray(nodes, float)[:, :2]  # horizontal (3-D tracks get their profile after)
+    nodes = layout.ground(nodes)  # horizontal (3-D tracks get their profile after)
     n = len(nodes) - 1
     scale = problem.scale
     z = problem.to_unit(nodes)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..space import nodes as layout
 from ..status import Status
 from .common import RefineProblem, StageResult, slot_count
 from .convex import MAX_SLOTS, PENALTY, _unit, clear_and_turn, set_shared, solve
@@ -125,7 +126,7 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
     track = with_heights(scenario, terrain, nodes)
     n, L0 = len(track) - 1, problem.scale
     cell = terrain.cell_km
-    longest = float(np.hypot(*np.diff(track[:, :2], axis=0).T).max())
+    longest = float(np.hypot(*np.diff(layout.ground(track), axis=0).T).max())
     m = int(min(64, max(8, math.ceil(settings.samples_per_cell * longest / cell))))
     rho = settings.trust * cell / L0
     zs = track[0, 2]
@@ -137,7 +138,7 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
     status, message, it = Status.ACCEPTABLE, "iteration cap", 0
     t = (np.arange(m) + 0.5) / m
     for it in range(1, settings.max_iterations + 1):
-        xy = track[:, :2]
+        xy = layout.ground(track)
         geometry = problem.geometry(xy)
         reach = rho * math.sqrt(2) * L0 * 1.01
         if len(problem.pieces) > MAX_SLOTS:
@@ -150,7 +151,7 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         sub = problem.solvers.get(("convex3d", n, k, m), lambda: _Subproblem3d(n, k, m))
         z = problem.to_unit(xy)
         dirs = set_shared(sub, problem, xy, z, slots, geometry, rho)
-        dz = np.diff(unit_z(track[:, 2]))
+        dz = np.diff(unit_z(layout.heights(track)))
         sub.dirs3.value = _unit(np.column_stack([np.diff(z, axis=0), dz]))
         sub.up.value = math.tan(math.radians(min(alt.climb_limit_deg, 89.999))) * dirs
         sub.down.value = math.tan(math.radians(min(alt.descent_limit_deg, 89.999))) * dirs
@@ -178,7 +179,7 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         if slack < 1e-9 and 0 <= improved < settings.tolerance * abs(obj):
             status, message = Status.OPTIMAL, f"converged in {it} iterations"
             break
-    lifted = lift(scenario, terrain, track[:, :2])
+    lifted = lift(scenario, terrain, layout.ground(track))
     if lifted.status is not Status.OPTIMAL:
         return StageResult(nodes=track, status=Status.FAILED, iterations=it,
                            seconds=time.perf_counter() - t0,

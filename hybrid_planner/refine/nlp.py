@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from ..space import nodes as layout
 from ..status import Status, from_ipopt
 from .common import INFLATE_KM, RefineProblem, StageResult, slot_count
 from .solvers import budget_status, interrupts_kept, iteration_budget
@@ -254,7 +255,7 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
         raise ValueError("refine_nlp is the 2-D NLP: over terrain the stage is "
                          "refine.nlp3d.refine_nlp3d (refine.stages.TerrainNlp accepts it)")
     t0 = time.perf_counter()
-    nodes = np.asarray(nodes, float)[:, :2]
+    nodes = layout.ground(nodes)
     n = len(nodes) - 1
     scale = problem.scale
     track = np.asarray(nodes, float)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from ..space import nodes as layout
 from ..space.altitude import where_the_band_fails
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
@@ -146,7 +147,8 @@ def _no_iterate_holds(scenario, terrain, track: np.ndarray, status: Status, mess
     """The stage's result when no iterate's exact profile holds the band: the last track,
     and where the band fails along it."""
     alt = scenario.altitude
-    where = where_the_band_fails(scenario, terrain, lift(scenario, terrain, track[:, :2]).nodes)
+    lifted = lift(scenario, terrain, layout.ground(track)).nodes
+    where = where_the_band_fails(scenario, terrain, lifted)
     return StageResult(nodes=track, status=Status.FAILED if status.has_solution else status,
                        iterations=iterations, seconds=seconds,
                        message=f"3-D NLP ({message}): no iterate whose exact profile holds "
@@ -167,9 +169,10 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     best, best_cost = None, math.inf
     # A start that crosses an obstacle gets one round without a trust region (the separating
     # lines must be free to move it out), then the region applies.
-    radius = BOUNDLESS if (problem.clearances(track[:, :2]) < 0).any() else terrain_settings.trust * cell
+    clear = problem.clearances(layout.ground(track))
+    radius = BOUNDLESS if (clear < 0).any() else terrain_settings.trust * cell
     current = (_violation(terrain, alt, track), _cost(track))
-    if current[0] == 0.0 and not (problem.clearances(track[:, :2]) < -1e-9).any():
+    if current[0] == 0.0 and not (clear < -1e-9).any():
         best, best_cost = track, current[1]  # a start that already holds: kept unless bettered
     rounds = 0
     # A budget below the full one (the pipeline's repair budget) holds for the whole stage,
@@ -178,7 +181,7 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     for rounds in range(1, terrain_settings.rounds + 1):
         if repair and iterations >= settings.max_iter:
             break
-        slots = problem.near_pairs(track[:, :2], settings.reach * L0)
+        slots = problem.near_pairs(layout.ground(track), settings.reach * L0)
         k = slot_count(slots)
         K = problem.pieces.vertices.shape[1]
         heading = problem.heading is not None
@@ -193,14 +196,14 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         if not status.has_solution:
             # A start that crosses an obstacle cannot leave it within a trust region: give
             # up on it at once rather than shrink the region further.
-            if radius >= BOUNDLESS or (problem.clearances(track[:, :2]) < 0).any():
+            if radius >= BOUNDLESS or (problem.clearances(layout.ground(track)) < 0).any():
                 break
             radius /= 2
             if radius < cell / 8:
                 break
             continue
         trial = _answer(problem, np.array(out["x"]).ravel(), track)
-        xy = trial[:, :2]
+        xy = layout.ground(trial)
         clear = not (problem.clearances(xy) < -1e-9).any()
         trial, score, better, lifted = _judged(scenario, terrain, trial, current, clear,
                                                radius >= BOUNDLESS)
@@ -209,7 +212,7 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
             if radius < cell / 8:
                 break
             continue
-        moved = float(np.abs(xy - track[:, :2]).max())
+        moved = float(np.abs(xy - layout.ground(track)).max())
         track, current = trial, score
         radius = min(radius, terrain_settings.trust * cell)
         if score[0] <= MARGIN_M:  # close to the band: the exact profile decides
@@ -252,7 +255,7 @@ def _judged(scenario, terrain, trial: np.ndarray, current: tuple[float, float], 
     if clear and not better and score[0] <= RESCUE_M:
         # The solver's heights miss the band a little between its samples, but the
         # horizontal step may still be good: the exact profile re-chooses the heights.
-        lifted = lift(scenario, terrain, trial[:, :2])
+        lifted = lift(scenario, terrain, layout.ground(trial))
         if lifted.status is Status.OPTIMAL:
             lifted_score = (_violation(terrain, alt, lifted.nodes), _cost(lifted.nodes))
             if lifted_score[0] <= 1e-3 and lifted_score[1] < current[1]:
@@ -283,7 +286,7 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
     L0 = problem.scale
     scenario, terrain = problem.scenario, problem.terrain
     alt = scenario.altitude
-    xy = track[:, :2]
+    xy = layout.ground(track)
     zs = track[0, 2]
     normals, offsets, verts, grown = problem.separating_lines(xy, slots, k)
     a = normals.reshape(-1, 2)

@@ -25,6 +25,7 @@ import numpy as np
 from ..earth.terrain import end_heights
 from ..earth.terrain.los import DEFAULT_K, FREE, ceiling, radars_of, sight
 from ..earth.terrain.raster_cache import ceilings_of
+from ..space import nodes as layout
 from ..status import Status
 from .cvxpy_import import load_cvxpy
 
@@ -139,7 +140,7 @@ def lift(scenario, terrain, nodes: np.ndarray, w_agl: float | None = None,
     band and limits: a `LegsAndTarget` (stated to Clarabel directly), or any `objective(cp, z)`
     returning a convex cvxpy expression of the n+1 altitudes z (m AMSL)."""
     t0 = time.perf_counter()
-    xy = np.asarray(nodes, float)[:, :2]
+    xy = layout.ground(nodes)
     n = len(xy) - 1
     alt = scenario.altitude
     c = scenario.constraints

@@ -18,7 +18,7 @@ from ..earth.terrain import end_heights, terrain_of
 from ..earth.terrain.los import DEFAULT_K, radars_of, sight
 from . import kernel
 from .kernel import CLAMP_FRACTION, SAMPLE_FRACTIONS
-from .nodes import lengths_3d
+from .nodes import heights, lengths_3d
 
 #: QGroundControl samples the terrain under a leg this often (m) in its collision check.
 QGC_SPACING_M = 30.0
@@ -236,7 +236,7 @@ def cost_terms(scenario, nodes: np.ndarray) -> tuple[float, float]:
     w_agl sum_i l_i mean AGL_i / 1000, the mean exact (Simpson is exact on each quadratic
     piece of the terrain under the segment)."""
     nodes = np.asarray(nodes, float)
-    dz = np.diff(nodes[:, 2]) / 1000.0
+    dz = np.diff(heights(nodes)) / 1000.0
     climb = scenario.cost.w_length * float(np.sum(dz * dz))
     if not scenario.cost.w_agl:
         return climb, 0.0
