@@ -3,7 +3,7 @@ the sight line (the reference the tests use: every 5 m, and geometrically finer 
 antenna); the proof of the committed Jacksboro track against its three threats made
 line-of-sight radars (antenna 15 m); the ceiling raster of one 10 km radar over a 1,000 x 1,000
 grid; and the Jacksboro plan with its two radars line-of-sight against the same plan with
-discs (medians of 3, alternating, warm solvers), all in one process.
+discs (medians of PLAN_RUNS, alternating, warm solvers), all in one process.
 Usage: python benchmarks/bench_los.py [--no-plans]
 """
 
@@ -95,6 +95,11 @@ def raster_timing() -> None:
           f"10 km: median {statistics.median(times):.3f} s (of 5)")
 
 
+#: Plans of each kind timed, alternating: the ratio of medians of 3 moved by 0.2 between two
+#: runs on a 2-core machine shared with nothing else; of 9, by 0.05.
+PLAN_RUNS = 9
+
+
 def plans_los_against_discs() -> None:
     sc = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
     los = dataclasses.replace(sc, threats=tuple(
@@ -103,7 +108,7 @@ def plans_los_against_discs() -> None:
     hp.plan(los, seed=1)
     times = {"discs": [], "line of sight": []}
     results = {}
-    for _ in range(3):
+    for _ in range(PLAN_RUNS):
         for name, s in (("discs", sc), ("line of sight", los)):
             t0 = time.perf_counter()
             results[name] = hp.plan(s, seed=1)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import RegularGridInterpolator
@@ -18,6 +19,7 @@ from hybrid_planner.errors import InputError
 from hybrid_planner.earth.frame import Origin, to_geodetic
 from hybrid_planner.earth.terrain import Terrain
 from hybrid_planner.earth.terrain.dem import load_terrain
+from hybrid_planner.refine.solvers import SolverCache
 
 ROOT = Path(__file__).resolve().parents[1]
 ORIGIN = Origin(46.5, 7.5, 0.0)
@@ -906,10 +908,45 @@ def test_over_terrain_a_failing_candidate_above_the_best_j_skips_the_nlp():
     los = dataclasses.replace(sc, threats=tuple(
         dataclasses.replace(t, antenna_agl=15.0) if t.kind == "radar" else t for t in sc.threats))
     res = hp.plan(los, seed=1)
-    assert res.final.audit.passed and res.final.cost == pytest.approx(38.96, abs=0.01)
+    # Within 0.1%: the NLP stops at its sixth linearisation, so the last digits follow the
+    # solver's path (the order of a viewshed piece's vertices moved J by 0.016).
+    assert res.final.audit.passed and res.final.cost == pytest.approx(38.96, rel=1e-3)
     best = min(c.stages["refined"].cost for c in res.candidates
                if c.stages["refined"].audit.flyable and c.stages["refined"].status.has_solution)
     above = [c for c in res.candidates
              if not c.stages["convex"].audit.flyable and c.stages["convex"].cost > best]
     assert above  # not vacuous: the swarm's candidate is one
     assert all(c.stages["refined"].status == Status.SKIPPED for c in above)
+
+
+def test_the_3d_nlp_constrains_the_vertices_nearest_each_line_and_the_track_clears_the_zone(
+        tmp_path, monkeypatch):
+    """A 24-vertex zone across the way over the hill: the 3-D NLP's first solve of a round
+    holds LAZY_VERTICES vertices a slot, not all 24 (an answer through one left out is solved
+    again with all of them), and the final track clears the polygon by the margin (shapely,
+    independently)."""
+    from hybrid_planner.geometry.simplify import simplified
+    from hybrid_planner.refine import nlp3d
+    from hybrid_planner.refine.common import RefineProblem
+    from hybrid_planner.refine.nlp import LAZY_VERTICES
+
+    built = []
+    real = nlp3d._Solver3d
+
+    def recorded(n, k, K, *args, **kwargs):
+        built.append(K)
+        return real(n, k, K, *args, **kwargs)
+
+    monkeypatch.setattr(nlp3d, "_Solver3d", recorded)
+    ring = [[3.0 + 1.2 * math.cos(a), -0.2 + 1.2 * math.sin(a)]
+            for a in np.linspace(0, 2 * math.pi, 24, endpoint=False)]
+    zone = f'\n[[zones]]\nname = "Round"\npolygon = {ring}\n'
+    sc = hp.load_scenario(hill_scenario(tmp_path, extra=zone))
+    res = hp.plan(sc, seed=3, solvers=SolverCache())
+    pieces = RefineProblem.from_scenario(simplified(sc, "plan")).pieces
+    assert pieces.vertices.shape[1] > LAZY_VERTICES  # not vacuous: the zone's piece has more
+    assert built and built[0] == LAZY_VERTICES
+    assert set(built) <= {LAZY_VERTICES, max(built)} and max(built) >= LAZY_VERTICES
+    assert res.final.audit.passed
+    track = shapely.LineString(res.final.nodes[:, :2])
+    assert track.distance(shapely.Polygon(ring)) >= sc.constraints.clearance_margin - 1e-6

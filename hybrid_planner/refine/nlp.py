@@ -172,6 +172,22 @@ def _vertex_slots(problem: RefineProblem) -> int:
     return min(problem.pieces.vertices.shape[1], LAZY_VERTICES)
 
 
+def nearest_vertices(problem: RefineProblem, slots: list[list[int]], normals: np.ndarray,
+                     all_verts: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per slot the K vertices of its piece nearest its separating line (largest a.v), and
+    their mask (n, k, K): 1 for a vertex constrained, 0 for a void one. Padding repeats a real
+    vertex, which constrains nothing new; an unused slot keeps one (void) vertex."""
+    n, k = normals.shape[:2]
+    near = np.argsort(-np.einsum("nkvd,nkd->nkv", all_verts, normals), axis=-1, kind="stable")
+    verts = np.take_along_axis(all_verts, near[..., :K, None], axis=2)
+    mask = np.zeros((n, k, K))
+    mask[..., 0] = 1.0
+    for i, pieces in enumerate(slots):
+        for s_idx, j in enumerate(pieces):
+            mask[i, s_idx, :min(problem.pieces.count[j], K)] = 1.0
+    return verts, mask
+
+
 def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) -> _Solver:
     """The built Ipopt solver for n segments and k slots per segment, from the problem's cache."""
     K = _vertex_slots(problem)
@@ -199,15 +215,7 @@ def instance(problem: RefineProblem, track: np.ndarray, slots: list[list[int]],
     sol = solver_for(problem, n, k, settings)
     normals, offsets, all_verts, grown = problem.separating_lines(track, slots, k)
     a = normals.reshape(-1, 2)
-    # Per slot the K vertices nearest its separating line (largest a.v); padding repeats a
-    # real vertex, which constrains nothing new.
-    near = np.argsort(-np.einsum("nkvd,nkd->nkv", all_verts, normals), axis=-1, kind="stable")
-    verts = np.take_along_axis(all_verts, near[..., :K, None], axis=2)
-    mask = np.zeros((n, k, K))
-    mask[..., 0] = 1.0  # an unused slot keeps one (void) vertex
-    for i, pieces in enumerate(slots):
-        for s_idx, j in enumerate(pieces):
-            mask[i, s_idx, :min(problem.pieces.count[j], K)] = 1.0
+    verts, mask = nearest_vertices(problem, slots, normals, all_verts, K)
     par = np.concatenate([
         problem.to_unit(problem.goal),
         problem.to_unit(verts.reshape(-1, 2)).ravel(),  # column-major 2 x nk*K

@@ -25,7 +25,7 @@ from ..space import nodes as layout
 from ..space.altitude import where_the_band_fails
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
-from .nlp import NlpSettings, separation
+from .nlp import LAZY_VERTICES, NlpSettings, nearest_vertices, separation
 from .profile import lift, with_heights
 from .solvers import budget_status, interrupts_kept, iteration_budget
 
@@ -161,7 +161,6 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     scenario, terrain = problem.scenario, problem.terrain
     alt = scenario.altitude
     track = with_heights(scenario, terrain, nodes)
-    n = len(track) - 1
     L0 = problem.scale
     cell = terrain.cell_km
     m = terrain_settings.samples
@@ -182,17 +181,24 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
         if repair and iterations >= settings.max_iter:
             break
         slots = problem.near_pairs(layout.ground(track), settings.reach * L0)
-        k = slot_count(slots)
-        K = problem.pieces.vertices.shape[1]
-        heading = problem.heading is not None
-        sol = _solver3d(problem, n, k, K, m, settings, heading)
-        sol.budget.limit(settings.max_iter - iterations if repair else None)
-        with interrupts_kept():
-            out = sol.solver(**_instance(problem, sol, track, slots, radius))
-        stats = sol.solver.stats()
-        message = budget_status(stats, sol.budget)
-        status = from_ipopt(message)
-        iterations += int(stats.get("iter_count", 0))
+        every = problem.pieces.vertices.shape[1]
+        # The vertices nearest each separating line first (LAZY_VERTICES, as in 2-D); an
+        # answer crossed through one left out is solved again with all of them.
+        for K in dict.fromkeys((min(every, LAZY_VERTICES), every)):
+            if repair and iterations >= settings.max_iter:
+                break
+            out, stats, budget = _solved(problem, track, slots, radius, K, m, settings,
+                                         settings.max_iter - iterations if repair else None)
+            message = budget_status(stats, budget)
+            status = from_ipopt(message)
+            iterations += int(stats.get("iter_count", 0))
+            if not status.has_solution:
+                break
+            trial = _answer(problem, np.array(out["x"]).ravel(), track)
+            xy = layout.ground(trial)
+            clear = not (problem.clearances(xy) < -1e-9).any()
+            if clear:
+                break
         if not status.has_solution:
             # A start that crosses an obstacle cannot leave it within a trust region: give
             # up on it at once rather than shrink the region further.
@@ -202,9 +208,6 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
             if radius < cell / 8:
                 break
             continue
-        trial = _answer(problem, np.array(out["x"]).ravel(), track)
-        xy = layout.ground(trial)
-        clear = not (problem.clearances(xy) < -1e-9).any()
         trial, score, better, lifted = _judged(scenario, terrain, trial, current, clear,
                                                radius >= BOUNDLESS)
         if not (better and clear):
@@ -229,6 +232,18 @@ def refine_nlp3d(problem: RefineProblem, nodes: np.ndarray, settings: NlpSetting
     return StageResult(nodes=best, status=Status.OPTIMAL, iterations=iterations,
                        seconds=time.perf_counter() - t0,
                        message=f"3-D NLP, {rounds} linearisations ({message}); exact profile")
+
+
+def _solved(problem: RefineProblem, track: np.ndarray, slots, radius: float, K: int, m: int,
+            settings: NlpSettings, budget: int | None):
+    """One solve of the linearised problem round `track`, K vertices a slot: (Ipopt's answer,
+    its stats, the iteration budget it ran under)."""
+    sol = _solver3d(problem, len(track) - 1, slot_count(slots), K, m, settings,
+                    problem.heading is not None)
+    sol.budget.limit(budget)
+    with interrupts_kept():
+        out = sol.solver(**_instance(problem, sol, track, slots, radius))
+    return out, sol.solver.stats(), sol.budget
 
 
 def _answer(problem: RefineProblem, xs: np.ndarray, track: np.ndarray) -> np.ndarray:
@@ -290,11 +305,14 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
     zs = track[0, 2]
     normals, offsets, verts, grown = problem.separating_lines(xy, slots, k)
     a = normals.reshape(-1, 2)
-    mask = np.zeros((n, k, K))
-    mask[..., 0] = 1.0
-    for i, pieces in enumerate(slots):
-        for s_idx, j in enumerate(pieces):
-            mask[i, s_idx, :problem.pieces.count[j]] = 1.0
+    if K < verts.shape[2]:
+        verts, mask = nearest_vertices(problem, slots, normals, verts, K)
+    else:
+        mask = np.zeros((n, k, K))
+        mask[..., 0] = 1.0
+        for i, pieces in enumerate(slots):
+            for s_idx, j in enumerate(pieces):
+                mask[i, s_idx, :problem.pieces.count[j]] = 1.0
     t = np.arange(m) / m
     pts = xy[:-1, None, :] + t[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]
     pts = pts.reshape(-1, 2)

@@ -91,7 +91,7 @@ def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
     fx = np.linspace(x0 - step / 2, xs[-1] + step / 2, nx * fine + 1)
     fy = np.linspace(y0 - step / 2, ys[-1] + step / 2, ny * fine + 1)
     fgx, fgy = np.meshgrid(np.clip(fx, *terrain.extent[0::2]), np.clip(fy, *terrain.extent[1::2]))
-    hf = terrain.height(np.stack([fgx, fgy], axis=-1))
+    hf = _footprint_heights(terrain, fgx, fgy)
 
     def over_cells(values: np.ndarray, reduce) -> np.ndarray:
         # Cell (i, j)'s footprint is rows 4i..4i+4, columns 4j..4j+4 of the fine grid (a
@@ -105,6 +105,25 @@ def _cell_band(scenario, terrain, xs: np.ndarray, ys: np.ndarray, step: float
         ceiling = masking.at(np.stack([fgx, fgy], axis=-1).reshape(-1, 2)).reshape(hf.shape)
         hi_z = np.minimum(hi_z, over_cells(ceiling, np.min) - HIDDEN_MARGIN_M)
     return lo_z, hi_z
+
+
+#: Fine grids whose heights a terrain keeps (the masked seed and the one round the discs ask
+#: the same grid; a Planner re-planning asks it again): each a few MB.
+FOOTPRINTS_KEPT = 4
+
+
+def _footprint_heights(terrain, fgx: np.ndarray, fgy: np.ndarray) -> np.ndarray:
+    """The terrain's heights on a fine grid (read-only), kept on the terrain for the next
+    seed that asks the same grid."""
+    key = (fgx[0].tobytes(), fgy[:, 0].tobytes())
+    kept = terrain.__dict__.setdefault("_footprints_kept", {})
+    if key not in kept:
+        if len(kept) >= FOOTPRINTS_KEPT:
+            kept.pop(next(iter(kept)))
+        hf = terrain.height(np.stack([fgx, fgy], axis=-1))
+        hf.setflags(write=False)
+        kept[key] = hf
+    return kept[key]
 
 
 def _graph(alt, ids: np.ndarray, valid: np.ndarray, shape: tuple[int, int], step: float,
