@@ -129,6 +129,55 @@ def test_a_climb_steeper_than_the_limit_is_flown_as_a_switchback_within_the_budg
     assert lo >= 30.0 - 0.01 and hi <= 150.0 + 0.01
 
 
+def _cliff_scenario(tmp_path: Path, rise_m: float):
+    """S and T 5 km apart either side of a cliff across the whole map (east-west, between
+    two DEM rows: `rise_m` up within 93 m), a 30-150 m band and an 8 degree climb limit."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    step, west, north = 1 / 1200, 7.39, 46.58
+    glon, glat = np.meshgrid(west + step / 2 + step * np.arange(264),
+                             north - step / 2 - step * np.arange(200))
+    cliff = np.where(glat > 46.5, 300.0 + rise_m, 300.0)
+    dem = tmp_path / "cliff.tif"
+    with rasterio.open(dem, "w", driver="GTiff", height=200, width=264, count=1,
+                       dtype="float32", crs="EPSG:4326",
+                       transform=from_origin(west, north, step, step)) as out:
+        out.write(cliff.astype("float32"), 1)
+    return parse_scenario({
+        "name": "cliff", "start": [0.0, -2.5], "goal": [0.0, 2.5],
+        "bounds": [[-7.0, -6.0], [7.0, 6.0]], "threats": [],
+        "constraints": {"min_segment_length": 0.2, "max_track_length": 20.0,
+                        "clearance_margin": 0.1, "max_turn_angle_deg": 60.0},
+        "planner": {"segments": 24, "swarm": 30, "iterations": 30},
+        "geo": {"origin": [46.5, 7.5, 0.0]}, "terrain": {"dem": str(dem)},
+        "altitude": {"min_agl": 30.0, "max_agl": 150.0, "max_climb_deg": 8.0,
+                     "max_descent_deg": 8.0}}, str(tmp_path / "cliff.toml"))
+
+
+def test_where_no_track_exists_the_finer_graph_finds_none_either_and_says_so(tmp_path):
+    # A 600 m cliff across the whole map: past it the terrain is 600 m higher within one
+    # DEM row (93 m), so a track in the 120 m band must climb at least 480 m there: 79
+    # degrees against an 8 degree limit. No track exists; the plan fails and names why.
+    res = hp.plan(_cliff_scenario(tmp_path, 600.0), seed=1)
+    assert not res.final.audit.flyable
+    note = [n for n in res.notes if "finer (cell, altitude) graph" in n]
+    assert note and "finds no way from S to T either" in note[0]
+    assert not any(c.source == "terrain, finer graph" for c in res.candidates)
+
+
+def test_a_low_step_is_flown_and_asks_no_finer_graph(tmp_path):
+    # The same cliff 60 m high: the band's 120 m holds a level track over it (the ground
+    # as read between the rows rises 60 m within a row; the band is 120 m thick).
+    sc = _cliff_scenario(tmp_path, 60.0)
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed, res.notes
+    assert not any("finer (cell, altitude) graph" in n for n in res.notes)
+    lo, hi = SourceSurface(Path(sc.terrain.dem), *sc.geo.origin[:2]).agl_range(
+        res.final.nodes, step_m=1.0)
+    assert lo >= 30.0 - 0.01 and hi <= 150.0 + 0.01
+
+
 def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
     sc = parse_scenario(jacksboro(segments="auto"), str(tmp_path / "s.toml"))
     assert sc.planner.auto_segments

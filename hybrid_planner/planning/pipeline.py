@@ -27,7 +27,7 @@ from ..refine.bound import lower_bound
 from ..refine.common import RefineProblem, StageResult
 from ..refine.gates import open_gates
 from ..refine.links import chord_seed, chords_needed
-from ..refine.terrain_seed import terrain_seed
+from ..refine.terrain_seed import CELLS_ACROSS, LEVELS, terrain_seed
 from ..refine.turn_seed import first_turn, turn_seed
 from ..registry import REFINE_STAGES
 from ..search import SearchResult, run_search, settings_for
@@ -144,8 +144,10 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     bound_seconds = time.perf_counter() - t_bound
     problem = RefineProblem.from_scenario(work, solvers)
     seeds = gather_candidates(scenario, work, settings, search, model, problem, bound, warm)
-    candidates = _refine_all(scenario, model, problem, settings, seeds, bound)
+    candidates, finer_note = _refine_all(scenario, model, problem, settings, seeds, bound)
     winner, stages, notes = choose_final(candidates, coarse)
+    if finer_note and not stages[-1].audit.flyable:
+        notes.append(finer_note)
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     notes += _disc_reference(scenario, stages[-1])
     notes += _too_few_segments(scenario, stages[-1], bound)
@@ -156,17 +158,50 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
 
 
 def _refine_all(scenario: Scenario, model: CostModel, problem, settings: PlanSettings, seeds,
-                bound) -> list[Candidate]:
-    """Every candidate through the refinement stages, with the two rescues: before the last
+                bound) -> tuple[list[Candidate], str]:
+    """Every candidate through the refinement stages, with the rescues: before the last
     stage, when none is flyable yet, the clear chords of the way round as one more (its
     polish then sets the bar and the repair budget for the rest); after it, when none passes,
-    the bound's shortest path where the swarm's class stood in for it."""
+    the bound's shortest path where the swarm's class stood in for it, and over terrain the
+    track laid on a finer (cell, altitude) graph. Returns the candidates and what the finer
+    graph found ("" when it was not asked)."""
     candidates = run_stages(scenario, model, problem, settings, seeds,
                             rescue=lambda: _chord_rescue(scenario, settings, model, bound))
     rescue = _graph_rescue(scenario, settings, model, bound, seeds, candidates)
     if rescue is not None:
         candidates += run_stages(scenario, model, problem, settings, [rescue])
-    return candidates
+    if not _finer_graph_wanted(scenario, settings, candidates):
+        return candidates, ""
+    cells, levels = round(CELLS_ACROSS * FINER), round(LEVELS * FINER)
+    laid = terrain_seed(problem.scenario, problem.terrain, problem.pieces, problem.clearance,
+                        cells_across=cells, levels=levels, max_cells=FINER_MAX_CELLS)
+    how = (f"a finer (cell, altitude) graph (up to {cells} cells along S-T, {levels} altitude "
+           f"levels across the band, straight legs between neighbouring cells within the "
+           f"climb limits)")
+    if laid is None:
+        return candidates, (f"No track passes, and {how} finds no way from S to T either. Its "
+                            "states hold the band over a whole cell, so this is evidence, not "
+                            "proof, that none exists: a wider band, a gentler climb limit "
+                            "or more length (max_track_length) would let more through.")
+    candidates += run_stages(scenario, model, problem, settings,
+                             [("terrain, finer graph", _signature(model, laid), laid)])
+    return candidates, (f"No track passes: {how} finds a way from S to T (candidate "
+                        f"{len(candidates) - 1}), but the refinement did not make it pass; "
+                        "more segments ([planner] segments) may.")
+
+
+#: Over terrain, when no candidate passes, the terrain seed again on a graph this many times
+#: finer in cells along S-T and in altitude levels, its cells over the bounds at most
+#: FINER_MAX_CELLS: the graph grows with cells times levels (Jacksboro: 58,000 cells of 6
+#: levels took 0.64 s and 199 MB at its peak, measured with tracemalloc; twice as fine each
+#: way, 590 MB).
+FINER = 1.5
+FINER_MAX_CELLS = 60_000
+
+
+def _finer_graph_wanted(scenario: Scenario, settings: PlanSettings, candidates) -> bool:
+    return bool(scenario.three_d and settings.graph_seed
+                and not any(st.audit.flyable for c in candidates for st in c.stages.values()))
 
 
 #: `segments = "auto"`: each try has this many times the segments of the one before, up to

@@ -23,6 +23,8 @@ from ..space.track import resample
 
 #: Grid cells across the straight distance S-T (fewer where the DEM itself is coarser).
 CELLS_ACROSS = 120
+#: Altitude levels across the band (at most 400 m of it).
+LEVELS = 4
 #: A state under a line-of-sight radar's ceiling keeps this far below it (m): the raster is
 #: a guide, the profile and the proof settle the rest.
 HIDDEN_MARGIN_M = 5.0
@@ -30,15 +32,20 @@ HIDDEN_MARGIN_M = 5.0
 MOVES = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
-def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
+def terrain_seed(scenario, terrain, pieces, clearance, cells_across: int = CELLS_ACROSS,
+                 levels: int = LEVELS, max_cells: int | None = None) -> np.ndarray | None:
     """(n+1, 2) horizontal track from S to T through flyable (cell, altitude) states, or
-    None when the grid has no such path."""
+    None when the grid has no such path. `cells_across` cells along S-T and `levels`
+    altitude levels across the band; with `max_cells`, cells grow until the bounds hold at
+    most that many."""
     from scipy.sparse.csgraph import dijkstra
 
     alt = scenario.altitude
     start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
     (x0, y0), (x1, y1) = scenario.bounds
-    step = max(float(np.linalg.norm(goal - start)) / CELLS_ACROSS, terrain.cell_km)
+    step = max(float(np.linalg.norm(goal - start)) / cells_across, terrain.cell_km)
+    if max_cells is not None:
+        step = max(step, math.sqrt((x1 - x0) * (y1 - y0) / max_cells))
     xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
@@ -46,7 +53,7 @@ def terrain_seed(scenario, terrain, pieces, clearance) -> np.ndarray | None:
     if len(pieces):
         free = points_clear(pts, pieces, clearance + step / 2)
     lo_z, hi_z = _cell_band(scenario, terrain, xs, ys, step)
-    level = min(alt.max_agl - alt.min_agl, 400.0) / 4  # several levels across the band
+    level = min(alt.max_agl - alt.min_agl, 400.0) / levels
     base = float(lo_z[free].min()) if free.any() else 0.0
     count = int(math.ceil((float(hi_z.max()) - base) / level)) + 1
     z = base + level * np.arange(count)
