@@ -1,6 +1,6 @@
 """hybrid_planner: flyable UAV tracks through threat zones, no-fly zones and geofences.
 
-Scenario -> cost model -> global search (Gradient PSO, PSO, GA) -> convex stage (cvxpy/Clarabel)
+Scenario -> cost model -> global search (Gradient PSO, PSO, GA) -> convex stage (Clarabel)
 -> NLP stage (CasADi/Ipopt) -> independent audit -> report. The names below load their module
 on first use, so `import hybrid_planner` stays light.
 

@@ -326,7 +326,7 @@ def test_the_lazy_import_rule_sees_a_light_import_inside_a_function():
     # Only as good as its classifier: a light import inside a function is caught, a backend
     # (or a module that loads one at its top) is not, and nor is a TYPE_CHECKING block.
     lazy = lazy_modules()
-    assert {"hybrid_planner.refine.nlp", "hybrid_planner.refine.convex",
+    assert {"hybrid_planner.refine.nlp", "hybrid_planner.refine.convex3d",
             "hybrid_planner.report.figures"} <= lazy
     assert "hybrid_planner.planning.pipeline" not in lazy
     source = ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from ..io import write_text\n"

@@ -22,7 +22,7 @@ def test_convex_stage_loads_cvxpy_without_scipy_stats_and_both_still_work():
     proc = _python("""
         import sys
         import numpy as np
-        import hybrid_planner.refine.convex  # loads cvxpy
+        import hybrid_planner.refine.convex3d  # loads cvxpy
         import cvxpy as cp
         print("stats loaded:", "scipy.stats" in sys.modules)
         # The atom whose import wanted scipy.stats, evaluated: D(X||Y) for diagonal X, Y.
@@ -48,7 +48,7 @@ def test_convex_stage_loads_cvxpy_without_scipy_stats_and_both_still_work():
 def test_cvxpy_loads_without_scipy_optimize_and_its_scipy_solver_still_runs():
     proc = _python("""
         import sys
-        import hybrid_planner.refine.convex  # loads cvxpy
+        import hybrid_planner.refine.convex3d  # loads cvxpy
         import cvxpy as cp
         print("optimize loaded:", "scipy.optimize" in sys.modules)
         print("listed:", "SCIPY" in cp.installed_solvers())

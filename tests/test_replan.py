@@ -168,7 +168,7 @@ def test_a_planner_owns_its_solvers():
     planner = hp.Planner(hp.load_scenario())
     res = planner.plan(seed=2, search="none")
     assert res.final.audit.passed
-    assert planner.solvers.builds >= 2  # a convex subproblem and an Ipopt solver at least
+    assert planner.solvers.builds >= 1  # an Ipopt solver (the convex stage builds nothing)
     assert (SHARED.builds, SHARED.hits) == shared_before  # nothing went through the shared one
     other = hp.Planner(hp.load_scenario())
     assert other.solvers is not planner.solvers and len(other.solvers) == 0
@@ -183,7 +183,7 @@ def test_after_prepare_no_replan_builds_a_solver(flight):
     planner = hp.Planner(hp.load_scenario()).prepare()
     n = len(res.final.nodes) - 1
     built = planner.solvers.builds
-    assert built == 4 * 2 + 4 * len(range(2, n))  # plan: convex + NLP; re-plans: 2..n-1
+    assert built == 4 + 4 * len(range(2, n))  # 4 slot counts: the plan's NLP, re-plans 2..n-1
     rng = np.random.default_rng(5)
     for k in (1, 4, 9, 13, 17):
         seg = int(rng.integers(k + 1, n - 1))

@@ -87,17 +87,15 @@ class Planner:
         self.solvers = SolverCache(maxsize=256)  # one scenario's shapes: at most a few hundred
 
     def prepare(self, replan: bool = True) -> Planner:
-        """Build ahead the solvers of every shape a plan (and, with ``replan``, a re-plan at
-        any node) can need: for the paper scenario 8 + 72 in about 3 s, after which no first
-        try of a re-plan waits for a build (the rarer retries with more segments still may).
-        Returns the planner."""
-        from ..refine.convex import subproblem_for
+        """Build ahead the NLP solvers of every shape a plan (and, with ``replan``, a re-plan
+        at any node) can need, after which no first try of a re-plan waits for a build (the
+        rarer retries with more segments still may; the convex stage builds nothing: its
+        subproblems go to Clarabel as they are). Returns the planner."""
         from ..refine.nlp import NlpSettings, solver_for
 
         problem = RefineProblem.from_scenario(self.scenario, self.solvers)
         n = self.scenario.planner.segments
         for k in SLOT_COUNTS:
-            subproblem_for(problem, n, k)
             solver_for(problem, n, k, self.settings.nlp or NlpSettings())
         if replan:
             quick = self.settings.nlp or _replan_nlp()

@@ -10,28 +10,26 @@ constraints:
   second-order cone each), so their angle is at most theta_max;
 - sum |u_i| <= L_max as second-order cones; a box trust region; elastic slacks with an exact
   penalty so that an infeasible coarse track still gives a solvable subproblem.
-The objective w1 sum l_i^2 is exact (a clear track has no threat cost). The problem is built
-once per shape (segments, slots) with cvxpy Parameters (DPP) and re-solved.
+The objective w1 sum l_i^2 is exact (a clear track has no threat cost). Each subproblem goes
+to Clarabel as its conic form, laid out by hand (refine/socp.py; cvxpy's statement of the same
+problem is the reference it is tested against).
 """
 
 from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..space import nodes as layout
-from ..status import Status, from_cvxpy
+from ..status import Status
+from . import socp
 from .common import RefineProblem, StageResult, slot_count
-from .cvxpy_import import load_cvxpy
+from .socp import PENALTY, Shared
 
-cp = load_cvxpy()
-
-#: Exact-penalty weight on slacks (unit coordinates; the objective is O(1)).
-PENALTY = 100.0
+__all__ = ["ConvexSettings", "MAX_SLOTS", "PENALTY", "refine_convex", "shared_values"]
 #: At most this many threat slots per segment (the trust region shrinks to keep it so).
 MAX_SLOTS = 8
 
@@ -52,138 +50,31 @@ class ConvexSettings:
     default (reports/benchmarks.md)."""
 
 
-class _Subproblem:
-    """The parametrised convex subproblem for n segments and k threat slots per segment."""
-
-    def __init__(self, n: int, k: int) -> None:
-        self.n, self.k = n, k
-        P = cp.Variable((n - 1, 2), name="nodes")
-        self.goal = cp.Parameter(2)
-        self.lo, self.hi = cp.Parameter(2), cp.Parameter(2)
-        self.center = cp.Parameter((n - 1, 2))
-        self.rho = cp.Parameter(nonneg=True)
-        self.normals = cp.Parameter((n * k, 2))
-        self.offsets = cp.Parameter(n * k)
-        self.dirs = cp.Parameter((n, 2))
-        self.lmin = cp.Parameter()
-        self.refs = cp.Parameter((n - 1, 2))
-        self.cos_half = cp.Parameter(nonneg=True)
-        self.lmax = cp.Parameter(nonneg=True)
-        self.ltotal_min = cp.Parameter()
-        self.heading = cp.Parameter(2)
-        self.cos_heading = cp.Parameter(nonneg=True)
-        # T enters as a variable pinned by an equality: keeping Z parameter-free keeps the
-        # products parameter x Z below DPP, so re-solves skip canonicalisation.
-        G = cp.Variable((1, 2), name="goal")
-        Z = cp.vstack([np.zeros((1, 2)), P, G])
-        U = Z[1:] - Z[:-1]
-        s_clear = cp.Variable(n * k, nonneg=True)
-        s_len = cp.Variable(n, nonneg=True)
-        s_turn = cp.Variable(n - 1, nonneg=True)
-        s_total = cp.Variable(2, nonneg=True)
-        s_head = cp.Variable(nonneg=True)
-        norms = cp.norm(U, 2, axis=1)
-        clear, turn = clear_and_turn(self, Z, U, s_clear, s_turn)
-        cons = [
-            G == cp.reshape(self.goal, (1, 2), order="C"),
-            *clear,
-            cp.sum(cp.multiply(self.dirs, U), axis=1) >= self.lmin - s_len,
-            *turn,
-            cp.sum(norms) <= self.lmax + s_total[0],
-            cp.sum(cp.multiply(self.dirs, U)) >= self.ltotal_min - s_total[1],
-            # The first segment within the turn limit of the heading flown into S (a cone:
-            # convex for limits up to 90 deg, which is used as the cone beyond).
-            self.cos_heading * cp.norm(U[0], 2) <= self.heading @ U[0] + s_head,
-            P >= np.ones((n - 1, 1)) @ cp.reshape(self.lo, (1, 2), order="C"),
-            P <= np.ones((n - 1, 1)) @ cp.reshape(self.hi, (1, 2), order="C"),
-            cp.abs(P - self.center) <= self.rho,
-        ]
-        slack = cp.sum(s_clear) + cp.sum(s_len) + cp.sum(s_turn) + cp.sum(s_total) + s_head
-        self.objective = n * cp.sum_squares(U)
-        self.problem = cp.Problem(cp.Minimize(self.objective + PENALTY * slack), cons)
-        self.P, self.slack = P, slack
-        # Canonicalise now (any parameter values will do; each solve sets its own), so that
-        # building is the whole cost of a new shape and its first solve is as fast as the rest.
-        for parameter in self.problem.parameters():
-            parameter.value = np.full(parameter.shape, 0.5)
-        self.problem.get_problem_data(cp.CLARABEL)
-
-
-def clear_and_turn(sub, Z, U, s_clear, s_turn) -> tuple[list, list]:
-    """The clearance and turn-limit constraints both convex subproblems share: both ends of
-    each segment on the free side of each slot's separating line, and both segments at a node
-    within half the turn limit of its reference direction (`sub` holds the parameters)."""
-    n, k = sub.n, sub.k
-    # Rows of the pair constraints: segment i's start and end node, repeated per slot.
-    pick0 = np.zeros((n * k, n + 1))
-    pick1 = np.zeros((n * k, n + 1))
-    for i in range(n):
-        pick0[i * k:(i + 1) * k, i] = 1.0
-        pick1[i * k:(i + 1) * k, i + 1] = 1.0
-    return [
-        cp.sum(cp.multiply(sub.normals, pick0 @ Z), axis=1) >= sub.offsets - s_clear,
-        cp.sum(cp.multiply(sub.normals, pick1 @ Z), axis=1) >= sub.offsets - s_clear,
-    ], [
-        sub.cos_half * cp.norm(U[:-1], 2, axis=1)
-        <= cp.sum(cp.multiply(sub.refs, U[:-1]), axis=1) + s_turn,
-        sub.cos_half * cp.norm(U[1:], 2, axis=1)
-        <= cp.sum(cp.multiply(sub.refs, U[1:]), axis=1) + s_turn,
-    ]
-
-
-def set_shared(sub, problem: RefineProblem, xy: np.ndarray, z: np.ndarray, slots, geometry,
-               rho: float) -> np.ndarray:
-    """The parameters both convex subproblems share, from the current horizontal track, `xy`
+def shared_values(problem: RefineProblem, xy: np.ndarray, z: np.ndarray, slots, geometry,
+                  rho: float, k: int) -> Shared:
+    """The numbers both convex subproblems share, from the current horizontal track, `xy`
     in km and `z` in unit coordinates: the slots' separating lines, directions and turn
     references, segment and track lengths, the incoming heading, the box and the trust
-    region. The unit directions."""
+    region."""
     n, scale = len(xy) - 1, problem.scale
-    normals, offsets, _, _ = problem.separating_lines(xy, slots, sub.k, geometry)
+    normals, offsets, _, _ = problem.separating_lines(xy, slots, k, geometry)
     a = normals.reshape(-1, 2)
-    sub.normals.value = a
-    # a.x >= offset in km is a.z >= (offset - a.S) / scale in unit coordinates.
-    sub.offsets.value = (offsets.ravel() - a @ problem.start) / scale
     dirs = _unit(np.diff(z, axis=0))
-    sub.dirs.value = dirs
-    sub.refs.value = _unit(dirs[:-1] + dirs[1:])
-    sub.cos_half.value = math.cos(problem.max_turn / 2)
-    sub.lmin.value = problem.min_segment / scale
-    sub.lmax.value = problem.max_length / scale
-    sub.ltotal_min.value = problem.min_length / scale if problem.min_length > 0 else -10.0 * n
-    sub.goal.value = problem.to_unit(problem.goal)
-    if problem.heading is not None:
-        sub.heading.value = problem.heading
-        sub.cos_heading.value = max(math.cos(problem.max_turn), 0.0)
-    else:  # void: 0 <= 0
-        sub.heading.value = np.zeros(2)
-        sub.cos_heading.value = 0.0
-    sub.lo.value = problem.to_unit(problem.lower)
-    sub.hi.value = problem.to_unit(problem.upper)
-    sub.center.value = z[1:-1]
-    sub.rho.value = rho
-    return dirs
-
-
-def subproblem_for(problem: RefineProblem, n: int, k: int) -> _Subproblem:
-    """The built cvxpy subproblem for n segments and k slots per segment, from the problem's
-    cache."""
-    return problem.solvers.get(("convex", n, k), lambda: _Subproblem(n, k))
-
-
-def solve(subproblem) -> tuple[Status, str]:
-    """Solve a built subproblem with Clarabel: its status, and why when the solver raised."""
-    try:
-        with warnings.catch_warnings():
-            # cvxpy warns on stderr about inaccurate solutions; the status says it here.
-            warnings.simplefilter("ignore")
-            # A fresh Clarabel solver each time: cvxpy's warm start updates the one it kept
-            # from the subproblem's last solve, and the answer then depends on what that was
-            # (7e-9 km on the paper's convex stage): the same seed gave another track after
-            # other plans in the same process (a Planner, a batch worker). About 4% slower.
-            subproblem.solve(solver=cp.CLARABEL, warm_start=False)
-        return from_cvxpy(subproblem.status), ""
-    except cp.error.SolverError as exc:
-        return Status.FAILED, f"Clarabel: {exc}"
+    heading = problem.heading is not None
+    return Shared(
+        normals=a,
+        # a.x >= offset in km is a.z >= (offset - a.S) / scale in unit coordinates.
+        offsets=(offsets.ravel() - a @ problem.start) / scale,
+        dirs=dirs, refs=_unit(dirs[:-1] + dirs[1:]),
+        cos_half=math.cos(problem.max_turn / 2),
+        lmin=problem.min_segment / scale, lmax=problem.max_length / scale,
+        ltotal_min=problem.min_length / scale if problem.min_length > 0 else -10.0 * n,
+        goal=problem.to_unit(problem.goal),
+        # Without a heading the cone is void: 0 <= 0.
+        heading=np.asarray(problem.heading, float) if heading else np.zeros(2),
+        cos_heading=max(math.cos(problem.max_turn), 0.0) if heading else 0.0,
+        lo=problem.to_unit(problem.lower), hi=problem.to_unit(problem.upper),
+        center=z[1:-1], rho=rho)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -217,25 +108,25 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
                 reach = limit * 0.999
                 rho = reach / (math.sqrt(2) * scale * 1.01)
         slots = problem.near_pairs(track, reach, geometry)
-        # Slots only grow within a run: each new shape costs a cvxpy canonicalisation.
+        # Slots only grow within a run: a void slot constrains nothing, and the stage keeps
+        # the subproblem shapes it was measured with.
         k = max(k, slot_count(slots))
-        sub = subproblem_for(problem, n, k)
-        set_shared(sub, problem, track, z, slots, geometry, rho)
-        st, why = solve(sub.problem)
-        message = why or message
+        answer = socp.solve(n, k, shared_values(problem, track, z, slots, geometry, rho, k))
+        st = answer.status
+        message = answer.message or message
         if not st.has_solution:
             rho /= 4
             if rho < settings.min_trust_radius:
                 status, message = st, f"subproblem {st.value} at iteration {it}"
                 break
             continue
-        new_inner = sub.P.value
-        obj = float(sub.problem.value)
+        new_inner = answer.inner
+        obj = answer.objective
         step = np.abs(new_inner - z[1:-1]).max()
         z = np.vstack([z[:1], new_inner, z[-1:]])
         improved = best_obj - obj
         best_obj = min(best_obj, obj)
-        slack = float(sub.slack.value)
+        slack = answer.slack
         if step >= 0.9 * rho:
             rho = min(2 * rho, settings.max_trust_radius)
         if slack < 1e-9 and 0 <= improved < settings.tolerance * abs(obj):

@@ -21,18 +21,66 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..space import nodes as layout
-from ..status import Status
+from ..status import Status, from_cvxpy
 from .common import RefineProblem, StageResult, slot_count
-from .convex import MAX_SLOTS, PENALTY, _unit, clear_and_turn, set_shared, solve
+from .convex import MAX_SLOTS, PENALTY, _unit, shared_values
 from .cvxpy_import import load_cvxpy
 from .profile import lift, with_heights
+from .socp import Shared
 
 cp = load_cvxpy()
+
+
+def clear_and_turn(sub, Z, U, s_clear, s_turn) -> tuple[list, list]:
+    """The clearance and turn-limit constraints of the 2-D stage's subproblem
+    (refine/socp.py), in cvxpy: both ends of each segment on the free side of each slot's
+    separating line, and both segments at a node within half the turn limit of its
+    reference direction (`sub` holds the parameters)."""
+    n, k = sub.n, sub.k
+    # Rows of the pair constraints: segment i's start and end node, repeated per slot.
+    pick0 = np.zeros((n * k, n + 1))
+    pick1 = np.zeros((n * k, n + 1))
+    for i in range(n):
+        pick0[i * k:(i + 1) * k, i] = 1.0
+        pick1[i * k:(i + 1) * k, i + 1] = 1.0
+    return [
+        cp.sum(cp.multiply(sub.normals, pick0 @ Z), axis=1) >= sub.offsets - s_clear,
+        cp.sum(cp.multiply(sub.normals, pick1 @ Z), axis=1) >= sub.offsets - s_clear,
+    ], [
+        sub.cos_half * cp.norm(U[:-1], 2, axis=1)
+        <= cp.sum(cp.multiply(sub.refs, U[:-1]), axis=1) + s_turn,
+        sub.cos_half * cp.norm(U[1:], 2, axis=1)
+        <= cp.sum(cp.multiply(sub.refs, U[1:]), axis=1) + s_turn,
+    ]
+
+
+def set_shared(sub, values: Shared) -> None:
+    """The cvxpy subproblem's parameters from the numbers the convex stages share."""
+    for name in ("normals", "offsets", "dirs", "refs", "cos_half", "lmin", "lmax",
+                 "ltotal_min", "goal", "heading", "cos_heading", "lo", "hi", "center", "rho"):
+        getattr(sub, name).value = getattr(values, name)
+
+
+def solve(subproblem) -> tuple[Status, str]:
+    """Solve a built subproblem with Clarabel: its status, and why when the solver raised."""
+    try:
+        with warnings.catch_warnings():
+            # cvxpy warns on stderr about inaccurate solutions; the status says it here.
+            warnings.simplefilter("ignore")
+            # A fresh Clarabel solver each time: cvxpy's warm start updates the one it kept
+            # from the subproblem's last solve, and the answer then depends on what that was
+            # (7e-9 km on the paper's convex stage): the same seed gave another track after
+            # other plans in the same process (a Planner, a batch worker). About 4% slower.
+            subproblem.solve(solver=cp.CLARABEL, warm_start=False)
+        return from_cvxpy(subproblem.status), ""
+    except cp.error.SolverError as exc:
+        return Status.FAILED, f"Clarabel: {exc}"
 
 
 @dataclass(frozen=True)
@@ -150,7 +198,9 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
         k = max(k, slot_count(slots))
         sub = problem.solvers.get(("convex3d", n, k, m), lambda: _Subproblem3d(n, k, m))
         z = problem.to_unit(xy)
-        dirs = set_shared(sub, problem, xy, z, slots, geometry, rho)
+        shared = shared_values(problem, xy, z, slots, geometry, rho, k)
+        set_shared(sub, shared)
+        dirs = shared.dirs
         dz = np.diff(unit_z(layout.heights(track)))
         sub.dirs3.value = _unit(np.column_stack([np.diff(z, axis=0), dz]))
         sub.up.value = math.tan(math.radians(min(alt.climb_limit_deg, 89.999))) * dirs

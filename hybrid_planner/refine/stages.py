@@ -16,7 +16,6 @@ from ..registry import REFINE_STAGES
 from . import convex, nlp
 from .common import RefineProblem, StageResult
 from .convex import ConvexSettings
-from .convex3d import refine_convex3d
 from .nlp import NlpSettings
 
 __all__ = ["ConvexSettings", "NlpSettings", "PlanarConvex", "TerrainConvex", "PlanarNlp",
@@ -53,6 +52,8 @@ class TerrainConvex:
               fixed: tuple[int, ...] = ()) -> StageResult:
         if fixed:
             raise ValueError("the convex stage holds no via nodes")
+        from .convex3d import refine_convex3d  # cvxpy: loaded only for this stage
+
         return refine_convex3d(problem, nodes)
 
 
