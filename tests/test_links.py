@@ -135,6 +135,15 @@ def test_the_nlp_never_leaves_a_clear_start_through_a_wall_it_had_no_slot_for():
     assert hp.audit_track(sc, out.nodes).passed
     length = lambda t: float(np.hypot(*np.diff(t, axis=0).T).sum())  # noqa: E731
     assert length(out.nodes) < length(seed)  # it did polish
+    # Held from its first round (the pipeline's setting for the chord rescue): no free
+    # round to throw away, and the answer keeps every clearance as exactly.
+    held = refine_nlp(problem, seed, NlpSettings(hold_start=True))
+    assert held.status.has_solution, held.message
+    assert problem.clearances(held.nodes).min() >= -1e-6
+    assert shapely.LineString(held.nodes).distance(shapely.Polygon(_spiral())) >= 1.0 - 1e-6
+    assert hp.audit_track(sc, held.nodes).passed
+    assert held.iterations < out.iterations, (held.iterations, out.iterations)
+    assert length(held.nodes) < length(seed)
 
 
 @pytest.mark.slow

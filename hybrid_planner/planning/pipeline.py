@@ -449,6 +449,8 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
             if last and best < np.inf and not prev.audit.flyable \
                     and getattr(stage_settings, "max_iter", 0) > REPAIR_ITERATIONS:
                 budget = replace(stage_settings, max_iter=REPAIR_ITERATIONS)
+            if inputs[i][0] == "chords" and hasattr(budget, "hold_start"):
+                budget = replace(budget, hold_start=True)  # refine/nlp.py: NlpSettings
             out = _guarded(run, problem, latest(i, flyable=True).nodes, budget)
             st = _stage(name, scenario, model, out.nodes, out.seconds, out.status, out.message,
                         out.iterations)

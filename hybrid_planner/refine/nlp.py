@@ -37,6 +37,11 @@ class NlpSettings:
     rounds: int = 4
     """Re-solves with more slots when an unmodelled pair ends up violated (or a slotted piece
     through a vertex left out, LAZY_VERTICES)."""
+    hold_start: bool = False
+    """Hold every node within reach / sqrt 2 of a clear start from the first round, not only
+    after an answer crossed a piece it had no slot for: for the chord rescue's start, which
+    winds past walls beyond the reach (S inside a spiral), whose first free round was always
+    thrown away (measured: 77 iterations, 1.15 s)."""
 
 
 class _Solver:
@@ -192,6 +197,7 @@ def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) ->
     """The built Ipopt solver for n segments and k slots per segment, from the problem's cache."""
     K = _vertex_slots(problem)
     corners = problem.turn_radius > 0
+    settings = replace(settings, hold_start=False)  # the same built solver either way
     full = replace(settings, max_iter=NlpSettings.max_iter)
     if settings.max_iter < full.max_iter:
         # A smaller budget (the pipeline's repair budget) runs on the full one's solver,
@@ -271,6 +277,8 @@ def refine_nlp(problem: RefineProblem, nodes: np.ndarray,
     status, message, iterations = Status.FAILED, "", 0
     result = track
     box = None  # the trust region, once a solve has crossed a pair it had no slot for
+    if settings.hold_start and (problem.clearances(track) >= -LAZY_TOLERANCE).all():
+        box = settings.reach * (1 - 1e-9) / math.sqrt(2)
     for round_ in range(settings.rounds):
         sol, data = instance(problem, track, slots, settings, fixed)
         if box is not None:

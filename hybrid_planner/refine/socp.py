@@ -74,9 +74,7 @@ class _Columns:
     """Where each variable sits among x's columns, for n segments and k slots a segment."""
 
     def __init__(self, n: int, k: int) -> None:
-        self.n, self.k = n, k
-        self.nodes = 0
-        self.clear = 2 * (n - 1)
+        self.clear = 2 * (n - 1)  # after the free nodes' 2 (n - 1) columns
         self.length = self.clear + n * k
         self.turn = self.length + n
         self.total = self.turn + (n - 1)
