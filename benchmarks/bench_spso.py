@@ -92,7 +92,7 @@ def main() -> None:
                 sc10.planner, iterations=sc10.planner.iterations * 10))
             res = hp.plan(sc10, seed=seed)
             r = refine_mycost(model, sc, starts(sc, res, seed, 200),
-                              MyCostSettings(polish=20, hops=100, moves=40),
+                              MyCostSettings(polish=20, hops=100, moves=40, moves_from_others=True),
                               seed=seed)
             ref.append(("hybrid x10", seed, r.cost))
         for name, seed, cost in ref:

@@ -77,6 +77,12 @@ class MyCostSettings:
     """The moves stop after a round that lowers MyCost by less than this (4e-7 of the
     benchmark's optimum; 0.05 cost one seed of 30 its place within the 0.05% the benchmark
     judges by, measured)."""
+    moves_from_others: bool = False
+    """Make the structural moves from the other polished tracks too, not only from the best.
+    Measured over seeds 1-30 (reports/benchmarks.md, 2026-12-25): they won on 9 seeds, but
+    never lifted the worst run (4,661.83 either way, within 0.05% of the best known
+    4,659.90); the mean is 4,660.40 with them and 4,660.49 without, and they cost 28% of a
+    run (median 17.0 s against 12.3 s)."""
 
 
 #: The screening solve's trust region (px): the whole map.
@@ -376,10 +382,10 @@ def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSett
     profile), a step taken only when MyCost itself falls, the region halved when it does
     not. Hopping: the best track's nodes slid along it (`_respaced`, drawn from `seed`) and
     polished again, `settings.hops` times, kept when MyCost falls (where a node sits on the way
-    round decides the segments MyCost charges). Moving: from the hopped best and from each
-    other polished track, rounds of `structural_moves`, screened by MyCost at mid-band, the
-    best few profiled exactly and polished, while MyCost falls. None when no start gives a
-    passing track."""
+    round decides the segments MyCost charges). Moving: from the hopped best (and with
+    `settings.moves_from_others` from each other polished track), rounds of
+    `structural_moves`, screened by MyCost at mid-band, the best few profiled exactly and
+    polished, while MyCost falls. None when no start gives a passing track."""
     trials = _Trials(model, scenario, settings)
     screened = []
     for label, nodes in starts:
@@ -402,9 +408,11 @@ def refine_mycost(model, scenario, starts, settings: MyCostSettings = MyCostSett
                                             best.rounds, ""))
         if here.cost < best.cost - 1e-9:
             best = here
-    # The moves start from the hopped best and from every other polished start: a basin the
-    # best's moves cannot leave may be one move from another's.
-    others = [b for i, b in enumerate(basins) if i != first]
+    # The moves start from the hopped best, and with `moves_from_others` from every other
+    # polished start too (a basin the best's moves cannot leave may be one move from
+    # another's).
+    others = [b for i, b in enumerate(basins) if i != first] if settings.moves_from_others \
+        else []
     return min((trials.moved(b) for b in [best, *others]), key=lambda r: r.cost)
 
 
