@@ -65,8 +65,9 @@ def _replan_nlp():
 class Planner:
     """Plans for one scenario; build once, plan and re-plan many times.
 
-    The planner owns its built solvers (`solvers`: cvxpy subproblems and CasADi/Ipopt
-    solvers by shape), so the second plan or re-plan of a shape costs only the solves;
+    The planner owns its built solvers (`solvers`: CasADi/Ipopt solvers by shape, and the
+    terrain-linearised convex stage's cvxpy subproblems), so the second plan or re-plan of a
+    shape costs only the solves;
     `prepare()` builds ahead every shape a plan and its re-plans can need.
 
     Examples

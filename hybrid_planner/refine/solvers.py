@@ -1,7 +1,9 @@
-"""Built solver problems (cvxpy subproblems, Ipopt solvers) by shape.
+"""Built solver problems (Ipopt solvers; the terrain-linearised convex stage's cvxpy
+subproblems) by shape.
 
 Building one costs 10-70 ms (CasADi derives and compiles its expression graphs, cvxpy
-canonicalises); solving a built one again costs only the solve. A Planner owns a cache for
+canonicalises); solving a built one again costs only the solve. (The 2-D convex stage builds
+nothing: refine/socp.py lays each subproblem out for Clarabel as it is.) A Planner owns a cache for
 its scenario; calls without one share `SHARED`, bounded so a long batch does not grow it.
 """
 
