@@ -950,3 +950,29 @@ def test_the_3d_nlp_constrains_the_vertices_nearest_each_line_and_the_track_clea
     assert res.final.audit.passed
     track = shapely.LineString(res.final.nodes[:, :2])
     assert track.distance(shapely.Polygon(ring)) >= sc.constraints.clearance_margin - 1e-6
+
+
+def test_the_terrain_seeds_grid_keeps_within_its_cell_cap_and_leaves_jacksboro_as_it_was():
+    """seed_step: on any bounds the grid the seed lays (np.arange of the step, as
+    terrain_seed does) has at most max_cells cells; where the cap does not bind, the step is
+    the plain one (S-T / CELLS_ACROSS, no finer than the DEM), so Jacksboro's seed is as it
+    was."""
+    from types import SimpleNamespace
+
+    from hybrid_planner.earth.terrain import terrain_of
+    from hybrid_planner.refine.terrain_seed import CELLS_ACROSS, seed_step
+
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        w, h = rng.uniform(0.05, 300.0, 2)
+        cap = int(rng.integers(50, 200_000))
+        sc = SimpleNamespace(bounds=((1.0, -2.0), (1.0 + w, -2.0 + h)), start=(1.0, -2.0),
+                             goal=(1.0 + w, -2.0 + h))
+        step = seed_step(sc, SimpleNamespace(cell_km=1e-5), CELLS_ACROSS, cap)
+        nodes = len(np.arange(1.0, 1.0 + w + 1e-9, step)) * len(np.arange(-2.0, -2.0 + h + 1e-9, step))
+        assert nodes <= cap, (w, h, cap, nodes)
+    jb = hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml")
+    terrain = terrain_of(jb)
+    plain = max(math.dist(jb.start, jb.goal) / CELLS_ACROSS, terrain.cell_km)
+    assert seed_step(jb, terrain) == pytest.approx(plain, rel=1e-12)
+    assert seed_step(jb, terrain, max_cells=100) > 2 * plain  # and the cap does bind

@@ -25,6 +25,10 @@ from ..space.track import resample
 CELLS_ACROSS = 120
 #: Altitude levels across the band (at most 400 m of it).
 LEVELS = 4
+#: Cells over the bounds at most, whatever the DEM's resolution: a 2 m DEM under 4 x 5 km
+#: bounds round a 1 km S-T took 288,000 cells, 6.5 s and 2.3 GB at its peak (tracemalloc);
+#: the committed and generated terrain scenarios take at most 30,300.
+SEED_MAX_CELLS = 40_000
 #: A state under a line-of-sight radar's ceiling keeps this far below it (m): the raster is
 #: a guide, the profile and the proof settle the rest.
 HIDDEN_MARGIN_M = 5.0
@@ -32,20 +36,31 @@ HIDDEN_MARGIN_M = 5.0
 MOVES = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
+def seed_step(scenario, terrain, cells_across: int = CELLS_ACROSS,
+              max_cells: int = SEED_MAX_CELLS) -> float:
+    """The graph's cell (km): `cells_across` cells along S-T, no finer than the DEM's, and
+    coarser where the bounds would hold more than `max_cells` of them."""
+    (x0, y0), (x1, y1) = scenario.bounds
+    start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
+    step = max(float(np.linalg.norm(goal - start)) / cells_across, terrain.cell_km)
+    # The grid has floor(side / step) + 1 nodes a side, so at most (W u + 1)(H u + 1) with
+    # u = 1 / step: the largest u that keeps that within max_cells is a quadratic's root.
+    w, h = max(x1 - x0, 1e-9), max(y1 - y0, 1e-9)
+    u = (-(w + h) + math.sqrt((w + h) ** 2 + 4 * w * h * (max_cells - 1))) / (2 * w * h)
+    return max(step, 1.0 / u)
+
+
 def terrain_seed(scenario, terrain, pieces, clearance, cells_across: int = CELLS_ACROSS,
-                 levels: int = LEVELS, max_cells: int | None = None) -> np.ndarray | None:
+                 levels: int = LEVELS, max_cells: int = SEED_MAX_CELLS) -> np.ndarray | None:
     """(n+1, 2) horizontal track from S to T through flyable (cell, altitude) states, or
     None when the grid has no such path. `cells_across` cells along S-T and `levels`
-    altitude levels across the band; with `max_cells`, cells grow until the bounds hold at
-    most that many."""
+    altitude levels across the band, at most `max_cells` cells (`seed_step`)."""
     from scipy.sparse.csgraph import dijkstra
 
     alt = scenario.altitude
     start, goal = np.array(scenario.start, float), np.array(scenario.goal, float)
     (x0, y0), (x1, y1) = scenario.bounds
-    step = max(float(np.linalg.norm(goal - start)) / cells_across, terrain.cell_km)
-    if max_cells is not None:
-        step = max(step, math.sqrt((x1 - x0) * (y1 - y0) / max_cells))
+    step = seed_step(scenario, terrain, cells_across, max_cells)
     xs, ys = np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
