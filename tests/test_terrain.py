@@ -909,7 +909,8 @@ def test_over_terrain_a_failing_candidate_above_the_best_j_skips_the_nlp():
         dataclasses.replace(t, antenna_agl=15.0) if t.kind == "radar" else t for t in sc.threats))
     res = hp.plan(los, seed=1)
     # Within 0.1%: the NLP stops at its sixth linearisation, so the last digits follow the
-    # solver's path (the order of a viewshed piece's vertices moved J by 0.016).
+    # solver's path (choosing each slot's vertices nearest its line moved J by 0.016, with
+    # 4, 6, 8 or 12 of them alike).
     assert res.final.audit.passed and res.final.cost == pytest.approx(38.96, rel=1e-3)
     best = min(c.stages["refined"].cost for c in res.candidates
                if c.stages["refined"].audit.flyable and c.stages["refined"].status.has_solution)
