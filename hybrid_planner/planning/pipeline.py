@@ -179,10 +179,13 @@ def _refine_all(scenario: Scenario, model: CostModel, problem, settings: PlanSet
            f"levels across the band, straight legs between neighbouring cells within the "
            f"climb limits)")
     if laid is None:
+        # Not proof: Jacksboro with an 80-120 m band finds no way on it at 24 segments, and
+        # passes at 96 ("auto").
         return candidates, (f"No track passes, and {how} finds no way from S to T either. Its "
                             "states hold the band over a whole cell, so this is evidence, not "
-                            "proof, that none exists: a wider band, a gentler climb limit "
-                            "or more length (max_track_length) would let more through.")
+                            "proof, that none exists: more segments ([planner] segments, or "
+                            "\"auto\"), a wider band, a gentler climb limit or more length "
+                            "(max_track_length) may let one through.")
     candidates += run_stages(scenario, model, problem, settings,
                              [("terrain, finer graph", _signature(model, laid), laid)])
     return candidates, (f"No track passes: {how} finds a way from S to T (candidate "
