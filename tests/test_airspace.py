@@ -86,6 +86,26 @@ def test_segment_distances_and_separating_lines_match_shapely(seed):
                 assert signed[i, k] < 0
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2 ** 31 - 1), st.floats(0.0, 60.0))
+def test_segment_distances_within_a_reach_are_the_dense_ones_and_the_rest_bound_them(seed, within):
+    """`within`: the pairs that may be that close get the dense kernel's values to the bit;
+    every other pair gets a value above `within` and below shapely's distance."""
+    rng = np.random.default_rng(seed)
+    pieces = _pieces_for([U_SHAPE, [[100, 0], [130, 10], [120, 40]]], [((60, -30), 12.0)])
+    p0 = rng.uniform(-20, 160, (60, 2))
+    p1 = p0 + rng.normal(0, 30, (60, 2)) * (rng.random((60, 1)) > 0.1)  # some points
+    dense, dense_n = segment_pieces(p0, p1, pieces)
+    got, got_n = segment_pieces(p0, p1, pieces, within=within)
+    exact = dense <= within
+    assert np.array_equal(got[exact], dense[exact]) and np.array_equal(got_n[exact], dense_n[exact])
+    assert (got[~exact] > within).all()
+    shapes = pieces.shapes(0.0, quad_segs=256)
+    for i, k in zip(*np.nonzero(~exact)):
+        assert got[i, k] <= shapely.LineString([p0[i], p1[i]]).distance(shapes[k]) + 1e-9
+    assert np.allclose(np.linalg.norm(got_n[~exact], axis=-1), 1.0)  # from the disc centre
+
+
 def test_length_inside_matches_shapely_at_zero_margin():
     rng = np.random.default_rng(3)
     pieces = _pieces_for([U_SHAPE])

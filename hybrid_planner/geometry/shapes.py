@@ -163,7 +163,7 @@ def _point_segment(px, py, ax, ay, dx, dy):
     return qx, qy, np.hypot(px - qx, py - qy)
 
 
-def segment_pieces(p0: np.ndarray, p1: np.ndarray, pieces: Pieces
+def segment_pieces(p0: np.ndarray, p1: np.ndarray, pieces: Pieces, within=None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance from each segment to each piece, and the unit normal of the best
     separating line (pointing from the piece to the segment).
@@ -171,22 +171,60 @@ def segment_pieces(p0: np.ndarray, p1: np.ndarray, pieces: Pieces
     p0, p1: (n, 2). Returns (n, P) distances (negative: the segment enters the piece; then the
     value is the deepest separation over the SAT axes, a lower bound on -depth) and (n, P, 2)
     normals. Exact for separated pairs: the closest points of segment and hull.
+
+    `within` (km, a scalar or (P,)): only pairs that may be that close are computed exactly;
+    the others get a lower bound above `within` (the distance to the disc holding the piece)
+    and the normal from that disc's centre. Every comparison with a threshold up to `within`
+    comes out as with the exact values, and the exact values are the same to the bit (the
+    kernel is elementwise per pair). The dense kernel costs n x P x K: a 1,000-vertex spiral
+    is 499 pieces, 40 ms for 30 segments, where a few pairs are near.
     """
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     n, P = len(p0), len(pieces)
     if P == 0:
         return np.zeros((n, 0)), np.zeros((n, 0, 2))
-    V = pieces.vertices[None]  # (1, P, K, 2)
-    E = np.roll(pieces.vertices, -1, axis=1)[None] - V  # edges v_k -> v_k+1
+    if within is None:
+        return _pair_kernel(p0[:, None, None, 0], p0[:, None, None, 1], p1[:, None, None, 0],
+                            p1[:, None, None, 1], pieces.vertices[None], pieces.count[None, :],
+                            pieces.radius[None, :])
+    signed, normal = _disc_bound(p0, p1, pieces)
+    # The slack covers the round-off of the bound (a disc's centroid is its vertex to 1e-15).
+    i, j = np.nonzero(signed <= np.broadcast_to(np.asarray(within, float), (P,)) + 1e-9)
+    if len(i):
+        signed[i, j], normal[i, j] = _pair_kernel(
+            p0[i, None, 0], p0[i, None, 1], p1[i, None, 0], p1[i, None, 1], pieces.vertices[j],
+            pieces.count[j], pieces.radius[j])
+    return signed, normal
+
+
+def _disc_bound(p0: np.ndarray, p1: np.ndarray, pieces: Pieces) -> tuple[np.ndarray, np.ndarray]:
+    """(n, P) a lower bound on `segment_pieces`'s signed distance, the distance from each
+    segment to the centre of the disc holding each piece less that disc's radius (the hull
+    lies within it; for a segment that enters the hull, the SAT axis normal to the segment
+    already separates by at least this), and (n, P, 2) the unit normal from the centre."""
+    centre, r = pieces.circles
+    d = (p1 - p0)[:, None, :]
+    qx, qy, dist = _point_segment(centre[None, :, 0], centre[None, :, 1], p0[:, None, 0],
+                                  p0[:, None, 1], d[..., 0], d[..., 1])
+    away = np.stack([qx - centre[None, :, 0], qy - centre[None, :, 1]], -1)
+    normal = np.where((dist > 1e-12)[..., None], away / np.maximum(dist, _TINY)[..., None],
+                      np.array([1.0, 0.0]))
+    return dist - r[None, :], normal
+
+
+def _pair_kernel(ax, ay, bx, by, V, count, radius) -> tuple[np.ndarray, np.ndarray]:
+    """`segment_pieces` for segments a -> b (shapes (..., 1)) against pieces of vertices V
+    (..., K, 2), counts and radii (...), broadcasting over the leading axes."""
+    E = np.roll(V, -1, axis=-2) - V  # edges v_k -> v_k+1
     vx, vy, ex, ey = V[..., 0], V[..., 1], E[..., 0], E[..., 1]
-    ax, ay = p0[:, None, None, 0], p0[:, None, None, 1]
-    bx, by = p1[:, None, None, 0], p1[:, None, None, 1]
     dx, dy = bx - ax, by - ay
+    lead = np.broadcast_shapes(ax.shape[:-1], vx.shape[:-1])
     # Candidates for the closest pair: segment ends against hull edges, vertices against the segment.
-    best = np.full((n, P), np.inf)
-    seg_pt = np.zeros((n, P, 2))
-    hull_pt = np.zeros((n, P, 2))
+    best = np.full(lead, np.inf)
+    seg_pt = np.zeros(lead + (2,))
+    hull_pt = np.zeros(lead + (2,))
     for px, py in ((ax, ay), (bx, by)):
-        qx, qy, d = _point_segment(px, py, vx, vy, ex, ey)  # (n, P, K)
+        qx, qy, d = _point_segment(px, py, vx, vy, ex, ey)  # (..., K)
         k = d.argmin(axis=-1)[..., None]
         dk = np.take_along_axis(d, k, -1)[..., 0]
         better = dk < best
@@ -203,35 +241,35 @@ def segment_pieces(p0: np.ndarray, p1: np.ndarray, pieces: Pieces
     best = np.where(better, dk, best)
     seg_pt = np.where(better[..., None], np.stack([np.take_along_axis(qx, k, -1)[..., 0],
                                                    np.take_along_axis(qy, k, -1)[..., 0]], -1), seg_pt)
-    hull_v = np.take_along_axis(np.broadcast_to(pieces.vertices[None], (n, P) + pieces.vertices.shape[1:]),
-                                k[..., None], 2)[:, :, 0]
+    hull_v = np.take_along_axis(np.broadcast_to(V, lead + V.shape[-2:]), k[..., None], -2)[..., 0, :]
     hull_pt = np.where(better[..., None], hull_v, hull_pt)
     # Separating axes (SAT): outward edge normals of the hull, and both segment normals.
     elen = np.hypot(ex, ey)
-    valid = (elen > 1e-12) & (pieces.count[None, :, None] >= 3)
+    valid = (elen > 1e-12) & (count[..., None] >= 3)
     nx, ny = ey / np.maximum(elen, _TINY), -ex / np.maximum(elen, _TINY)  # outward for CCW
-    nx, ny = np.broadcast_to(nx, (n, P, nx.shape[-1])), np.broadcast_to(ny, (n, P, ny.shape[-1]))
+    K = nx.shape[-1]
+    nx, ny = np.broadcast_to(nx, lead + (K,)), np.broadcast_to(ny, lead + (K,))
     slen = np.maximum(np.hypot(dx, dy), _TINY)[..., 0]
-    sx, sy = (-dy[..., 0] / slen), (dx[..., 0] / slen)  # (n, 1)
-    axes_x = np.concatenate([nx, np.broadcast_to(sx[..., None], (n, P, 1)),
-                             np.broadcast_to(-sx[..., None], (n, P, 1))], -1)
-    axes_y = np.concatenate([ny, np.broadcast_to(sy[..., None], (n, P, 1)),
-                             np.broadcast_to(-sy[..., None], (n, P, 1))], -1)
-    ok = np.concatenate([np.broadcast_to(valid, nx.shape), np.ones((n, P, 2), bool)], -1)
-    hull_max = (pieces.vertices[None, :, None, :, 0] * axes_x[..., None]
-                + pieces.vertices[None, :, None, :, 1] * axes_y[..., None]).max(-1)  # (n, P, A)
+    sx, sy = (-dy[..., 0] / slen), (dx[..., 0] / slen)
+    axes_x = np.concatenate([nx, np.broadcast_to(sx[..., None], lead + (1,)),
+                             np.broadcast_to(-sx[..., None], lead + (1,))], -1)
+    axes_y = np.concatenate([ny, np.broadcast_to(sy[..., None], lead + (1,)),
+                             np.broadcast_to(-sy[..., None], lead + (1,))], -1)
+    ok = np.concatenate([np.broadcast_to(valid, nx.shape), np.ones(lead + (2,), bool)], -1)
+    hull_max = (V[..., None, :, 0] * axes_x[..., None]
+                + V[..., None, :, 1] * axes_y[..., None]).max(-1)  # (..., A)
     seg_min = np.minimum(ax * axes_x + ay * axes_y, bx * axes_x + by * axes_y)
     sep = np.where(ok, seg_min - hull_max, -np.inf)
     a_best = sep.argmax(-1)[..., None]
     sat = np.take_along_axis(sep, a_best, -1)[..., 0]
     sat_n = np.stack([np.take_along_axis(axes_x, a_best, -1)[..., 0],
                       np.take_along_axis(axes_y, a_best, -1)[..., 0]], -1)
-    apart = (sat > 0) | ((pieces.count[None, :] < 3) & (best > 1e-12))
+    apart = (sat > 0) | ((count < 3) & (best > 1e-12))
     diff = seg_pt - hull_pt
     norm = np.linalg.norm(diff, axis=-1)
     normal = np.where((apart & (norm > 1e-12))[..., None], diff / np.maximum(norm, _TINY)[..., None],
                       sat_n)
-    signed = np.where(apart, best, np.minimum(sat, 0.0)) - pieces.radius[None, :]
+    signed = np.where(apart, best, np.minimum(sat, 0.0)) - radius
     return signed, normal
 
 

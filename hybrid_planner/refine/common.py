@@ -74,7 +74,8 @@ class RefineProblem:
         # say), inflating that piece would make every track infeasible. Inflate it only as far
         # as they allow; the audit's tolerance still covers the solver's.
         ends = np.array([start, goal])
-        signed, _ = segment_pieces(ends, ends, pieces)  # zero-length segments: the points
+        signed, _ = segment_pieces(ends, ends, pieces,  # zero-length segments: the points
+                                   within=c.clearance_margin + INFLATE_KM)
         room = signed.min(axis=0) - c.clearance_margin if len(pieces) else np.zeros(0)
         return cls(
             start=start, goal=goal, scale=float(np.linalg.norm(goal - start)),
@@ -103,21 +104,26 @@ class RefineProblem:
         nodes[0], nodes[-1] = self.start, self.goal
         return nodes
 
-    def geometry(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def geometry(self, nodes: np.ndarray, within: float | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """(n, P) clearance of each segment from each piece beyond what it must keep (negative:
-        too close), and the (n, P, 2) normals of the best separating lines."""
-        signed, normals = segment_pieces(nodes[:-1], nodes[1:], self.pieces)
+        too close), and the (n, P, 2) normals of the best separating lines. With `within`
+        (km), exact only where the clearance may be at most that; elsewhere a lower bound
+        above it (geometry/shapes.py: segment_pieces)."""
+        signed, normals = segment_pieces(nodes[:-1], nodes[1:], self.pieces,
+                                         None if within is None else within + self.clearance)
         return signed - self.clearance, normals
 
-    def clearances(self, nodes: np.ndarray) -> np.ndarray:
-        return self.geometry(nodes)[0]
+    def clearances(self, nodes: np.ndarray, within: float | None = 0.0) -> np.ndarray:
+        """(n, P) clearances, exact where they are negative (`within`, as for geometry)."""
+        return self.geometry(nodes, within)[0]
 
     def near_pairs(self, nodes: np.ndarray, reach: float, geometry=None) -> list[list[int]]:
         """Per segment, the pieces whose grown region is within `reach` km of it (`geometry`:
         this track's self.geometry, when already at hand)."""
         if len(self.pieces) == 0:
             return [[] for _ in range(len(nodes) - 1)]
-        clear = (geometry or self.geometry(nodes))[0]
+        clear = (geometry or self.geometry(nodes, reach))[0]
         return [list(np.nonzero(row <= reach)[0]) for row in clear]
 
     def separating_lines(self, nodes: np.ndarray, slots: list[list[int]], k: int, geometry=None
@@ -136,13 +142,14 @@ class RefineProblem:
         grown = np.full((n, k), -10.0 * self.scale)
         if len(self.pieces):
             _, best = geometry or self.geometry(nodes)
-            for i, pieces in enumerate(slots):
-                for s_idx, j in enumerate(pieces):
-                    a = best[i, j]
-                    normals[i, s_idx] = a
-                    offsets[i, s_idx] = self.pieces.support(a, np.array(j)) + self.clearance[j]
-                    verts[i, s_idx] = self.pieces.vertices[j]
-                    grown[i, s_idx] = self.pieces.radius[j] + self.clearance[j]
+            seg = np.array([i for i, pieces in enumerate(slots) for _ in pieces], int)
+            slot = np.array([s for pieces in slots for s in range(len(pieces))], int)
+            piece = np.array([j for pieces in slots for j in pieces], int)
+            a = best[seg, piece]
+            normals[seg, slot] = a
+            offsets[seg, slot] = self.pieces.support(a, piece) + self.clearance[piece]
+            verts[seg, slot] = self.pieces.vertices[piece]
+            grown[seg, slot] = self.pieces.radius[piece] + self.clearance[piece]
         return normals, offsets, verts, grown
 
 

@@ -1,4 +1,4 @@
-"""Convex stage: sequential convex programming with cvxpy + Clarabel (SPEC §2).
+"""Convex stage: sequential convex programming, each subproblem solved by Clarabel (SPEC §2).
 
 Each subproblem is an inner (conservative) convex approximation of the flight and clearance
 constraints around the current track, so an iterate that needs no slack satisfies the real
@@ -99,7 +99,7 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
         # closer than that gets a slot. Past MAX_SLOTS per segment the trust region shrinks
         # instead, so that the pairs left out stay out of reach (and the shapes stay small).
         reach = rho * math.sqrt(2) * scale * 1.01
-        geometry = problem.geometry(track)  # once per iteration: pairs and lines share it
+        geometry = problem.geometry(track, reach)  # once per iteration: pairs, lines share it
         if len(problem.pieces) > MAX_SLOTS:
             clear = np.sort(geometry[0], axis=1)[:, MAX_SLOTS]
             limit = float(clear.min())

@@ -187,8 +187,8 @@ def refine_convex3d(problem: RefineProblem, nodes: np.ndarray,
     t = (np.arange(m) + 0.5) / m
     for it in range(1, settings.max_iterations + 1):
         xy = layout.ground(track)
-        geometry = problem.geometry(xy)
         reach = rho * math.sqrt(2) * L0 * 1.01
+        geometry = problem.geometry(xy, reach)
         if len(problem.pieces) > MAX_SLOTS:
             limit = float(np.sort(geometry[0], axis=1)[:, MAX_SLOTS].min())
             if 0 < limit < reach:

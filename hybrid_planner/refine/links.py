@@ -47,7 +47,7 @@ def clear_chords(path: np.ndarray, pieces, margin: float, max_turn: float | None
     def clear(i: int, j: int) -> bool:
         if not len(pieces):
             return True
-        gap, _ = segment_pieces(dense[i][None], dense[j][None], pieces)
+        gap, _ = segment_pieces(dense[i][None], dense[j][None], pieces, within=margin)
         return bool(gap.min() >= margin)
 
     def turns_ok(i: int, j: int, before) -> bool:
