@@ -178,6 +178,56 @@ def test_a_low_step_is_flown_and_asks_no_finer_graph(tmp_path):
     assert lo >= 30.0 - 0.01 and hi <= 150.0 + 0.01
 
 
+def _least_climb_straight(ref, s, t, lo_agl, hi_agl, step_m=10.0):
+    """The smallest climb limit (degrees) at which the straight line S-T holds the band, any
+    start height: the reachable heights carried forward step by step (bisection)."""
+    n = int(np.hypot(*np.subtract(t, s)) * 1000 / step_m) + 1
+    ground = ref.height(np.asarray(s) + np.linspace(0, 1, n)[:, None] * np.subtract(t, s))
+    ds = np.hypot(*np.subtract(t, s)) * 1000 / (n - 1)
+
+    def holds(deg):
+        rise = ds * math.tan(math.radians(deg))
+        lo, hi = ground[0] + lo_agl, ground[0] + hi_agl
+        for g in ground[1:]:
+            lo, hi = max(lo - rise, g + lo_agl), min(hi + rise, g + hi_agl)
+            if lo > hi:
+                return False
+        return True
+
+    a, b = 0.0, 45.0
+    for _ in range(30):
+        a, b = (a, (a + b) / 2) if holds((a + b) / 2) else ((a + b) / 2, b)
+    return b
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start, goal", [([1.42, -1.92], [10.58, 13.92]),
+                                         ([4.37, -6.84], [-0.37, 10.84])])
+def test_ridge_crossings_that_ride_the_climb_limit_plan(start, goal):
+    # Issue 27: across Jacksboro's ridges with a 40-120 m band and an 8 degree limit, 18.3 km
+    # apart. The straight line itself needs 7.99 and 8.56 degrees (computed here from the DEM
+    # read by rasterio): the straight way rides the limit, and the second cannot be flown
+    # straight at all. The plan finds a nearly straight track that holds both.
+    data = jacksboro(segments="auto")
+    data.pop("threats")
+    data.update(start=start, goal=goal)
+    data["altitude"] = {"min_agl": 40.0, "max_agl": 120.0, "max_climb_deg": 8.0,
+                        "max_descent_deg": 8.0}
+    sc = parse_scenario(data, "ridge.toml")
+    ref = SourceSurface(JACKSBORO, *sc.geo.origin[:2])
+    need = _least_climb_straight(ref, start, goal, 40.0, 120.0)
+    assert 7.8 < need < 8.7
+    res = hp.plan(sc, seed=1)
+    assert res.final.audit.passed and res.final.audit.flyable, res.notes
+    nodes = res.final.nodes
+    ground = np.hypot(*np.diff(nodes[:, :2], axis=0).T) * 1000
+    climbs = np.degrees(np.arctan2(np.diff(nodes[:, 2]), ground))
+    assert np.abs(climbs).max() <= 8.0 + 1e-6
+    assert ground.sum() / 1000 <= 1.05 * np.hypot(*np.subtract(goal, start))
+    lo, hi = ref.agl_range(nodes, step_m=1.0)
+    assert lo >= 40.0 - 0.01 and hi <= 120.0 + 0.01
+
+
 def test_auto_is_read_written_and_refused_where_it_cannot_apply(tmp_path):
     sc = parse_scenario(jacksboro(segments="auto"), str(tmp_path / "s.toml"))
     assert sc.planner.auto_segments

@@ -39,12 +39,15 @@ from .via import plan_via
 
 #: A candidate whose convex J exceeds the best refined J by more than this share skips the NLP.
 NLP_SKIP_GAP = 0.01
-#: Iterations the last stage may spend repairing a 2-D candidate no earlier stage made
-#: flyable, once another candidate is polished and flyable. Measured on the 40 generated
-#: scenarios, the paper's and Zurich (seeds 1, 2): such repairs that succeeded took 11-19
-#: iterations; every other one ran to the limit (300 a round) and failed, up to 1 s each, and
-#: a coast with S in a bay spent 4.9 s of its 7 s there.
-REPAIR_ITERATIONS = 40
+#: Iterations the last stage may spend repairing a candidate no earlier stage made flyable,
+#: once another candidate is polished and flyable (over terrain, for the whole stage).
+#: Measured on the 40 generated scenarios, the paper's and Zurich (seeds 1, 2): such repairs
+#: that succeeded took 11-19 iterations; every other one ran to the limit (300 a round) and
+#: failed, up to 1 s each, and a coast with S in a bay spent 4.9 s of its 7 s there. Measured
+#: again at 40 (2026-12-25, seeds 1-2, the shapes 1-3): the 40 scenarios, the 28 generated terrain and masking
+#: scenarios, Jacksboro and the zone shapes of bench_shapes.py; 8 repairs succeeded, in 11-19
+#: iterations; the 35 that failed ran 36-40.
+REPAIR_ITERATIONS = 25
 
 
 def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
