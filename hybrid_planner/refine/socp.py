@@ -23,6 +23,7 @@ length, turn, total and heading slacks, then t_i.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -127,6 +128,13 @@ class _ConeRows:
             down = j >= 1
             self._put(rows[down], 2 * (j[down] - 1) + c, -coef[down, c])
 
+    def copy(self) -> _ConeRows:
+        """Another set of rows starting from these (their arrays are shared, never changed)."""
+        out = _ConeRows.__new__(_ConeRows)
+        out.n, out.columns, out.cu, out.count = self.n, self.columns, self.cu, self.count
+        out.rows, out.cols, out.vals, out.h = [*self.rows], [*self.cols], [*self.vals], [*self.h]
+        return out
+
     def _put(self, rows, cols, vals) -> None:
         self.rows.append(rows)
         self.cols.append(cols)
@@ -153,13 +161,57 @@ class _ConeRows:
         return G, np.concatenate(self.h)
 
 
-def _layout(n: int, k: int, v: Shared):
-    """(P, q, A, b, cones, constant of the objective, columns) of the subproblem."""
-    import clarabel
+@dataclass(frozen=True)
+class _Fixed:
+    """What a subproblem's layout takes from (n, k, T) alone, built once per shape."""
 
+    col: _Columns
+    Zm: sp.csr_matrix
+    cz: np.ndarray
+    Um: sp.csr_matrix
+    cu: np.ndarray
+    slot_rows: sp.csr_matrix
+    length_rows: sp.csr_matrix
+    total_row: sp.csr_matrix
+    total_slack: sp.csr_matrix
+    free: sp.csr_matrix
+    slack_rows: sp.csr_matrix
+    speed_cones: _ConeRows
+    P: sp.csc_matrix
+    P_upper: sp.csc_matrix
+    q: np.ndarray
+    constant: float
+
+
+@lru_cache(maxsize=32)
+def _fixed(n: int, k: int, goal: tuple[float, float]) -> _Fixed:
     col = _Columns(n, k)
     N = col.count
-    Zm, cz, Um, cu = _node_maps(n, N, np.asarray(v.goal, float))
+    Zm, cz, Um, cu = _node_maps(n, N, np.asarray(goal, float))
+    seg = np.arange(n)
+    speed = _ConeRows(n, N, cu)
+    speed.add(seg, np.zeros((n, 2)), col.t + seg, np.ones(n))  # t_i >= |U_i|
+    # n |Um x + cu|^2 = 1/2 x'(2n Um'Um)x + (2n Um'cu)'x + n cu'cu
+    P = (2.0 * n * (Um.T @ Um)).tocsc()
+    q = 2.0 * n * (Um.T @ cu)
+    q[col.slacks] += PENALTY
+    return _Fixed(
+        col, Zm, cz, Um, cu, slot_rows=_unit_rows(col.clear + np.arange(n * k), N),
+        length_rows=_unit_rows(col.length + seg, N),
+        total_row=_unit_rows([col.total], N) - sp.csr_matrix(
+            (np.ones(n), (np.zeros(n, int), col.t + seg)), shape=(1, N)),
+        total_slack=_unit_rows([col.total + 1], N), free=_unit_rows(np.arange(2 * (n - 1)), N),
+        slack_rows=_unit_rows(col.slacks, N), speed_cones=speed, P=P,
+        P_upper=sp.triu(P).tocsc(), q=q, constant=n * float(cu @ cu))
+
+
+def _layout(n: int, k: int, v: Shared):
+    """(P, q, A, b, cones, constant of the objective, columns) of the subproblem, and P's
+    upper triangle (what Clarabel takes)."""
+    import clarabel
+
+    f = _fixed(n, k, tuple(float(c) for c in np.asarray(v.goal, float)))
+    col, Zm, cz, Um, cu = f.col, f.Zm, f.cz, f.Um, f.cu
     seg = np.arange(n)
     slot_seg = np.repeat(seg, k)
     G, h = [], []  # g = G x + h >= 0
@@ -168,33 +220,27 @@ def _layout(n: int, k: int, v: Shared):
         G.append(sp.csr_matrix(Gb))
         h.append(np.asarray(hb, float).ravel())
 
-    sc = _unit_rows(col.clear + np.arange(n * k), N)
     for end in (slot_seg, slot_seg + 1):  # both ends of each slotted segment
         pick = _picks(v.normals, end, 2 * (n + 1))
-        nonneg(pick @ Zm + sc, pick @ cz - v.offsets)
+        nonneg(pick @ Zm + f.slot_rows, pick @ cz - v.offsets)
     dir_rows = _picks(v.dirs, seg, 2 * n)
-    nonneg(dir_rows @ Um + _unit_rows(col.length + seg, N), dir_rows @ cu - v.lmin)
-    nonneg(_unit_rows([col.total], N) - sp.csr_matrix(
-        (np.ones(n), (np.zeros(n, int), col.t + seg)), shape=(1, N)), [v.lmax])
+    nonneg(dir_rows @ Um + f.length_rows, dir_rows @ cu - v.lmin)
+    nonneg(f.total_row, [v.lmax])
     total_dir = sp.csr_matrix(dir_rows.sum(axis=0))
-    nonneg(total_dir @ Um + _unit_rows([col.total + 1], N),
-           [float((total_dir @ cu)[0]) - v.ltotal_min])
-    free = _unit_rows(np.arange(2 * (n - 1)), N)
+    nonneg(total_dir @ Um + f.total_slack, [float((total_dir @ cu)[0]) - v.ltotal_min])
     lo = np.tile(v.lo, n - 1)
     hi = np.tile(v.hi, n - 1)
     centre = np.asarray(v.center, float).ravel()
-    nonneg(free, -lo)
-    nonneg(-free, hi)
-    nonneg(-free, centre + v.rho)
-    nonneg(free, v.rho - centre)
-    nonneg(_unit_rows(col.slacks, N), np.zeros(len(col.slacks)))
+    nonneg(f.free, -lo)
+    nonneg(-f.free, hi)
+    nonneg(-f.free, centre + v.rho)
+    nonneg(f.free, v.rho - centre)
+    nonneg(f.slack_rows, np.zeros(len(col.slacks)))
     A_lin, b_lin = -sp.vstack(G), np.concatenate(h)
 
     # The cones, as triplets (a scipy matrix a cone cost 0.1 s a solve at 100 cones):
     # rows (w, v1, v2) of G x + h with w >= |v|, each term a multiple of some U_j.
-    cones_at = _ConeRows(n, N, cu)
-    seg = np.arange(n)
-    cones_at.add(seg, np.zeros((n, 2)), col.t + seg, np.ones(n))  # t_i >= |U_i|
+    cones_at = f.speed_cones.copy()
     node = np.arange(n - 1)
     for j in (node, node + 1):  # both segments at node i + 1 within theta/2 of its reference
         cones_at.add(j, v.refs, col.turn + node, np.full(n - 1, v.cos_half))
@@ -205,11 +251,7 @@ def _layout(n: int, k: int, v: Shared):
     b = np.concatenate([b_lin, h_soc])
     cones = [clarabel.NonnegativeConeT(A_lin.shape[0])] + \
         [clarabel.SecondOrderConeT(3)] * cones_at.count
-    # n |Um x + cu|^2 = 1/2 x'(2n Um'Um)x + (2n Um'cu)'x + n cu'cu
-    P = (2.0 * n * (Um.T @ Um)).tocsc()
-    q = 2.0 * n * (Um.T @ cu)
-    q[col.slacks] += PENALTY
-    return P, q, A, b, cones, n * float(cu @ cu), col
+    return f.P, f.q, A, b, cones, f.constant, col, f.P_upper
 
 
 def solve(n: int, k: int, values: Shared) -> Answer:
@@ -217,13 +259,13 @@ def solve(n: int, k: int, values: Shared) -> Answer:
     import clarabel
 
     try:
-        P, q, A, b, cones, constant, col = _layout(n, k, values)
+        P, q, A, b, cones, constant, col, P_upper = _layout(n, k, values)
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         # Tighter than Clarabel's default 1e-8 gaps: a passing start must not come back worse
         # by the solver's tolerance (measured: 3.5e-9 of J on a generated scenario).
         settings.tol_gap_abs = settings.tol_gap_rel = GAP_TOL
-        sol = clarabel.DefaultSolver(sp.triu(P).tocsc(), q, A, b, cones, settings).solve()
+        sol = clarabel.DefaultSolver(P_upper, q, A, b, cones, settings).solve()
     except Exception as exc:  # noqa: BLE001 - a solver that raises is a failed subproblem
         return Answer(Status.FAILED, f"Clarabel: {exc}".splitlines()[0][:200], None,
                       float("nan"), float("inf"))
