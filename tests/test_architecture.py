@@ -39,7 +39,7 @@ def test_import_resolution_sees_relative_imports():
 #: top-level module) imports only from its own layer and the layers below it. The top-level
 #: modules of the first row hold what every layer shares.
 LAYERS = [
-    ("errors", "tolerance", "status", "registry", "io"),
+    ("errors", "tolerance", "status", "registry", "io", "native"),  # native: the C kernel, or None
     ("earth",),                      # the local frame, the terrain
     ("model",),                      # the scenario as data, its schema
     ("space", "geometry"),           # the track space, the altitude band; shapes and kernels
@@ -84,7 +84,8 @@ def test_the_layer_check_sees_an_arrow_up():
 
 def test_the_top_level_holds_a_handful_of_modules():
     loose = sorted(p.stem for p in PKG.glob("*.py"))
-    assert loose == ["__init__", "__main__", "errors", "io", "registry", "status", "tolerance"]
+    assert loose == ["__init__", "__main__", "errors", "io", "native", "registry", "status",
+                     "tolerance"]
 
 
 def test_old_import_paths_are_the_moved_modules():

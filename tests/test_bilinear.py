@@ -66,3 +66,23 @@ def test_ceiling_holds_its_edge_values_outside_and_its_reach_at_a_range_edge():
     assert ceiling.at(np.array([[-5.0, 0.0]]))[0] == 300.0
     # In a cell with a FREE corner: the lowest reached corner, not a blend with 1e6.
     assert ceiling.at(np.array([[0.5, 0.5]]))[0] == 300.0
+
+
+@pytest.mark.skipif(bilinear._native is None, reason="the C kernel is not built here")
+@pytest.mark.parametrize("grid", [(0.0, 0.0, 1.0, 1.0), (-3.25, 1.5, 0.09, 0.0925)])
+def test_the_c_kernel_gives_the_numpy_blend_to_the_bit(monkeypatch, grid):
+    # Inside, on grid lines, beyond the edges, far beyond (past 2^63 cells), and NaN.
+    rng = np.random.default_rng(7)
+    values = rng.uniform(-50, 3000, (37, 53))
+    x0, y0, dx, dy = grid
+    u = np.r_[rng.uniform(-5, 58, 4000), np.arange(53), 1e19, -1e300, np.inf, np.nan]
+    v = np.r_[rng.uniform(-5, 42, 4000), np.full(53, 36.0), 3.0, np.nan, -np.inf, 2.0]
+    pts = np.stack([x0 + u * dx, y0 + v * dy], -1)
+    fast = bilinear.heights_at(values, pts, grid)
+    monkeypatch.setattr(bilinear, "_native", None)
+    with np.errstate(invalid="ignore"):
+        slow = bilinear.heights_at(values, pts, grid)
+    assert np.array_equal(fast, slow, equal_nan=True)
+    inside = (u >= 0) & (u <= 52) & (v >= 0) & (v <= 36)
+    want = RegularGridInterpolator((np.arange(37), np.arange(53)), values)(np.c_[v, u][inside])
+    assert np.allclose(fast[inside], want, rtol=0, atol=1e-9)

@@ -11,20 +11,13 @@ kernel; `NAME` is recorded in every result. `HYBRID_PLANNER_KERNEL=numpy` forces
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..tolerance import REPEATED_NODE_KM
 
-try:
-    from .. import _fastcost as compiled
-except ImportError:  # installed without a C compiler
-    compiled = None
-
-if os.environ.get("HYBRID_PLANNER_KERNEL", "").strip().lower() == "numpy":
-    compiled = None
+from ..native import kernel as compiled
 
 NAME = "compiled" if compiled is not None else "numpy"
 

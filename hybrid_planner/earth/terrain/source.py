@@ -131,8 +131,7 @@ class DemSurface(Surface):
     def height(self, xy: np.ndarray) -> np.ndarray:
         """The DEM's height (m, as stored: scale and offset applied) at local points (..., 2)."""
         cr = self.to_pixels(np.asarray(xy, float)[..., :2])
-        r, c = self._cell(cr)
-        return self._bilinear(cr, r, c)
+        return bilinear.heights_at(self.heights, cr, (0.0, 0.0, 1.0, 1.0))  # pixel space
 
     def gradient(self, xy: np.ndarray) -> np.ndarray:
         """dH/dx, dH/dy (m per km) at local points (..., 2)."""

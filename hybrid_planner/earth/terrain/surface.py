@@ -129,8 +129,8 @@ class Terrain(Surface):
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         """Terrain height (m AMSL) at local points (..., 2) km."""
-        i, j, fu, fv = self._cell(np.asarray(xy, float))
-        return bilinear.blend(bilinear.corners(self.heights, i, j), fu, fv)
+        return bilinear.heights_at(self.heights, np.asarray(xy, float)[..., :2],
+                                   (self.x0, self.y0, self.dx, self.dy))
 
     def gradient(self, xy: np.ndarray) -> np.ndarray:
         """dH/dx, dH/dy (m per km) at local points (..., 2): the surface's own derivative
