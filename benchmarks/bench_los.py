@@ -93,6 +93,20 @@ def raster_timing() -> None:
         times.append(time.perf_counter() - t0)
     print(f"ceiling raster: {raster.values.shape[0]} x {raster.values.shape[1]} nodes, one radar of "
           f"10 km: median {statistics.median(times):.3f} s (of 5)")
+    # The product's path: the rays over the DEM's own surface (Jacksboro's 3" grid, read in
+    # its pixel space through the local -> pixel map), not a local copy.
+    from hybrid_planner.earth.terrain import terrain_of
+
+    dem = terrain_of(hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml"))
+    radar = LosRadar("r", (0.0, 0.0), float(dem.height(np.array([[0.0, 0.0]]))[0]) + 15, 10.0)
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        raster = ceiling_raster(dem, [radar])
+        times.append(time.perf_counter() - t0)
+    print(f"ceiling raster over Jacksboro's own DEM surface ({type(dem).__name__}): "
+          f"{raster.values.shape[0]} x {raster.values.shape[1]} nodes, one radar of 10 km: "
+          f"median {statistics.median(times):.3f} s (of 5)")
 
 
 #: Plans of each kind timed, alternating: the ratio of medians of 3 moved by 0.2 between two
@@ -142,11 +156,29 @@ def replans_los_against_discs() -> None:
             res = planner.replan_track(sc, nodes, 8, [popup])
             times[name].append(time.perf_counter() - t0)
             ok = res.final.audit.passed
+    # The other reading of issue 28's target 7, "within 3x the 2-D re-plan's time": the
+    # paper's committed plan re-planned from node 8 round a 30 km pop-up disc on the track
+    # ahead (bench_replan.py's kind of event), one Planner, the same rounds.
+    paper = hp.load_scenario(ROOT / "hybrid_planner" / "data" / "paper.toml")
+    flat = np.array(json.loads((ROOT / "reports" / "paper" / "result.json").read_text())
+                    ["stages"][-1]["nodes"])
+    centre = (flat[12] + flat[13]) / 2
+    flat_popup = {"name": "Pop-up", "center": [float(centre[0]), float(centre[1])],
+                  "radius": 30.0, "strength": 1e9}
+    flat_planner = Planner(paper)
+    times["2-D paper"] = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        flat_res = flat_planner.replan_track(paper, flat, 8, [flat_popup])
+        times["2-D paper"].append(time.perf_counter() - t0)
     for name, ts in times.items():
         print(f"re-plan round a pop-up {name}: median {statistics.median(ts):.2f} s")
-    print(f"pop-up line of sight / disc: "
-          f"{statistics.median(times['line of sight']) / statistics.median(times['disc']):.2f}x "
+    los = statistics.median(times['line of sight'])
+    print(f"pop-up line of sight / disc: {los / statistics.median(times['disc']):.2f}x "
           f"(last audit {'passed' if ok else 'FAILED'})")
+    print(f"pop-up line of sight over Jacksboro / the 2-D paper re-plan: "
+          f"{los / statistics.median(times['2-D paper']):.2f}x (target <= 3x; the 2-D audit "
+          f"{'passed' if flat_res.final.audit.passed else 'FAILED'})")
 
 
 if __name__ == "__main__":
