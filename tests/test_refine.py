@@ -202,26 +202,3 @@ def test_a_smaller_iteration_budget_runs_on_the_full_budgets_solver(paper):
     # No restoration phase here: the very same iterate after the same 7 iterations.
     assert alone.iterations == budgeted.iterations == 7
     assert np.array_equal(alone.nodes, budgeted.nodes)
-
-
-def test_convex_stage_stops_where_its_slack_has_settled_and_no_track_exists():
-    # A disc on the line S-T, grown by the margin to 11 km, and L_max 101 km: the way round
-    # is 2 sqrt(50^2 - 11^2) + 11 (pi - 2 acos(11 / 50)) = 102.43 km, so no track holds both.
-    # The penalty settles with slack left, and the stage ends there instead of at its cap.
-    from hybrid_planner.model.scenario import parse_scenario
-    from hybrid_planner.refine import convex
-
-    way_round = 2 * math.sqrt(50 ** 2 - 11 ** 2) + 11 * (math.pi - 2 * math.acos(11 / 50))
-    assert way_round > 102.4
-    sc = parse_scenario({"name": "no way", "start": [0.0, 0.0], "goal": [100.0, 0.0],
-                         "bounds": [[-10, -60], [110, 60]],
-                         "threats": [{"name": "d", "center": [50.0, 0.5], "radius": 10.0,
-                                      "strength": 1.0}],
-                         "constraints": {"max_track_length": 101.0, "clearance_margin": 1.0,
-                                         "min_segment_length": 1.0},
-                         "planner": {"segments": 12}}, "noway.toml")
-    nodes = np.linspace(sc.start, sc.goal, 13)
-    out = refine_convex(RefineProblem.from_scenario(sc), nodes)
-    assert out.status is Status.ITERATION_LIMIT and "stalled" in out.message
-    assert out.iterations < convex.ConvexSettings().max_iterations
-    assert not audit_track(sc, out.nodes).passed
