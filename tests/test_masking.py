@@ -310,6 +310,14 @@ def test_a_pop_up_line_of_sight_radar_is_re_planned_round_hidden():
     planner = Planner(sc)
     res = planner.replan_track(sc, nodes, 8, [popup])
     assert res.final.audit.passed
+    # No track the search and the usual seeds give holds the band below the new ceilings:
+    # the finer graph's is asked before the NLP and polished first, and the rest get only
+    # the repair budget (they took 300, 140 and 125 iterations when it came last).
+    from hybrid_planner.planning.pipeline import FINER_SOURCE, REPAIR_ITERATIONS
+
+    assert res.candidates[res.winner].source == FINER_SOURCE
+    assert all(c.stages["refined"].iterations <= REPAIR_ITERATIONS
+               for c in res.candidates if c.source != FINER_SOURCE)
     seen = [c for c in res.final.audit.checks if c.constraint == "line_of_sight"]
     assert any("Pop-up" in c.item for c in seen) and all(c.value == 0.0 for c in seen)
     # The new radar's disc crosses the old remainder: hidden now means the proof said so.

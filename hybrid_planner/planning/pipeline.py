@@ -163,37 +163,76 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
 def _refine_all(scenario: Scenario, model: CostModel, problem, settings: PlanSettings, seeds,
                 bound) -> tuple[list[Candidate], str]:
     """Every candidate through the refinement stages, with the rescues: before the last
-    stage, when none is flyable yet, the clear chords of the way round as one more (its
-    polish then sets the bar and the repair budget for the rest); after it, when none passes,
-    the bound's shortest path where the swarm's class stood in for it, and over terrain the
-    track laid on a finer (cell, altitude) graph. Returns the candidates and what the finer
-    graph found ("" when it was not asked)."""
-    candidates = run_stages(scenario, model, problem, settings, seeds,
-                            rescue=lambda: _chord_rescue(scenario, settings, model, bound))
-    rescue = _graph_rescue(scenario, settings, model, bound, seeds, candidates)
-    if rescue is not None:
-        candidates += run_stages(scenario, model, problem, settings, [rescue])
+    stage, when none is flyable yet, one more candidate (in 2-D the clear chords of the way
+    round, whose polish then sets the bar and the repair budget for the rest; over terrain
+    with line-of-sight radars the track laid on a finer (cell, altitude) graph, polished
+    first for the same reason);
+    after it, when none passes, the bound's shortest path where the swarm's class stood in
+    for it, and over terrain the finer graph's track if it was not asked yet. Returns the
+    candidates and what the finer graph found ("" when it was not asked)."""
+    finer = _FinerGraph(scenario, settings, model, problem)
+
+    def rescue():
+        if not scenario.three_d:
+            return _chord_rescue(scenario, settings, model, bound)
+        # With line-of-sight radars the viewsheds cut the band finer than the seed's cells
+        # see (a pop-up radar's re-plan over Jacksboro: every other track failed it, 4.5 s
+        # to the finer graph's; 2.6-3.5 s asked first). Discs keep it for after the NLP: a
+        # pop-up disc's re-plan passes without it, in 1.9 s against 3.7 s.
+        return finer.seed() if scenario.sight_radars else None
+
+    candidates = run_stages(scenario, model, problem, settings, seeds, rescue=rescue)
+    extra = _graph_rescue(scenario, settings, model, bound, seeds, candidates)
+    if extra is not None:
+        candidates += run_stages(scenario, model, problem, settings, [extra])
     if not _finer_graph_wanted(scenario, settings, candidates):
         return candidates, ""
-    cells, levels = round(CELLS_ACROSS * FINER), round(LEVELS * FINER)
-    laid = terrain_seed(problem.scenario, problem.terrain, problem.pieces, problem.clearance,
-                        cells_across=cells, levels=levels, max_cells=FINER_MAX_CELLS)
-    how = (f"a finer (cell, altitude) graph (up to {cells} cells along S-T, {levels} altitude "
-           f"levels across the band, straight legs between neighbouring cells within the "
-           f"climb limits)")
-    if laid is None:
+    if not finer.asked:
+        laid = finer.seed()
+        if laid is not None:
+            candidates += run_stages(scenario, model, problem, settings, [laid])
+    if finer.laid is None:
         # Not proof: Jacksboro with an 80-120 m band finds no way on it at 24 segments, and
         # passes at 96 ("auto").
-        return candidates, (f"No track passes, and {how} finds no way from S to T either. Its "
-                            "states hold the band over a whole cell, so this is evidence, not "
-                            "proof, that none exists: more segments ([planner] segments, or "
-                            "\"auto\"), a wider band, a gentler climb limit or more length "
-                            "(max_track_length) may let one through.")
-    candidates += run_stages(scenario, model, problem, settings,
-                             [("terrain, finer graph", _signature(model, laid), laid)])
-    return candidates, (f"No track passes: {how} finds a way from S to T (candidate "
-                        f"{len(candidates) - 1}), but the refinement did not make it pass; "
-                        "more segments ([planner] segments) may.")
+        return candidates, (f"No track passes, and {finer.how} finds no way from S to T "
+                            "either. Its states hold the band over a whole cell, so this is "
+                            "evidence, not proof, that none exists: more segments ([planner] "
+                            "segments, or \"auto\"), a wider band, a gentler climb limit or "
+                            "more length (max_track_length) may let one through.")
+    at = next(i for i, c in enumerate(candidates) if c.source == FINER_SOURCE)
+    return candidates, (f"No track passes: {finer.how} finds a way from S to T (candidate "
+                        f"{at}), but the refinement did not make it pass; more segments "
+                        "([planner] segments) may.")
+
+
+#: The finer graph's candidate, by its source.
+FINER_SOURCE = "terrain, finer graph"
+
+
+class _FinerGraph:
+    """The terrain seed on a finer (cell, altitude) graph, laid at most once a plan."""
+
+    def __init__(self, scenario: Scenario, settings: PlanSettings, model: CostModel, problem):
+        self.scenario, self.settings, self.model, self.problem = scenario, settings, model, problem
+        self.asked, self.laid = False, None
+        self.cells, self.levels = round(CELLS_ACROSS * FINER), round(LEVELS * FINER)
+        self.how = (f"a finer (cell, altitude) graph (up to {self.cells} cells along S-T, "
+                    f"{self.levels} altitude levels across the band, straight legs between "
+                    f"neighbouring cells within the climb limits)")
+
+    def seed(self):
+        """(source, class, nodes) of its track, None where it finds no way (or is not for
+        this plan: 2-D, or the graph seeds are off)."""
+        if self.asked or not (self.scenario.three_d and self.settings.graph_seed):
+            return None
+        self.asked = True
+        p = self.problem
+        nodes = terrain_seed(p.scenario, p.terrain, p.pieces, p.clearance,
+                             cells_across=self.cells, levels=self.levels,
+                             max_cells=FINER_MAX_CELLS)
+        if nodes is not None:
+            self.laid = (FINER_SOURCE, _signature(self.model, nodes), nodes)
+        return self.laid
 
 
 #: Over terrain, when no candidate passes, the terrain seed again on a graph this many times
@@ -404,6 +443,7 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
     inputs = [(source, sig, _stage("coarse", scenario, model, nodes, 0.0, Status.OPTIMAL))
               for source, sig, nodes in seeds]
     done: list[dict[str, Stage]] = [{} for _ in inputs]
+    rescued: set[int] = set()  # the rescue's candidates
 
     def latest(i: int, flyable: bool = False) -> Stage:
         chain = [inputs[i][2], *done[i].values()]
@@ -426,15 +466,19 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
             extra = rescue()
             if extra is not None:
                 for c in run_stages(scenario, model, problem, settings, [extra], upto=pos):
+                    rescued.add(len(inputs))
                     inputs.append((c.source, c.signature, c.coarse))
                     done.append(dict(c.stages))
         # The last stage polishes within a homotopy class (rarely by more than 0.1%): a
         # candidate already clearly worse than the best polished one is not worth the solve.
         # Best candidates first, so the bar is set early.
-        # Over terrain, of the tracks not flyable yet the closest to it first: the cheapest
-        # is often the one through a ridge the band cannot hold (a masked radar's range).
+        # Over terrain, of the tracks not flyable yet the rescue's first (laid cell by cell
+        # in the band, where every other track failed it: a pop-up line-of-sight radar's
+        # re-plan spent 300 iterations on a swarm track before it), then the closest to
+        # flyable: the cheapest is often the one through a ridge the band cannot hold.
         order = sorted(range(len(inputs)), key=lambda i: (
             not latest(i).audit.flyable,
+            not (scenario.three_d and i in rescued),
             _excess(latest(i)) if scenario.three_d and not latest(i).audit.flyable else (0.0, 0.0),
             latest(i).cost))
         best = np.inf
