@@ -44,9 +44,9 @@ NLP_SKIP_GAP = 0.01
 #: Measured on the 40 generated scenarios, the paper's and Zurich (seeds 1, 2): such repairs
 #: that succeeded took 11-19 iterations; every other one ran to the limit (300 a round) and
 #: failed, up to 1 s each, and a coast with S in a bay spent 4.9 s of its 7 s there. Measured
-#: again at 40 (2026-12-25, seeds 1-2, the shapes 1-3): the 40 scenarios, the 28 generated terrain and masking
-#: scenarios, Jacksboro and the zone shapes of bench_shapes.py; 8 repairs succeeded, in 11-19
-#: iterations; the 35 that failed ran 36-40.
+#: again with 40 (2026-12-25) over the 40 scenarios, the 28 generated terrain and masking
+#: scenarios and Jacksboro (seeds 1-2) and bench_shapes.py's zones (seeds 1-3): the 8
+#: repairs that succeeded took 11-19 iterations, the 35 that failed 36-40.
 REPAIR_ITERATIONS = 25
 
 
@@ -166,19 +166,18 @@ def _refine_all(scenario: Scenario, model: CostModel, problem, settings: PlanSet
     stage, when none is flyable yet, one more candidate (in 2-D the clear chords of the way
     round, whose polish then sets the bar and the repair budget for the rest; over terrain
     with line-of-sight radars the track laid on a finer (cell, altitude) graph, polished
-    first for the same reason);
-    after it, when none passes, the bound's shortest path where the swarm's class stood in
-    for it, and over terrain the finer graph's track if it was not asked yet. Returns the
-    candidates and what the finer graph found ("" when it was not asked)."""
+    first for the same reason); after it, when none passes, the bound's shortest path where
+    the swarm's class stood in for it, and over terrain the finer graph's track if it was not
+    asked yet. Returns the candidates and what the finer graph found ("" when not asked)."""
     finer = _FinerGraph(scenario, settings, model, problem)
 
     def rescue():
         if not scenario.three_d:
             return _chord_rescue(scenario, settings, model, bound)
         # With line-of-sight radars the viewsheds cut the band finer than the seed's cells
-        # see (a pop-up radar's re-plan over Jacksboro: every other track failed it, 4.5 s
-        # to the finer graph's; 2.6-3.5 s asked first). Discs keep it for after the NLP: a
-        # pop-up disc's re-plan passes without it, in 1.9 s against 3.7 s.
+        # see: a pop-up radar's re-plan over Jacksboro, where every other track failed, took
+        # 4.5-5.4 s with the finer graph after the NLP and 2.5 s with it first. Discs keep it
+        # for after the NLP: a pop-up disc's re-plan passes without it (1.9 s; 3.7 s first).
         return finer.seed() if scenario.sight_radars else None
 
     candidates = run_stages(scenario, model, problem, settings, seeds, rescue=rescue)
