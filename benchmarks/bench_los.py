@@ -78,35 +78,32 @@ def main() -> None:
 
 def raster_timing() -> None:
     """One radar of 10 km range over a 1,000 x 1,000 grid of 20 m cells (rough synthetic
-    terrain: sums of random ridges), rays at the grid's cell."""
+    terrain: sums of random ridges), rays at the grid's cell; then over Jacksboro's DEM."""
     rng = np.random.default_rng(0)
     x = np.linspace(0, 20, 1000)
     gx, gy = np.meshgrid(x, x)
     h = sum(rng.uniform(20, 80) * np.sin(rng.uniform(0.2, 2) * gx + rng.uniform(0, 6))
             * np.cos(rng.uniform(0.2, 2) * gy + rng.uniform(0, 6)) for _ in range(12)) + 500
     grid = Terrain(0.0, 0.0, x[1] - x[0], x[1] - x[0], h)
-    radar = LosRadar("r", (10.0, 10.0), float(grid.height(np.array([[10.0, 10.0]]))[0]) + 15, 10.0)
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        raster = ceiling_raster(grid, [radar])
-        times.append(time.perf_counter() - t0)
-    print(f"ceiling raster: {raster.values.shape[0]} x {raster.values.shape[1]} nodes, one radar of "
-          f"10 km: median {statistics.median(times):.3f} s (of 5)")
+    _time_raster("ceiling raster", grid, (10.0, 10.0))
     # The product's path: the rays over the DEM's own surface (Jacksboro's 3" grid, read in
     # its pixel space through the local -> pixel map), not a local copy.
     from hybrid_planner.earth.terrain import terrain_of
 
     dem = terrain_of(hp.load_scenario(ROOT / "scenarios" / "jacksboro.toml"))
-    radar = LosRadar("r", (0.0, 0.0), float(dem.height(np.array([[0.0, 0.0]]))[0]) + 15, 10.0)
+    _time_raster(f"ceiling raster over Jacksboro's own DEM surface ({type(dem).__name__})", dem,
+                 (0.0, 0.0))
+
+
+def _time_raster(label: str, surface, centre) -> None:
+    radar = LosRadar("r", centre, float(surface.height(np.array([centre]))[0]) + 15, 10.0)
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
-        raster = ceiling_raster(dem, [radar])
+        raster = ceiling_raster(surface, [radar])
         times.append(time.perf_counter() - t0)
-    print(f"ceiling raster over Jacksboro's own DEM surface ({type(dem).__name__}): "
-          f"{raster.values.shape[0]} x {raster.values.shape[1]} nodes, one radar of 10 km: "
-          f"median {statistics.median(times):.3f} s (of 5)")
+    print(f"{label}: {raster.values.shape[0]} x {raster.values.shape[1]} nodes, one radar of "
+          f"10 km: median {statistics.median(times):.3f} s (of 5)")
 
 
 #: Plans of each kind timed, alternating: the ratio of medians of 3 moved by 0.2 between two
