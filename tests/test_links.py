@@ -16,11 +16,11 @@ from hypothesis import strategies as st
 import hybrid_planner as hp
 from hybrid_planner.geometry.shapes import obstacle_pieces
 from hybrid_planner.geometry.simplify import simplified
-from hybrid_planner.planning.pipeline import REPAIR_ITERATIONS
+from hybrid_planner.model.scenario import parse_scenario
 from hybrid_planner.refine.common import RefineProblem
 from hybrid_planner.refine.links import chord_seed, chords_needed, clear_chords
 from hybrid_planner.refine.nlp import NlpSettings, refine_nlp
-from hybrid_planner.model.scenario import parse_scenario
+from hybrid_planner.status import Status
 
 
 def _scenario(threats=(), zones=(), segments=20, start=(2.0, 50.0), goal=(98.0, 52.0),
@@ -109,11 +109,16 @@ def test_s_inside_a_spiral_plans_with_its_own_segment_count():
     assert res.final.name == "refined" and res.final.status.has_solution, res.notes
     chords = next(c for c in res.candidates if c.source == "chords")
     assert res.candidates[res.winner] is chords
-    # Asked for before the NLP: its polish set the bar, so the candidates that cut through
-    # the spiral had the repair budget only (per round of lazy slots), not the full one.
-    others = [c.stages["refined"] for c in res.candidates if c is not chords]
-    assert others and all(st.iterations <= NlpSettings().rounds * REPAIR_ITERATIONS
-                          for st in others), [st.iterations for st in others]
+    # Asked for before the NLP: its polish set the bar, and the candidates whose convex
+    # tracks still cut through the spiral's walls (by shapely) are not repaired at all: they
+    # miss their clearances by more than REPAIR_REACH of |T - S|.
+    others = [c for c in res.candidates if c is not chords]
+    walls = shapely.Polygon(_spiral())
+    assert others
+    for c in others:
+        assert shapely.LineString(c.stages["convex"].nodes).intersection(walls).length > 0.5
+        refined = c.stages["refined"]
+        assert refined.status is Status.SKIPPED and "short" in refined.message, refined.message
 
 
 @pytest.mark.slow

@@ -48,6 +48,13 @@ NLP_SKIP_GAP = 0.01
 #: scenarios and Jacksboro (seeds 1-2) and bench_shapes.py's zones (seeds 1-3): the 8
 #: repairs that succeeded took 11-19 iterations, the 35 that failed 36-40.
 REPAIR_ITERATIONS = 25
+#: A 2-D candidate no earlier stage made flyable is not repaired at all, once another
+#: candidate is polished and flyable, where its track misses its clearances by more than
+#: this share of |T - S| (the audit's failed clearance margins summed, km). Measured
+#: (2026-12-25, the 40 generated scenarios, seeds 1-2): the 8 repairs that succeeded started
+#: at most 0.49% short, the 13 that failed 0.55-6.7%; in bench_shapes.py's bays (the spiral
+#: and the fractals, seeds 1-3) the 18 that failed started 3.0-11.1% short.
+REPAIR_REACH = 0.02
 
 
 def pick_candidates(search: SearchResult, encoding, model: CostModel, k: int
@@ -494,6 +501,14 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
                                       message=f"{spec.label} skipped: {prev.name} J is "
                                               f"{prev.cost / best - 1:.2%} above the best candidate")
                 continue
+            missing = _clearance_short(prev) / problem.scale
+            if last and pos > 0 and best < np.inf and not scenario.three_d \
+                    and not prev.audit.flyable and missing > REPAIR_REACH:
+                done[i][name] = replace(prev, name=name, status=Status.SKIPPED, seconds=0.0,
+                                      message=f"{spec.label} skipped: the {prev.name} track's "
+                                              f"clearances are {missing:.1%} of |T - S| short, "
+                                              "beyond what a repair has been seen to recover")
+                continue
             budget = stage_settings
             if last and best < np.inf and not prev.audit.flyable \
                     and getattr(stage_settings, "max_iter", 0) > REPAIR_ITERATIONS:
@@ -558,6 +573,11 @@ def choose_final(candidates: list[Candidate], coarse: Stage
         else:
             notes.append(f"No stage passes the audit: {reason}.")
     return winner, (coarse, *earlier, final), notes
+
+
+def _clearance_short(stage: Stage) -> float:
+    """km by which a stage's track misses its clearances, summed over the failed checks."""
+    return -sum(c.margin for c in stage.audit.failures() if c.constraint == "clearance")
 
 
 def _excess(stage: Stage) -> tuple[float, float]:
