@@ -490,24 +490,10 @@ def run_stages(scenario: Scenario, model: CostModel, problem, settings: PlanSett
         best = np.inf
         for i in order:
             prev = latest(i)
-            # Over terrain the same holds for a track that does not pass yet, already at a J
-            # above the best: the 3-D NLP adds what the 2-D stages left out (the band's pull
-            # on the horizontal track), so J rises from the lifted track it starts from
-            # (measured on Jacksboro: 42.0 -> 42.3, failing, against the best 39.05).
-            gap = 0.0 if scenario.three_d and not prev.audit.flyable else NLP_SKIP_GAP
-            if last and pos > 0 and (prev.audit.flyable or scenario.three_d) \
-                    and prev.cost > best * (1 + gap):
+            why = _not_worth_it(scenario, prev, best, problem.scale) if last and pos > 0 else ""
+            if why:
                 done[i][name] = replace(prev, name=name, status=Status.SKIPPED, seconds=0.0,
-                                      message=f"{spec.label} skipped: {prev.name} J is "
-                                              f"{prev.cost / best - 1:.2%} above the best candidate")
-                continue
-            missing = _clearance_short(prev) / problem.scale
-            if last and pos > 0 and best < np.inf and not scenario.three_d \
-                    and not prev.audit.flyable and missing > REPAIR_REACH:
-                done[i][name] = replace(prev, name=name, status=Status.SKIPPED, seconds=0.0,
-                                      message=f"{spec.label} skipped: the {prev.name} track's "
-                                              f"clearances are {missing:.1%} of |T - S| short, "
-                                              "beyond what a repair has been seen to recover")
+                                      message=f"{spec.label} skipped: {why}")
                 continue
             budget = stage_settings
             if last and best < np.inf and not prev.audit.flyable \
@@ -573,6 +559,24 @@ def choose_final(candidates: list[Candidate], coarse: Stage
         else:
             notes.append(f"No stage passes the audit: {reason}.")
     return winner, (coarse, *earlier, final), notes
+
+
+def _not_worth_it(scenario: Scenario, prev: Stage, best: float, scale: float) -> str:
+    """Why the last stage skips a candidate whose latest track is `prev`, with `best` the
+    best J polished flyable so far ("" where it does not)."""
+    # Over terrain the same holds for a track that does not pass yet, already at a J above
+    # the best: the 3-D NLP adds what the 2-D stages left out (the band's pull on the
+    # horizontal track), so J rises from the lifted track it starts from (measured on
+    # Jacksboro: 42.0 -> 42.3, failing, against the best 39.05).
+    gap = 0.0 if scenario.three_d and not prev.audit.flyable else NLP_SKIP_GAP
+    if (prev.audit.flyable or scenario.three_d) and prev.cost > best * (1 + gap):
+        return f"{prev.name} J is {prev.cost / best - 1:.2%} above the best candidate"
+    missing = _clearance_short(prev) / scale
+    if best < np.inf and not scenario.three_d and not prev.audit.flyable \
+            and missing > REPAIR_REACH:
+        return (f"the {prev.name} track's clearances are {missing:.1%} of |T - S| short, "
+                "beyond what a repair has been seen to recover")
+    return ""
 
 
 def _clearance_short(stage: Stage) -> float:
