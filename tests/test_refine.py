@@ -202,3 +202,32 @@ def test_a_smaller_iteration_budget_runs_on_the_full_budgets_solver(paper):
     # No restoration phase here: the very same iterate after the same 7 iterations.
     assert alone.iterations == budgeted.iterations == 7
     assert np.array_equal(alone.nodes, budgeted.nodes)
+
+
+@pytest.mark.parametrize("radius, stalls", [(30.0, True), (10.0, False)])
+def test_convex_stage_stops_early_only_where_its_slack_settles_far_from_a_track(radius, stalls):
+    # A disc on the line S-T, grown by the 1 km margin, and L_max 101 km. The way round is
+    # 2 sqrt(50^2 - g^2) + g (pi - 2 acos(g / 50)) for the grown radius g: 119.9 km at
+    # g = 31, 102.43 km at g = 11, so no track holds both. 19 km short, the penalty settles
+    # with slack above FAR_SLACK and the stage ends there; 1.4 km short (slack about 0.012)
+    # it runs to its cap, as a track near feasible may still move towards where the NLP
+    # repairs it.
+    from hybrid_planner.model.scenario import parse_scenario
+    from hybrid_planner.refine import convex
+
+    g = radius + 1.0
+    assert 2 * math.sqrt(50 ** 2 - g ** 2) + g * (math.pi - 2 * math.acos(g / 50)) > 102.4
+    sc = parse_scenario({"name": "no way", "start": [0.0, 0.0], "goal": [100.0, 0.0],
+                         "bounds": [[-10, -60], [110, 60]],
+                         "threats": [{"name": "d", "center": [50.0, 0.5], "radius": radius,
+                                      "strength": 1.0}],
+                         "constraints": {"max_track_length": 101.0, "clearance_margin": 1.0,
+                                         "min_segment_length": 1.0},
+                         "planner": {"segments": 12}}, "noway.toml")
+    out = refine_convex(RefineProblem.from_scenario(sc), np.linspace(sc.start, sc.goal, 13))
+    assert out.status is Status.ITERATION_LIMIT and not audit_track(sc, out.nodes).passed
+    cap = convex.ConvexSettings().max_iterations
+    if stalls:
+        assert "stalled" in out.message and out.iterations < cap, out.message
+    else:
+        assert "left after" in out.message and out.iterations == cap, out.message

@@ -30,6 +30,15 @@ from .common import RefineProblem, StageResult, slot_count
 from .socp import PENALTY, Shared
 
 __all__ = ["ConvexSettings", "MAX_SLOTS", "PENALTY", "refine_convex", "shared_values"]
+#: A subproblem whose slacks sum to more than FAR_SLACK (unit: |T - S|) and fell by less than
+#: STALL_SHARE over STALL_ITERATIONS iterations ends the stage: the penalty has settled where
+#: the track stays that far from its clearances, farther than the pipeline repairs
+#: (pipeline.REPAIR_REACH, measured in the same unit). Not below it: a re-plan round a pop-up
+#: disc over Jacksboro had a candidate at 0.00037 whose J still fell 2% after its slack
+#: settled, and its NLP passed only from the longer run.
+FAR_SLACK = 0.02
+STALL_ITERATIONS = 3
+STALL_SHARE = 0.01
 #: At most this many threat slots per segment (the trust region shrinks to keep it so).
 MAX_SLOTS = 8
 
@@ -93,6 +102,7 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
     best_obj = math.inf
     slack = math.inf
     k = 1
+    slacks = []
     for it in range(1, settings.max_iterations + 1):
         track = problem.from_unit(z)
         # Nodes move at most rho (inf-norm), segment points at most rho sqrt 2: every pair
@@ -131,6 +141,11 @@ def refine_convex(problem: RefineProblem, nodes: np.ndarray,
             rho = min(2 * rho, settings.max_trust_radius)
         if slack < 1e-9 and 0 <= improved < settings.tolerance * abs(obj):
             status, message = Status.OPTIMAL, f"converged in {it} iterations"
+            break
+        slacks.append(slack)
+        if slack > FAR_SLACK and len(slacks) > STALL_ITERATIONS \
+                and slack > (1 - STALL_SHARE) * slacks[-1 - STALL_ITERATIONS]:
+            status, message = Status.ITERATION_LIMIT, f"slack {slack:.3g} stalled at iteration {it}"
             break
     else:
         if slack > 1e-9:  # the cap came with constraints still relaxed: not a usable answer
