@@ -2,6 +2,7 @@
 on random populations of random scenarios: repeated nodes, sharp turns, nodes off the box, an
 incoming heading, a minimum track length and zones included."""
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -219,11 +220,22 @@ def test_compiled_altitude_terms_equal_numpy_reference(seed, ny, nx, pop, n):
                           xy[..., 0])
     nodes = np.concatenate([xy, rng.uniform(250, 800, (pop, n + 1, 1))], axis=-1)
     want_cost, want_v = search_terms_numpy(scenario, terrain, nodes)
-    cost, v = kernel.altitude_terms(scenario, terrain, nodes, SEARCH_SAMPLES)
+    with _the_c_kernel():
+        cost, v = kernel.altitude_terms(scenario, terrain, nodes, SEARCH_SAMPLES)
+        heights = kernel.heights(terrain, xy)
     np.testing.assert_allclose(cost, want_cost, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(v, want_v, rtol=1e-12, atol=1e-12)
     # The heights the altitude genes stand on: the same operations, the same bits.
-    assert np.array_equal(kernel.heights(terrain, xy), terrain.height(xy))
+    assert np.array_equal(heights, terrain.height(xy))
+
+
+@contextlib.contextmanager
+def _the_c_kernel():
+    """The C kernel in use for a test of it, also where HYBRID_PLANNER_KERNEL=numpy forces the
+    reference everywhere else."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(kernel, "compiled", fastcost)
+        yield
 
 
 def test_altitude_terms_by_hand():
@@ -244,13 +256,15 @@ def test_altitude_terms_by_hand():
     t = (np.arange(8) + 0.5) / 8
     low = np.maximum(10 * t - 5, 0).sum() / (55.0 * 8)
     mean_agl = np.mean(100 - 10 * t)
-    cost, v = kernel.altitude_terms(scenario, terrain, nodes, 8)
+    with _the_c_kernel():
+        cost, v = kernel.altitude_terms(scenario, terrain, nodes, 8)
     assert math.isclose(v[0], low, rel_tol=1e-12)
     assert math.isclose(cost[0], 0.5 * 1.0 * mean_agl / 1000, rel_tol=1e-12)
     # Climbing 300 m over it: AGL 100 + 290 t, above the band past t = 50/290, and 300 m
     # against the tan(10 deg) 1000 m the limit allows.
     nodes[0, 1, 2] = 400.0
-    cost, v = kernel.altitude_terms(scenario, terrain, nodes, 8)
+    with _the_c_kernel():
+        cost, v = kernel.altitude_terms(scenario, terrain, nodes, 8)
     high = np.maximum(100 + 290 * t - 150, 0).sum() / (55.0 * 8)
     steep = (300 - math.tan(math.radians(10)) * 1000) / 55.0
     assert math.isclose(v[0], high + steep, rel_tol=1e-12)
@@ -270,7 +284,8 @@ def test_altitude_terms_keep_a_void_as_numpy_does():
     x0, y0, x1, y1 = void.extent
     nodes = np.array([[[x0, y0, 500.0], [x1, y1, 500.0]]])  # through the void
     want = search_terms_numpy(scenario, void, nodes)
-    got = kernel.altitude_terms(scenario, void, nodes, 8)
+    with _the_c_kernel():
+        got = kernel.altitude_terms(scenario, void, nodes, 8)
     assert np.isnan(want[1][0]) and np.isnan(got[1][0])
 
 
