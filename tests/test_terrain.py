@@ -947,7 +947,8 @@ def test_the_3d_nlp_constrains_the_vertices_nearest_each_line_and_the_track_clea
     pieces = RefineProblem.from_scenario(simplified(sc, "plan")).pieces
     assert pieces.vertices.shape[1] > LAZY_VERTICES  # not vacuous: the zone's piece has more
     assert built and built[0] == LAZY_VERTICES
-    assert set(built) <= {LAZY_VERTICES, max(built)} and max(built) >= LAZY_VERTICES
+    # Besides the lazy shape, only the shape with every vertex of the widest piece.
+    assert set(built) <= {LAZY_VERTICES, pieces.vertices.shape[1]}
     assert res.final.audit.passed
     track = shapely.LineString(res.final.nodes[:, :2])
     assert track.distance(shapely.Polygon(ring)) >= sc.constraints.clearance_margin - 1e-6

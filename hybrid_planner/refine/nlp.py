@@ -185,12 +185,19 @@ def nearest_vertices(problem: RefineProblem, slots: list[list[int]], normals: np
     n, k = normals.shape[:2]
     near = np.argsort(-np.einsum("nkvd,nkd->nkv", all_verts, normals), axis=-1, kind="stable")
     verts = np.take_along_axis(all_verts, near[..., :K, None], axis=2)
+    return verts, slot_mask(problem, slots, n, k, K)
+
+
+def slot_mask(problem: RefineProblem, slots: list[list[int]], n: int, k: int, K: int
+              ) -> np.ndarray:
+    """(n, k, K) 1 for each slot's vertex that is constrained (the first K of its piece's),
+    0 for a void one; an unused slot keeps one (void) vertex."""
     mask = np.zeros((n, k, K))
     mask[..., 0] = 1.0
     for i, pieces in enumerate(slots):
         for s_idx, j in enumerate(pieces):
             mask[i, s_idx, :min(problem.pieces.count[j], K)] = 1.0
-    return verts, mask
+    return mask
 
 
 def solver_for(problem: RefineProblem, n: int, k: int, settings: NlpSettings) -> _Solver:

@@ -25,7 +25,7 @@ from ..space import nodes as layout
 from ..space.altitude import where_the_band_fails
 from ..status import Status, from_ipopt
 from .common import RefineProblem, StageResult, slot_count
-from .nlp import LAZY_VERTICES, NlpSettings, nearest_vertices, separation
+from .nlp import LAZY_VERTICES, NlpSettings, nearest_vertices, separation, slot_mask
 from .profile import lift, with_heights
 from .solvers import budget_status, interrupts_kept, iteration_budget
 
@@ -308,11 +308,7 @@ def _instance(problem: RefineProblem, sol: _Solver3d, track: np.ndarray, slots, 
     if K < verts.shape[2]:
         verts, mask = nearest_vertices(problem, slots, normals, verts, K)
     else:
-        mask = np.zeros((n, k, K))
-        mask[..., 0] = 1.0
-        for i, pieces in enumerate(slots):
-            for s_idx, j in enumerate(pieces):
-                mask[i, s_idx, :problem.pieces.count[j]] = 1.0
+        mask = slot_mask(problem, slots, n, k, K)
     t = np.arange(m) / m
     pts = xy[:-1, None, :] + t[None, :, None] * (xy[1:] - xy[:-1])[:, None, :]
     pts = pts.reshape(-1, 2)
