@@ -231,3 +231,28 @@ def test_convex_stage_stops_early_only_where_its_slack_settles_far_from_a_track(
         assert "stalled" in out.message and out.iterations < cap, out.message
     else:
         assert "left after" in out.message and out.iterations == cap, out.message
+
+
+@pytest.mark.parametrize("goal, segments", [(10.0, 20), (100.0, 20)])
+def test_a_plan_failing_on_segments_too_short_for_their_count_says_what_would_fly(goal,
+                                                                                   segments):
+    # min_segment_length 20 km: 20 segments need 400 km of track between S and T 10 or
+    # 100 km apart, folded into a 10 km-high box. The note names the count that lets a
+    # straight track hold it (100 // 20 = 5), and that count then plans and passes; with
+    # S-T below l_min no count does, and the note says so.
+    from hybrid_planner.model.scenario import parse_scenario
+
+    data = {"name": "fold", "start": [0.0, 0.0], "goal": [goal, 0.0],
+            "bounds": [[-5.0, -5.0], [goal + 5.0, 5.0]], "planner": {"segments": segments}}
+    res = plan(parse_scenario(data, "fold.toml"), 1, PlanSettings(search=FAST))
+    assert not res.final.audit.flyable
+    note = [n for n in res.notes if "shorter than min_segment_length" in n]
+    assert note, res.notes
+    if goal < 20.0:
+        assert "min_segment_length below the straight way itself" in note[0]
+        return
+    assert "segments = 5 or fewer" in note[0]
+    data["planner"]["segments"] = 5
+    fixed = plan(parse_scenario(data, "fold.toml"), 1, PlanSettings(search=FAST))
+    assert fixed.final.audit.passed
+    assert not any("shorter than min_segment_length" in n for n in fixed.notes)

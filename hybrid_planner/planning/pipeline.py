@@ -161,6 +161,7 @@ def plan(scenario: Scenario, seed: int = 1, settings: PlanSettings = PlanSetting
     notes.append(f"Lower bound computed in {bound_seconds:.3f} s.")
     notes += _disc_reference(scenario, stages[-1])
     notes += _too_few_segments(scenario, stages[-1], bound)
+    notes += _too_many_segments(scenario, stages[-1])
     if gate_note:
         notes.append(gate_note)
     return PlanResult(scenario, seed, stages, bound, search, tuple(candidates), winner, settings,
@@ -312,6 +313,25 @@ def _chord_rescue(scenario: Scenario, settings: PlanSettings, model: CostModel, 
 
     nodes = chord_seed(scenario, scenario.planner.segments)
     return None if nodes is None else ("chords", _signature(model, nodes), nodes)
+
+
+def _too_many_segments(scenario: Scenario, final: Stage) -> list[str]:
+    """Where a plan fails on segments shorter than min_segment_length and its segments at
+    that length add up to more than the way S-T: what would let it fly."""
+    short = [c for c in final.audit.failures() if c.constraint == "min_segment_length"]
+    c, n = scenario.constraints, scenario.planner.segments
+    direct = float(np.hypot(*np.subtract(scenario.goal, scenario.start)[:2]))
+    if final.audit.flyable or not short or n * c.min_segment_length <= direct:
+        return []
+    most = int(direct // c.min_segment_length)
+    fix = (f"fewer segments ([planner] segments = {most} or fewer lets a straight track hold "
+           "it) or a shorter min_segment_length" if most >= 1 else
+           "a min_segment_length below the straight way itself")
+    return [f"{len(short)} segments are shorter than min_segment_length: {n} segments of at "
+            f"least {c.min_segment_length:g} km add up to {n * c.min_segment_length:g} km, "
+            f"{n * c.min_segment_length / direct:.1f}x the straight way S-T ({direct:.3g} "
+            f"km), so the track must fold up to fit. {fix[0].upper() + fix[1:]} may let it "
+            "fly."]
 
 
 def _too_few_segments(scenario: Scenario, final: Stage, bound) -> list[str]:
